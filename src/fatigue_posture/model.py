@@ -1,0 +1,224 @@
+"""The human model: a Pinocchio model of a URDF, with joints mapped by name.
+
+The configuration order used everywhere in the project is the order of the
+joints in the parameter file (Table 1): ``global_forward``, ``global_up``,
+``global_rotation``, ``spine``, ``shoulder``, ``elbow``, ``hip``, ``knee``,
+``ankle``, ``mtp``. Pinocchio orders joints by tree traversal (for the bundled
+URDF it puts the leg branch first), so configurations are always converted by
+name with :meth:`HumanModel.to_pinocchio` / :meth:`HumanModel.from_pinocchio`.
+
+Redundancy (Section 2): q3 (global rotation), q4 (spine) and q7 (hip) sit at
+the same point, the pelvis, so ``(q3, q4, q7) → (q3 − δ, q4 + δ, q7 + δ)``
+leaves every body point unchanged. Compare postures by their absolute
+segment angles (:func:`fatigue_posture.statics.Statics.segment_angles`), not
+by q.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .params import PaperParameters, load_parameters
+
+__all__ = [
+    "HumanModel",
+    "load_model",
+    "default_urdf_path",
+    "POINT_FRAMES",
+    "SEGMENT_LINKS",
+    "GLOBAL_JOINTS",
+    "PLANE_AXES",
+    "LATERAL_AXIS",
+]
+
+#: Indices of the sagittal-plane coordinates (z forward, y up) in a 3-vector (x, y, z).
+PLANE_AXES = (2, 1)
+#: Index of the lateral axis x (the rotation axis of every revolute joint).
+LATERAL_AXIS = 0
+#: The three global (floating) joints balanced by the ground reaction.
+GLOBAL_JOINTS = ("global_forward", "global_up", "global_rotation")
+#: Named points reported by the statics, in this order: name → Pinocchio frame type.
+POINT_FRAMES: Mapping[str, str] = MappingProxyType(
+    {
+        "pelvis": "BODY",
+        "shoulder": "JOINT",
+        "elbow": "JOINT",
+        "wrist": "BODY",
+        "hip": "JOINT",
+        "knee": "JOINT",
+        "ankle": "BODY",
+        "ball": "BODY",
+        "toe": "BODY",
+        "heel": "BODY",
+    }
+)
+#: Absolute segment angles reported for posture comparison: segment → URDF link.
+SEGMENT_LINKS: Mapping[str, str] = MappingProxyType(
+    {
+        "trunk": "trunk",
+        "upper_arm": "upper_arm",
+        "forearm": "forearm",
+        "thigh": "thigh",
+        "shank": "shank",
+        "foot": "hind_foot",
+    }
+)
+
+_REPO_URDF = Path(__file__).resolve().parents[2] / "models" / "urdf" / "human2d_10dof.urdf"
+
+
+def default_urdf_path() -> Path:
+    """The bundled URDF: ``models/urdf/human2d_10dof.urdf`` of the source tree.
+
+    When the package is installed without the source tree, the same file is
+    exported from the parameter file into a per-user cache directory (the
+    content is identical: a test compares the committed file with a fresh
+    export).
+    """
+    if _REPO_URDF.is_file():
+        return _REPO_URDF
+    from .urdf import urdf_string
+
+    cache = Path.home() / ".cache" / "fatigue-posture" / _REPO_URDF.name
+    text = urdf_string()
+    if not cache.is_file() or cache.read_text(encoding="utf-8") != text:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(text, encoding="utf-8")
+    return cache
+
+
+@dataclass(frozen=True)
+class HumanModel:
+    """A Pinocchio model with the project's joint order and named frames.
+
+    Attributes:
+        pin_model: the Pinocchio model (gravity set from the parameter file).
+        urdf_path: where it was loaded from.
+        params: the parameter set (limits, task, fatigue).
+        joint_names: configuration order (the parameter file's joint order).
+        idx_q: Pinocchio ``q`` index of each joint, in configuration order.
+        frame_ids: point name → Pinocchio frame id (see :data:`POINT_FRAMES`).
+        segment_frame_ids: segment → Pinocchio frame id of its link.
+        contact_frame: frame on which the ground reaction acts (``"ankle"``,
+            on the hind foot).
+        wrist_frame: frame at which the box weight acts.
+    """
+
+    pin_model: pin.Model
+    urdf_path: Path
+    params: PaperParameters
+    joint_names: tuple[str, ...]
+    idx_q: tuple[int, ...]
+    frame_ids: Mapping[str, int]
+    segment_frame_ids: Mapping[str, int]
+    contact_frame: str = "ankle"
+    wrist_frame: str = "wrist"
+    _index: Mapping[str, int] = field(default_factory=dict, repr=False)
+
+    @property
+    def nq(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def body_mass(self) -> float:
+        """Total mass of the URDF's links, kg."""
+        return float(sum(inertia.mass for inertia in self.pin_model.inertias))
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity vector (x, y, z), m/s²."""
+        return np.array(self.pin_model.gravity.linear)
+
+    def index(self, joint: str) -> int:
+        """Position of ``joint`` in the configuration vector."""
+        try:
+            return self._index[joint]
+        except KeyError:
+            raise KeyError(f"unknown joint {joint!r}; valid: {', '.join(self.joint_names)}") from None
+
+    def to_pinocchio(self, q: Sequence[float]) -> np.ndarray:
+        """Configuration in project order → Pinocchio order."""
+        q = np.asarray(q, dtype=float)
+        out = np.zeros(self.pin_model.nq)
+        out[list(self.idx_q)] = q
+        return out
+
+    def from_pinocchio(self, q_pin: Sequence[float]) -> np.ndarray:
+        """Configuration in Pinocchio order → project order."""
+        return np.asarray(q_pin, dtype=float)[list(self.idx_q)]
+
+    def q_dict(self, q: Sequence[float]) -> dict[str, float]:
+        """Joint name → value (m or rad)."""
+        return {name: float(v) for name, v in zip(self.joint_names, q)}
+
+    def limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint limits (Table 4) in configuration order, rad or m."""
+        lo = np.array([self.params.joint(n).lower for n in self.joint_names])
+        hi = np.array([self.params.joint(n).upper for n in self.joint_names])
+        return lo, hi
+
+    def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Torque limits (Table 5) in configuration order, N·m or N."""
+        lo = np.array([self.params.joint(n).torque_lower for n in self.joint_names])
+        hi = np.array([self.params.joint(n).torque_upper for n in self.joint_names])
+        return lo, hi
+
+
+def _frame_id(model: pin.Model, name: str, kind: str) -> int:
+    ftype = getattr(pin.FrameType, kind)
+    if not model.existFrame(name, ftype):
+        raise ValueError(f"URDF has no {kind.lower()} frame {name!r} (needed by the task)")
+    return model.getFrameId(name, ftype)
+
+
+def load_model(urdf_path: str | Path | None = None, params: PaperParameters | None = None) -> HumanModel:
+    """Load a URDF into a :class:`HumanModel`.
+
+    Args:
+        urdf_path: URDF file (default: the bundled paper model).
+        params: parameter set (default: the paper's). Its joint names give the
+            configuration order; every one must exist in the URDF as a 1-DOF
+            revolute or prismatic joint.
+
+    Raises:
+        ValueError: the URDF lacks a joint or frame, or has a joint that is
+            not 1-DOF.
+    """
+    params = params or load_parameters()
+    path = Path(urdf_path) if urdf_path is not None else default_urdf_path()
+    if not path.is_file():
+        raise ValueError(f"URDF file not found: {path}")
+    model = pin.buildModelFromUrdf(str(path))
+    model.gravity.linear = np.array(params.gravity)
+    names = params.joint_names
+    idx_q = []
+    for name in names:
+        if not model.existJointName(name):
+            raise ValueError(
+                f"URDF {path.name} has no joint {name!r}; its joints: {', '.join(list(model.names)[1:])}"
+            )
+        jid = model.getJointId(name)
+        if model.joints[jid].nq != 1 or model.joints[jid].nv != 1:
+            raise ValueError(f"joint {name!r} must be 1-DOF revolute or prismatic (got {model.joints[jid].shortname()})")
+        idx_q.append(model.joints[jid].idx_q)
+    if model.nq != len(names):
+        extra = [n for n in list(model.names)[1:] if n not in names]
+        raise ValueError(f"URDF {path.name} has joints not in the parameter file: {', '.join(extra)}")
+    frame_ids = {n: _frame_id(model, n, kind) for n, kind in POINT_FRAMES.items()}
+    seg_ids = {s: _frame_id(model, link, "BODY") for s, link in SEGMENT_LINKS.items()}
+    return HumanModel(
+        pin_model=model,
+        urdf_path=path,
+        params=params,
+        joint_names=tuple(names),
+        idx_q=tuple(idx_q),
+        frame_ids=MappingProxyType(frame_ids),
+        segment_frame_ids=MappingProxyType(seg_ids),
+        _index=MappingProxyType({n: i for i, n in enumerate(names)}),
+    )

@@ -1,0 +1,310 @@
+"""The paper's tables, loaded once from the package's TOML data file.
+
+All numbers live in ``data/paper_parameters.toml``; this module only reads
+them into frozen dataclasses and converts the degrees of Tables 1 and 4 to
+radians. Nothing here repeats a table value.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+__all__ = [
+    "JointParams",
+    "SegmentParams",
+    "FootParams",
+    "FatigueJointParams",
+    "FatigueParams",
+    "TaskParams",
+    "DiscretizationParams",
+    "PaperParameters",
+    "load_parameters",
+    "DEFAULT_PARAMETER_FILE",
+]
+
+DEFAULT_PARAMETER_FILE = "paper_parameters.toml"
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """One row of Table 1 (DH), Table 4 (angle limits) and Table 5 (torque limits).
+
+    Attributes:
+        name: joint name (configuration order is the file order).
+        paper_symbol: the paper's symbol, ``q1`` … ``q10``.
+        type: ``"revolute"`` or ``"prismatic"``.
+        dh_parent: name of the joint whose DH frame this joint is expressed in,
+            or ``"world"``.
+        dh_theta: constant DH angle θ, rad (revolute: θ = dh_theta + q).
+        dh_d: constant DH offset d, m (prismatic: d = dh_d + q).
+        dh_a: DH link length a, m (the length of ``segment``).
+        dh_alpha: DH twist α, rad.
+        segment: Table 2 segment carried by this joint's link ("" if virtual).
+        lower, upper: joint limits (rad, or m for prismatic joints), Table 4.
+        torque_lower, torque_upper: strength limits (N·m, or N), Table 5.
+    """
+
+    name: str
+    paper_symbol: str
+    type: str
+    dh_parent: str
+    dh_theta: float
+    dh_d: float
+    dh_a: float
+    dh_alpha: float
+    segment: str
+    lower: float
+    upper: float
+    torque_lower: float
+    torque_upper: float
+
+    @property
+    def revolute(self) -> bool:
+        return self.type == "revolute"
+
+
+@dataclass(frozen=True)
+class SegmentParams:
+    """One row of Table 2.
+
+    Attributes:
+        name: segment name (e.g. ``"spine"``).
+        link: URDF link name carrying the segment.
+        length: segment length, m.
+        mass: mass, kg.
+        com_dh: COM in the DH frame of the link (origin at the distal end), m.
+        inertia_dh: (Ixx, Iyy, Izz) about the DH frame origin, kg·m².
+        note: the paper's footnote.
+    """
+
+    name: str
+    link: str
+    length: float
+    mass: float
+    com_dh: tuple[float, float, float]
+    inertia_dh: tuple[float, float, float]
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class FootParams:
+    """Section 4.3.3: foot placement on level ground (m)."""
+
+    ankle_z: float
+    ball_z: float
+    heel_z: float
+    toe_z: float
+    ground_y: float
+
+
+@dataclass(frozen=True)
+class FatigueJointParams:
+    """Table 3: fatigue F and recovery R coefficients (1/s) of one joint."""
+
+    F: float
+    R: float
+
+
+@dataclass(frozen=True)
+class FatigueParams:
+    """Section 3.2: 3CC parameters.
+
+    Attributes:
+        L_D: force development factor, 1/s.
+        L_R: relaxation factor, 1/s.
+        joints: joint name → :class:`FatigueJointParams` (Table 3).
+    """
+
+    L_D: float
+    L_R: float
+    joints: Mapping[str, FatigueJointParams]
+
+
+@dataclass(frozen=True)
+class TaskParams:
+    """The paper's box-carrying task (Sections 4.3.5–4.3.11, 5)."""
+
+    box_mass: float
+    wrist_z: float
+    wrist_y: float
+    lower_body_reference: Mapping[str, float]  # rad
+    lower_body_half_range: float  # rad
+    coupled_failure_tolerance: float
+    initial_MA: float
+    initial_MR: float
+    initial_MF: float
+
+
+@dataclass(frozen=True)
+class DiscretizationParams:
+    """Section 4.2: B-spline discretization and initial guess."""
+
+    control_points: int
+    spline_degree: int
+    grid_points: int
+    initial_guess_MA: float
+    initial_guess_MR: float
+    initial_guess_MF: float
+    initial_guess_T: float
+
+
+@dataclass(frozen=True)
+class PaperParameters:
+    """Everything the paper's tables give, with SI units (angles in rad)."""
+
+    gravity: tuple[float, float, float]  # m/s², vector in (x, y, z)
+    stature: float  # m
+    body_mass_stated: float  # kg (text of Section 2)
+    joints: tuple[JointParams, ...]
+    segments: Mapping[str, SegmentParams]
+    foot: FootParams
+    fatigue: FatigueParams
+    task: TaskParams
+    discretization: DiscretizationParams
+    paper_results: Mapping[str, object] = field(default_factory=dict)
+    source_file: str = ""
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def joint(self, name: str) -> JointParams:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise KeyError(f"unknown joint {name!r}; valid: {', '.join(self.joint_names)}")
+
+    @property
+    def segment_mass_total(self) -> float:
+        """Sum of the Table 2 segment masses, kg."""
+        return sum(s.mass for s in self.segments.values())
+
+
+def _angle(value: float, revolute: bool) -> float:
+    return math.radians(value) if revolute else float(value)
+
+
+def _read(path: Path | None) -> tuple[dict, str]:
+    if path is None:
+        ref = resources.files("fatigue_posture") / "data" / DEFAULT_PARAMETER_FILE
+        return tomllib.loads(ref.read_text(encoding="utf-8")), str(ref)
+    return tomllib.loads(Path(path).read_text(encoding="utf-8")), str(path)
+
+
+def _parse(raw: dict, source: str) -> PaperParameters:
+    g = raw["gravity"]
+    gravity = tuple(float(g["acceleration_m_s2"]) * float(c) for c in g["direction"])
+    segments = {}
+    for s in raw["segments"]:
+        segments[s["name"]] = SegmentParams(
+            name=s["name"],
+            link=s["link"],
+            length=float(s["length_m"]),
+            mass=float(s["mass_kg"]),
+            com_dh=tuple(float(c) for c in s["com_dh_m"]),
+            inertia_dh=tuple(float(c) for c in s["inertia_dh_kg_m2"]),
+            note=s.get("note", ""),
+        )
+    joints = []
+    for j in raw["joints"]:
+        revolute = j["type"] == "revolute"
+        seg = j.get("segment", "")
+        a = segments[seg].length if seg else float(j.get("dh_a_m", 0.0))
+        joints.append(
+            JointParams(
+                name=j["name"],
+                paper_symbol=j["paper_symbol"],
+                type=j["type"],
+                dh_parent=j["dh_parent"],
+                dh_theta=math.radians(j["dh_theta_deg"]),
+                dh_d=float(j["dh_d_m"]),
+                dh_a=a,
+                dh_alpha=math.radians(j["dh_alpha_deg"]),
+                segment=seg,
+                lower=_angle(j["lower_limit"], revolute),
+                upper=_angle(j["upper_limit"], revolute),
+                torque_lower=float(j["torque_lower"]),
+                torque_upper=float(j["torque_upper"]),
+            )
+        )
+    f = raw["foot"]
+    foot = FootParams(
+        ankle_z=float(f["ankle_z_m"]),
+        ball_z=float(f["ball_z_m"]),
+        heel_z=float(f["heel_z_m"]),
+        toe_z=float(f["toe_z_m"]),
+        ground_y=float(f["ground_y_m"]),
+    )
+    fat = raw["fatigue"]
+    fatigue = FatigueParams(
+        L_D=float(fat["L_D_per_s"]),
+        L_R=float(fat["L_R_per_s"]),
+        joints=MappingProxyType(
+            {
+                name: FatigueJointParams(F=float(v["F_per_s"]), R=float(v["R_per_s"]))
+                for name, v in fat["joints"].items()
+            }
+        ),
+    )
+    t = raw["task"]
+    task = TaskParams(
+        box_mass=float(t["box_mass_kg"]),
+        wrist_z=float(t["wrist_z_m"]),
+        wrist_y=float(t["wrist_y_m"]),
+        lower_body_reference=MappingProxyType(
+            {k: math.radians(v) for k, v in t["lower_body_reference_deg"].items()}
+        ),
+        lower_body_half_range=math.radians(t["lower_body_half_range_deg"]),
+        coupled_failure_tolerance=float(t["coupled_failure_tolerance"]),
+        initial_MA=float(t["initial_MA"]),
+        initial_MR=float(t["initial_MR"]),
+        initial_MF=float(t["initial_MF"]),
+    )
+    d = raw["discretization"]
+    disc = DiscretizationParams(
+        control_points=int(d["control_points"]),
+        spline_degree=int(d["spline_degree"]),
+        grid_points=int(d["grid_points"]),
+        initial_guess_MA=float(d["initial_guess_MA"]),
+        initial_guess_MR=float(d["initial_guess_MR"]),
+        initial_guess_MF=float(d["initial_guess_MF"]),
+        initial_guess_T=float(d["initial_guess_T_s"]),
+    )
+    return PaperParameters(
+        gravity=gravity,
+        stature=float(raw["subject"]["stature_m"]),
+        body_mass_stated=float(raw["subject"]["body_mass_kg"]),
+        joints=tuple(joints),
+        segments=MappingProxyType(segments),
+        foot=foot,
+        fatigue=fatigue,
+        task=task,
+        discretization=disc,
+        paper_results=MappingProxyType(dict(raw.get("paper_results", {}))),
+        source_file=source,
+    )
+
+
+@lru_cache(maxsize=8)
+def _load_cached(path: str | None) -> PaperParameters:
+    raw, source = _read(Path(path) if path else None)
+    return _parse(raw, source)
+
+
+def load_parameters(path: str | Path | None = None) -> PaperParameters:
+    """Load the parameter file (default: the paper's, bundled with the package).
+
+    Args:
+        path: a TOML file with the same layout as ``data/paper_parameters.toml``.
+
+    Returns:
+        The frozen :class:`PaperParameters`.
+    """
+    return _load_cached(str(path) if path is not None else None)

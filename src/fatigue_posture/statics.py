@@ -1,0 +1,307 @@
+"""Exact, differentiable statics of a held posture, as named CasADi functions.
+
+For a posture held still (q̇ = q̈ = 0) the joint torques are (Section 3.1,
+Eq. 2 with the inertia term zero)
+
+    τ(q, m) = ∂V/∂q − J_cᵀ f_c − J_ωᵀ M_c,
+    V(q, m) = −Σ_i m_i g·c_i(q) − m g·p_wrist(q),
+
+where g = (0, −9.81, 0) m/s², c_i the COM of link i, m the box mass (its
+weight acts as a vertical force at the wrist, Section 4.3.5), and
+(f_c, M_c) the ground reaction: a planar wrench on the hind foot, force
+f_c = (0, f_y, f_z) N applied at the ankle point and moment M_c (N·m) about
+the lateral axis x. Following the paper's active–passive foot–ground model,
+the ground reaction is the wrench that makes the generalized forces of the
+three global joints (q1, q2, q3) zero; the leg joint torques include it.
+
+The centre of pressure on the ground (the ZMP for a held posture) is where
+the ground wrench has no moment:
+
+    z_zmp = z_c − (M_c + (y_c − y_ground) f_z) / f_y.
+
+Everything is built symbolically from the Pinocchio ``Model`` (joint
+placements, joint axes, link inertias), so any tree of 1-DOF revolute or
+prismatic joints works. The PyPI ``pin`` wheels have no ``pinocchio.casadi``;
+when it is importable (``backend="auto"``) its forward kinematics is used
+instead of ours. Tests compare both against numeric Pinocchio.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from .model import GLOBAL_JOINTS, LATERAL_AXIS, PLANE_AXES, SEGMENT_LINKS, HumanModel
+
+__all__ = ["Statics", "StaticsResult", "build_statics", "feet_on_ground_posture", "pinocchio_casadi_available"]
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+def pinocchio_casadi_available() -> bool:
+    """True when ``pinocchio.casadi`` can be imported (not in the PyPI wheels)."""
+    try:
+        import pinocchio.casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
+    """Rodrigues: R = I + sin θ K + (1 − cos θ) K², K = [axis]×."""
+    k = ca.SX(np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]))
+    return ca.SX.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
+
+
+def _joint_motion(jmodel, q: ca.SX) -> tuple[ca.SX, ca.SX, np.ndarray, bool]:
+    """Rotation, translation, local axis and revolute flag of a 1-DOF joint."""
+    short = jmodel.shortname()
+    kind = short.replace("JointModel", "")
+    if kind in ("RX", "RY", "RZ"):
+        axis = np.eye(3)[_AXES[kind[1]]]
+        revolute = True
+    elif kind in ("PX", "PY", "PZ"):
+        axis = np.eye(3)[_AXES[kind[1]]]
+        revolute = False
+    elif kind == "RevoluteUnaligned":
+        axis = np.asarray(jmodel.extract().axis, dtype=float)
+        revolute = True
+    elif kind == "PrismaticUnaligned":
+        axis = np.asarray(jmodel.extract().axis, dtype=float)
+        revolute = False
+    else:
+        raise ValueError(f"unsupported joint type {short}: only 1-DOF revolute or prismatic joints")
+    if revolute:
+        return _rotation(axis, q), ca.SX.zeros(3), axis, True
+    return ca.SX.eye(3), ca.SX(axis) * q, axis, False
+
+
+def _joint_placements_native(model: pin.Model, q_pin: ca.SX):
+    """World rotation and translation of every joint frame, and world joint axes."""
+    rot = [ca.SX.eye(3)] * model.njoints
+    pos = [ca.SX.zeros(3)] * model.njoints
+    axes: list = [None] * model.njoints
+    revolute = [False] * model.njoints
+    for i in range(1, model.njoints):
+        jm = model.joints[i]
+        r_j, p_j, axis, rev = _joint_motion(jm, q_pin[jm.idx_q])
+        placement = model.jointPlacements[i]
+        parent = model.parents[i]
+        r_fixed = rot[parent] @ ca.SX(placement.rotation)
+        p_fixed = pos[parent] + rot[parent] @ ca.SX(placement.translation)
+        rot[i] = r_fixed @ r_j
+        pos[i] = p_fixed + r_fixed @ p_j
+        axes[i] = r_fixed @ ca.SX(axis)
+        revolute[i] = rev
+    return rot, pos, axes, revolute
+
+
+def _joint_placements_cpin(model: pin.Model, q_pin: ca.SX):
+    """Same as :func:`_joint_placements_native`, from ``pinocchio.casadi``."""
+    import pinocchio.casadi as cpin
+
+    cmodel = cpin.Model(model)
+    cdata = cmodel.createData()
+    cpin.forwardKinematics(cmodel, cdata, q_pin)
+    rot = [cdata.oMi[i].rotation for i in range(model.njoints)]
+    pos = [cdata.oMi[i].translation for i in range(model.njoints)]
+    axes: list = [None] * model.njoints
+    revolute = [False] * model.njoints
+    for i in range(1, model.njoints):
+        # the joint axis is constant in the joint frame: world axis = R_i · axis
+        _, _, axis, rev = _joint_motion(model.joints[i], ca.SX.sym("unused"))
+        axes[i] = rot[i] @ ca.SX(axis)
+        revolute[i] = rev
+    return rot, pos, axes, revolute
+
+
+@dataclass(frozen=True)
+class StaticsResult:
+    """Numeric statics of one posture (SI units).
+
+    Attributes:
+        q: joint name → value (m or rad).
+        box_mass_kg: box mass, kg.
+        torques: joint name → torque (N·m) or force (N) with the ground
+            reaction applied (global entries vanish).
+        torques_without_ground: same, before the ground reaction.
+        frames: point name → {"z": m, "y": m}.
+        com: combined body + box centre of mass {"z": m, "y": m}.
+        zmp_z_m: centre of pressure on the ground, m.
+        ground_reaction: {"fz": N, "fy": N, "moment": N·m about x at the ankle}.
+        segment_angles_rad: segment → absolute angle about +x from its zero-pose
+            direction, rad.
+    """
+
+    q: dict
+    box_mass_kg: float
+    torques: dict
+    torques_without_ground: dict
+    frames: dict
+    com: dict
+    zmp_z_m: float
+    ground_reaction: dict
+    segment_angles_rad: dict
+
+    def to_json_dict(self) -> dict:
+        return asdict(self)
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_json_dict(), indent=2) + "\n", encoding="utf-8")
+
+
+class Statics:
+    """Named CasADi functions of the held-posture statics of a :class:`HumanModel`.
+
+    Functions (q in the project's configuration order, m the box mass in kg):
+
+    * ``statics(q, m) → (tau, grf, zmp_z, com, tau_free)``: torques with the
+      ground reaction (N·m / N), ground wrench ``[fz, fy, moment]`` (N, N, N·m
+      about x at the contact point), ZMP z (m), combined COM ``[z, y]`` (m),
+      torques without the ground reaction.
+    * ``frames(q) → p``: 2 × n matrix of point positions ``[z; y]`` (m), columns
+      in :attr:`frame_names` order.
+    * ``segment_angles(q) → theta``: absolute segment angles (rad).
+
+    Built once; evaluate, differentiate (``.jacobian()``) or embed them in an
+    NLP. First and second derivatives are exact (CasADi AD).
+    """
+
+    def __init__(self, model: HumanModel, backend: str = "auto"):
+        if backend not in ("auto", "native", "pinocchio-casadi"):
+            raise ValueError(f"backend must be auto, native or pinocchio-casadi (got {backend!r})")
+        if backend == "auto":
+            backend = "pinocchio-casadi" if pinocchio_casadi_available() else "native"
+        self.model = model
+        self.backend = backend
+        pm = model.pin_model
+        n = model.nq
+        q = ca.SX.sym("q", n)
+        m_box = ca.SX.sym("m")
+        q_pin = ca.SX.zeros(pm.nq)
+        for k, iq in enumerate(model.idx_q):
+            q_pin[iq] = q[k]
+        placements = _joint_placements_native if backend == "native" else _joint_placements_cpin
+        rot, pos, axes, revolute = placements(pm, q_pin)
+
+        def frame_pose(fid: int):
+            f = pm.frames[fid]
+            j = f.parentJoint
+            return rot[j] @ ca.SX(f.placement.rotation), pos[j] + rot[j] @ ca.SX(f.placement.translation)
+
+        g = ca.SX(model.gravity)
+        body_mass = 0.0
+        weighted = ca.SX.zeros(3)
+        potential = ca.SX(0)
+        for i in range(1, pm.njoints):
+            inertia = pm.inertias[i]
+            if inertia.mass == 0.0:
+                continue
+            c = pos[i] + rot[i] @ ca.SX(inertia.lever)
+            body_mass += inertia.mass
+            weighted += inertia.mass * c
+            potential -= inertia.mass * ca.dot(g, c)
+        _, p_wrist = frame_pose(model.frame_ids[model.wrist_frame])
+        potential -= m_box * ca.dot(g, p_wrist)
+        tau_free = ca.gradient(potential, q)
+        com = (weighted + m_box * p_wrist) / (body_mass + m_box)
+
+        # ground wrench on the contact frame: force (fz, fy) at its origin, moment about x
+        cid = model.frame_ids[model.contact_frame]
+        _, p_c = frame_pose(cid)
+        contact_joint = pm.frames[cid].parentJoint
+        jac_lin = ca.jacobian(p_c, q)  # 3 × n
+        jac_ang = ca.SX.zeros(3, n)
+        supports = set(pm.supports[contact_joint])
+        for k, iq in enumerate(model.idx_q):
+            jid = next(i for i in range(1, pm.njoints) if pm.joints[i].idx_q == iq)
+            if jid in supports and revolute[jid]:
+                jac_ang[:, k] = axes[jid]
+        z_ax, y_ax = PLANE_AXES
+        basis = ca.horzcat(jac_lin[z_ax, :].T, jac_lin[y_ax, :].T, jac_ang[LATERAL_AXIS, :].T)  # n × 3
+        glob = [model.index(name) for name in GLOBAL_JOINTS]
+        a = basis[glob, :]
+        wrench = ca.solve(a, tau_free[glob])
+        tau = tau_free - basis @ wrench
+        fz, fy, moment = wrench[0], wrench[1], wrench[2]
+        ground_y = model.params.foot.ground_y
+        zmp = p_c[z_ax] - (moment + (p_c[y_ax] - ground_y) * fz) / fy
+
+        frame_names = tuple(model.frame_ids)
+        pts = [frame_pose(model.frame_ids[name])[1] for name in frame_names]
+        p_mat = ca.horzcat(*[ca.vertcat(p[z_ax], p[y_ax]) for p in pts])
+        seg_names = tuple(SEGMENT_LINKS)
+        angles = []
+        for s in seg_names:
+            r, _ = frame_pose(model.segment_frame_ids[s])
+            angles.append(ca.atan2(r[2, 1], r[1, 1]))
+
+        self.frame_names = frame_names
+        self.segment_names = seg_names
+        self.body_mass = float(body_mass)
+        self.statics = ca.Function(
+            "statics",
+            [q, m_box],
+            [tau, wrench, zmp, ca.vertcat(com[z_ax], com[y_ax]), tau_free],
+            ["q", "m"],
+            ["tau", "grf", "zmp_z", "com", "tau_free"],
+        )
+        self.frames = ca.Function("frames", [q], [p_mat], ["q"], ["p"])
+        self.segment_angles = ca.Function("segment_angles", [q], [ca.vertcat(*angles)], ["q"], ["theta"])
+
+    def evaluate(self, q: Sequence[float], box_mass: float) -> StaticsResult:
+        """Numeric statics of posture ``q`` (configuration order) with a box of ``box_mass`` kg."""
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (self.model.nq,):
+            raise ValueError(f"q must have {self.model.nq} values, got {q.size}")
+        tau, grf, zmp, com, tau_free = (np.asarray(v).reshape(-1) for v in self.statics(q, box_mass))
+        p = np.asarray(self.frames(q))
+        theta = np.asarray(self.segment_angles(q)).reshape(-1)
+        names = self.model.joint_names
+        return StaticsResult(
+            q=self.model.q_dict(q),
+            box_mass_kg=float(box_mass),
+            torques={n: float(v) for n, v in zip(names, tau)},
+            torques_without_ground={n: float(v) for n, v in zip(names, tau_free)},
+            frames={n: {"z": float(p[0, k]), "y": float(p[1, k])} for k, n in enumerate(self.frame_names)},
+            com={"z": float(com[0]), "y": float(com[1])},
+            zmp_z_m=float(zmp[0]),
+            ground_reaction={"fz": float(grf[0]), "fy": float(grf[1]), "moment": float(grf[2])},
+            segment_angles_rad={n: float(v) for n, v in zip(self.segment_names, theta)},
+        )
+
+
+def build_statics(model: HumanModel, backend: str = "auto") -> Statics:
+    """Build the named CasADi statics functions of ``model`` (see :class:`Statics`)."""
+    return Statics(model, backend=backend)
+
+
+def feet_on_ground_posture(model: HumanModel, q: Mapping[str, float]) -> np.ndarray:
+    """Fill q1, q2 so that the ankle sits at the parameter file's ankle point.
+
+    Args:
+        model: the human model.
+        q: joint name → value for any subset of joints (others 0).
+
+    Returns:
+        Configuration (project order) with the global translations chosen so
+        that the ``ankle`` point is at (z, y) = (ankle_z, ground_y).
+    """
+    vec = np.array([float(q.get(n, 0.0)) for n in model.joint_names])
+    pm = model.pin_model
+    data = pm.createData()
+    i_fwd, i_up = model.index(GLOBAL_JOINTS[0]), model.index(GLOBAL_JOINTS[1])
+    vec[i_fwd] = vec[i_up] = 0.0
+    pin.framesForwardKinematics(pm, data, model.to_pinocchio(vec))
+    p = data.oMf[model.frame_ids[model.contact_frame]].translation
+    foot = model.params.foot
+    vec[i_fwd] = foot.ankle_z - p[PLANE_AXES[0]]
+    vec[i_up] = foot.ground_y - p[PLANE_AXES[1]]
+    return vec
+

@@ -1,0 +1,46 @@
+"""Shared fixtures: the paper's model and its statics, built once per session."""
+
+import site
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fatigue_posture.model import load_model
+from fatigue_posture.params import load_parameters
+from fatigue_posture.statics import build_statics
+
+
+@pytest.fixture(scope="session")
+def params():
+    return load_parameters()
+
+
+@pytest.fixture(scope="session")
+def model():
+    return load_model()
+
+
+@pytest.fixture(scope="session")
+def statics(model):
+    return build_statics(model, backend="native")
+
+
+def random_postures(model, n, seed):
+    """``n`` seeded random configurations: revolute joints uniform within Table 4, translations in ±1 m."""
+    rng = np.random.default_rng(seed)
+    lo, hi = model.limits()
+    lo, hi = lo.copy(), hi.copy()
+    for name in ("global_forward", "global_up"):
+        k = model.index(name)
+        lo[k], hi[k] = -1.0, 1.0
+    return rng.uniform(lo, hi, size=(n, model.nq))
+
+
+def ur5_urdf_path() -> Path:
+    """UR5 URDF shipped by example-robot-data (site-packages/cmeel.prefix/share/...); never downloaded."""
+    rel = Path("cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf")
+    for base in site.getsitepackages():
+        if (Path(base) / rel).is_file():
+            return Path(base) / rel
+    pytest.fail("example-robot-data is not installed: pip install example-robot-data")
