@@ -1,0 +1,63 @@
+"""The command-line interface: outputs, units and one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from fatigue_posture.cli import main
+
+Q_OK = ["0", "0.9", "0", "0.5", "-0.7", "-1.0", "0", "0.2", "0.05", "0"]
+
+
+def test_torques_writes_the_documented_json(tmp_path, capsys):
+    out = tmp_path / "t.json"
+    assert main(["torques", "--q", *Q_OK, "--box-mass", "25.5", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "N·m" in text and "ZMP" in text
+    data = json.loads(out.read_text())
+    assert {"torques", "frames", "zmp_z_m", "ground_reaction", "segment_angles_rad"} <= set(data)
+    assert set(data["ground_reaction"]) == {"fz", "fy", "moment"}
+    assert set(data["frames"]["wrist"]) == {"z", "y"}
+    assert len(data["torques"]) == 10
+    assert data["ground_reaction"]["fy"] > 0
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["torques", "--q", "0", "1", "2"], "takes 10 values"),
+        (["torques", "--q", *Q_OK[:-1], "nan"], "finite number"),
+        (["torques", "--q", *Q_OK[:-1], "abc"], "invalid float value"),
+        (["torques", "--q", *Q_OK, "--box-mass", "-3"], "must be >= 0 kg"),
+        (["torques", "--q", *Q_OK, "--box-mass", "inf"], "finite number"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_input_gives_one_line_and_exit_2(tmp_path, capsys, argv, fragment):
+    out = tmp_path / "never.json"
+    assert main([*argv, "--json", str(out)] if argv[0] == "torques" else argv) == 2
+    err = capsys.readouterr().err
+    assert fragment in err
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_console_script_error_has_no_traceback():
+    proc = subprocess.run(
+        [sys.executable, "-m", "fatigue_posture.cli", "torques", "--q", "1", "2"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1
+
+
+def test_help_names_units(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["torques", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert "kg" in text and "rad" in text and "(m)" in text
