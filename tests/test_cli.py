@@ -61,3 +61,61 @@ def test_help_names_units(capsys):
     assert exc.value.code == 0
     text = capsys.readouterr().out
     assert "kg" in text and "rad" in text and "(m)" in text
+
+
+def test_solve_defaults_to_the_paper_case(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["solve", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Table 6" in text and "Table 7" in text and "15.71" in text
+    data = json.loads(out.read_text())
+    for key in (
+        "endurance_time_s", "resimulated_endurance_time_s", "failing_joint", "q", "segment_angles_rad",
+        "torques", "target_load", "failure_condition", "zmp_z_m", "ground_reaction", "formulation",
+        "solver", "inputs",
+    ):
+        assert key in data, key
+    assert set(data["solver"]) >= {"status", "success", "iterations", "wall_time_s"}
+    assert data["inputs"]["task"]["box_mass"] == 25.5
+    assert data["formulation"] == "converged"
+
+
+def test_infeasible_solve_exits_1_with_one_line_and_no_file(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    code = main(["solve", "--wrist", "2.0", "1.0", "--json", str(out), "--out", str(tmp_path / "d")])
+    assert code == 1
+    cap = capsys.readouterr()
+    assert len(cap.err.strip().splitlines()) == 1
+    assert "wrist" in cap.err and "infeasible" in cap.err
+    assert "Table 6" not in cap.out
+    assert not out.exists() and not (tmp_path / "d").exists()
+
+
+def test_allow_failure_writes_an_unsuccessful_result(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["solve", "--box-mass", "60", "--allow-failure", "--quiet", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["success"] is False and "too heavy" in data["message"]
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["solve", "--box-mass", "-1"], "must be >= 0 kg"),
+        (["solve", "--wrist", "0.4"], "expected 2 arguments"),
+        (["solve", "--starts", "0"], "--starts must be >= 1"),
+        (["solve", "--formulation", "fast"], "invalid choice"),
+        (["solve", "--wrist", "nan", "1"], "finite number"),
+    ],
+)
+def test_solve_bad_input(capsys, argv, fragment):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and len(err.strip().splitlines()) == 1
+
+
+def test_solve_help_names_units_and_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["solve", "--help"])
+    text = capsys.readouterr().out
+    assert "kg" in text and "25.5" in text and "m (default: 0.4 1.05)" in text

@@ -100,6 +100,104 @@ def _cmd_torques(args) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------- solve
+def _log(args, text: str, level: int = 1) -> None:
+    """Print ``text`` unless --quiet (level 1) / only with --verbose (level 2)."""
+    if getattr(args, "quiet", False):
+        return
+    if level >= 2 and not getattr(args, "verbose", False):
+        return
+    print(text, flush=True)
+
+
+def _task_from_args(args, model):
+    from .problem import Task
+
+    overrides = {}
+    if args.box_mass is not None:
+        _finite("--box-mass", [args.box_mass])
+        if args.box_mass < 0:
+            raise CliError(f"--box-mass must be >= 0 kg, got {args.box_mass}")
+        overrides["box_mass"] = args.box_mass
+    if args.wrist is not None:
+        _finite("--wrist", args.wrist)
+        overrides["wrist_z"], overrides["wrist_y"] = args.wrist
+    task = Task.from_params(model.params, **overrides)
+    task.validate()
+    return task
+
+
+def _print_tables(result, params) -> None:
+    paper = params.paper_results
+    angles, torques, fail = paper["angles_rad"], paper["torques_N_m"], paper["failure_condition"]
+    print()
+    print(f"Table 6 analogue ({result.formulation} formulation)   ours vs paper")
+    print(f"{'joint':<10} {'angle (rad)':>12} {'paper':>8} {'torque (N·m)':>13} {'paper':>8} {'TL':>7}")
+    for j in result.target_load:
+        print(
+            f"{j:<10} {result.q[j]:>12.3f} {angles.get(j, float('nan')):>8.3f} {result.torques[j]:>13.1f}"
+            f" {torques.get(j, float('nan')):>8.1f} {result.target_load[j]:>7.3f}"
+        )
+    print()
+    print("Table 7 analogue: failure condition RC(T) − TL(T), exact re-simulation at the optimizer's T")
+    print(f"{'joint':<10} {'ours':>10} {'paper':>10} {'endurance (s)':>14}")
+    for j in sorted(result.failure_condition, key=result.failure_condition.get):
+        print(f"{j:<10} {result.failure_condition[j]:>10.6f} {fail.get(j, float('nan')):>10.6f} {result.joint_endurance_s[j]:>14.3f}")
+    print()
+    print(
+        f"endurance time T = {result.endurance_time_s:.3f} s (optimizer), {result.resimulated_endurance_time_s:.3f} s"
+        f" (exact re-simulation); paper: {paper['endurance_time_s']} s"
+    )
+    print(f"first to fail: {result.failing_joint}; ZMP z = {result.zmp_z_m:.4f} m")
+    s = result.solver
+    print(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time")
+
+
+def _cmd_solve(args) -> int:
+    from .model import load_model
+    from .problem import build_problem
+    from .solve import solve
+    from .statics import build_statics
+
+    if args.starts < 1:
+        raise CliError(f"--starts must be >= 1, got {args.starts}")
+    for opt in ("grid_points", "control_points"):
+        v = getattr(args, opt)
+        if v is not None and v < 4:
+            raise CliError(f"--{opt.replace('_', '-')} must be >= 4, got {v}")
+    model = load_model(args.urdf)
+    task = _task_from_args(args, model)
+    statics = build_statics(model)
+    problem = build_problem(
+        model, statics, args.formulation, grid_points=args.grid_points, control_points=args.control_points
+    )
+    _log(args, f"solving the {args.formulation} formulation ({problem.nx} variables) from {args.starts} start(s)")
+
+    def progress(k, n, summary):
+        _log(
+            args,
+            f"  start {k + 1}/{n}: {summary['status']}, T = {summary['T']:.3f} s, {summary['iterations']} iterations",
+            level=1 if n > 1 else 2,
+        )
+
+    result = solve(problem, model, statics, task, starts=args.starts, seed=args.seed, progress=progress)
+    if not result.success:
+        print(f"fatigue-posture: {result.message}", file=sys.stderr)
+        if not args.allow_failure:
+            return EXIT_NO_RESULT
+        _log(args, "--allow-failure: the numbers below are the solver's last iterate, NOT an optimum")
+    if not args.quiet:
+        _print_tables(result, model.params)
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        path = result.save(args.out / "result.json")
+        _log(args, f"wrote {path}")
+    if args.json:
+        result.save(args.json)
+        _log(args, f"wrote {args.json}")
+    return EXIT_OK if result.success else (EXIT_OK if args.allow_failure else EXIT_NO_RESULT)
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="fatigue-posture",
@@ -125,6 +223,36 @@ def _build_parser() -> argparse.ArgumentParser:
     t.add_argument("--json", type=Path, metavar="PATH", help="also write the result as JSON (SI units)")
     t.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the human model (default: the bundled paper model)")
     t.set_defaults(func=_cmd_torques)
+
+    s = sub.add_parser(
+        "solve",
+        help="optimal posture and endurance time of a box-carrying task (default: the paper's case)",
+        description="Maximize the endurance time of holding a box (paper Section 4); prints the Table 6/7 analogues.",
+    )
+    s.add_argument("--box-mass", type=float, metavar="KG", help="box mass, kg (default: the paper's 25.5)")
+    s.add_argument(
+        "--wrist", type=float, nargs=2, metavar=("Z", "Y"), help="wrist position forward and up, m (default: 0.4 1.05)"
+    )
+    s.add_argument(
+        "--formulation",
+        choices=("paper", "converged"),
+        default="converged",
+        help="paper: B-spline collocation as in the paper; converged: exact 3CC reduction (default)",
+    )
+    s.add_argument("--starts", type=int, default=1, metavar="N", help="deterministic starting points (default: 1)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the extra starting points (default: 0)")
+    s.add_argument("--grid-points", type=int, metavar="N", help="paper formulation: collocation points (default: 11)")
+    s.add_argument("--control-points", type=int, metavar="N", help="paper formulation: B-spline control points (default: 13)")
+    s.add_argument("--json", type=Path, metavar="PATH", help="write the result JSON here")
+    s.add_argument("--out", type=Path, metavar="DIR", help="write result.json (and plots) into this directory")
+    s.add_argument(
+        "--allow-failure", action="store_true", help="exit 0 and write files even if the solve did not converge"
+    )
+    s.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the human model (default: the bundled paper model)")
+    verbosity = s.add_mutually_exclusive_group()
+    verbosity.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    verbosity.add_argument("--verbose", action="store_true", help="print every start's status")
+    s.set_defaults(func=_cmd_solve)
     return parser
 
 

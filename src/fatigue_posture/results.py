@@ -1,0 +1,136 @@
+"""The result of one posture–fatigue solve, with save/load to JSON.
+
+A :class:`SolveResult` holds numbers only (no solver state), so plots,
+viewers and reports take a result, never a solver. Every result carries the
+solver status; ``success`` is True only for a converged, feasible solve whose
+re-simulation confirms it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+__all__ = ["SolveResult", "load_result"]
+
+_INF = "inf"
+
+
+def _encode(obj):
+    """JSON cannot hold inf: write it as the string "inf"."""
+    if isinstance(obj, float) and math.isinf(obj):
+        return _INF if obj > 0 else "-" + _INF
+    if isinstance(obj, dict):
+        return {k: _encode(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_encode(v) for v in obj]
+    return obj
+
+
+def _decode(obj):
+    if obj == _INF:
+        return math.inf
+    if obj == "-" + _INF:
+        return -math.inf
+    if isinstance(obj, dict):
+        return {k: _decode(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_decode(v) for v in obj]
+    return obj
+
+
+@dataclass
+class SolveResult:
+    """Optimal posture, torques and endurance of one task (SI units).
+
+    Attributes:
+        formulation: ``"paper"`` or ``"converged"``.
+        success: the solver converged to a feasible point and the result is
+            an answer. When False, ``message`` says why and the numbers are the
+            solver's last iterate, not an optimum.
+        message: one line: what was found, or which constraint cannot be met.
+        endurance_time_s: T from the optimizer, s.
+        resimulated_endurance_time_s: min over fatigue joints of the exact
+            endurance of the returned posture (``inf`` if held forever), s.
+        failing_joint: the fatigue joint that fails first in the re-simulation.
+        joint_endurance_s: exact endurance of every fatigue joint, s.
+        q: joint name → value (m, rad).
+        segment_angles_rad: absolute segment angles, rad.
+        torques: joint name → torque (N·m) or force (N).
+        target_load: fatigue joint → TL (Eq. 14).
+        failure_condition: fatigue joint → RC(T) − TL(T) at the optimizer's T
+            by the exact simulator (Table 7 analogue).
+        failure_condition_optimizer: the same from the optimizer's own
+            variables (paper formulation: B-spline values at T).
+        zmp_z_m: centre of pressure, m.
+        ground_reaction: {"fz": N, "fy": N, "moment": N·m about x at the ankle}.
+        frames: point → {"z": m, "y": m}.
+        com: combined COM {"z": m, "y": m}.
+        solver: {"status", "success", "iterations", "wall_time_s"} of the kept start.
+        starts: per start: {"start", "status", "success", "iterations", "wall_time_s", "T"}.
+        inputs: everything needed to rerun (task, formulation, discretization).
+        spline: paper formulation: control points per joint and compartment.
+    """
+
+    formulation: str
+    success: bool
+    message: str
+    endurance_time_s: float
+    resimulated_endurance_time_s: float
+    failing_joint: str
+    joint_endurance_s: dict
+    q: dict
+    segment_angles_rad: dict
+    torques: dict
+    target_load: dict
+    failure_condition: dict
+    failure_condition_optimizer: dict
+    zmp_z_m: float
+    ground_reaction: dict
+    frames: dict
+    com: dict
+    solver: dict
+    starts: list
+    inputs: dict
+    spline: dict = field(default_factory=dict)
+
+    @property
+    def relative_resimulation_error(self) -> float:
+        """|T − T_resim| / T_resim (inf when either is infinite)."""
+        a, b = self.endurance_time_s, self.resimulated_endurance_time_s
+        if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+            return math.inf
+        return abs(a - b) / b
+
+    def to_json_dict(self) -> dict:
+        return _encode(asdict(self))
+
+    def save(self, path: str | Path) -> Path:
+        """Write the result as JSON (atomically: a temporary file, then rename)."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps(self.to_json_dict(), indent=2) + "\n", encoding="utf-8")
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def from_json_dict(cls, data: dict) -> "SolveResult":
+        names = {f.name for f in fields(cls)}
+        missing = names - set(data) - {"spline"}
+        if missing:
+            raise ValueError(f"not a fatigue-posture result: missing keys {', '.join(sorted(missing))}")
+        return cls(**{k: _decode(v) for k, v in data.items() if k in names})
+
+
+def load_result(path: str | Path) -> SolveResult:
+    """Read a result JSON written by :meth:`SolveResult.save`."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"result file not found: {path}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not JSON: {exc.msg} at line {exc.lineno}") from None
+    return SolveResult.from_json_dict(data)

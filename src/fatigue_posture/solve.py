@@ -1,0 +1,293 @@
+"""Solving a built posture–fatigue NLP, with deterministic multi-start and re-checks.
+
+Every returned :class:`~fatigue_posture.results.SolveResult` is re-checked:
+the posture is re-simulated joint by joint with the exact 3CC simulator
+(:func:`fatigue_posture.fatigue.simulate_constant_load`), the constraint
+values are recomputed, and ``success`` is True only when IPOPT converged and
+the constraints hold. A failed solve names the constraint group with the
+largest violation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict
+from typing import Callable
+
+import numpy as np
+
+from .fatigue import ThreeCompartmentParams, simulate_constant_load
+from .model import HumanModel
+from .problem import BuiltProblem, Task
+from .results import SolveResult
+from .statics import Statics, feet_on_ground_posture
+
+__all__ = ["solve", "initial_guess", "resimulate"]
+
+_FEAS_TOL = 1e-6  # constraint violation accepted as feasible (scaled units of each group)
+
+
+def initial_guess(problem: BuiltProblem, model: HumanModel, task: Task, start: int, seed: int = 0) -> np.ndarray:
+    """Deterministic starting point ``start`` (0 = the paper's, Section 4.2).
+
+    Start 0: q = 0, M_A = 0.6, M_R = 0.4, M_F = 0 on every control point,
+    T = 10 s (all from the parameter file). Start k ≥ 1: joint angles drawn
+    uniformly inside the bounds from ``numpy.random.default_rng(seed + k)``,
+    the global translations then set so the ankle is on its ground point, and
+    T drawn in [5, 60] s; for the paper formulation the control points are
+    then a least-squares fit of the exact 3CC solution at that posture (so
+    the start is consistent with the compartment equations).
+    """
+    disc = model.params.discretization
+    lbx, ubx, _, _ = problem.bounds_for(model, task)
+    nq = model.nq
+    x0 = np.zeros(problem.nx)
+    if start == 0:
+        q = np.zeros(nq)
+        T = disc.initial_guess_T
+    else:
+        rng = np.random.default_rng(seed + start)
+        q = rng.uniform(lbx[:nq], ubx[:nq])
+        q = feet_on_ground_posture(model, model.q_dict(q))
+        T = rng.uniform(5.0, 60.0)
+    x0[:nq] = np.clip(q, lbx[:nq], ubx[:nq])
+    x0[-1] = T
+    if problem.formulation == "paper":
+        m = problem.spline["control_points"]
+        n = len(problem.fatigue_joints)
+        P = np.empty((m, 3 * n))
+        P[:, :n] = disc.initial_guess_MR
+        P[:, n : 2 * n] = disc.initial_guess_MA
+        P[:, 2 * n :] = disc.initial_guess_MF
+        if start > 0:
+            P = _fitted_control_points(problem, model, task, x0[:nq], T, P)
+        x0[nq:-1] = P.ravel(order="F")
+    return x0
+
+
+def _fitted_control_points(problem, model, task, q, T, P):
+    """Control points fitted to the exact 3CC solution of posture ``q`` over [0, T]."""
+    from .fatigue import target_load
+    from .splines import fit_control_points
+    from .statics import build_statics
+
+    statics = build_statics(model)
+    tau = np.asarray(statics.statics(q, task.box_mass)[0]).ravel()
+    lo, hi = model.torque_limits()
+    n = len(problem.fatigue_joints)
+    m = problem.spline["control_points"]
+    t = np.linspace(0.0, T, 20 * m)
+    for i, j in enumerate(problem.fatigue_joints):
+        k = model.index(j)
+        sim = resimulate(task, j, float(target_load(tau[k], lo[k], hi[k])))
+        if sim is None:
+            continue
+        tr = sim.sample(t, continue_past_failure=True)
+        fit = fit_control_points(t, np.column_stack([tr.MR, tr.MA, tr.MF]), T, m, problem.spline["degree"])
+        fit = np.clip(fit, 0.0, 1.0)
+        fit /= fit.sum(axis=1, keepdims=True)
+        P[:, i], P[:, n + i], P[:, 2 * n + i] = fit.T
+    return P
+
+
+def _violations(problem: BuiltProblem, g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> dict[str, tuple[float, int]]:
+    """Constraint group → (largest violation, index within the group)."""
+    out = {}
+    viol = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
+    for name, (sl, _) in problem.groups.items():
+        v = viol[sl]
+        k = int(np.argmax(v)) if v.size else 0
+        out[name] = (float(v[k]) if v.size else 0.0, k)
+    return out
+
+
+def _describe_violation(problem: BuiltProblem, model: HumanModel, name: str, k: int, value: float) -> str:
+    desc = problem.groups[name][1]
+    detail = ""
+    if name == "torque_limits":
+        detail = f" at the {model.joint_names[k]} joint"
+    elif name == "failure_margin":
+        detail = f" at the {problem.fatigue_joints[k]} joint"
+    elif name == "wrist":
+        detail = f" ({'z' if k == 0 else 'y'} off by {value:.3g} m)"
+    return f"cannot meet {desc}{detail}; violation {value:.3g}"
+
+
+def _diagnose(problem, model, statics, task, summary, viol) -> str:
+    """One line naming the constraint that cannot be met (staged posture problems), or the solver status."""
+    from .problem import _posture_bounds, build_feasibility_stages
+
+    if not problem.feasibility_stages:
+        problem.feasibility_stages.extend(build_feasibility_stages(model, statics))
+    lbx, ubx = _posture_bounds(model, task)
+    p = [task.box_mass, task.wrist_z, task.wrist_y]
+    guesses = [feet_on_ground_posture(model, {}), np.clip(np.zeros(model.nq), lbx, ubx)]
+    for stage in problem.feasibility_stages:
+        lbg, ubg = stage.lbg.copy(), stage.ubg.copy()
+        if "zmp" in stage.groups:
+            lbg[stage.groups["zmp"][0]], ubg[stage.groups["zmp"][0]] = task.support
+        best = None
+        for x0 in guesses:
+            sol = stage.solver(x0=np.clip(x0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            g = np.asarray(sol["g"]).ravel()
+            v = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
+            if best is None or v.max() < best[0].max():
+                best = (v, np.asarray(sol["x"]).ravel())
+        v, x = best
+        if v.max() > _FEAS_TOL:
+            sl = stage.groups[stage.name][0]
+            k = int(np.argmax(v[sl]))
+            detail = _describe_violation(problem, model, stage.name, k, float(v[sl][k]))
+            return f"infeasible task: {stage.reason}: {detail}"
+        guesses = [x]
+    name, (value, k) = max(viol.items(), key=lambda kv: kv[1][0])
+    if value > _FEAS_TOL:
+        detail = _describe_violation(problem, model, name, k, value)
+        return f"infeasible task: {detail} (IPOPT: {summary['status']})"
+    return f"not converged: IPOPT returned {summary['status']} after {summary['iterations']} iterations"
+
+
+def resimulate(task: Task, joint: str, TL: float):
+    """Exact 3CC solution of one joint under the constant load ``TL`` (None when TL ≤ 0)."""
+    if not TL > 0:
+        return None
+    F, R = task.fatigue[joint]
+    p = ThreeCompartmentParams(F=F, R=R, L_D=task.L_D, L_R=task.L_R, joint=joint)
+    return simulate_constant_load(min(TL, 1.0), p, tuple(task.initial_state))
+
+
+def solve(
+    problem: BuiltProblem,
+    model: HumanModel,
+    statics: Statics,
+    task: Task,
+    starts: int = 1,
+    seed: int = 0,
+    progress: Callable[[int, int, dict], None] | None = None,
+) -> SolveResult:
+    """Solve ``problem`` for ``task`` from ``starts`` deterministic starting points.
+
+    Args:
+        problem: from :func:`fatigue_posture.problem.build_problem`.
+        model, statics: the model it was built from.
+        task: the task (box, wrist, fatigue parameters, ranges).
+        starts: number of starting points (start 0 is the paper's guess).
+        seed: seed of the extra starting points.
+        progress: called after each start with (k, starts, summary).
+
+    Returns:
+        The best converged start (largest T), re-checked; if none converged,
+        the start with the smallest constraint violation, with
+        ``success=False`` and a message naming the violated constraint.
+    """
+    task.validate()
+    if starts < 1:
+        raise ValueError(f"starts must be >= 1, got {starts}")
+    p = task.parameter_vector(problem.fatigue_joints)
+    lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
+    runs = []
+    for k in range(starts):
+        x0 = initial_guess(problem, model, task, k, seed)
+        t0 = time.perf_counter()
+        sol = problem.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        wall = time.perf_counter() - t0
+        stats = problem.solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        g = np.asarray(sol["g"]).ravel()
+        viol = _violations(problem, g, lbg, ubg)
+        worst = max(viol.items(), key=lambda kv: kv[1][0])
+        summary = {
+            "start": k,
+            "status": stats["return_status"],
+            "success": bool(stats["success"]) and worst[1][0] <= _FEAS_TOL,
+            "iterations": int(stats["iter_count"]),
+            "wall_time_s": wall,
+            "T": float(x[-1]),
+            "max_violation": worst[1][0],
+        }
+        runs.append((summary, x, viol))
+        if progress:
+            progress(k, starts, summary)
+    good = [r for r in runs if r[0]["success"]]
+    if good:
+        summary, x, viol = max(good, key=lambda r: r[0]["T"])
+    else:
+        summary, x, viol = min(runs, key=lambda r: r[0]["max_violation"])
+    return _result(problem, model, statics, task, summary, x, viol, runs)
+
+
+def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResult:
+    q_vec, T = (np.asarray(v).ravel() for v in problem.unpack(x))
+    T = float(T[0])
+    st = statics.evaluate(q_vec, task.box_mass)
+    lo, hi = model.torque_limits()
+    from .fatigue import target_load
+
+    joint_T, tl, fc = {}, {}, {}
+    for j in problem.fatigue_joints:
+        k = model.index(j)
+        tl[j] = float(target_load(st.torques[j], lo[k], hi[k]))
+        sim = resimulate(task, j, tl[j])
+        if sim is None:
+            joint_T[j] = math.inf
+            fc[j] = 1.0 - tl[j]
+            continue
+        joint_T[j] = sim.endurance_time_s
+        tr = sim.sample([T], continue_past_failure=True)
+        fc[j] = float(tr.RC[0] - tl[j])
+    resim_T = min(joint_T.values())
+    failing = min(joint_T, key=joint_T.get)
+    fc_opt = dict(fc)
+    spline = {}
+    if problem.formulation == "paper":
+        m = problem.spline["control_points"]
+        n = len(problem.fatigue_joints)
+        P = x[model.nq : -1].reshape((m, 3 * n), order="F")
+        for i, j in enumerate(problem.fatigue_joints):
+            fc_opt[j] = float(P[-1, i] + P[-1, n + i] - tl[j])
+            spline[j] = {"MR": P[:, i].tolist(), "MA": P[:, n + i].tolist(), "MF": P[:, 2 * n + i].tolist()}
+        spline["_grid"] = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in problem.spline.items()}
+    success = summary["success"]
+    if success:
+        message = (
+            f"converged ({summary['status']}): T = {T:.3f} s, re-simulated {resim_T:.3f} s, "
+            f"{failing} fails first"
+        )
+    else:
+        message = _diagnose(problem, model, statics, task, summary, viol)
+    solver = {k: summary[k] for k in ("status", "success", "iterations", "wall_time_s")}
+    inputs = json.loads(
+        json.dumps(
+            {
+                "task": {k: (dict(v) if hasattr(v, "items") else v) for k, v in asdict(task).items()},
+                "problem": dict(problem.builder_args),
+                "starts": len(runs),
+                "urdf": str(model.urdf_path),
+            }
+        )
+    )
+    return SolveResult(
+        formulation=problem.formulation,
+        success=success,
+        message=message,
+        endurance_time_s=T,
+        resimulated_endurance_time_s=resim_T,
+        failing_joint=failing,
+        joint_endurance_s=joint_T,
+        q=st.q,
+        segment_angles_rad=st.segment_angles_rad,
+        torques=st.torques,
+        target_load=tl,
+        failure_condition=fc,
+        failure_condition_optimizer=fc_opt,
+        zmp_z_m=st.zmp_z_m,
+        ground_reaction=st.ground_reaction,
+        frames=st.frames,
+        com=st.com,
+        solver=solver,
+        starts=[r[0] for r in runs],
+        inputs=inputs,
+        spline=spline,
+    )

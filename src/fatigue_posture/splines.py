@@ -1,0 +1,395 @@
+"""Clamped uniform B-splines for the compartments (Section 4.2, Eq. 17–24) and
+the fatigue constraints of the optimisation (Section 4.3, Eq. 31–35, 39–42).
+
+Spline (Eq. 17–19): ``M(t) = Σ_j B_j(t) P_j``, ``j = 1..m``, of degree ``p``
+(cubic, ``p = 3``) on ``[0, T]``. The knot vector is *clamped* (open) and
+uniform: ``p + 1`` knots at 0 and at ``T`` and ``m - p - 1`` equally spaced
+interior knots, i.e. ``m + p + 1`` knots in all and ``m - p`` knot intervals.
+
+Knot count (documented choice): with the paper's ``m = 13`` control points
+this gives 17 knots, 10 intervals of ``T/10`` and 11 distinct knots — exactly
+the paper's "11 uniform grid points with a time step of T/10" (Eq. 23–24). The
+paper's own count ``nknot = nctrl + deg - 1 = 15`` is inconsistent with the
+standard ``m + p + 1 = 17`` (and with a 10-interval grid: 15 knots with 4-fold
+ends would leave 8 intervals); we follow the standard definition and the
+11-point grid.
+
+Because the knots scale with ``T``, the basis evaluated at fixed time
+*fractions* ``tau = t/T`` is a constant matrix, so a spline at the grid points
+is ``B(tau) @ P`` and its time derivatives are ``d^r/dt^r = T^{-r} d^r/dtau^r``.
+Everything symbolic is CasADi (``SX`` or ``MX``).
+
+Partition of unity: ``Σ_j B_j(tau) = 1`` for every ``tau``. Hence if
+``P_R + P_A + P_F = 1`` holds on the control points, ``M_R + M_A + M_F = 1``
+(Eq. 34) holds at *every* time, and the unity constraint is imposed on the
+``m`` control points only. Imposing it at every grid point in addition to all
+three ODE residuals (Eq. 31–33) would be redundant/over-determined: the three
+residuals sum to ``d/dt(M_R + M_A + M_F)``, which is identically zero once
+unity holds, so one ODE residual is a linear combination of the other two and
+of the unity rows (an SQP/IPOPT solver then sees linearly dependent equality
+constraints, LICQ fails). Use unity on the control points plus *two* of the
+three ODE residuals (e.g. ``ode_A`` and ``ode_F``); all three are returned so
+the caller can choose.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from .fatigue import ThreeCompartmentParams, activation_drive_casadi, initial_state
+from .params import PaperParameters, load_parameters
+
+__all__ = [
+    "clamped_uniform_knots",
+    "basis_matrix",
+    "grid_fractions",
+    "values",
+    "time_derivative",
+    "fit_control_points",
+    "fatigue_constraint_function",
+    "multi_joint_constraint_function",
+    "coupled_failure_product",
+    "coupled_failure_constraint",
+]
+
+
+def clamped_uniform_knots(n_control: int, degree: int = 3) -> np.ndarray:
+    """Clamped uniform knot vector on ``[0, 1]`` (fractions of ``T``).
+
+    Args:
+        n_control: number of control points ``m >= degree + 1``.
+        degree: spline degree ``p >= 0``.
+
+    Returns:
+        ``m + p + 1`` knots: ``p + 1`` zeros, ``m - p - 1`` uniform interior
+        knots ``k/(m - p)``, ``p + 1`` ones.
+    """
+    if degree < 0:
+        raise ValueError(f"degree must be >= 0, got {degree}")
+    if n_control < degree + 1:
+        raise ValueError(f"a degree-{degree} B-spline needs at least {degree + 1} control points, got {n_control}")
+    n_int = n_control - degree
+    interior = np.arange(1, n_int) / n_int
+    return np.concatenate([np.zeros(degree + 1), interior, np.ones(degree + 1)])
+
+
+def _cox_de_boor(x: np.ndarray, knots: np.ndarray, degree: int) -> np.ndarray:
+    """All ``len(knots) - degree - 1`` basis functions of ``degree`` at ``x`` (Cox–de Boor).
+
+    ``N_{i,0} = 1`` on ``[t_i, t_{i+1})`` (the last non-empty interval is closed
+    at the right end), ``N_{i,q} = (x - t_i)/(t_{i+q} - t_i) N_{i,q-1} +
+    (t_{i+q+1} - x)/(t_{i+q+1} - t_{i+1}) N_{i+1,q-1}``, with ``0/0 = 0``.
+    """
+    n0 = len(knots) - 1
+    N = np.zeros((x.size, n0))
+    last = np.max(np.nonzero(knots[1:] > knots[:-1])[0])
+    for i in range(n0):
+        if knots[i + 1] > knots[i]:
+            upper = (x <= knots[i + 1]) if i == last else (x < knots[i + 1])
+            N[:, i] = ((x >= knots[i]) & upper).astype(float)
+    for q in range(1, degree + 1):
+        M = np.zeros((x.size, n0 - q))
+        for i in range(n0 - q):
+            d1 = knots[i + q] - knots[i]
+            d2 = knots[i + q + 1] - knots[i + 1]
+            if d1 > 0.0:
+                M[:, i] += (x - knots[i]) / d1 * N[:, i]
+            if d2 > 0.0:
+                M[:, i] += (knots[i + q + 1] - x) / d2 * N[:, i + 1]
+        N = M
+    return N
+
+
+def basis_matrix(fractions, n_control: int, degree: int = 3, derivative: int = 0) -> np.ndarray:
+    """Basis matrix ``B[k, j] = d^r B_j / dtau^r (tau_k)`` of the clamped uniform spline.
+
+    Derivatives use the coefficient form: ``d/dtau Σ P_j N_{j,p} = Σ Q_j
+    N_{j,p-1}`` on the knots without their end entries, ``Q_j = p (P_{j+1} -
+    P_j)/(t_{j+p+1} - t_{j+1})``; applied ``r`` times as difference matrices.
+
+    Args:
+        fractions: time fractions ``tau = t/T`` in ``[0, 1]``.
+        n_control: ``m``.
+        degree: ``p``.
+        derivative: ``r >= 0`` (derivative with respect to ``tau``; divide by ``T^r`` for time).
+
+    Returns:
+        ``(len(fractions), m)`` array.
+    """
+    x = np.atleast_1d(np.asarray(fractions, dtype=float))
+    if x.size and (x.min() < 0.0 or x.max() > 1.0):
+        raise ValueError("fractions must lie in [0, 1]")
+    if derivative < 0:
+        raise ValueError("derivative order must be >= 0")
+    knots = clamped_uniform_knots(n_control, degree)
+    if derivative > degree:
+        return np.zeros((x.size, n_control))
+    D = np.eye(n_control)
+    kn, p = knots, degree
+    for _ in range(derivative):
+        m = D.shape[0]
+        step = np.zeros((m - 1, m))
+        for j in range(m - 1):
+            den = kn[j + p + 1] - kn[j + 1]
+            if den > 0.0:
+                step[j, j], step[j, j + 1] = -p / den, p / den
+        D = step @ D
+        kn, p = kn[1:-1], p - 1
+    return _cox_de_boor(x, kn, p) @ D
+
+
+def grid_fractions(n_points: int | None = None, parameters: PaperParameters | None = None) -> np.ndarray:
+    """Uniform grid fractions ``k/(n-1)``; default ``n`` = ``p.discretization.grid_points`` (11)."""
+    if n_points is None:
+        n_points = (parameters or load_parameters()).discretization.grid_points
+    if n_points < 2:
+        raise ValueError("need at least 2 grid points")
+    return np.linspace(0.0, 1.0, n_points)
+
+
+def _is_casadi(x) -> bool:
+    return type(x).__module__.startswith("casadi")
+
+
+def _matmul(B: np.ndarray, P):
+    if _is_casadi(P):
+        import casadi as ca
+
+        return ca.mtimes(ca.DM(B), P)
+    return B @ np.asarray(P, dtype=float)
+
+
+def values(P, fractions, degree: int = 3):
+    """Spline values ``M(tau_k) = Σ_j B_j(tau_k) P_j`` (Eq. 17–19).
+
+    Args:
+        P: ``(m, k)`` control points (CasADi ``SX``/``MX``/``DM`` or numpy), one column per curve.
+        fractions: time fractions in ``[0, 1]``.
+        degree: spline degree.
+
+    Returns:
+        ``(len(fractions), k)`` values, same type family as ``P``.
+    """
+    m = P.shape[0]
+    return _matmul(basis_matrix(fractions, m, degree), P)
+
+
+def time_derivative(P, T, fractions, order: int = 1, degree: int = 3):
+    """Time derivative ``d^r M/dt^r = T^{-r} (d^r B/dtau^r) P`` at the fractions (units 1/s^r).
+
+    Args:
+        P: ``(m, k)`` control points.
+        T: duration, s (number or CasADi expression).
+        fractions: time fractions in ``[0, 1]``.
+        order: ``r >= 1``.
+        degree: spline degree.
+    """
+    m = P.shape[0]
+    return _matmul(basis_matrix(fractions, m, degree, order), P) / T**order
+
+
+def fit_control_points(t, samples, T: float, n_control: int, degree: int = 3, *, clamp_ends: bool = True) -> np.ndarray:
+    """Least-squares control points of a spline on ``[0, T]`` through sampled data.
+
+    Useful for collocation checks and for initial guesses of the optimiser from
+    the exact simulator. With ``clamp_ends`` the first/last control points equal
+    the first/last samples (``M(0) = P_1``, ``M(T) = P_m``) — the samples must
+    then start at ``t = 0`` and end at ``t = T``. The fit is linear, so the
+    partition of unity is inherited: compartments summing to one give control
+    points summing to one.
+
+    Args:
+        t: sample times in ``[0, T]``, s.
+        samples: ``(len(t),)`` or ``(len(t), k)`` values.
+        T: duration, s.
+        n_control: ``m``.
+        degree: ``p``.
+        clamp_ends: interpolate the end samples exactly.
+
+    Returns:
+        ``(m,)`` or ``(m, k)`` control points.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(samples, dtype=float)
+    one_d = y.ndim == 1
+    Y = y[:, None] if one_d else y
+    B = basis_matrix(np.clip(t / T, 0.0, 1.0), n_control, degree)
+    if clamp_ends:
+        if not (np.isclose(t[0], 0.0) and np.isclose(t[-1], T)):
+            raise ValueError("clamp_ends needs samples at t = 0 and t = T")
+        P = np.empty((n_control, Y.shape[1]))
+        P[0], P[-1] = Y[0], Y[-1]
+        rhs = Y - np.outer(B[:, 0], P[0]) - np.outer(B[:, -1], P[-1])
+        P[1:-1] = np.linalg.lstsq(B[:, 1:-1], rhs, rcond=None)[0]
+    else:
+        P = np.linalg.lstsq(B, Y, rcond=None)[0]
+    return P[:, 0] if one_d else P
+
+
+def _resolve(n_control, degree, fractions, parameters):
+    p = parameters or load_parameters()
+    m = p.discretization.control_points if n_control is None else int(n_control)
+    deg = p.discretization.spline_degree if degree is None else int(degree)
+    fr = grid_fractions(None, p) if fractions is None else np.atleast_1d(np.asarray(fractions, dtype=float))
+    return p, m, deg, fr
+
+
+def _joint_expressions(P_R, P_A, P_F, T, TL, fp: ThreeCompartmentParams, m, deg, fr, init, smoothing):
+    """CasADi expressions of one joint's constraints; ``TL`` is 1×1 or n×1."""
+    import casadi as ca
+
+    B = ca.DM(basis_matrix(fr, m, deg))
+    dB = ca.DM(basis_matrix(fr, m, deg, 1))
+    MR, MA, MF = B @ P_R, B @ P_A, B @ P_F
+    dMR, dMA, dMF = dB @ P_R / T, dB @ P_A / T, dB @ P_F / T
+    TLv = ca.repmat(TL, fr.size, 1) if TL.numel() == 1 else TL
+    C = activation_drive_casadi(MR, MA, TLv, fp, smoothing)  # Eq. 11-13, elementwise
+    out = {
+        "ode_R": dMR + C - fp.R * MF,  # Eq. 31
+        "ode_A": dMA - C + fp.F * MA,  # Eq. 32
+        "ode_F": dMF - fp.F * MA + fp.R * MF,  # Eq. 33
+        "unity": P_R + P_A + P_F - 1.0,  # Eq. 34 on control points (all t by partition of unity)
+        "rc": MR + MA - TLv,  # Eq. 35, >= 0
+        # Eq. 40-42: M(0) = P_1 for a clamped spline
+        "initial": ca.vertcat(P_R[0] - init[0], P_A[0] - init[1], P_F[0] - init[2]),
+        # RC(T) - TL(T): M(T) = P_m for a clamped spline, TL(T) = last TL entry
+        "failure": P_R[m - 1] + P_A[m - 1] - TLv[fr.size - 1],
+    }
+    return out
+
+
+_OUTPUTS = ("ode_R", "ode_A", "ode_F", "unity", "rc", "initial", "failure")
+
+
+def fatigue_constraint_function(
+    params: ThreeCompartmentParams,
+    *,
+    n_control: int | None = None,
+    degree: int | None = None,
+    fractions=None,
+    tl_per_point: bool = False,
+    initial="active",
+    parameters: PaperParameters | None = None,
+    smoothing: float = 0.0,
+    symbolic: str = "SX",
+    name: str | None = None,
+):
+    """The fatigue constraints of one joint as a named ``casadi.Function``.
+
+    Inputs: ``PR``, ``PA``, ``PF`` (``m×1`` control points, Eq. 20–22), ``T``
+    (1×1, s) and ``TL`` (1×1 constant target load, or ``n×1`` one per
+    fraction if ``tl_per_point``).
+
+    Outputs (``n`` = number of fractions; ODE residuals in 1/s):
+
+    * ``ode_R``, ``ode_A``, ``ode_F`` (``n×1``): Eq. 31–33,
+      e.g. ``dM_A/dt - C + F M_A``, with ``dM/dt = B'(tau) P / T`` and ``C``
+      of Eq. 11–13 by ``casadi.if_else`` (exact switching; ``smoothing = eps``
+      replaces min/max by ``(a + b ∓ sqrt((a-b)² + eps²))/2``, error O(eps)).
+      Equal to 0. They sum to ``d/dt`` of the unity residual, so impose two.
+    * ``unity`` (``m×1``): ``P_R + P_A + P_F - 1`` = 0 (Eq. 34 at all t).
+    * ``rc`` (``n×1``): ``M_R + M_A - TL`` >= 0 (Eq. 35).
+    * ``initial`` (3×1): ``(M_R(0) - M_R0, M_A(0) - M_A0, M_F(0) - M_F0)`` = 0
+      (Eq. 40–42, ``p.task.initial_*`` for ``"active"``).
+    * ``failure`` (1×1): ``RC(T) - TL(T)``, the joint's factor of Eq. 39.
+
+    Args:
+        params: the joint's 3CC parameters.
+        n_control: ``m`` (default ``p.discretization.control_points``).
+        degree: spline degree (default ``p.discretization.spline_degree``).
+        fractions: evaluation fractions ``t/T`` (default the 11-point grid).
+            With ``tl_per_point`` the last fraction must be 1 (``TL(T)``).
+        tl_per_point: one ``TL`` per fraction instead of a constant.
+        initial: initial state spec of :func:`fatigue_posture.fatigue.initial_state`.
+        parameters: parameter set.
+        smoothing: ``eps >= 0`` (fraction), 0 = exact.
+        symbolic: ``"SX"`` or ``"MX"``.
+        name: function name (default ``fatigue_<joint>``).
+
+    Returns:
+        ``casadi.Function`` with the named inputs and outputs above.
+    """
+    import casadi as ca
+
+    p, m, deg, fr = _resolve(n_control, degree, fractions, parameters)
+    if tl_per_point and not np.isclose(fr[-1], 1.0):
+        raise ValueError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
+    init = initial_state(initial, p)
+    S = getattr(ca, symbolic)
+    PR, PA, PF, T = S.sym("PR", m), S.sym("PA", m), S.sym("PF", m), S.sym("T")
+    TL = S.sym("TL", fr.size if tl_per_point else 1)
+    out = _joint_expressions(PR, PA, PF, T, TL, params, m, deg, fr, init, smoothing)
+    return ca.Function(
+        name or f"fatigue_{params.joint or 'joint'}",
+        [PR, PA, PF, T, TL],
+        [out[k] for k in _OUTPUTS],
+        ["PR", "PA", "PF", "T", "TL"],
+        list(_OUTPUTS),
+    )
+
+
+def multi_joint_constraint_function(
+    joint_params: Sequence[ThreeCompartmentParams],
+    *,
+    n_control: int | None = None,
+    degree: int | None = None,
+    fractions=None,
+    tl_per_point: bool = False,
+    initial="active",
+    parameters: PaperParameters | None = None,
+    smoothing: float = 0.0,
+    symbolic: str = "SX",
+    name: str = "fatigue_constraints",
+):
+    """The fatigue constraints of ``J`` joints at once, plus the coupled failure of Eq. 39.
+
+    Inputs: ``PR``, ``PA``, ``PF`` (``m×J``, one column per joint in the order
+    of ``joint_params``), ``T`` (1×1) and ``TL`` (``1×J``, or ``n×J`` with
+    ``tl_per_point``). Outputs: ``ode_R``, ``ode_A``, ``ode_F``, ``rc``
+    (``n×J``), ``unity`` (``m×J``), ``initial`` (``3×J``), ``failure``
+    (``1×J``, ``RC(T) - TL(T)`` per joint) and ``coupled`` (1×1, their
+    product, to be kept within ``±p.task.coupled_failure_tolerance``). See
+    :func:`fatigue_constraint_function`.
+    """
+    import casadi as ca
+
+    p, m, deg, fr = _resolve(n_control, degree, fractions, parameters)
+    if tl_per_point and not np.isclose(fr[-1], 1.0):
+        raise ValueError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
+    init = initial_state(initial, p)
+    J = len(joint_params)
+    S = getattr(ca, symbolic)
+    PR, PA, PF, T = S.sym("PR", m, J), S.sym("PA", m, J), S.sym("PF", m, J), S.sym("T")
+    TL = S.sym("TL", fr.size if tl_per_point else 1, J)
+    cols = {k: [] for k in _OUTPUTS}
+    for j, fp in enumerate(joint_params):
+        o = _joint_expressions(PR[:, j], PA[:, j], PF[:, j], T, TL[:, j], fp, m, deg, fr, init, smoothing)
+        for k in _OUTPUTS:
+            cols[k].append(o[k])
+    outs = [ca.horzcat(*cols[k]) for k in _OUTPUTS]
+    coupled = coupled_failure_product(cols["failure"])
+    return ca.Function(
+        name, [PR, PA, PF, T, TL], outs + [coupled], ["PR", "PA", "PF", "T", "TL"], list(_OUTPUTS) + ["coupled"]
+    )
+
+
+def coupled_failure_product(failure_values):
+    """Eq. 39: ``Π_i [M_Ri(T) + M_Ai(T) - TL_i(T)]`` over the joints (floats or CasADi)."""
+    vals = list(failure_values)
+    if not vals:
+        raise ValueError("need at least one joint failure value")
+    prod = vals[0]
+    for v in vals[1:]:
+        prod = prod * v
+    return prod
+
+
+def coupled_failure_constraint(failure_values, parameters: PaperParameters | None = None):
+    """Eq. 39 as ``(expression, lower, upper)``: ``-eps < Π_i (RC_i(T) - TL_i(T)) < eps``.
+
+    ``eps = p.task.coupled_failure_tolerance`` (the paper's 1e-5).
+    """
+    eps = (parameters or load_parameters()).task.coupled_failure_tolerance
+    return coupled_failure_product(failure_values), -eps, eps

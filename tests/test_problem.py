@@ -1,0 +1,88 @@
+"""NLP building blocks: the exact failure margin of the converged formulation, tasks, bounds."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from fatigue_posture.fatigue import ThreeCompartmentParams, simulate_constant_load
+from fatigue_posture.problem import Task, build_problem, failure_margin
+
+
+def _margin(T, TL, p, state):
+    return float(failure_margin(T, TL, p.F, p.R, p.L_D, p.L_R, *state))
+
+
+@pytest.mark.parametrize("state", [(0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.3, 0.5, 0.2)])
+def test_failure_margin_is_the_exact_simulator(params, state):
+    """Closed form of the converged formulation vs the exact piecewise simulator (independent code)."""
+    rng = np.random.default_rng(41)
+    for joint, fj in params.fatigue.joints.items():
+        p = ThreeCompartmentParams(F=fj.F, R=fj.R, L_D=params.fatigue.L_D, L_R=params.fatigue.L_R, joint=joint)
+        for TL in rng.uniform(0.2, 0.95, 4):
+            sim = simulate_constant_load(TL, p, state)
+            if sim.failed_at_start:
+                continue
+            end = sim.endurance_time_s
+            horizon = end if math.isfinite(end) else 500.0
+            for T in np.linspace(0.0, horizon, 7)[1:]:
+                rc = sim.sample([T]).RC[0]
+                assert _margin(T, TL, p, state) == pytest.approx(rc - TL, abs=1e-10)
+            if math.isfinite(end):
+                assert abs(_margin(end, TL, p, state)) < 1e-9
+
+
+def test_failure_margin_derivatives_match_finite_differences(params):
+    fj = params.fatigue.joints["elbow"]
+    T, TL = ca.SX.sym("T"), ca.SX.sym("TL")
+    g = failure_margin(T, TL, fj.F, fj.R, params.fatigue.L_D, params.fatigue.L_R, 0.0, 1.0, 0.0)
+    f = ca.Function("g", [T, TL], [g, ca.jacobian(g, ca.vertcat(T, TL))])
+    for t, tl in ((5.0, 0.6), (30.0, 0.8), (0.3, 0.7)):
+        h = 1e-6
+        jac = np.asarray(f(t, tl)[1]).ravel()
+        fd_t = (float(f(t + h, tl)[0]) - float(f(t - h, tl)[0])) / (2 * h)
+        fd_l = (float(f(t, tl + h)[0]) - float(f(t, tl - h)[0])) / (2 * h)
+        assert jac == pytest.approx([fd_t, fd_l], rel=1e-5, abs=1e-8)
+
+
+def test_task_defaults_are_the_paper_case(params):
+    task = Task.from_params(params)
+    assert task.box_mass == params.task.box_mass
+    assert (task.wrist_z, task.wrist_y) == (params.task.wrist_z, params.task.wrist_y)
+    assert task.fatigue_joints == ("spine", "shoulder", "elbow", "knee", "ankle")
+    assert task.initial_state == (0.0, 1.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "override, fragment",
+    [
+        ({"box_mass": -1.0}, "box mass"),
+        ({"wrist_z": float("nan")}, "wrist z"),
+        ({"initial_state": (0.5, 0.6, 0.0)}, "sum to 1"),
+        ({"fatigue": {"elbow": (0.0, 0.001)}}, "fatigue parameters of elbow"),
+    ],
+)
+def test_task_validation_names_the_field(params, override, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        Task.from_params(params, **override).validate()
+
+
+def test_paper_formulation_has_the_papers_206_variables(model, statics):
+    problem = build_problem(model, statics, "paper")
+    assert problem.nx == 10 + 3 * 5 * 13 + 1 == 206
+
+
+def test_bounds_include_the_lower_body_ranges(model, statics, params):
+    problem = build_problem(model, statics, "converged")
+    task = Task.from_params(params)
+    lbx, ubx, _, _ = problem.bounds_for(model, task)
+    k = model.index("knee")
+    ref = params.task.lower_body_reference["knee"]
+    assert lbx[k] == pytest.approx(max(params.joint("knee").lower, ref - params.task.lower_body_half_range))
+    assert ubx[k] == pytest.approx(ref + params.task.lower_body_half_range)
+
+
+def test_unknown_formulation_is_rejected(model, statics):
+    with pytest.raises(ValueError, match="formulation must be one of"):
+        build_problem(model, statics, "fast")
