@@ -36,7 +36,7 @@ from fatigue_posture.fatigue import (
 )
 
 FATIGUE_JOINTS = ("spine", "shoulder", "elbow", "knee", "ankle")
-HYP = settings(max_examples=500, deadline=None, derandomize=False, suppress_health_check=[HealthCheck.too_slow])
+HYP = settings(max_examples=1500, deadline=None, derandomize=False, suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.fixture(scope="module")

@@ -148,7 +148,9 @@ def _print_tables(result, params) -> None:
         f"endurance time T = {result.endurance_time_s:.3f} s (optimizer), {result.resimulated_endurance_time_s:.3f} s"
         f" (exact re-simulation); paper: {paper['endurance_time_s']} s"
     )
-    print(f"first to fail: {result.failing_joint}; ZMP z = {result.zmp_z_m:.4f} m")
+    together = [j for j in result.co_failing_joints if j != result.failing_joint]
+    also = f" (within 0.01 %: {', '.join(together)})" if together else ""
+    print(f"first to fail: {result.failing_joint}{also}; ZMP z = {result.zmp_z_m:.4f} m")
     s = result.solver
     print(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time")
 

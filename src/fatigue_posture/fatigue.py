@@ -805,7 +805,8 @@ def simulate_constant_load(
     Args:
         TL: constant target load in (0, 1].
         params: the joint's parameters, or a joint name of the parameter file.
-        initial: ``"active"`` (paper, Eq. 40–42), ``"rest"`` or ``(M_R, M_A, M_F)``.
+        initial: ``"active"`` (paper, Eq. 40–42), ``"rest"`` or ``(M_R, M_A, M_F)``
+            (validated, then ``M_R`` is taken as ``1 - M_A - M_F``).
         parameters: parameter set for joint names and ``"active"``.
 
     Returns:
@@ -999,7 +1000,8 @@ def simulate_time_varying(
     Args:
         target_load_fn: ``TL(t)``, a fraction ``>= 0`` (``t`` in s).
         params: joint parameters or joint name.
-        initial: ``"active"``, ``"rest"`` or ``(M_R, M_A, M_F)``.
+        initial: ``"active"``, ``"rest"`` or ``(M_R, M_A, M_F)`` (validated, then
+            ``M_R`` is taken as ``1 - M_A - M_F``).
         t_end: horizon, s.
         parameters: parameter set for joint names and ``"active"``.
         stop_at_failure: stop at the first failure (else continue to ``t_end``).
@@ -1016,6 +1018,7 @@ def simulate_time_varying(
     """
     p = _as_params(params, parameters)
     y0 = np.array(initial_state(initial, parameters), dtype=float)
+    y0[0] = 1.0 - y0[1] - y0[2]  # as in the exact solver: the sum is exactly one
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise ValueError(f"t_end must be a finite positive time in s, got {t_end!r}")
 
@@ -1032,7 +1035,7 @@ def simulate_time_varying(
         return y[0] + y[1] - TL(t)
 
     tl0 = TL(0.0)
-    failed_at_start = y0[0] + y0[1] < tl0
+    failed_at_start = bool((1.0 - y0[2]) - tl0 < -_BOUNDARY_TOL)  # RC(0) < TL(0), same test as the exact solver
     ts, ys, dense = [np.array([0.0])], [y0[:, None]], []
     switches: list[float] = []
     switch_regimes: list[tuple[Regime, Regime]] = []

@@ -55,6 +55,9 @@ class SolveResult:
         resimulated_endurance_time_s: min over fatigue joints of the exact
             endurance of the returned posture (``inf`` if held forever), s.
         failing_joint: the fatigue joint that fails first in the re-simulation.
+        co_failing_joints: every fatigue joint whose exact endurance is within
+            0.01 % of the first failure (a max–min optimum often equalizes
+            several joints; the single "first" one is then a matter of 1e-7 s).
         joint_endurance_s: exact endurance of every fatigue joint, s.
         q: joint name → value (m, rad).
         segment_angles_rad: absolute segment angles, rad.
@@ -80,6 +83,7 @@ class SolveResult:
     endurance_time_s: float
     resimulated_endurance_time_s: float
     failing_joint: str
+    co_failing_joints: list
     joint_endurance_s: dict
     q: dict
     segment_angles_rad: dict

@@ -27,6 +27,7 @@ from .statics import Statics, feet_on_ground_posture
 __all__ = ["solve", "initial_guess", "resimulate"]
 
 _FEAS_TOL = 1e-6  # constraint violation accepted as feasible (scaled units of each group)
+_CO_FAIL_REL = 1e-4  # joints failing within 0.01 % of the first are reported as failing together
 
 
 def initial_guess(problem: BuiltProblem, model: HumanModel, task: Task, start: int, seed: int = 0) -> np.ndarray:
@@ -239,6 +240,9 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
         fc[j] = float(tr.RC[0] - tl[j])
     resim_T = min(joint_T.values())
     failing = min(joint_T, key=joint_T.get)
+    co_failing = sorted(
+        (j for j, t in joint_T.items() if t <= resim_T * (1 + _CO_FAIL_REL)), key=joint_T.get
+    ) if math.isfinite(resim_T) else []
     fc_opt = dict(fc)
     spline = {}
     if problem.formulation == "paper":
@@ -251,9 +255,10 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
         spline["_grid"] = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in problem.spline.items()}
     success = summary["success"]
     if success:
+        together = f" (together with {', '.join(co_failing[1:])})" if len(co_failing) > 1 else ""
         message = (
             f"converged ({summary['status']}): T = {T:.3f} s, re-simulated {resim_T:.3f} s, "
-            f"{failing} fails first"
+            f"{failing} fails first{together}"
         )
     else:
         message = _diagnose(problem, model, statics, task, summary, viol)
@@ -275,6 +280,7 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
         endurance_time_s=T,
         resimulated_endurance_time_s=resim_T,
         failing_joint=failing,
+        co_failing_joints=co_failing,
         joint_endurance_s=joint_T,
         q=st.q,
         segment_angles_rad=st.segment_angles_rad,

@@ -1,0 +1,58 @@
+"""Benchmark: wall time of solving the paper's case, per formulation.
+
+Prints the median over repeated solves (one start each, the paper's initial
+guess for the converged formulation; for the paper formulation the first
+start that converges, start 1) next to the paper's 5.04 s CPU for 64 SNOPT
+major iterations. NLPs are built once; the build time is printed separately.
+Usage: python scripts/bench_solve.py [--repeats N]
+"""
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import machine  # noqa: E402
+
+from fatigue_posture.model import load_model  # noqa: E402
+from fatigue_posture.problem import Task, build_problem  # noqa: E402
+from fatigue_posture.solve import initial_guess  # noqa: E402
+from fatigue_posture.statics import build_statics  # noqa: E402
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7, help="solves per formulation (default 7, at least 5)")
+    args = parser.parse_args(argv)
+    model = load_model()
+    statics = build_statics(model)
+    task = Task.from_params(model.params)
+    paper_cpu = model.params.paper_results["cpu_time_s"]
+    print(f"machine: {machine()}; median of {args.repeats} solves; paper: {paper_cpu} s CPU (SNOPT, i9-11900H)")
+    print(f"{'formulation':<12} {'build (s)':>10} {'solve median (s)':>17} {'iterations':>11} {'T (s)':>8} {'speed-up vs paper':>18}")
+    for formulation, start in (("converged", 0), ("paper", 1)):
+        t0 = time.perf_counter()
+        problem = build_problem(model, statics, formulation)
+        build = time.perf_counter() - t0
+        p = task.parameter_vector(problem.fatigue_joints)
+        lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
+        x0 = initial_guess(problem, model, task, start)
+        times, iters, T = [], None, None
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            sol = problem.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            times.append(time.perf_counter() - t0)
+            stats = problem.solver.stats()
+            if not stats["success"]:
+                print(f"{formulation}: solver failed ({stats['return_status']})", file=sys.stderr)
+                return 1
+            iters, T = stats["iter_count"], float(sol["x"][-1])
+        med = statistics.median(times)
+        print(f"{formulation:<12} {build:>10.3f} {med:>17.4f} {iters:>11d} {T:>8.2f} {paper_cpu / med:>17.0f}×")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

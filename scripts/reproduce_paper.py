@@ -1,0 +1,143 @@
+"""Reproduce the paper's box case with both formulations and write a Markdown report.
+
+Usage: python scripts/reproduce_paper.py [--out reproduction.md] [--starts N]
+
+Sections: paper vs paper formulation vs converged formulation (T, failing
+joint, angles, torques, failure conditions); a refinement study of the paper
+formulation (T against the number of collocation points); the exact
+endurance of the paper's own Table 6 torques; and whether the Table 6 angles
+can meet the paper's wrist constraint. Nothing here is tuned to the paper's
+numbers: every figure is computed.
+"""
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from fatigue_posture.fatigue import joint_endurance_times
+from fatigue_posture.model import load_model
+from fatigue_posture.problem import Task, build_problem
+from fatigue_posture.solve import solve
+from fatigue_posture.statics import build_statics, feet_on_ground_posture
+
+REFINEMENT = (11, 21, 41, 81)
+
+
+def _fmt(x, nd=3):
+    if isinstance(x, str):
+        return x
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if isinstance(x, float) and math.isinf(x):
+        return "∞"
+    return f"{x:.{nd}f}"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="write the Markdown here (default: stdout only)")
+    parser.add_argument("--starts", type=int, default=5, help="starting points per solve (default 5)")
+    args = parser.parse_args(argv)
+
+    model = load_model()
+    statics = build_statics(model)
+    params = model.params
+    paper = params.paper_results
+    task = Task.from_params(params)
+    lines = []
+    w = lines.append
+
+    conv = solve(build_problem(model, statics, "converged"), model, statics, task, starts=args.starts)
+    pap = solve(build_problem(model, statics, "paper"), model, statics, task, starts=args.starts)
+    for r in (conv, pap):
+        if not r.success:
+            print(f"warning: {r.formulation} formulation: {r.message}", file=sys.stderr)
+
+    w(f"Paper's case: {task.box_mass} kg box, wrist at z = {task.wrist_z} m, y = {task.wrist_y} m; "
+      f"{args.starts} deterministic starts per formulation.")
+    w("")
+    w("| quantity | paper | paper formulation (11 points) | converged formulation |")
+    w("|---|---|---|---|")
+    w(f"| solver status | SNOPT, {paper['major_iterations']} major iterations | {pap.solver['status']}, {pap.solver['iterations']} it. | {conv.solver['status']}, {conv.solver['iterations']} it. |")
+    w(f"| endurance T (s), optimizer | {paper['endurance_time_s']} | {_fmt(pap.endurance_time_s, 2)} | {_fmt(conv.endurance_time_s, 2)} |")
+    w(f"| T (s), exact re-simulation of the posture | – | {_fmt(pap.resimulated_endurance_time_s, 2)} | {_fmt(conv.resimulated_endurance_time_s, 2)} |")
+    fails_first_paper = min(paper["failure_condition"], key=paper["failure_condition"].get)
+    w(f"| first joint to fail | {fails_first_paper} | {', '.join(pap.co_failing_joints)} | {', '.join(conv.co_failing_joints)} |")
+    for j in task.fatigue_joints:
+        w(f"| angle {j} (rad) | {_fmt(paper['angles_rad'][j])} | {_fmt(pap.q[j])} | {_fmt(conv.q[j])} |")
+    for j in task.fatigue_joints:
+        w(f"| torque {j} (N·m) | {_fmt(paper['torques_N_m'][j], 1)} | {_fmt(pap.torques[j], 1)} | {_fmt(conv.torques[j], 1)} |")
+    for j in task.fatigue_joints:
+        w(f"| target load {j} | – | {_fmt(pap.target_load[j])} | {_fmt(conv.target_load[j])} |")
+    for j in task.fatigue_joints:
+        w(
+            f"| RC(T) − TL(T) {j} | {paper['failure_condition'][j]:.6f} | {pap.failure_condition_optimizer[j]:.6f} (spline), "
+            f"{pap.failure_condition[j]:.6f} (exact) | {conv.failure_condition[j]:.6f} |"
+        )
+    for seg in conv.segment_angles_rad:
+        w(f"| segment angle {seg} (rad) | – | {_fmt(pap.segment_angles_rad[seg])} | {_fmt(conv.segment_angles_rad[seg])} |")
+    w(f"| ZMP z (m) | – | {_fmt(pap.zmp_z_m)} | {_fmt(conv.zmp_z_m)} |")
+    w(f"| wall time of the kept start (s) | {paper['cpu_time_s']} (CPU) | {_fmt(pap.solver['wall_time_s'])} | {_fmt(conv.solver['wall_time_s'])} |")
+    w("")
+    joint_T = ", ".join(f"{j} {_fmt(t, 1)} s" for j, t in sorted(conv.joint_endurance_s.items(), key=lambda kv: kv[1]))
+    w(f"Converged formulation, exact endurance of each joint at the optimal posture: {joint_T}.")
+    w("")
+
+    w("**Refinement of the paper formulation** (control points = grid points + 2, so the knots are the grid; "
+      f"{min(args.starts, 3)} starts each):")
+    w("")
+    w("| collocation points | control points | T optimizer (s) | T re-simulated (s) | first to fail | status | wall time (s) |")
+    w("|---|---|---|---|---|---|---|")
+    for n in REFINEMENT:
+        r = solve(build_problem(model, statics, "paper", grid_points=n, control_points=n + 2), model, statics, task,
+                  starts=min(args.starts, 3))
+        status = r.solver["status"] if r.success else f"FAILED: {r.message}"
+        w(f"| {n} | {n + 2} | {_fmt(r.endurance_time_s, 2)} | {_fmt(r.resimulated_endurance_time_s, 2)} | "
+          f"{r.failing_joint} | {status} | {_fmt(r.solver['wall_time_s'])} |")
+    w(f"| exact (converged) | – | {_fmt(conv.endurance_time_s, 2)} | {_fmt(conv.resimulated_endurance_time_s, 2)} | "
+      f"{conv.failing_joint} | {conv.solver['status']} | {_fmt(conv.solver['wall_time_s'])} |")
+    w("")
+
+    w("**The paper's own Table 6 torques, simulated exactly** (Eq. 8–14, constant load, M_A(0) = 1):")
+    w("")
+    w("| joint | torque (N·m) | target load | exact endurance (s) |")
+    w("|---|---|---|---|")
+    sims = joint_endurance_times(paper["torques_N_m"], params)
+    for j, (tl, t) in sorted(sims.items(), key=lambda kv: kv[1][1]):
+        w(f"| {j} | {paper['torques_N_m'][j]} | {tl:.3f} | {_fmt(t, 2)} |")
+    first = min(sims, key=lambda j: sims[j][1])
+    w("")
+    w(f"Held exactly, the paper's torques fail first at the **{first}** after {_fmt(sims[first][1], 2)} s, "
+      f"not at the elbow after {paper['endurance_time_s']} s.")
+    w("")
+
+    # can the Table 6 angles put the wrist at the box? q3 is free within Table 4, q7 follows from flat feet
+    ang = paper["angles_rad"]
+    lo, hi = model.limits()
+    k3 = model.index("global_rotation")
+    best = None
+    for q3 in np.linspace(lo[k3], hi[k3], 2001):
+        d = dict(ang, global_rotation=q3, hip=-ang["knee"] - ang["ankle"] - q3)
+        st = statics.evaluate(feet_on_ground_posture(model, d), task.box_mass)
+        err = math.hypot(st.frames["wrist"]["z"] - task.wrist_z, st.frames["wrist"]["y"] - task.wrist_y)
+        if best is None or err < best[0]:
+            best = (err, q3, st)
+    err, q3, st = best
+    w(f"**Consistency of Table 6 with the paper's wrist constraint.** With the Table 6 angles, flat feet "
+      f"(q7 = −q8 − q9 − q3) and q3 anywhere in its Table 4 range, the wrist comes no closer than "
+      f"{err * 100:.1f} cm to the box position (best q3 = {math.degrees(q3):.1f}°, wrist at "
+      f"z = {st.frames['wrist']['z']:.3f} m, y = {st.frames['wrist']['y']:.3f} m).")
+
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        args.out.write_text(text, encoding="utf-8")
+        print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
