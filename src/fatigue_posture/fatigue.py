@@ -1092,13 +1092,29 @@ def simulate_time_varying(
             events = [(_event(g_ma, +1, t), "ma"), (_event(g_rc, -1, t), "rc")]
         else:
             events = [(_event(g_rc, +1, t), "rc"), (_event(g_ma, +1, t), "ma")]
-        sol = solve_ivp(_regime_rhs(regime, TL, p), (t, t_end), y, events=[e for e, _ in events], **kw)
+        rhs = _regime_rhs(regime, TL, p)
+        evs = [e for e, _ in events]
+        sol = solve_ivp(rhs, (t, t_end), y, events=evs, **kw)
         if not sol.success:  # pragma: no cover
             raise RuntimeError(f"solve_ivp failed: {sol.message}")
+        regimes.append(regime)
+        if sol.status == 1:
+            # The event was located on the step's interpolant, which is less accurate
+            # than the step itself: redo the last step in >= 16 substeps and relocate.
+            t_prev, y_prev, t_ev = float(sol.t[-2]), sol.y[:, -2], float(sol.t[-1])
+            h = t_ev - t_prev
+            if h > 0.0:
+                kw2 = dict(kw, max_step=min(max_step, h / 16.0))
+                sol2 = solve_ivp(rhs, (t_prev, min(t_end, t_ev + h)), y_prev, events=evs, **kw2)
+                if sol2.success and sol2.status == 1:
+                    ts.append(sol.t[1:-1])
+                    ys.append(sol.y[:, 1:-1])
+                    dense.append((t, t_prev, sol.sol))
+                    sol = sol2
+                    t = t_prev
         ts.append(sol.t[1:])
         ys.append(sol.y[:, 1:])
         dense.append((t, float(sol.t[-1]), sol.sol))
-        regimes.append(regime)
         if sol.status != 1:
             break
         fired = min(

@@ -112,6 +112,16 @@ class Task:
         )
         return replace(base, **overrides) if overrides else base
 
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "Task":
+        """Inverse of ``dataclasses.asdict`` (as stored in a result's ``inputs["task"]``)."""
+        d = dict(data)
+        d["fatigue"] = {k: tuple(v) for k, v in d["fatigue"].items()}
+        d["initial_state"] = tuple(d["initial_state"])
+        d["support"] = tuple(d["support"])
+        d["lower_body_reference"] = dict(d["lower_body_reference"])
+        return cls(**d)
+
     @property
     def fatigue_joints(self) -> tuple[str, ...]:
         return tuple(self.fatigue)

@@ -24,9 +24,10 @@ from .problem import BuiltProblem, Task
 from .results import SolveResult
 from .statics import Statics, feet_on_ground_posture
 
-__all__ = ["solve", "initial_guess", "resimulate"]
+__all__ = ["solve", "initial_guess", "resimulate", "fatigue_histories"]
 
 _FEAS_TOL = 1e-6  # constraint violation accepted as feasible (scaled units of each group)
+_TL_MIN = 1e-12  # smallest target load passed to the exact simulator
 _CO_FAIL_REL = 1e-4  # joints failing within 0.01 % of the first are reported as failing together
 
 
@@ -83,8 +84,6 @@ def _fitted_control_points(problem, model, task, q, T, P):
     for i, j in enumerate(problem.fatigue_joints):
         k = model.index(j)
         sim = resimulate(task, j, float(target_load(tau[k], lo[k], hi[k])))
-        if sim is None:
-            continue
         tr = sim.sample(t, continue_past_failure=True)
         fit = fit_control_points(t, np.column_stack([tr.MR, tr.MA, tr.MF]), T, m, problem.spline["degree"])
         fit = np.clip(fit, 0.0, 1.0)
@@ -151,12 +150,14 @@ def _diagnose(problem, model, statics, task, summary, viol) -> str:
 
 
 def resimulate(task: Task, joint: str, TL: float):
-    """Exact 3CC solution of one joint under the constant load ``TL`` (None when TL ≤ 0)."""
-    if not TL > 0:
-        return None
+    """Exact 3CC solution of one joint under the constant load ``TL``.
+
+    Eq. 14 gives TL ≥ 0; an unloaded joint (TL = 0, outside the simulator's
+    (0, 1]) is simulated at TL = 1e-12, which it holds forever.
+    """
     F, R = task.fatigue[joint]
     p = ThreeCompartmentParams(F=F, R=R, L_D=task.L_D, L_R=task.L_R, joint=joint)
-    return simulate_constant_load(min(TL, 1.0), p, tuple(task.initial_state))
+    return simulate_constant_load(min(max(TL, _TL_MIN), 1.0), p, tuple(task.initial_state))
 
 
 def solve(
@@ -231,10 +232,6 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
         k = model.index(j)
         tl[j] = float(target_load(st.torques[j], lo[k], hi[k]))
         sim = resimulate(task, j, tl[j])
-        if sim is None:
-            joint_T[j] = math.inf
-            fc[j] = 1.0 - tl[j]
-            continue
         joint_T[j] = sim.endurance_time_s
         tr = sim.sample([T], continue_past_failure=True)
         fc[j] = float(tr.RC[0] - tl[j])
@@ -297,3 +294,28 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
         inputs=inputs,
         spline=spline,
     )
+
+
+def fatigue_histories(result: SolveResult, n: int = 600, t_end: float | None = None) -> dict:
+    """Exact compartment histories of every fatigue joint of a result (for plots and animations).
+
+    Args:
+        result: a solve result (its ``inputs["task"]`` gives the fatigue parameters).
+        n: samples on [0, t_end] (switch times are added).
+        t_end: s; default the optimizer's endurance time T.
+
+    Returns:
+        joint → :class:`fatigue_posture.fatigue.Trajectory` (``t``, ``MR``, ``MA``, ``MF``,
+        ``RC``), plus the constant target load under key ``(joint, "TL")``.
+    """
+    from .problem import Task
+
+    task = Task.from_dict(result.inputs["task"])
+    t_end = result.endurance_time_s if t_end is None else t_end
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"cannot sample histories up to t_end = {t_end} s")
+    out = {}
+    for joint, tl in result.target_load.items():
+        out[joint] = resimulate(task, joint, tl).dense(n, t_end, continue_past_failure=True)
+        out[(joint, "TL")] = tl
+    return out
