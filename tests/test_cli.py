@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from fatigue_posture.cli import main
@@ -119,3 +120,41 @@ def test_solve_help_names_units_and_defaults(capsys):
         main(["solve", "--help"])
     text = capsys.readouterr().out
     assert "kg" in text and "25.5" in text and "m (default: 0.4 1.05)" in text
+
+
+def test_simulate_prints_endurance_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    assert main(["simulate", "--joint", "elbow", "--target-load", "0.8", "--json", str(out)]) == 0
+    assert "endurance time" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert set(data) >= {"joint", "target_load", "initial", "endurance_time_s", "t", "MR", "MA", "MF"}
+    assert len(data["t"]) > 500 and data["t"][-1] == pytest.approx(data["endurance_time_s"])
+    mr, ma, mf = (np.array(data[k]) for k in ("MR", "MA", "MF"))
+    np.testing.assert_allclose(mr + ma + mf, 1.0, atol=1e-12)
+    # at the endurance time the residual capacity has fallen to the target load
+    assert mr[-1] + ma[-1] == pytest.approx(0.8, abs=1e-9)
+
+
+def test_simulate_says_when_the_load_is_held_forever(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    assert main(["simulate", "--joint", "spine", "--target-load", "0.05", "--initial", "rest", "--json", str(out)]) == 0
+    assert "held forever" in capsys.readouterr().out
+    assert json.loads(out.read_text())["endurance_time_s"] == "inf"
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["simulate", "--joint", "hip", "--target-load", "0.5"], "valid joints: spine, shoulder, elbow, knee, ankle"),
+        (["simulate", "--joint", "elbow", "--target-load", "0"], "in (0, 1]"),
+        (["simulate", "--joint", "elbow", "--target-load", "1.2"], "in (0, 1]"),
+        (["simulate", "--joint", "elbow", "--target-load", "abc"], "invalid float value"),
+        (["simulate", "--joint", "elbow", "--target-load", "nan"], "in (0, 1]"),
+    ],
+)
+def test_simulate_bad_input(tmp_path, capsys, argv, fragment):
+    out = tmp_path / "s.json"
+    assert main([*argv, "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()

@@ -291,11 +291,11 @@ def test_golden_table6_endurance(table6):
     # (relative difference < 3e-13) against simulate_time_varying (DOP853, rtol 1e-10)
     # and, for the elbow, against the closed form re-derived in this file.
     golden = {
-        "spine": 52.06734848003007,
-        "shoulder": 21.45229883217719,
-        "elbow": 26.17395204498505,
-        "knee": 26.12359303220852,
-        "ankle": 66.79045268882243,
+        "spine": 52.06734848003009,
+        "shoulder": 21.45229883217722,
+        "elbow": 26.173952044984997,
+        "knee": 26.12359303220847,
+        "ankle": 66.79045268882228,
     }
     for name, (p, tl) in table6.items():
         assert endurance_time(tl, p) == pytest.approx(golden[name], rel=1e-10), name
@@ -419,7 +419,9 @@ def test_exact_vs_ivp(p, s, tl):
         assert res.holds_forever and ivp.no_failure_within_horizon and "within horizon" in ivp.status
     else:
         assert ivp.failed
-        assert ivp.endurance_time_s == pytest.approx(e, rel=1e-6, abs=1e-9)
+        # abs 1e-8 s: a start on the RC = TL boundary that departs and returns within
+        # microseconds is a near-tangential crossing, located by solve_ivp only to ~atol/|g'|
+        assert ivp.endurance_time_s == pytest.approx(e, rel=1e-6, abs=1e-8)
         assert res.failed_at_start == ivp.failed_at_start
     tt = ivp.t[ivp.t <= (e if math.isfinite(e) else horizon)]
     ex = res.sample(tt)

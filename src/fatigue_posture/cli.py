@@ -100,6 +100,52 @@ def _cmd_torques(args) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------- simulate
+def _cmd_simulate(args) -> int:
+    from .fatigue import ThreeCompartmentParams, simulate_constant_load
+    from .params import load_parameters
+
+    params = load_parameters()
+    valid = list(params.fatigue.joints)
+    if args.joint not in valid:
+        raise CliError(f"--joint {args.joint!r} has no fatigue parameters; valid joints: {', '.join(valid)}")
+    tl = args.target_load
+    if not (math.isfinite(tl) and 0.0 < tl <= 1.0):
+        raise CliError(f"--target-load must be a fraction of strength in (0, 1], got {tl}")
+    if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0):
+        raise CliError(f"--t-end must be a positive number of seconds, got {args.t_end}")
+    jp = ThreeCompartmentParams.from_parameters(args.joint, params)
+    sim = simulate_constant_load(tl, jp, args.initial, parameters=params)
+    if sim.holds_forever:
+        print(f"{args.joint}: target load {tl:g} can be held forever (RC stays above TL; threshold analysis in the README)")
+    elif sim.failed_at_start:
+        print(f"{args.joint}: target load {tl:g} exceeds the residual capacity at t = 0 (endurance 0 s)")
+    else:
+        print(f"{args.joint}: endurance time {sim.endurance_time_s:.4f} s at target load {tl:g} (initial state: {args.initial})")
+    traj = sim.dense(args.samples, args.t_end, continue_past_failure=args.t_end is not None)
+    if args.json:
+        payload = {
+            "joint": args.joint,
+            "target_load": tl,
+            "initial": args.initial,
+            "endurance_time_s": sim.endurance_time_s if math.isfinite(sim.endurance_time_s) else "inf",
+            "holds_forever": sim.holds_forever,
+            "t": traj.t.tolist(),
+            "MR": traj.MR.tolist(),
+            "MA": traj.MA.tolist(),
+            "MF": traj.MF.tolist(),
+            "units": {"t": "s", "MR": "fraction", "MA": "fraction", "MF": "fraction"},
+        }
+        write_json_atomic(args.json, payload)
+        print(f"wrote {args.json}")
+    if args.plot:
+        from .plots import plot_compartments
+
+        plot_compartments(traj, tl, sim.endurance_time_s, args.joint, args.plot)
+        print(f"wrote {args.plot}")
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------- solve
 def _log(args, text: str, level: int = 1) -> None:
     """Print ``text`` unless --quiet (level 1) / only with --verbose (level 2)."""
@@ -225,6 +271,27 @@ def _build_parser() -> argparse.ArgumentParser:
     t.add_argument("--json", type=Path, metavar="PATH", help="also write the result as JSON (SI units)")
     t.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the human model (default: the bundled paper model)")
     t.set_defaults(func=_cmd_torques)
+
+    f = sub.add_parser(
+        "simulate",
+        help="endurance time of one joint under a constant target load (exact 3CC simulation)",
+        description="Exact three-compartment (3CC) simulation, paper Eq. 8–14, for a constant target load.",
+    )
+    f.add_argument("--joint", required=True, help="fatigue joint: spine, shoulder, elbow, knee or ankle (Table 3)")
+    f.add_argument(
+        "--target-load", type=float, required=True, metavar="TL", help="target load, fraction of strength in (0, 1]"
+    )
+    f.add_argument(
+        "--initial",
+        choices=("active", "rest"),
+        default="active",
+        help="initial state: active = M_A(0) = 1 as in the paper (default); rest = M_R(0) = 1",
+    )
+    f.add_argument("--t-end", type=float, metavar="S", help="simulate until this time, s, past failure if later (default: the endurance time)")
+    f.add_argument("--samples", type=int, default=1001, metavar="N", help="uniform samples in the JSON/plot (default: 1001, plus switch times)")
+    f.add_argument("--json", type=Path, metavar="PATH", help="write t (s), MR, MA, MF as JSON")
+    f.add_argument("--plot", type=Path, metavar="PNG", help="plot the compartments, RC and TL (PNG or SVG)")
+    f.set_defaults(func=_cmd_simulate)
 
     s = sub.add_parser(
         "solve",

@@ -45,9 +45,9 @@ All numbers come from :func:`fatigue_posture.params.load_parameters`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Callable, Iterable, Mapping, Sequence, Union
+from typing import Callable, Mapping, Sequence, Union
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -415,38 +415,44 @@ class _Signal:
     kind 1 (repeated eigenvalue l1):     ``c + (p1 + p2 s) e^{l1 s}``
     kind 2 (complex ``l1 ± i l2``):      ``c + e^{l1 s} (p1 cos(l2 s) + p2 sin(l2 s))``
 
-    All ``l1 < 0`` (the 3CC regimes are stable), so ``g(∞) = c``.
+    All ``l1 < 0`` (the 3CC regimes are stable), so ``g(∞) = c``. It is
+    evaluated as ``g0 + p1·expm1(l1 s) + …`` with the exact start value ``g0``
+    (taken from the state, not from ``c + p1 + p2``), which avoids the
+    cancellation of large ``c`` and ``p`` (e.g. ``f∞ = F a∞/R ≫ 1``) at small ``s``.
     """
 
-    __slots__ = ("kind", "c", "p1", "p2", "l1", "l2")
+    __slots__ = ("kind", "g0", "c", "p1", "p2", "l1", "l2")
 
-    def __init__(self, kind: int, c: float, p1: float, p2: float, l1: float, l2: float):
-        self.kind, self.c, self.p1, self.p2, self.l1, self.l2 = kind, c, p1, p2, l1, l2
+    def __init__(self, kind: int, g0: float, c: float, p1: float, p2: float, l1: float, l2: float):
+        self.kind, self.g0, self.c, self.p1, self.p2, self.l1, self.l2 = kind, g0, c, p1, p2, l1, l2
 
     def combine(self, other: "_Signal", wa: float, wb: float, w0: float) -> "_Signal":
         """``wa·self + wb·other + w0`` (both from the same system, so same modes)."""
         return _Signal(
-            self.kind, wa * self.c + wb * other.c + w0, wa * self.p1 + wb * other.p1,
-            wa * self.p2 + wb * other.p2, self.l1, self.l2,
+            self.kind, wa * self.g0 + wb * other.g0 + w0, wa * self.c + wb * other.c + w0,
+            wa * self.p1 + wb * other.p1, wa * self.p2 + wb * other.p2, self.l1, self.l2,
         )
 
     def __call__(self, s: float) -> float:
         k = self.kind
         if k == 0:
-            return self.c + self.p1 * math.exp(self.l1 * s) + self.p2 * math.exp(self.l2 * s)
+            return self.g0 + self.p1 * math.expm1(self.l1 * s) + self.p2 * math.expm1(self.l2 * s)
         if k == 1:
-            return self.c + (self.p1 + self.p2 * s) * math.exp(self.l1 * s)
+            return self.g0 + self.p1 * math.expm1(self.l1 * s) + self.p2 * s * math.exp(self.l1 * s)
         w = self.l2 * s
-        return self.c + math.exp(self.l1 * s) * (self.p1 * math.cos(w) + self.p2 * math.sin(w))
+        e = math.expm1(self.l1 * s)
+        cos_m1 = -2.0 * math.sin(0.5 * w) ** 2
+        return self.g0 + self.p1 * (e * math.cos(w) + cos_m1) + self.p2 * (e + 1.0) * math.sin(w)
 
     def array(self, s: np.ndarray) -> np.ndarray:
         k = self.kind
         if k == 0:
-            return self.c + self.p1 * np.exp(self.l1 * s) + self.p2 * np.exp(self.l2 * s)
+            return self.g0 + self.p1 * np.expm1(self.l1 * s) + self.p2 * np.expm1(self.l2 * s)
         if k == 1:
-            return self.c + (self.p1 + self.p2 * s) * np.exp(self.l1 * s)
+            return self.g0 + self.p1 * np.expm1(self.l1 * s) + self.p2 * s * np.exp(self.l1 * s)
         w = self.l2 * s
-        return self.c + np.exp(self.l1 * s) * (self.p1 * np.cos(w) + self.p2 * np.sin(w))
+        e = np.expm1(self.l1 * s)
+        return self.g0 + self.p1 * (e * np.cos(w) - 2.0 * np.sin(0.5 * w) ** 2) + self.p2 * (e + 1.0) * np.sin(w)
 
     def critical_points(self, s_max: float) -> list[float]:
         """The zeros of ``g'`` in ``(0, s_max)``, ascending (``g`` is monotone between them).
@@ -504,30 +510,32 @@ def _first_up_crossing(g: _Signal, s_max: float = math.inf) -> float | None:
     (xtol 1e-13 s). Past the last critical point ``g`` tends monotonically to
     ``c``: a crossing exists iff ``c > 0``, bracketed by doubling. Returns
     ``None`` if ``g`` never becomes positive (touching 0 is not a crossing).
+    Values within the rounding level ``tol = 4e-16 (|g0| + |p1| + |p2|)`` of
+    zero count as zero, so rounding noise next to a boundary the segment
+    starts on is not taken for a crossing.
     """
     if g.kind == 2 and math.isinf(s_max):
         s_max = g.horizon()
+    tol = 4e-16 * (abs(g.g0) + abs(g.p1) + abs(g.p2))
     crit = g.critical_points(s_max)
     if not math.isinf(s_max):
         crit.append(s_max)
     a, ga = 0.0, g(0.0)
-    if ga > 0.0:  # rounding above a boundary we start on: leaving at once only if g increases
-        ga = 0.0
     for b in crit:
         gb = g(b)
-        if gb > 0.0:
-            if ga >= 0.0:
+        if gb > tol:
+            if ga >= 0.0:  # on the boundary (up to rounding) and rising: leaving at once
                 return a
             return brentq(g, a, b, xtol=1e-13, rtol=1e-15)
         a, ga = b, gb
-    if not math.isinf(s_max) or g.c <= 0.0:
+    if not math.isinf(s_max) or g.c <= tol:
         return None
     # monotone tail from a towards c > 0
     step = 1.0 / min(abs(g.l1), abs(g.l2) if g.kind == 0 else abs(g.l1))
     b = a + step
     gb = g(b)
     for _ in range(2000):
-        if gb > 0.0:
+        if gb > tol:
             break
         a, ga = b, gb
         step *= 2.0
@@ -565,7 +573,7 @@ def _affine_solution(a11, a12, a21, a22, b1, b2, x1, x2) -> tuple[_Signal, _Sign
             sigma, omega = -h, math.sqrt(-disc)
             q1 = ((a11 + sigma) * d1 + a12 * d2) / omega
             q2 = (a21 * d1 + (a22 + sigma) * d2) / omega
-            return _Signal(2, c1, d1, q1, -sigma, omega), _Signal(2, c2, d2, q2, -sigma, omega)
+            return _Signal(2, x1, c1, d1, q1, -sigma, omega), _Signal(2, x2, c2, d2, q2, -sigma, omega)
         else:
             l1 = l2 = h
             kind = 1
@@ -575,10 +583,10 @@ def _affine_solution(a11, a12, a21, a22, b1, b2, x1, x2) -> tuple[_Signal, _Sign
     if kind == 1:
         n1 = (a11 - l1) * d1 + a12 * d2
         n2 = a21 * d1 + (a22 - l1) * d2
-        return _Signal(1, c1, d1, n1, l1, l1), _Signal(1, c2, d2, n2, l1, l1)
+        return _Signal(1, x1, c1, d1, n1, l1, l1), _Signal(1, x2, c2, d2, n2, l1, l1)
     m1 = ((a11 - l2) * d1 + a12 * d2) / (l1 - l2)
     m2 = (a21 * d1 + (a22 - l2) * d2) / (l1 - l2)
-    return _Signal(0, c1, m1, d1 - m1, l1, l2), _Signal(0, c2, m2, d2 - m2, l1, l2)
+    return _Signal(0, x1, c1, m1, d1 - m1, l1, l2), _Signal(0, x2, c2, m2, d2 - m2, l1, l2)
 
 
 class _Segment:
@@ -600,8 +608,24 @@ def _regime_system(regime: Regime, TL: float, p: ThreeCompartmentParams):
     return (-(p.L_D + p.F), -p.L_D, p.F, -p.R, p.L_D, 0.0)
 
 
+def _leaves_downward(ma: float, mf: float, TL: float, p: ThreeCompartmentParams, dtl: float = 0.0, d2tl: float = 0.0) -> bool:
+    """On ``RC = TL`` (with ``M_A < TL``): does ``RC - TL`` decrease, i.e. is regime 12 entered?
+
+    Decided by the first non-zero of ``(RC - TL)' = R M_F - F M_A - TL'`` and
+    ``(RC - TL)'' = -(F M_A' - R M_F') - TL''`` with ``M_A' = L_D M_R - F M_A``
+    (``C`` is the same on both sides of the boundary) and ``M_F' = F M_A - R M_F``.
+    """
+    d1 = p.R * mf - p.F * ma - dtl
+    if d1 != 0.0:
+        return d1 < 0.0
+    mr = TL - ma
+    dma = p.L_D * mr - p.F * ma
+    dmf = p.F * ma - p.R * mf
+    return -(p.F * dma - p.R * dmf) - d2tl < 0.0
+
+
 def _classify(ma: float, mf: float, TL: float, p: ThreeCompartmentParams) -> Regime:
-    """Regime of a state; on the 11|12 boundary the direction of ``RC' = R M_F - F M_A`` decides."""
+    """Regime of a state; on the 11|12 boundary the direction of ``RC - TL`` decides."""
     if ma >= TL:
         return Regime.RELAX
     g = (1.0 - mf) - TL  # RC - TL
@@ -609,7 +633,7 @@ def _classify(ma: float, mf: float, TL: float, p: ThreeCompartmentParams) -> Reg
         return Regime.DEVELOP
     if g < -_BOUNDARY_TOL:
         return Regime.EXHAUSTED
-    return Regime.EXHAUSTED if p.R * mf - p.F * ma < 0.0 else Regime.DEVELOP
+    return Regime.EXHAUSTED if _leaves_downward(ma, mf, TL, p) else Regime.DEVELOP
 
 
 def _next_segment(regime: Regime, t0: float, ma0: float, mf0: float, TL: float, p: ThreeCompartmentParams):
@@ -882,11 +906,11 @@ class TimeVaryingResult:
         regimes: regime of each integrated segment (empty with smoothing).
     """
 
-    t: np.ndarray
-    MR: np.ndarray
-    MA: np.ndarray
-    MF: np.ndarray
-    TL: np.ndarray
+    t: np.ndarray = field(repr=False)
+    MR: np.ndarray = field(repr=False)
+    MA: np.ndarray = field(repr=False)
+    MF: np.ndarray = field(repr=False)
+    TL: np.ndarray = field(repr=False)
     endurance_time_s: float | None
     failed: bool
     failed_at_start: bool
@@ -894,7 +918,7 @@ class TimeVaryingResult:
     switch_times: tuple[float, ...]
     switch_regimes: tuple[tuple[Regime, Regime], ...]
     regimes: tuple[Regime, ...]
-    _dense: tuple = ()
+    _dense: tuple = field(default=(), repr=False)
 
     @property
     def RC(self) -> np.ndarray:
@@ -1059,21 +1083,25 @@ def simulate_time_varying(
             dense.append((0.0, 0.0, lambda t: y0))
         return _tv_result(ts, ys, dense, TL, endurance, failed_at_start, t_end, switches, switch_regimes, regimes)
 
-    def classify(t, y) -> Regime:
+    def classify(t, y, below: bool = False) -> Regime:
+        """Regime at (t, y); ``below``: M_A is known to be leaving TL downwards."""
         mr, ma, mf = y
         tl = TL(t)
-        if ma > tl:
-            return Regime.RELAX
         h = 1e-7 * max(1.0, t)
         dtl = (TL(t + h) - tl) / h
-        if ma == tl and -p.F * tl - dtl >= 0.0:  # C = 0 on the boundary: M_A' = -F TL
-            return Regime.RELAX
+        if not below:
+            if ma > tl:
+                return Regime.RELAX
+            if ma == tl and -p.F * tl - dtl >= 0.0:  # C = 0 on the boundary: M_A' = -F TL
+                return Regime.RELAX
         g = mr + ma - tl
         if g > _BOUNDARY_TOL:
             return Regime.DEVELOP
         if g < -_BOUNDARY_TOL:
             return Regime.EXHAUSTED
-        return Regime.EXHAUSTED if p.R * mf - p.F * ma - dtl < 0.0 else Regime.DEVELOP
+        h2 = 1e-4 * max(1.0, t)
+        d2tl = (TL(t + 2 * h2) - 2 * TL(t + h2) + tl) / h2**2
+        return Regime.EXHAUSTED if _leaves_downward(ma, mf, tl, p, dtl, d2tl) else Regime.DEVELOP
 
     t, y = 0.0, y0
     regime = classify(t, y)
@@ -1123,7 +1151,7 @@ def simulate_time_varying(
         )
         t, tag, y = fired
         if regime == Regime.RELAX:
-            new = Regime.EXHAUSTED if y[0] <= _BOUNDARY_TOL and p.R * y[2] - p.F * y[1] < 0.0 else Regime.DEVELOP
+            new = classify(t, y, below=True)
         elif regime == Regime.DEVELOP:
             new = Regime.RELAX if tag == "ma" else Regime.EXHAUSTED
         else:
