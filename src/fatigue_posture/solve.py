@@ -18,11 +18,11 @@ from typing import Callable
 
 import numpy as np
 
-from .fatigue import ThreeCompartmentParams, simulate_constant_load
+from .fatigue import ThreeCompartmentParams, simulate_constant_load, target_load
 from .model import HumanModel
 from .problem import BuiltProblem, Task
 from .results import SolveResult
-from .statics import Statics, feet_on_ground_posture
+from .statics import Statics, build_statics, feet_on_ground_posture
 
 __all__ = ["solve", "initial_guess", "resimulate", "fatigue_histories"]
 
@@ -31,7 +31,9 @@ _TL_MIN = 1e-12  # smallest target load passed to the exact simulator
 _CO_FAIL_REL = 1e-4  # joints failing within 0.01 % of the first are reported as failing together
 
 
-def initial_guess(problem: BuiltProblem, model: HumanModel, task: Task, start: int, seed: int = 0) -> np.ndarray:
+def initial_guess(
+    problem: BuiltProblem, model: HumanModel, task: Task, start: int, seed: int = 0, statics: Statics | None = None
+) -> np.ndarray:
     """Deterministic starting point ``start`` (0 = the paper's, Section 4.2).
 
     Start 0: q = 0, M_A = 0.6, M_R = 0.4, M_F = 0 on every control point,
@@ -64,18 +66,15 @@ def initial_guess(problem: BuiltProblem, model: HumanModel, task: Task, start: i
         P[:, n : 2 * n] = disc.initial_guess_MA
         P[:, 2 * n :] = disc.initial_guess_MF
         if start > 0:
-            P = _fitted_control_points(problem, model, task, x0[:nq], T, P)
+            P = _fitted_control_points(problem, model, statics or build_statics(model), task, x0[:nq], T, P)
         x0[nq:-1] = P.ravel(order="F")
     return x0
 
 
-def _fitted_control_points(problem, model, task, q, T, P):
+def _fitted_control_points(problem, model, statics, task, q, T, P):
     """Control points fitted to the exact 3CC solution of posture ``q`` over [0, T]."""
-    from .fatigue import target_load
     from .splines import fit_control_points
-    from .statics import build_statics
 
-    statics = build_statics(model)
     tau = np.asarray(statics.statics(q, task.box_mass)[0]).ravel()
     lo, hi = model.torque_limits()
     n = len(problem.fatigue_joints)
@@ -191,7 +190,7 @@ def solve(
     lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
     runs = []
     for k in range(starts):
-        x0 = initial_guess(problem, model, task, k, seed)
+        x0 = initial_guess(problem, model, task, k, seed, statics)
         t0 = time.perf_counter()
         sol = problem.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         wall = time.perf_counter() - t0
@@ -225,8 +224,6 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
     T = float(T[0])
     st = statics.evaluate(q_vec, task.box_mass)
     lo, hi = model.torque_limits()
-    from .fatigue import target_load
-
     joint_T, tl, fc = {}, {}, {}
     for j in problem.fatigue_joints:
         k = model.index(j)
