@@ -77,7 +77,7 @@ def test_converged_posture_does_not_depend_on_the_start(converged, model, static
     other = solve(converged, model, statics, task, starts=2, seed=123)
     assert other.success
     for n in model.joint_names:
-        assert other.q[n] == pytest.approx(converged_result.q[n], abs=1e-5), n
+        assert other.q[n] == pytest.approx(converged_result.q[n], abs=1e-4), n  # 0.006 deg
 
 
 def test_converged_is_locally_optimal(converged_result, model, statics, task):

@@ -237,13 +237,93 @@ def _cmd_solve(args) -> int:
     if not args.quiet:
         _print_tables(result, model.params)
     if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        path = result.save(args.out / "result.json")
-        _log(args, f"wrote {path}")
+        _write_outputs(args, result)
     if args.json:
         result.save(args.json)
         _log(args, f"wrote {args.json}")
     return EXIT_OK if result.success else (EXIT_OK if args.allow_failure else EXIT_NO_RESULT)
+
+
+def _write_outputs(args, result) -> None:
+    """``--out DIR``: result.json, the plots and the offline viewer page."""
+    from .plots import write_plots
+    from .viewer import write_static_html
+
+    out = args.out
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [result.save(out / "result.json")]
+    paths += write_plots(result, out, allow_failure=args.allow_failure)
+    paths.append(write_static_html(result, out / "viewer.html"))
+    for p in paths:
+        _log(args, f"wrote {p}", level=2)
+    _log(args, f"wrote {len(paths)} files to {out}/ (result.json, plots, viewer.html)")
+
+
+# ---------------------------------------------------------------- plot / show
+def _load_result_arg(path):
+    from .results import load_result
+
+    if path is None:
+        return None
+    return load_result(path)
+
+
+def _cmd_plot(args) -> int:
+    from .plots import write_plots
+
+    result = _load_result_arg(args.result)
+    try:
+        paths = write_plots(result, args.out, allow_failure=args.allow_failure)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    for p in paths:
+        print(f"wrote {p}")
+    return EXIT_OK
+
+
+def _solve_default(args):
+    """The paper's case, converged formulation (for ``show`` without a result file)."""
+    from .model import load_model
+    from .problem import Task, build_problem
+    from .solve import solve
+    from .statics import build_statics
+
+    model = load_model()
+    statics = build_statics(model)
+    print("no result file given: solving the paper's case (converged formulation) first", flush=True)
+    return solve(build_problem(model, statics, "converged"), model, statics, Task.from_params(model.params), starts=4)
+
+
+def _cmd_show(args) -> int:
+    import time
+
+    from .plots import check_plottable
+    from .viewer import serve, write_static_html
+
+    result = _load_result_arg(args.result) or _solve_default(args)
+    try:
+        check_plottable(result, args.allow_failure)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if args.html:
+        write_static_html(result, args.html)
+        print(f"wrote {args.html} (self-contained, opens offline)")
+        if args.no_serve:
+            return EXIT_OK
+    viewer, url = serve(result, open_browser=args.open)
+    print(f"Meshcat viewer: {url}  (Ctrl-C to stop)", flush=True)
+    try:
+        while viewer.running:
+            time.sleep(0.5)
+        print("fatigue-posture: the meshcat server stopped", file=sys.stderr)
+        return EXIT_NO_RESULT
+    except KeyboardInterrupt:
+        print("stopped")
+        return EXIT_OK
+    finally:
+        viewer.close()
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -308,12 +388,14 @@ def _build_parser() -> argparse.ArgumentParser:
         default="converged",
         help="paper: B-spline collocation as in the paper; converged: exact 3CC reduction (default)",
     )
-    s.add_argument("--starts", type=int, default=1, metavar="N", help="deterministic starting points (default: 1)")
+    s.add_argument("--starts", type=int, default=4, metavar="N", help="deterministic starting points, the first is the paper's guess (default: 4)")
     s.add_argument("--seed", type=int, default=0, help="seed of the extra starting points (default: 0)")
     s.add_argument("--grid-points", type=int, metavar="N", help="paper formulation: collocation points (default: 11)")
     s.add_argument("--control-points", type=int, metavar="N", help="paper formulation: B-spline control points (default: 13)")
     s.add_argument("--json", type=Path, metavar="PATH", help="write the result JSON here")
-    s.add_argument("--out", type=Path, metavar="DIR", help="write result.json (and plots) into this directory")
+    s.add_argument(
+        "--out", type=Path, metavar="DIR", help="write result.json, the plots (PNG, SVG) and viewer.html into this directory"
+    )
     s.add_argument(
         "--allow-failure", action="store_true", help="exit 0 and write files even if the solve did not converge"
     )
@@ -322,6 +404,29 @@ def _build_parser() -> argparse.ArgumentParser:
     verbosity.add_argument("--quiet", action="store_true", help="print nothing but errors")
     verbosity.add_argument("--verbose", action="store_true", help="print every start's status")
     s.set_defaults(func=_cmd_solve)
+
+    p = sub.add_parser(
+        "plot",
+        help="plots of a result: fatigue curves (Figs. 4–8), posture (Fig. 3), summary",
+        description="Write fatigue.png/.svg, fatigue_<joint>.png, posture.png/.svg and summary.png for a result JSON.",
+    )
+    p.add_argument("result", type=Path, metavar="RESULT.json", help="a result written by 'solve --json' or 'solve --out'")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--allow-failure", action="store_true", help="plot an unconverged result (titled NOT CONVERGED)")
+    p.set_defaults(func=_cmd_plot)
+
+    v = sub.add_parser(
+        "show",
+        help="open a result in the Meshcat viewer (browser)",
+        description="Serve the posture and the fatigue animation with Meshcat on http://127.0.0.1:7000/static/ "
+        "(or the next free port) until interrupted.",
+    )
+    v.add_argument("result", type=Path, nargs="?", metavar="RESULT.json", help="result JSON (default: solve the paper's case first)")
+    v.add_argument("--html", type=Path, metavar="PATH", help="also write a self-contained static page (opens offline)")
+    v.add_argument("--no-serve", action="store_true", help="with --html: write the page and exit without serving")
+    v.add_argument("--open", action="store_true", help="open the URL in the default web browser")
+    v.add_argument("--allow-failure", action="store_true", help="show an unconverged result")
+    v.set_defaults(func=_cmd_show)
     return parser
 
 

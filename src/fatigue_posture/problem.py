@@ -52,6 +52,8 @@ __all__ = [
     "failure_margin",
     "FORMULATIONS",
     "FeasibilityStage",
+    "build_forever_problem",
+    "infinite_endurance_limit",
     "build_feasibility_stages",
     "FATIGUE_JOINTS_DEFAULT",
 ]
@@ -217,7 +219,10 @@ class BuiltProblem:
         groups: constraint group name → (slice into g, description with the
             paper's equation), used to name the constraint that cannot be met.
         fatigue_joints: fatigue joints in the order used by the NLP.
-        unpack: Function x → (q, T).
+        unpack: Function x → (q, T) (T in s).
+        log_T: the last design variable is ln T (converged) rather than T.
+        T_bounds: (lower, upper) bound of T, s; a solution at the upper bound
+            means "held at least that long".
         spline: for ``"paper"``: dict with ``m`` (control points) and the grid.
         builder_args: the arguments that built it.
     """
@@ -233,9 +238,12 @@ class BuiltProblem:
     fatigue_joints: tuple[str, ...]
     unpack: ca.Function
     g_function: ca.Function
+    log_T: bool = False
+    T_bounds: tuple[float, float] = (_T_MIN_S, _T_MAX_S)
     spline: dict = field(default_factory=dict)
     builder_args: dict = field(default_factory=dict)
     feasibility_stages: list = field(default_factory=list, repr=False)
+    forever: dict = field(default_factory=dict, repr=False)
 
     def bounds_for(self, model: HumanModel, task: Task) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Variable and constraint bounds for ``task`` (lower-body ranges, support)."""
@@ -296,6 +304,47 @@ def build_feasibility_stages(model: HumanModel, statics: Statics) -> list[Feasib
         )
         stages.append(FeasibilityStage(added, reason, solver, lbg, ubg, index))
     return stages
+
+
+def infinite_endurance_limit(F, R, L_D):
+    """Target load below which a constant load is held forever (CasADi or float).
+
+    In the Eq. 11 steady state M_A* = L_D·TL/(L_D + F) and M_F* = F·M_A*/R;
+    the joint never fails when M_F* < 1 − TL, i.e.
+    TL < TL_c = R (L_D + F) / (R (L_D + F) + F L_D).
+    """
+    return R * (L_D + F) / (R * (L_D + F) + F * L_D)
+
+
+def build_forever_problem(model: HumanModel, statics: Statics, fatigue_joints: Sequence[str]) -> dict:
+    """NLP over (q, δ): maximize δ s.t. the posture constraints and TL_i ≤ (1 − δ) TL_c,i for every joint.
+
+    δ > 0 at the optimum means some posture keeps every fatigue joint below
+    its infinite-endurance limit: the task can be held forever (confirmed by
+    the exact simulator before it is reported). Parameters as in
+    :meth:`Task.parameter_vector`.
+    """
+    n = len(fatigue_joints)
+    par = ca.SX.sym("p", 8 + 2 * n)
+    q = ca.SX.sym("q", model.nq)
+    delta = ca.SX.sym("delta")
+    tau, groups = _posture_constraints(model, statics, q, par[0], par[1], par[2])
+    lo_t, hi_t = model.torque_limits()
+    rows = []
+    for i, j in enumerate(fatigue_joints):
+        k = model.index(j)
+        tl = target_load_casadi(tau[k], lo_t[k], hi_t[k])
+        rows.append(tl - (1 - delta) * infinite_endurance_limit(par[8 + 2 * i], par[9 + 2 * i], par[3]))
+    groups.append(("forever", ca.vertcat(*rows), -np.inf, 0.0, "every target load below its endurance limit"))
+    g, lbg, ubg, index = _stack(groups)
+    x = ca.vertcat(q, delta)
+    solver = ca.nlpsol(
+        "forever",
+        "ipopt",
+        {"x": x, "p": par, "f": -delta + _regularization(model, q, 1e-6), "g": g},
+        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-9, "ipopt.max_iter": 1000},
+    )
+    return {"solver": solver, "lbg": lbg, "ubg": ubg, "groups": index}
 
 
 def _posture_bounds(model: HumanModel, task: Task) -> tuple[np.ndarray, np.ndarray]:
@@ -374,9 +423,10 @@ def build_problem(
         control_points: B-spline control points (default: the paper's 13).
         ipopt_options: extra IPOPT options.
         regularization: weight of the secondary objective q3² + q10² (rad²),
-            relative to T/T_scale; it picks one posture out of the redundant
-            family without changing T measurably.
-        T_scale: s, scaling of the objective −T/T_scale.
+            relative to the main objective (−ln T for ``"converged"``,
+            −T/T_scale for ``"paper"``); it picks one posture out of the
+            redundant family without changing T measurably.
+        T_scale: s, scaling of the paper formulation's objective −T/T_scale.
         bounded_control_points: keep the paper formulation's control points in
             [0, 1] (then, by the convex-hull property, every compartment stays
             in [0, 1] at every t). The paper does not say; False lets the
@@ -403,11 +453,17 @@ def build_problem(
     tau, groups = _posture_constraints(model, statics, q, m, wz, wy)
     TL = [target_load_casadi(tau[model.index(j)], lo_t[model.index(j)], hi_t[model.index(j)]) for j in fatigue_joints]
     spline_info: dict = {}
-    if formulation == "converged":
-        x = ca.vertcat(q, T)
+    log_T = formulation == "converged"
+    if log_T:
+        # design variable ln T: endurance spans 1e-2 … 1e5 s (a light box is held
+        # forever), and max ln T has the same maximizer as max T, well scaled
+        s_T = ca.SX.sym("lnT")
+        T = ca.exp(s_T)
+        x = ca.vertcat(q, s_T)
         margins = ca.vertcat(*[failure_margin(T, TL[i], F[i], R[i], L_D, L_R, MR0, MA0, MF0) for i in range(n)])
         groups.append(("failure_margin", margins, 0.0, np.inf, "residual capacity ≥ target load until T (Eq. 35, 39)"))
-        lbx_extra, ubx_extra = [_T_MIN_S], [_T_MAX_S]
+        lbx_extra, ubx_extra = [math.log(_T_MIN_S)], [math.log(_T_MAX_S)]
+        objective = -s_T
     else:
         from . import splines
 
@@ -445,7 +501,9 @@ def build_problem(
         ubx_extra = [1.0 if bounded_control_points else np.inf] * (mcp * 3 * n) + [_T_MAX_S]
         spline_info = {"control_points": mcp, "grid_points": ngrid, "degree": disc.spline_degree, "fractions": fractions}
     g, lbg, ubg, index = _stack(groups)
-    f = -T / T_scale + _regularization(model, q, regularization)
+    if not log_T:
+        objective = -T / T_scale
+    f = objective + _regularization(model, q, regularization)
     nlp = {"x": x, "p": par, "f": f, "g": g}
     opts = {
         "ipopt.print_level": 0,
@@ -474,6 +532,7 @@ def build_problem(
         fatigue_joints=fatigue_joints,
         unpack=ca.Function("unpack", [x], [q, T], ["x"], ["q", "T"]),
         g_function=ca.Function("g", [x, par], [g], ["x", "p"], ["g"]),
+        log_T=log_T,
         spline=spline_info,
         builder_args={
             "formulation": formulation,

@@ -57,7 +57,7 @@ def initial_guess(
         q = feet_on_ground_posture(model, model.q_dict(q))
         T = rng.uniform(5.0, 60.0)
     x0[:nq] = np.clip(q, lbx[:nq], ubx[:nq])
-    x0[-1] = T
+    x0[-1] = math.log(T) if problem.log_T else T
     if problem.formulation == "paper":
         m = problem.spline["control_points"]
         n = len(problem.fatigue_joints)
@@ -188,6 +188,10 @@ def solve(
         raise ValueError(f"starts must be >= 1, got {starts}")
     p = task.parameter_vector(problem.fatigue_joints)
     lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
+    if problem.log_T:
+        forever = _held_forever(problem, model, statics, task, p, lbx, ubx, lbg, ubg)
+        if forever is not None:
+            return forever
     runs = []
     for k in range(starts):
         x0 = initial_guess(problem, model, task, k, seed, statics)
@@ -197,6 +201,7 @@ def solve(
         stats = problem.solver.stats()
         x = np.asarray(sol["x"]).ravel()
         g = np.asarray(sol["g"]).ravel()
+        T_k = float(problem.unpack(x)[1])
         viol = _violations(problem, g, lbg, ubg)
         worst = max(viol.items(), key=lambda kv: kv[1][0])
         summary = {
@@ -205,7 +210,7 @@ def solve(
             "success": bool(stats["success"]) and worst[1][0] <= _FEAS_TOL,
             "iterations": int(stats["iter_count"]),
             "wall_time_s": wall,
-            "T": float(x[-1]),
+            "T": T_k,
             "max_violation": worst[1][0],
         }
         runs.append((summary, x, viol))
@@ -217,6 +222,52 @@ def solve(
     else:
         summary, x, viol = min(runs, key=lambda r: r[0]["max_violation"])
     return _result(problem, model, statics, task, summary, x, viol, runs)
+
+
+def _held_forever(problem, model, statics, task, p, lbx, ubx, lbg, ubg) -> SolveResult | None:
+    """The converged formulation's first question: can the task be held forever?
+
+    Solves :func:`fatigue_posture.problem.build_forever_problem`; when some
+    posture keeps every target load below its infinite-endurance limit (and
+    the exact simulator confirms every joint holds forever), that posture is
+    the answer, with ``endurance_time_s = inf``. Otherwise returns None and
+    T is maximized as usual.
+    """
+    from .problem import build_forever_problem
+
+    if not problem.forever:
+        problem.forever.update(build_forever_problem(model, statics, problem.fatigue_joints))
+    fp = problem.forever
+    nq = model.nq
+    flbg, fubg = fp["lbg"].copy(), fp["ubg"].copy()
+    zmp = fp["groups"]["zmp"][0]
+    flbg[zmp], fubg[zmp] = task.support
+    q0 = np.clip(feet_on_ground_posture(model, {}), lbx[:nq], ubx[:nq])
+    t0 = time.perf_counter()
+    sol = fp["solver"](
+        x0=np.append(q0, 0.0), p=p, lbx=np.append(lbx[:nq], -1.0), ubx=np.append(ubx[:nq], 1.0), lbg=flbg, ubg=fubg
+    )
+    wall = time.perf_counter() - t0
+    stats = fp["solver"].stats()
+    x = np.asarray(sol["x"]).ravel()
+    g = np.asarray(sol["g"]).ravel()
+    if not stats["success"] or x[-1] <= 1e-6 or np.max(np.maximum(np.maximum(flbg - g, g - fubg), 0)) > _FEAS_TOL:
+        return None
+    q = x[:nq]
+    x_main = np.append(q, math.log(problem.T_bounds[1]))
+    g_main = np.asarray(problem.g_function(x_main, p)).ravel()
+    viol = _violations(problem, g_main, lbg, ubg)
+    summary = {
+        "start": "forever",
+        "status": stats["return_status"],
+        "success": True,
+        "iterations": int(stats["iter_count"]),
+        "wall_time_s": wall,
+        "T": math.inf,
+        "max_violation": max(v[0] for v in viol.values()),
+    }
+    result = _result(problem, model, statics, task, summary, x_main, viol, [(summary, x_main, viol)])
+    return result if math.isinf(result.endurance_time_s) else None
 
 
 def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResult:
@@ -233,7 +284,10 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
         tr = sim.sample([T], continue_past_failure=True)
         fc[j] = float(tr.RC[0] - tl[j])
     resim_T = min(joint_T.values())
-    failing = min(joint_T, key=joint_T.get)
+    at_bound = T >= problem.T_bounds[1] * (1 - 1e-6)
+    if at_bound and math.isinf(resim_T):
+        T = math.inf  # the optimizer stopped at its T bound; the exact simulation holds forever
+    failing = min(joint_T, key=joint_T.get) if math.isfinite(min(joint_T.values())) else ""
     co_failing = sorted(
         (j for j, t in joint_T.items() if t <= resim_T * (1 + _CO_FAIL_REL)), key=joint_T.get
     ) if math.isfinite(resim_T) else []
@@ -250,6 +304,15 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
     success = summary["success"]
     if success:
         together = f" (together with {', '.join(co_failing[1:])})" if len(co_failing) > 1 else ""
+    if success and math.isinf(T):
+        message = "converged: the load can be held forever (every fatigue joint stays below its endurance limit)"
+    elif success and at_bound:
+        success = False
+        message = (
+            f"not an answer: T reached its upper bound {problem.T_bounds[1]:g} s but the exact re-simulation"
+            f" fails at {resim_T:.3f} s"
+        )
+    elif success:
         message = (
             f"converged ({summary['status']}): T = {T:.3f} s, re-simulated {resim_T:.3f} s, "
             f"{failing} fails first{together}"

@@ -1,0 +1,278 @@
+"""Plots of the studies (sweeps, maximum load, Monte Carlo), written as PNG files.
+
+Matplotlib's Agg canvas is used directly (no pyplot, no global backend
+change), so the functions work headless and in worker processes.
+
+* :func:`plot_endurance_vs_parameter` — endurance against a swept parameter
+  (e.g. box mass), log scale, each point marked by the joint that fails
+  first; infeasible cases on the bottom axis, held-forever cases on the top.
+* :func:`plot_endurance_map` — endurance over a grid of wrist positions (any
+  two swept parameters), log colour scale, infeasible cells hatched grey, the
+  failing joint's initial in each cell.
+* :func:`plot_max_load_curve` — maximum box mass against required endurance.
+* :func:`plot_endurance_histogram` — Monte Carlo endurance histogram with
+  percentile lines and the failing-joint frequencies.
+* :func:`plot_sweep` — picks the plot for a sweep's axes.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = [
+    "plot_endurance_vs_parameter",
+    "plot_endurance_vs_mass",
+    "plot_endurance_map",
+    "plot_max_load_curve",
+    "plot_endurance_histogram",
+    "plot_sweep",
+    "JOINT_STYLE",
+]
+
+#: colour and marker per fatigue joint (others get grey circles).
+JOINT_STYLE = {
+    "spine": ("tab:blue", "s"),
+    "shoulder": ("tab:orange", "D"),
+    "elbow": ("tab:red", "o"),
+    "hip": ("tab:purple", "P"),
+    "knee": ("tab:green", "^"),
+    "ankle": ("tab:brown", "v"),
+}
+_LABELS = {
+    "task.box_mass_kg": "box mass (kg)",
+    "task.wrist_z_m": "wrist forward z (m)",
+    "task.wrist_y_m": "wrist height y (m)",
+    "subject.stature_m": "stature (m)",
+    "subject.body_mass_kg": "body mass (kg)",
+}
+
+
+def _label(path: str) -> str:
+    return _LABELS.get(path, path)
+
+
+def _style(joint: str):
+    return JOINT_STYLE.get(joint, ("0.4", "o"))
+
+
+def _save(fig: Figure, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def _rows(rows_or_path) -> list[dict]:
+    if isinstance(rows_or_path, (str, Path)):
+        from .sweep import read_table
+
+        return read_table(rows_or_path)
+    return list(rows_or_path)
+
+
+def _endurance(r: Mapping) -> float:
+    v = r.get("resimulated_endurance_s")
+    return float(v) if v is not None else math.nan
+
+
+def plot_endurance_vs_parameter(rows, path, column: str = "task.box_mass_kg", title: str | None = None) -> Path:
+    """Endurance (exact re-simulation) against ``column``; marker = failing joint.
+
+    Args:
+        rows: results-table rows (:func:`fatigue_posture.sweep.read_table`) or the CSV path.
+        path: PNG to write.
+        column: the swept column on the x axis.
+    """
+    rows = _rows(rows)
+    if not rows or column not in rows[0]:
+        raise ValueError(f"no column {column!r} in the results table")
+    rows = sorted(rows, key=lambda r: float(r[column]))
+    ok = [r for r in rows if r["success"]]
+    finite = [_endurance(r) for r in ok if math.isfinite(_endurance(r)) and _endurance(r) > 0]
+    lo = min(finite) if finite else 1.0
+    hi = max(finite) if finite else 10.0
+    y_bottom, y_top = lo / 3.0, hi * 3.0
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    xs = [float(r[column]) for r in ok if math.isfinite(_endurance(r))]
+    ys = [_endurance(r) for r in ok if math.isfinite(_endurance(r))]
+    ax.plot(xs, ys, "-", color="0.6", lw=1, zorder=1)
+    seen = set()
+    for r in ok:
+        j, t = r["failing_joint"], _endurance(r)
+        color, marker = _style(j)
+        label = None if j in seen else f"{j} fails first"
+        seen.add(j)
+        if math.isfinite(t):
+            ax.plot(float(r[column]), t, marker, color=color, ms=6, label=label, zorder=3)
+        else:
+            ax.plot(float(r[column]), y_top, "^", color="tab:gray", ms=7, clip_on=False, label=None if "forever" in seen else "held forever", zorder=3)
+            seen.add("forever")
+    bad = [r for r in rows if not r["success"]]
+    if bad:
+        ax.plot([float(r[column]) for r in bad], [y_bottom] * len(bad), "x", color="k", ms=7, clip_on=False, label="infeasible / failed", zorder=3)
+    ax.set_yscale("log")
+    ax.set_ylim(y_bottom, y_top)
+    ax.set_xlabel(_label(column))
+    ax.set_ylabel("endurance time (s)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title or f"Endurance against {_label(column)}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_endurance_vs_mass(rows, path, column: str = "task.box_mass_kg") -> Path:
+    """Endurance against box mass with the failing joint marked."""
+    return plot_endurance_vs_parameter(rows, path, column, title="Endurance against box mass")
+
+
+def plot_endurance_map(rows, path, x: str = "task.wrist_z_m", y: str = "task.wrist_y_m", title: str | None = None) -> Path:
+    """Endurance over a grid of two swept parameters (default: wrist z, y); log colour scale."""
+    from matplotlib.colors import LogNorm
+
+    rows = _rows(rows)
+    if not rows or x not in rows[0] or y not in rows[0]:
+        raise ValueError(f"the results table needs columns {x!r} and {y!r}")
+    xs = sorted({float(r[x]) for r in rows})
+    ys = sorted({float(r[y]) for r in rows})
+    grid = np.full((len(ys), len(xs)), np.nan)
+    failed = np.zeros((len(ys), len(xs)), bool)  # infeasible or not converged (grey); no case: white
+    joint = {}
+    for r in rows:
+        i, k = ys.index(float(r[y])), xs.index(float(r[x]))
+        if r["success"]:
+            t = _endurance(r)
+            grid[i, k] = t if math.isfinite(t) else np.nan
+            joint[(i, k)] = r["failing_joint"] if math.isfinite(t) else "∞"
+        else:
+            failed[i, k] = True
+            joint[(i, k)] = None
+
+    def edges(v):
+        v = np.asarray(v, float)
+        if v.size == 1:
+            return np.array([v[0] - 0.05, v[0] + 0.05])
+        mid = (v[1:] + v[:-1]) / 2
+        return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+    fig = Figure(figsize=(7.0, 5.5))
+    ax = fig.add_subplot()
+    ex_, ey_ = edges(xs), edges(ys)
+    if failed.any():
+        ax.pcolormesh(ex_, ey_, np.ma.masked_where(~failed, np.ones_like(grid)), cmap="Greys", vmin=0, vmax=4, shading="flat")
+    finite = grid[np.isfinite(grid) & (grid > 0)]
+    if finite.size:
+        norm = LogNorm(vmin=float(finite.min()), vmax=float(max(finite.max(), finite.min() * 1.01)))
+        mesh = ax.pcolormesh(ex_, ey_, np.ma.masked_invalid(grid), cmap="viridis", norm=norm, shading="flat")
+        fig.colorbar(mesh, ax=ax, label="endurance time (s)")
+    for (i, k), j in joint.items():
+        text = "×" if j is None else ("∞" if j == "∞" else j[:2])
+        ax.text(xs[k], ys[i], text, ha="center", va="center", fontsize=7, color="w" if j not in (None, "∞") else "k")
+    ax.set_xlabel(_label(x))
+    ax.set_ylabel(_label(y))
+    ax.set_title(title or "Endurance over wrist positions (text: failing joint; ×: infeasible)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_max_load_curve(results: Sequence, path) -> Path:
+    """Maximum box mass against required endurance (``MaxLoadResult`` list)."""
+    ok = sorted((r for r in results if r.success), key=lambda r: r.required_endurance_s)
+    if not ok:
+        raise ValueError("no successful maximum-load result to plot")
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    ax.plot([r.required_endurance_s for r in ok], [r.mass_kg for r in ok], "-", color="0.5", lw=1)
+    seen = set()
+    for r in ok:
+        j = r.limiting_joints[0] if r.limiting_joints else r.failing_joint
+        color, marker = _style(j)
+        label = None if (r.limiting, j) in seen else f"{r.limiting}: {j}"
+        seen.add((r.limiting, j))
+        ax.plot(r.required_endurance_s, r.mass_kg, marker, color=color, ms=6, label=label)
+    bad = [r for r in results if not r.success]
+    for r in bad:
+        ax.axvline(r.required_endurance_s, color="k", ls=":", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel("required endurance time (s)")
+    ax.set_ylabel("maximum box mass (kg)")
+    r0 = ok[0]
+    ax.set_title(f"Maximum acceptable load, wrist ({r0.wrist_z_m:g}, {r0.wrist_y_m:g}) m")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, title="limited by", title_fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_endurance_histogram(mc, path, bins: int | None = None) -> Path:
+    """Histogram of Monte Carlo endurance times with percentile lines.
+
+    Args:
+        mc: an :class:`fatigue_posture.uncertainty.UncertaintyResult`, or a
+            sequence of endurance times (s).
+        path: PNG to write.
+    """
+    if hasattr(mc, "endurance_s"):
+        values, summary = list(mc.endurance_s), mc.summary
+    else:
+        values, summary = list(mc), {}
+    finite = np.array([v for v in values if math.isfinite(v)], float)
+    if finite.size == 0:
+        raise ValueError("no finite endurance time to plot")
+    pct = summary.get("percentiles_s") or {f"{q:g}": float(np.percentile(finite, q)) for q in (5, 25, 50, 75, 95)}
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    ax.hist(finite, bins=bins or max(10, min(60, int(np.sqrt(finite.size)) * 2)), color="tab:blue", alpha=0.75, edgecolor="white")
+    for q, v in pct.items():
+        if math.isfinite(v):
+            ax.axvline(v, color="k", ls="--" if q != "50" else "-", lw=1)
+    nominal = summary.get("nominal_endurance_s")
+    if nominal is not None and math.isfinite(nominal):
+        ax.axvline(nominal, color="tab:red", lw=1.5, label=f"nominal {nominal:.1f} s")
+    frac = summary.get("failing_joint_fraction", {})
+    if frac:
+        ax.plot([], [], " ", label="fails first: " + ", ".join(f"{j} {100 * f:.0f}%" for j, f in frac.items()))
+    ax.set_xlabel("endurance time (s)")
+    ax.set_ylabel("samples")
+    n = summary.get("samples", len(values))
+    ax.set_title(f"Monte Carlo over F, R: {finite.size} of {n} samples")
+    ax.set_ylim(0, ax.get_ylim()[1] * 1.35)  # room for the percentile labels and the legend
+    for q, v in pct.items():
+        if math.isfinite(v):
+            ax.text(v, ax.get_ylim()[1] * 0.99, f"P{q}\n{v:.1f}", ha="center", va="top", fontsize=7, bbox={"fc": "w", "ec": "none", "alpha": 0.8})
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, loc="center right")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_sweep(rows, sweep: Mapping, out_dir, stem: str = "sweep") -> dict:
+    """The standard plot of a sweep: one axis → against it; two axes → a map.
+
+    Returns:
+        {name: path} of the files written (raises ValueError if no standard plot fits).
+    """
+    rows = _rows(rows)
+    axes = list(sweep.get("axes", {}))
+    if not axes:
+        axes = []
+        for c in sweep.get("cases", []):
+            for p in c:
+                if p not in axes:
+                    axes.append(p)
+    numeric = [a for a in axes if rows and isinstance(rows[0].get(a), (int, float))]
+    out = Path(out_dir)
+    if len(numeric) == 1:
+        return {f"{stem}_plot": plot_endurance_vs_parameter(rows, out / f"{stem}_endurance.png", numeric[0])}
+    if len(numeric) == 2:
+        x, y = ("task.wrist_z_m", "task.wrist_y_m") if set(numeric) == {"task.wrist_z_m", "task.wrist_y_m"} else numeric
+        return {f"{stem}_plot": plot_endurance_map(rows, out / f"{stem}_map.png", x, y)}
+    raise ValueError(f"no standard plot for {len(numeric)} numeric swept parameters")

@@ -1,0 +1,341 @@
+"""Monte Carlo uncertainty of the endurance time over the 3CC fatigue parameters.
+
+Each sample draws F and R of every fatigue joint, solves the task (optimal
+posture and endurance) with the built NLP — F and R are NLP parameters, so
+nothing is rebuilt — and records the endurance and the failing joint. The
+result is the distribution of the endurance time (percentiles 5, 25, 50, 75,
+95 by default) and how often each joint fails first.
+
+Defaults and their source
+-------------------------
+The nominal F and R are Table 3 of the paper, i.e. the joint-specific values
+of Frey-Law, Looft & Heitsman (2012, J. Biomech. 45:1803–1808), fitted to
+pooled intensity–endurance-time curves (Frey-Law & Avin 2010). That work
+gives one optimal (F, R) pair per joint; the between-subject spread it
+reports is that of the endurance-time curves (95 % prediction intervals),
+not a distribution of F and R. The default distribution here is therefore
+an **assumption**: F and R independent, lognormal, median = the Table 3
+value, coefficient of variation 0.3 (σ_ln = √ln(1 + 0.3²) ≈ 0.294), drawn
+independently for every joint. Change it in the experiment file::
+
+    [uncertainty]
+    samples = 200                  # Monte Carlo samples
+    seed = 0                       # numpy default_rng seed (results are reproducible)
+    distribution = "lognormal"     # "lognormal" (median = nominal), "uniform" (mean = nominal), "fixed"
+    cv_F = 0.3                     # coefficient of variation of F
+    cv_R = 0.3                     # coefficient of variation of R
+    shared_across_joints = false   # true: one draw per sample for all joints (a more/less fatigable subject)
+    percentiles = [5, 25, 50, 75, 95]
+    workers = 2                    # local processes (default: all cores; 1 = serial)
+    [uncertainty.joints.elbow]     # per-joint overrides of distribution, cv_F, cv_R
+    cv_F = 0.5
+
+Sample i uses ``numpy.random.default_rng(seed)`` draws i (a standard normal
+and a uniform pair per joint and parameter, always both), so the first N
+samples of a larger study are the N samples of a smaller one.
+
+The optimum usually makes several joints fail together (a max–min
+optimum); the "failing joint" is the first of them in the exact
+re-simulation, and ``co_failing`` counts every joint within 0.01 % of it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "DEFAULTS",
+    "UncertaintyResult",
+    "normalize_uncertainty",
+    "sample_fatigue",
+    "endurance_distribution",
+    "run_uncertainty",
+    "summarize",
+]
+
+DISTRIBUTIONS = ("lognormal", "uniform", "fixed")
+#: Defaults of the ``[uncertainty]`` table (an assumption, see the module docstring).
+DEFAULTS = {
+    "samples": 200,
+    "seed": 0,
+    "distribution": "lognormal",
+    "cv_F": 0.3,
+    "cv_R": 0.3,
+    "shared_across_joints": False,
+    "percentiles": [5.0, 25.0, 50.0, 75.0, 95.0],
+    "workers": None,
+    "joints": {},
+}
+_KEYS = tuple(DEFAULTS)
+_JOINT_KEYS = ("distribution", "cv_F", "cv_R")
+
+
+def _check_cv(where: str, distribution: str, cv: float) -> None:
+    if distribution == "uniform" and cv * math.sqrt(3.0) >= 1.0:
+        raise ValueError(f"{where}: a uniform distribution with cv = {cv:g} reaches zero; use cv < {1 / math.sqrt(3):.4f}")
+
+
+def normalize_uncertainty(raw, exp) -> dict:
+    """Validate an ``[uncertainty]`` table (defaults: :data:`DEFAULTS`)."""
+    from . import experiments as ex
+
+    ex._check_table("uncertainty", raw, _KEYS)
+    cfg = {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in DEFAULTS.items()}
+    num_cv = ex._Num("", ge=0.0)
+    for k, v in raw.items():
+        where = f"uncertainty.{k}"
+        if k == "samples":
+            cfg[k] = ex._Num(ge=1, integer=True).check(where, v)
+        elif k == "seed":
+            cfg[k] = ex._Num(ge=0, integer=True).check(where, v)
+        elif k == "distribution":
+            cfg[k] = ex._Choice(DISTRIBUTIONS).check(where, v)
+        elif k in ("cv_F", "cv_R"):
+            cfg[k] = num_cv.check(where, v)
+        elif k == "shared_across_joints":
+            cfg[k] = ex._Bool().check(where, v)
+        elif k == "workers":
+            cfg[k] = ex._Num(ge=1, integer=True).check(where, v)
+        elif k == "percentiles":
+            if not isinstance(v, list) or not v:
+                ex._fail(where, "must be a non-empty array of numbers in [0, 100]")
+            cfg[k] = [ex._Num("%", ge=0.0, le=100.0).check(f"{where}[{i}]", x) for i, x in enumerate(v)]
+        elif k == "joints":
+            modelled = list(exp.base["fatigue"]["joints"])
+            ex._check_table(where, v, modelled, name=f"{where} (the modelled fatigue joints)")
+            joints = {}
+            for j, t in v.items():
+                ex._check_table(f"{where}.{j}", t, _JOINT_KEYS)
+                entry = {}
+                for kk, x in t.items():
+                    w = f"{where}.{j}.{kk}"
+                    entry[kk] = ex._Choice(DISTRIBUTIONS).check(w, x) if kk == "distribution" else num_cv.check(w, x)
+                joints[j] = entry
+            cfg[k] = joints
+    for j in exp.base["fatigue"]["joints"]:
+        d = _joint_cfg(cfg, j)
+        _check_cv(f"uncertainty (joint {j}, F)", d["distribution"], d["cv_F"])
+        _check_cv(f"uncertainty (joint {j}, R)", d["distribution"], d["cv_R"])
+    return cfg
+
+
+def _joint_cfg(cfg: Mapping, joint: str) -> dict:
+    d = {"distribution": cfg["distribution"], "cv_F": cfg["cv_F"], "cv_R": cfg["cv_R"]}
+    d.update(cfg.get("joints", {}).get(joint, {}))
+    return d
+
+
+def _draw(nominal: float, distribution: str, cv: float, z: float, u: float) -> float:
+    if distribution == "fixed" or cv == 0.0:
+        return float(nominal)
+    if distribution == "lognormal":
+        return float(nominal * math.exp(math.sqrt(math.log1p(cv * cv)) * z))
+    return float(nominal * (1.0 + cv * math.sqrt(3.0) * u))
+
+
+def sample_fatigue(nominal: Mapping[str, tuple[float, float]], cfg: Mapping | None = None, samples: int | None = None, seed: int | None = None) -> list[dict]:
+    """Seeded samples of (F, R) per joint.
+
+    Args:
+        nominal: joint → (F, R), 1/s (e.g. ``task.fatigue``).
+        cfg: an ``[uncertainty]`` configuration (default :data:`DEFAULTS`).
+        samples, seed: override ``cfg``'s.
+
+    Returns:
+        ``samples`` dicts joint → (F, R).
+    """
+    cfg = dict(DEFAULTS if cfg is None else cfg)
+    n = cfg["samples"] if samples is None else samples
+    rng = np.random.default_rng(cfg["seed"] if seed is None else seed)
+    joints = list(nominal)
+    per_joint = {j: _joint_cfg(cfg, j) for j in joints}
+    out = []
+    for _ in range(n):
+        z = rng.standard_normal((len(joints), 2))
+        u = rng.uniform(-1.0, 1.0, (len(joints), 2))
+        if cfg["shared_across_joints"]:
+            z[:] = z[0]
+            u[:] = u[0]
+        s = {}
+        for k, j in enumerate(joints):
+            d = per_joint[j]
+            F, R = nominal[j]
+            s[j] = (_draw(F, d["distribution"], d["cv_F"], z[k, 0], u[k, 0]), _draw(R, d["distribution"], d["cv_R"], z[k, 1], u[k, 1]))
+        out.append(s)
+    return out
+
+
+@dataclass
+class UncertaintyResult:
+    """A Monte Carlo study of one task.
+
+    Attributes:
+        endurance_s: re-simulated endurance of every successful sample, s (sample order).
+        failing_joint: the failing joint of every successful sample.
+        co_failing: the co-failing joints of every successful sample.
+        samples: list of joint → (F, R) drawn, in sample order.
+        success: per sample.
+        messages: per sample.
+        summary: percentiles and counts (see :func:`summarize`).
+        files: name → path (experiment runs).
+    """
+
+    endurance_s: list
+    failing_joint: list
+    co_failing: list
+    samples: list
+    success: list
+    messages: list
+    summary: dict
+    files: dict = field(default_factory=dict)
+
+
+def _percentiles(values: Sequence[float], qs: Sequence[float]) -> dict:
+    if not values:
+        return {}
+    arr = np.asarray(values, float)
+    method = "linear" if np.all(np.isfinite(arr)) else "lower"
+    return {f"{q:g}": float(np.percentile(arr, q, method=method)) for q in qs}
+
+
+def summarize(endurance: Sequence[float], failing: Sequence[str], co_failing: Sequence[Sequence[str]], n_samples: int, percentiles: Sequence[float] = DEFAULTS["percentiles"], nominal: float | None = None) -> dict:
+    """Percentiles, mean, spread and failing-joint frequencies of a Monte Carlo study."""
+    finite = [t for t in endurance if math.isfinite(t)]
+    counts = Counter(failing)
+    co = Counter(j for js in co_failing for j in js)
+    ok = len(endurance)
+    return {
+        "samples": n_samples,
+        "succeeded": ok,
+        "failed": n_samples - ok,
+        "nominal_endurance_s": nominal,
+        "percentiles_s": _percentiles(list(endurance), percentiles),
+        "mean_s": float(np.mean(finite)) if finite else None,
+        "std_s": float(np.std(finite, ddof=1)) if len(finite) > 1 else None,
+        "min_s": float(min(endurance)) if endurance else None,
+        "max_s": float(max(endurance)) if endurance else None,
+        "held_forever": ok - len(finite),
+        "failing_joint_fraction": {j: c / ok for j, c in counts.most_common()} if ok else {},
+        "co_failing_fraction": {j: c / ok for j, c in co.most_common()} if ok else {},
+    }
+
+
+def endurance_distribution(
+    problem,
+    model,
+    statics,
+    task,
+    samples: int = DEFAULTS["samples"],
+    seed: int = DEFAULTS["seed"],
+    *,
+    cfg: Mapping | None = None,
+    starts: int = 1,
+    progress: Callable[[int, int, dict], None] | None = None,
+) -> UncertaintyResult:
+    """Monte Carlo in this process with one built NLP (``problem`` from ``build_problem``).
+
+    Args:
+        problem, model, statics: as for :func:`fatigue_posture.solve.solve`.
+        task: the task; its F, R are the nominal values.
+        samples, seed: Monte Carlo size and seed.
+        cfg: distribution settings (keys of :data:`DEFAULTS`; default: DEFAULTS).
+        starts: solver starts per sample.
+        progress: called after each sample with (done, total, row).
+    """
+    from .solve import solve
+
+    cfg = {**DEFAULTS, **(cfg or {}), "samples": samples, "seed": seed}
+    draws = sample_fatigue(task.fatigue, cfg)
+    nominal = solve(problem, model, statics, task, starts=starts)
+    T, fj, co, ok, msg = [], [], [], [], []
+    for i, fr in enumerate(draws):
+        r = solve(problem, model, statics, replace(task, fatigue=fr), starts=starts)
+        ok.append(r.success)
+        msg.append(r.message)
+        if r.success:
+            T.append(r.resimulated_endurance_time_s)
+            fj.append(r.failing_joint)
+            co.append(list(r.co_failing_joints))
+        if progress:
+            progress(i + 1, len(draws), {"success": r.success})
+    summary = summarize(T, fj, co, len(draws), cfg["percentiles"], nominal.resimulated_endurance_time_s if nominal.success else None)
+    summary.update(seed=seed, distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")})
+    return UncertaintyResult(endurance_s=T, failing_joint=fj, co_failing=co, samples=draws, success=ok, messages=msg, summary=summary)
+
+
+def run_uncertainty(
+    exp,
+    out_dir: str | Path,
+    *,
+    scheduler=None,
+    workers: int | None = None,
+    progress: bool | Callable | None = True,
+    nominal_endurance_s: float | None = None,
+) -> UncertaintyResult:
+    """The ``[uncertainty]`` study of an experiment, through the sweep engine (parallel, resumable).
+
+    Writes ``uncertainty.csv`` (+ ``.parquet``) with one row per sample and
+    ``uncertainty_summary.json``. Sample i has the case id of its inputs
+    salted with i, so repeated identical samples (``"fixed"``) are all run.
+    ``nominal_endurance_s`` (the unperturbed case) is copied into the summary.
+    """
+    from . import experiments as ex
+    from . import sweep
+
+    cfg = exp.uncertainty
+    if cfg is None:
+        raise ValueError(f"experiment {exp.name} has no [uncertainty] table")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    task = ex.task_from_spec(exp.base)
+    draws = sample_fatigue(task.fatigue, cfg)
+    override_sets = [
+        {f"fatigue.joints.{j}.{k}": v for j, (F, R) in d.items() for k, v in (("F_per_s", F), ("R_per_s", R))} for d in draws
+    ]
+    cases = sweep.plan_cases(exp, override_sets, tag="uncertainty.sample", id_salt="uncertainty-sample")
+    columns = sweep.table_columns(cases, exp)
+    outcome = sweep.run_cases(
+        cases,
+        out / "uncertainty.csv",
+        columns,
+        workers=workers if workers is not None else cfg["workers"],
+        scheduler=scheduler,
+        progress=progress,
+        label="uncertainty",
+    )
+    rows = outcome.rows
+    good = [r for r in rows if r["success"]]
+    T = [r["resimulated_endurance_s"] for r in good]
+    fj = [r["failing_joint"] for r in good]
+    co = [[j for j in r["co_failing_joints"].split(";") if j] for r in good]
+    summary = summarize(T, fj, co, len(rows), cfg["percentiles"], nominal_endurance_s)
+    summary.update(
+        seed=cfg["seed"],
+        distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")},
+        table=str(outcome.table),
+        computed=outcome.computed,
+        skipped=outcome.skipped,
+        wall_time_s=outcome.wall_time_s,
+    )
+    files = {"uncertainty_table": outcome.table}
+    if outcome.parquet:
+        files["uncertainty_parquet"] = outcome.parquet
+    files["uncertainty_summary"] = ex._write_json(out / "uncertainty_summary.json", summary)
+    order = {c["id"]: i for i, c in enumerate(cases)}
+    samples = [draws[order[r["case_id"]]] for r in rows]
+    return UncertaintyResult(
+        endurance_s=T,
+        failing_joint=fj,
+        co_failing=co,
+        samples=samples,
+        success=[r["success"] for r in rows],
+        messages=[r["message"] for r in rows],
+        summary=summary,
+        files=files,
+    )

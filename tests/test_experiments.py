@@ -1,0 +1,242 @@
+"""Experiment files: loading, one-line errors naming the key, subject scaling, running."""
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import pytest
+
+from fatigue_posture import experiments as ex
+from fatigue_posture.model import default_urdf_path, load_model
+from fatigue_posture.problem import Task, build_problem
+from fatigue_posture.solve import solve
+from fatigue_posture.statics import build_statics
+from fatigue_posture.urdf import write_urdf
+
+EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.toml"))
+PAPER_T = 52.29651315504585  # converged formulation, paper's case (tests/test_solve.py)
+
+
+def write(tmp_path, text, name="exp.toml"):
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def error_of(tmp_path, text) -> str:
+    with pytest.raises(ValueError) as info:
+        ex.load_experiment(write(tmp_path, text))
+    msg = str(info.value)
+    assert "\n" not in msg, msg
+    return msg
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_every_example_loads(path):
+    exp = ex.load_experiment(path)
+    assert exp.name and exp.base["solver"]["formulation"] in ("converged", "paper")
+
+
+def test_examples_exist():
+    names = {p.name for p in EXAMPLES}
+    assert {"reference.toml", "box_mass_sweep.toml", "reach_map.toml", "uncertainty.toml", "max_load.toml"} <= names
+
+
+def test_empty_file_is_the_papers_task(tmp_path, params):
+    exp = ex.load_experiment(write(tmp_path, ""))
+    assert exp.name == "exp"
+    assert exp.task() == Task.from_params(params)
+    assert exp.sweep is None and exp.uncertainty is None and exp.max_load is None
+
+
+def test_reference_example_equals_defaults(params):
+    exp = ex.load_experiment(next(p for p in EXAMPLES if p.name == "reference.toml"))
+    assert exp.task() == Task.from_params(params)
+
+
+@pytest.mark.parametrize(
+    "text, names",
+    [
+        ("colour = 1", ["colour", "valid keys in [top level]", "task", "sweep"]),
+        ("[task]\nbox_mas_kg = 3", ["task.box_mas_kg", "unknown key", "box_mass_kg", "wrist_z_m"]),
+        ("[fatigue.joints.elbow]\nF = 0.1", ["fatigue.joints.elbow.F", "F_per_s", "R_per_s"]),
+        ("[fatigue.joints.wrist]\nF_per_s = 0.1", ["fatigue.joints.wrist", "elbow", "hip"]),
+        ("[solver]\nmethod = 'x'", ["solver.method", "formulation", "starts", "seed"]),
+        ("[subject]\nheight_m = 1.8", ["subject.height_m", "stature_m", "body_mass_kg"]),
+        ("[sweep]\nmode = 'grid'\n[sweep.axes]\ntask.colour = [1, 2]", ["sweep.axes.task.colour", "task.box_mass_kg"]),
+        ("[sweep]\nrepeat = 2\n[sweep.axes]\ntask.box_mass_kg = [1]", ["sweep.repeat", "mode", "axes", "cases"]),
+        ("[uncertainty]\nsample = 3", ["uncertainty.sample", "samples", "cv_F"]),
+        ("[max_load]\nendurance = 60", ["max_load.endurance", "endurance_s"]),
+    ],
+)
+def test_unknown_keys_are_named_with_the_valid_ones(tmp_path, text, names):
+    msg = error_of(tmp_path, text)
+    assert msg.startswith("exp.toml: ")
+    for n in names:
+        assert n in msg, (n, msg)
+
+
+@pytest.mark.parametrize(
+    "text, names",
+    [
+        ("[task]\nbox_mass_kg = 'heavy'", ["task.box_mass_kg", "a number >= 0 (kg)", "string 'heavy'"]),
+        ("[task]\nbox_mass_kg = -1.0", ["task.box_mass_kg", ">= 0", "-1.0"]),
+        ("[task]\nwrist_z_m = true", ["task.wrist_z_m", "a number (m)", "boolean"]),
+        ("[solver]\nstarts = 1.5", ["solver.starts", "an integer >= 1"]),
+        ("[solver]\nformulation = 'fast'", ["solver.formulation", '"converged"', '"paper"']),
+        ("task = 3", ["task", "must be a table"]),
+        ("[fatigue]\ninitial_state = { MR = 0.5, MA = 0.6, MF = 0.0 }", ["fatigue.initial_state", "must be 1"]),
+        ("[fatigue]\ninitial_state = { MR = 0.0, MA = 1.0 }", ["fatigue.initial_state", "MF"]),
+        ("[fatigue.joints.hip]\nF_per_s = 0.01", ["fatigue.joints.hip", "R_per_s", "Table 3"]),
+        ("[fatigue]\nmodelled = ['elbow', 'hip']", ["fatigue.modelled", "hip", "[fatigue.joints.hip]"]),
+        ("[fatigue.joints.knee]\nR_per_s = 0", ["fatigue.joints.knee.R_per_s", "> 0 (1/s)"]),
+        ("[model]\nurdf = 'missing.urdf'", ["model.urdf", "file not found"]),
+        ("[sweep.axes]\ntask.box_mass_kg = { start = 1, stop = 2 }", ["sweep.axes.task.box_mass_kg", "step", "num"]),
+        ("[sweep.axes]\ntask.box_mass_kg = [5, -2]", ["sweep.axes.task.box_mass_kg[1]", ">= 0"]),
+        ("[sweep]\nmode = 'list'\n[sweep.axes]\ntask.wrist_z_m = [0.3, 0.4]\ntask.wrist_y_m = [1.0]", ["equal length"]),
+        ("[sweep.axes]\nfatigue.joints.hip.F_per_s = [0.01]", ["hip", "not a modelled fatigue joint"]),
+        ("[task\nbox_mass_kg = 1", ["not valid TOML"]),
+    ],
+)
+def test_wrong_types_and_values_are_named(tmp_path, text, names):
+    msg = error_of(tmp_path, text)
+    for n in names:
+        assert n in msg, (n, msg)
+
+
+def test_missing_file_is_one_line(tmp_path):
+    with pytest.raises(ValueError, match="experiment file not found"):
+        ex.load_experiment(tmp_path / "nope.toml")
+
+
+def test_fatigue_joints_hip_added_and_modelled_subset(tmp_path):
+    exp = ex.load_experiment(write(tmp_path, "[fatigue.joints.hip]\nF_per_s = 0.01\nR_per_s = 0.001\n"))
+    assert list(exp.base["fatigue"]["joints"]) == ["spine", "shoulder", "elbow", "knee", "ankle", "hip"]
+    assert exp.task().fatigue["hip"] == (0.01, 0.001)
+    exp = ex.load_experiment(write(tmp_path, "[fatigue]\nmodelled = ['elbow', 'shoulder']\n[fatigue.joints.elbow]\nF_per_s = 0.02\n"))
+    assert exp.task().fatigue == {"elbow": (0.02, 0.00094), "shoulder": (0.0182, 0.00168)}
+
+
+def test_relative_urdf_path_and_content_hashed_ids(tmp_path):
+    sub = tmp_path / "models"
+    sub.mkdir()
+    shutil.copy(default_urdf_path(), sub / "copy.urdf")
+    exp = ex.load_experiment(write(tmp_path, "[model]\nurdf = 'models/copy.urdf'\n"))
+    assert exp.base["model"]["urdf"] == str((sub / "copy.urdf").resolve())
+    default = ex.experiment_from_dict({"model": {"urdf": str(default_urdf_path())}})
+    assert ex.case_id(exp.base) == ex.case_id(default.base)  # same content, other path: same case
+    assert ex.case_id(exp.base) != ex.case_id(exp.case_spec({"task.box_mass_kg": 10.0}))
+    model = ex.model_for(exp.base)
+    assert model.urdf_path == (sub / "copy.urdf").resolve()
+
+
+def test_subject_with_custom_urdf_is_rejected(tmp_path):
+    shutil.copy(default_urdf_path(), tmp_path / "copy.urdf")
+    msg = error_of(tmp_path, "[model]\nurdf = 'copy.urdf'\n[subject]\nstature_m = 1.9\n")
+    assert "subject" in msg and "model.urdf" in msg
+
+
+def test_apply_overrides_checks_paths_and_types():
+    exp = ex.experiment_from_dict({})
+    spec = exp.case_spec({"task.box_mass_kg": 10, "fatigue.joints.elbow.F_per_s": 0.02})
+    assert spec["task"]["box_mass_kg"] == 10.0 and spec["fatigue"]["joints"]["elbow"]["F_per_s"] == 0.02
+    assert exp.base["task"]["box_mass_kg"] == 25.5  # the base is not modified
+    with pytest.raises(ValueError, match="model.urdf: not a parameter that can be varied"):
+        exp.case_spec({"model.urdf": "x"})
+    with pytest.raises(ValueError, match="task.box_mass_kg: must be a number"):
+        exp.case_spec({"task.box_mass_kg": "x"})
+
+
+# --------------------------------------------------------------------------- scaling
+def test_scale_parameters_rule(params):
+    sp = ex.scale_parameters(params, stature_m=1.90, body_mass_kg=100.0)
+    s_l, s_m = 1.90 / params.stature, 100.0 / params.segment_mass_total
+    assert sp.stature == pytest.approx(1.90, rel=1e-15)
+    assert sp.segment_mass_total == pytest.approx(100.0, rel=1e-12)
+    for name, seg in params.segments.items():
+        new = sp.segments[name]
+        assert new.length == pytest.approx(seg.length * s_l, rel=1e-15)
+        assert new.mass == pytest.approx(seg.mass * s_m, rel=1e-15)
+        assert new.com_dh == pytest.approx(tuple(c * s_l for c in seg.com_dh), rel=1e-15)
+        assert new.inertia_dh == pytest.approx(tuple(i * s_m * s_l**2 for i in seg.inertia_dh), rel=1e-15)
+    for old, new in zip(params.joints, sp.joints):
+        assert new.dh_a == pytest.approx(old.dh_a * s_l, rel=1e-15)
+        assert (new.lower, new.upper) == (old.lower, old.upper)
+        factor = 1.0 if old.name.startswith("global") else s_m * s_l
+        assert new.torque_upper == pytest.approx(old.torque_upper * factor, rel=1e-15)
+    assert sp.foot.ball_z == pytest.approx(params.foot.ball_z * s_l) and sp.foot.heel_z == pytest.approx(params.foot.heel_z * s_l)
+    weak = ex.scale_parameters(params, 1.90, 100.0, strength_scaling="none")
+    assert [j.torque_upper for j in weak.joints] == [j.torque_upper for j in params.joints]
+    assert ex.scale_parameters(params) is params
+    with pytest.raises(ValueError, match="strength_scaling"):
+        ex.scale_parameters(params, 1.8, 80.0, strength_scaling="cube")
+
+
+def test_scaled_urdf_exports_and_loads(params, tmp_path):
+    sp = ex.scale_parameters(params, stature_m=1.60, body_mass_kg=60.0)
+    path = write_urdf(tmp_path / "subject.urdf", sp)
+    model = load_model(path, sp)
+    assert model.body_mass == pytest.approx(60.0, rel=1e-9)
+    statics = build_statics(model)
+    q = [0.0] * model.nq
+    frames = statics.evaluate(q, 0.0).frames
+    # q = 0: arms hang straight down from the shoulder; the wrist is (upper arm + forearm) below it
+    arm = sp.segments["humerus"].length + sp.segments["radius_ulna"].length
+    assert frames["shoulder"]["y"] - frames["wrist"]["y"] == pytest.approx(arm, abs=1e-12)
+
+
+def test_similar_subject_has_the_same_endurance(params, tmp_path):
+    """Scaled subject, box mass × s_M at wrist × s_L: identical target loads, so identical T."""
+    sp = ex.scale_parameters(params, stature_m=1.90, body_mass_kg=100.0)
+    f = ex.scale_factors(params, 1.90, 100.0)
+    model = load_model(write_urdf(tmp_path / "s.urdf", sp), sp)
+    statics = build_statics(model)
+    task = Task.from_params(sp, box_mass=25.5 * f["mass"], wrist_z=0.4 * f["length"], wrist_y=1.05 * f["length"])
+    r = solve(build_problem(model, statics), model, statics, task)
+    assert r.success
+    assert r.endurance_time_s == pytest.approx(PAPER_T, rel=1e-8)
+
+
+# --------------------------------------------------------------------------- running
+def test_run_experiment_scaled_subject(tmp_path):
+    path = write(tmp_path, 'name = "tall"\n[subject]\nstature_m = 1.85\nbody_mass_kg = 95.0\n[task]\nbox_mass_kg = 20.0\n')
+    out = tmp_path / "out"
+    outcome = ex.run_experiment(ex.load_experiment(path), out, progress=False)
+    assert outcome.ok
+    for name in ("experiment.json", "result.json", "summary.json", "subject.urdf", "subject_parameters.json"):
+        assert (out / name).is_file(), name
+    sub = json.loads((out / "subject_parameters.json").read_text())
+    assert sub["factors"]["length"] == pytest.approx(1.85 / 1.763)
+    model = load_model(out / "subject.urdf", ex.parameters_for(ex.load_experiment(path).base))
+    assert model.body_mass == pytest.approx(95.0, rel=1e-9)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["base_case"]["success"] and summary["base_case"]["endurance_time_s"] > 0
+
+
+def test_run_experiment_cli_exit_codes(tmp_path, capsys):
+    good = write(tmp_path, "[task]\nbox_mass_kg = 15.0\n", "good.toml")
+    assert ex.run_experiment_cli(good, tmp_path / "g", progress=False) == 0
+    out = capsys.readouterr()
+    assert "base case: converged" in out.out and "wrote" in out.out
+    heavy = write(tmp_path, "[task]\nbox_mass_kg = 60.0\n", "heavy.toml")
+    assert ex.run_experiment_cli(heavy, tmp_path / "h", progress=False) == 1
+    assert "infeasible task" in capsys.readouterr().out
+    bad = write(tmp_path, "[task]\nbox_mass = 1\n", "bad.toml")
+    assert ex.run_experiment_cli(bad, tmp_path / "b", progress=False) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "task.box_mass" in err[0] and "valid keys" in err[0]
+    assert ex.run_experiment_cli(tmp_path / "missing.toml", tmp_path / "m", progress=False) == 2
+
+
+def test_default_out_dir(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert ex.default_out_dir("some/dir/study.toml") == tmp_path / "results" / "study"
+
+
+def test_task_from_spec_support_follows_the_subject(params):
+    exp = ex.experiment_from_dict({"subject": {"stature_m": 2 * params.stature}})
+    assert exp.task().support == pytest.approx((2 * params.foot.heel_z, 2 * params.foot.toe_z))
+    exp = ex.experiment_from_dict({"subject": {"stature_m": 2 * params.stature}, "task": {"support_heel_z_m": -0.01, "support_toe_z_m": 0.1}})
+    assert exp.task().support == (-0.01, 0.1)
+    assert math.isclose(exp.task().lower_body_half_range, math.radians(15.0))

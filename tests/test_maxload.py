@@ -1,0 +1,125 @@
+"""Maximum acceptable load: exact NLP vs bisection with solve(), re-simulation holds, CLI."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from fatigue_posture import experiments as ex
+from fatigue_posture.maxload import (
+    build_max_load_problem,
+    max_load,
+    max_load_bisection,
+    max_load_cli,
+    max_load_curve,
+)
+from fatigue_posture.problem import Task, build_problem
+from fatigue_posture.solve import resimulate, solve
+
+PAPER_T = 52.29651315504585  # the paper's case (25.5 kg), converged formulation
+
+
+@pytest.fixture(scope="module")
+def mlp(model, statics):
+    return build_max_load_problem(model, statics)
+
+
+@pytest.fixture(scope="module")
+def converged(model, statics):
+    return build_problem(model, statics, "converged")
+
+
+@pytest.fixture(scope="module")
+def at_60(model, statics, mlp):
+    return max_load(model, statics, 60.0, wrist=(0.4, 1.05), problem=mlp)
+
+
+def test_max_load_at_60_s_holds_for_60_s(at_60, model, statics, params):
+    r = at_60
+    assert r.success, r.message
+    assert 20.0 < r.mass_kg < 25.5  # less than the paper's box, which lasts only 52 s
+    assert r.resimulated_endurance_s >= 60.0 * (1 - 1e-6)
+    assert r.resimulated_endurance_s == pytest.approx(60.0, rel=1e-6)
+    # independent re-check of the returned posture: statics + exact 3CC simulator per joint
+    q = np.array([r.q[n] for n in model.joint_names])
+    st = statics.evaluate(q, r.mass_kg)
+    task = Task.from_params(params)
+    lo, hi = model.torque_limits()
+    for j in task.fatigue_joints:
+        k = model.index(j)
+        tl = st.torques[j] / (hi[k] if st.torques[j] >= 0 else lo[k])
+        assert tl == pytest.approx(r.target_load[j], rel=1e-9)
+        assert resimulate(task, j, tl).endurance_time_s >= 60.0 * (1 - 1e-6)
+    assert st.frames["wrist"]["z"] == pytest.approx(0.4, abs=1e-7) and st.frames["wrist"]["y"] == pytest.approx(1.05, abs=1e-7)
+    assert params.foot.heel_z - 1e-7 <= st.zmp_z_m <= params.foot.toe_z + 1e-7
+    assert r.limiting == "fatigue" and "elbow" in r.limiting_joints
+    assert "max load" in r.message and "kg for 60 s" in r.message
+
+
+def test_max_load_agrees_with_bisection_on_solve(at_60, model, statics, converged):
+    m_bis = max_load_bisection(model, statics, 60.0, problem=converged, tol_kg=1e-7)
+    assert m_bis == pytest.approx(at_60.mass_kg, rel=1e-6)
+    # and the endurance solver at that mass gives back the required time and the same posture
+    r = solve(converged, model, statics, Task.from_params(model.params, box_mass=at_60.mass_kg))
+    assert r.success and r.resimulated_endurance_time_s == pytest.approx(60.0, rel=1e-6)
+    seg = at_60.q  # compare absolute segment angles (q3/q4/q7 are redundant)
+    st = statics.evaluate(np.array([seg[n] for n in model.joint_names]), at_60.mass_kg)
+    for k, v in st.segment_angles_rad.items():
+        assert v == pytest.approx(r.segment_angles_rad[k], abs=1e-4), k
+
+
+def test_required_time_of_the_paper_case_gives_the_papers_box(model, statics, mlp):
+    r = max_load(model, statics, PAPER_T, problem=mlp)
+    assert r.success and r.mass_kg == pytest.approx(25.5, rel=1e-6)
+
+
+def test_curve_decreases_and_is_bounded_by_strength(model, statics, mlp):
+    times = [300.0, 1.0, 30.0, 120.0, 10.0]
+    curve = max_load_curve(model, statics, times, problem=mlp)
+    assert [r.required_endurance_s for r in curve] == times  # order kept
+    assert all(r.success for r in curve)
+    masses = [r.mass_kg for r in sorted(curve, key=lambda r: r.required_endurance_s)]
+    assert all(b < a for a, b in zip(masses, masses[1:]))
+    assert max(masses) < 40.0  # a 40 kg box is too heavy for the elbow even for an instant
+    for r in curve:
+        assert r.resimulated_endurance_s >= r.required_endurance_s * (1 - 1e-6)
+
+
+def test_other_wrist_and_task(model, statics, mlp, params):
+    near = max_load(model, statics, 60.0, wrist=(0.3, 1.1), problem=mlp)
+    far = max_load(model, statics, 60.0, wrist=(0.55, 1.1), problem=mlp)
+    assert near.success and far.success and near.mass_kg > far.mass_kg
+    assert far.wrist_z_m == 0.55
+    fresh = Task.from_params(params, initial_state=(1.0, 0.0, 0.0))
+    r = max_load(model, statics, 60.0, task=fresh, problem=mlp)
+    assert r.success and r.inputs["initial_state"] == [1.0, 0.0, 0.0]
+
+
+def test_bad_required_time(model, statics, mlp):
+    for bad in (0.0, -5.0, math.inf, math.nan):
+        with pytest.raises(ValueError, match="required endurance"):
+            max_load(model, statics, bad, problem=mlp)
+
+
+def test_max_load_cli(tmp_path, capsys):
+    path = tmp_path / "ml.json"
+    assert max_load_cli([60.0], wrist=(0.4, 1.05), json_path=path) == 0
+    out = capsys.readouterr().out
+    assert "T = 60 s" in out and "max load" in out and "posture (rad)" in out
+    data = json.loads(path.read_text())
+    assert data[0]["success"] and data[0]["required_endurance_s"] == 60.0
+    assert max_load_cli(-1.0) == 2
+    assert "positive" in capsys.readouterr().err
+
+
+def test_experiment_max_load_table(tmp_path):
+    exp = ex.experiment_from_dict({"max_load": {"endurance_s": 60}})
+    assert exp.max_load == {"endurance_s": [60.0], "bisection_check": False, "starts": 1}
+    with pytest.raises(ValueError, match=r"max_load.endurance_s\[1\]: must be a number > 0"):
+        ex.experiment_from_dict({"max_load": {"endurance_s": [60, -1]}})
+    with pytest.raises(ValueError, match="max_load.endurance_s: required"):
+        ex.experiment_from_dict({"max_load": {}})
+    out = ex.run_experiment(ex.experiment_from_dict({"max_load": {"endurance_s": [30.0, 60.0]}}), tmp_path, progress=False)
+    assert out.ok and (tmp_path / "max_load.json").is_file() and (tmp_path / "max_load.png").is_file()
+    assert [r["success"] for r in out.summary["max_load"]] == [True, True]

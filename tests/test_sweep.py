@@ -1,0 +1,243 @@
+"""Sweeps: declaration, stable case ids, the results table, resume after a real kill, serial = processes = Dask."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from fatigue_posture import experiments as ex
+from fatigue_posture import sweep as sw
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def small_experiment(n=6, **extra):
+    raw = {"name": "small", "sweep": {"axes": {"task": {"box_mass_kg": {"start": 10.0, "stop": 42.0, "num": n}}}}}
+    raw.update(extra)
+    return ex.experiment_from_dict(raw)
+
+
+def by_id(rows):
+    return {r["case_id"]: r for r in rows}
+
+
+def assert_same_table(a, b, rel=1e-9):
+    ra, rb = by_id(a), by_id(b)
+    assert ra.keys() == rb.keys()
+    for k, r in ra.items():
+        s = rb[k]
+        assert r["success"] == s["success"] and r["failing_joint"] == s["failing_joint"], (r, s)
+        for col in ("endurance_s", "resimulated_endurance_s"):
+            x, y = r[col], s[col]
+            assert x == y or abs(x - y) <= rel * abs(x), (col, x, y)
+
+
+# --------------------------------------------------------------------------- declaration
+def test_axes_ranges_and_arrays():
+    exp = ex.experiment_from_dict({"sweep": {"axes": {"task": {"box_mass_kg": {"start": 5.0, "stop": 40.0, "step": 2.5}}}}})
+    values = exp.sweep["axes"]["task.box_mass_kg"]
+    assert values[0] == 5.0 and values[-1] == 40.0 and len(values) == 15 and values[1] == 7.5
+    exp = ex.experiment_from_dict({"sweep": {"axes": {"task.wrist_z_m": {"start": 0.1, "stop": 0.3, "step": 0.1}}}})
+    assert exp.sweep["axes"]["task.wrist_z_m"] == [0.1, 0.2, 0.3]  # no 0.30000000000000004
+    exp = ex.experiment_from_dict({"sweep": {"axes": {"subject": {"stature_m": {"start": 1.6, "stop": 1.9, "num": 4}}}}})
+    assert exp.sweep["axes"]["subject.stature_m"] == [1.6, 1.7, 1.8, 1.9]
+
+
+def test_grid_is_a_cartesian_product_in_declaration_order():
+    exp = ex.experiment_from_dict(
+        {"sweep": {"mode": "grid", "axes": {"task": {"wrist_z_m": [0.3, 0.4], "wrist_y_m": [1.0, 1.1, 1.2]}}, "cases": [{"task": {"box_mass_kg": 5.0}}]}}
+    )
+    cases = sw.plan_cases(exp)
+    assert len(cases) == 7
+    assert [c["values"] for c in cases[:3]] == [{"task.wrist_z_m": 0.3, "task.wrist_y_m": y} for y in (1.0, 1.1, 1.2)]
+    assert cases[-1]["values"] == {"task.box_mass_kg": 5.0}
+    assert [c["index"] for c in cases] == list(range(7))
+
+
+def test_list_mode_zips_axes():
+    exp = ex.experiment_from_dict(
+        {"sweep": {"mode": "list", "axes": {"subject.stature_m": [1.6, 1.8], "subject.body_mass_kg": [60.0, 80.0]}}}
+    )
+    cases = sw.plan_cases(exp)
+    assert [c["values"] for c in cases] == [
+        {"subject.stature_m": 1.6, "subject.body_mass_kg": 60.0},
+        {"subject.stature_m": 1.8, "subject.body_mass_kg": 80.0},
+    ]
+    assert cases[0]["spec"]["subject"]["stature_m"] == 1.6
+
+
+def test_case_ids_are_stable_and_depend_on_every_input():
+    a, b = sw.plan_cases(small_experiment()), sw.plan_cases(small_experiment())
+    assert [c["id"] for c in a] == [c["id"] for c in b]
+    assert len({c["id"] for c in a}) == len(a)
+    other = sw.plan_cases(small_experiment(task={"wrist_z_m": 0.35}))
+    assert not {c["id"] for c in a} & {c["id"] for c in other}
+    dup = ex.experiment_from_dict({"sweep": {"axes": {"task.box_mass_kg": [5.0, 5.0, 6.0]}}})
+    assert len(sw.plan_cases(dup)) == 2  # the same case once
+
+
+def test_table_columns():
+    exp = small_experiment()
+    cols = sw.table_columns(sw.plan_cases(exp), exp)
+    assert cols[:3] == ["case_id", "case_index", "task.box_mass_kg"]
+    for c in ("success", "message", "endurance_s", "resimulated_endurance_s", "failing_joint", "TL_elbow", "T_elbow", "q_spine", "wall_time_s", "inputs"):
+        assert c in cols
+
+
+# --------------------------------------------------------------------------- the table
+def test_results_table_drops_a_partial_last_line_and_checks_the_header(tmp_path):
+    path = tmp_path / "t.csv"
+    with sw.ResultsTable(path, ["case_id", "x"]) as t:
+        t.append({"case_id": "a", "x": 1.0})
+        t.append({"case_id": "b", "x": "two, with comma"})
+    with open(path, "ab") as fh:
+        fh.write(b"c,3.0")  # a killed writer: no newline
+    with sw.ResultsTable(path, ["case_id", "x"]) as t:
+        assert t.dropped_partial and set(t.done) == {"a", "b"}
+        t.append({"case_id": "c", "x": 3.5})
+    rows = sw.read_table(path)
+    assert [r["case_id"] for r in rows] == ["a", "b", "c"] and rows[1]["x"] == "two, with comma" and rows[2]["x"] == 3.5
+    with pytest.raises(ValueError, match="another sweep"):
+        sw.ResultsTable(path, ["case_id", "y"]).open()
+
+
+def test_results_table_is_locked_while_open(tmp_path):
+    path = tmp_path / "t.csv"
+    with sw.ResultsTable(path, ["case_id"]):
+        with pytest.raises(ValueError, match="locked"):
+            sw.ResultsTable(path, ["case_id"]).open()
+    with sw.ResultsTable(path, ["case_id"]):  # released on close
+        pass
+
+
+# --------------------------------------------------------------------------- running
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory):
+    exp = small_experiment()
+    out = tmp_path_factory.mktemp("serial")
+    return exp, sw.run_sweep(exp, out, workers=1, progress=False)
+
+
+def test_serial_sweep_records_infeasible_cases_and_goes_on(serial_run):
+    exp, res = serial_run
+    assert res.total == 6 and res.computed == 6 and res.skipped == 0 and res.executor == "serial"
+    rows = res.rows
+    assert [r["task.box_mass_kg"] for r in rows] == exp.sweep["axes"]["task.box_mass_kg"]
+    last = rows[-1]  # 42 kg: too heavy for the elbow
+    assert not last["success"] and last["message"].startswith("infeasible task") and "elbow" in last["message"]
+    ok = [r for r in rows if r["success"]]
+    assert len(ok) == 5 and res.failed == 1
+    T = [r["resimulated_endurance_s"] for r in ok]
+    assert all(b <= a * (1 + 1e-9) for a, b in zip(T, T[1:]))
+    assert all(0 < r["TL_elbow"] <= 1 for r in ok) and all(r["wall_time_s"] > 0 for r in rows)
+
+
+def test_resume_computes_nothing_twice(serial_run, tmp_path):
+    exp, res = serial_run
+    again = sw.run_sweep(exp, res.table.parent, workers=1, progress=False)
+    assert again.computed == 0 and again.skipped == 6
+    assert_same_table(res.rows, again.rows, rel=0.0)
+
+
+def test_parquet_matches_csv(serial_run):
+    pa = pytest.importorskip("pyarrow.parquet")
+    _, res = serial_run
+    assert res.parquet is not None and res.parquet.is_file()
+    table = pa.read_table(res.parquet).to_pylist()
+    assert [r["case_id"] for r in table] == [r["case_id"] for r in res.rows]
+    assert [r["endurance_s"] for r in table] == [r["endurance_s"] for r in res.rows]
+    assert table[-1]["success"] is False
+
+
+def test_local_processes_give_the_same_table(serial_run, tmp_path):
+    exp, res = serial_run
+    par = sw.run_sweep(exp, tmp_path, workers=2, progress=False)
+    assert par.executor == "processes" and par.computed == 6
+    assert len({r["worker"] for r in par.rows}) >= 1 and all(r["worker"].split(":")[1] != str(os.getpid()) for r in par.rows)
+    assert_same_table(res.rows, par.rows)
+
+
+def test_dask_local_cluster_gives_the_same_table(serial_run, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    exp, res = serial_run
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        dsk = sw.run_sweep(exp, tmp_path / "by_address", scheduler=cluster.scheduler_address, progress=False)
+        with distributed.Client(cluster) as client:
+            dsk2 = sw.run_sweep(exp, tmp_path / "by_client", scheduler=client, progress=False)
+    assert dsk.executor == "dask" and dsk.computed == 6
+    assert_same_table(res.rows, dsk.rows)
+    assert_same_table(res.rows, dsk2.rows)
+
+
+def test_invalid_case_is_recorded_and_the_sweep_goes_on(tmp_path):
+    exp = ex.experiment_from_dict({"sweep": {"axes": {"task.lower_body_reference_deg.knee": [4.183, -60.0]}}})
+    res = sw.run_sweep(exp, tmp_path, workers=1, progress=False)
+    good, bad = res.rows
+    assert good["success"]
+    assert not bad["success"] and bad["message"].startswith("invalid case: ValueError") and "knee" in bad["message"]
+
+
+def test_progress_line(capsys):
+    p = sw.Progress(4, skipped=1, label="sweep", min_interval_s=0.0)
+    for k in (2, 3, 4):
+        p(k, 4, {"success": k != 3})
+    err = capsys.readouterr().err
+    assert "resuming, 1 of 4" in err and "4/4 (1 failed)" in err and "cases/s" in err and "ETA" in err
+
+
+# --------------------------------------------------------------------------- a real kill
+def _rows_in(path: Path) -> int:
+    if not path.is_file():
+        return 0
+    return max(0, path.read_bytes().count(b"\n") - 1)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_killed_sweep_resumes_without_losing_or_repeating_cases(tmp_path, workers):
+    """Start the 50-case example in a subprocess, SIGKILL it half-way, resume, check the table."""
+    example = EXAMPLES / "box_mass_sweep.toml"
+    out = tmp_path / "out"
+    table = out / "sweep.csv"
+    code = (
+        "import sys\n"
+        "from fatigue_posture.experiments import run_experiment_cli\n"
+        f"sys.exit(run_experiment_cli({str(example)!r}, {str(out)!r}, progress=False, workers={workers}, plots=False))\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while _rows_in(table) < 12 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert proc.poll() is None, f"the sweep ended before it could be killed: {proc.stderr.read().decode()[-2000:]}"
+        os.killpg(proc.pid, signal.SIGKILL)  # the run and its worker processes
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    before = sw.read_table(table)
+    assert 12 <= len(before) < 50
+    done_before = {r["case_id"] for r in before}
+
+    exp = ex.load_experiment(example)
+    res = sw.run_sweep(exp, out, workers=1, progress=False)
+    assert res.total == 50
+    assert res.skipped == len(before) and res.computed == 50 - len(before)
+    lines = table.read_text().splitlines()
+    assert len(lines) == 51  # header + one line per case: nothing lost, nothing twice
+    ids = [r["case_id"] for r in sw.read_table(table)]
+    assert len(ids) == len(set(ids)) == 50
+    assert set(ids) == {c["id"] for c in sw.plan_cases(exp)}
+    mine = [r for r in res.rows if r["worker"].endswith(f":{os.getpid()}")]
+    assert {r["case_id"] for r in mine}.isdisjoint(done_before) and len(mine) == res.computed
+
+    rows = sorted(res.rows, key=lambda r: r["task.box_mass_kg"])
+    ok = [r for r in rows if r["success"]]
+    T = [r["resimulated_endurance_s"] for r in ok]
+    assert all(b <= a * (1 + 1e-9) for a, b in zip(T, T[1:])), "endurance must not increase with the box mass"
+    heavy = [r for r in rows if not r["success"]]
+    assert heavy and all(r["task.box_mass_kg"] > 39.0 and "too heavy" in r["message"] for r in heavy)

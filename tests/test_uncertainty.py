@@ -1,0 +1,107 @@
+"""Monte Carlo over F and R: seeded sampling, distributions, one NLP reused, experiment runs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fatigue_posture import experiments as ex
+from fatigue_posture import uncertainty as unc
+from fatigue_posture.problem import Task, build_problem
+
+NOMINAL = {"elbow": (0.00912, 0.00094), "knee": (0.015, 0.00149)}
+
+
+def test_sampling_is_seeded_and_prefix_stable():
+    a = unc.sample_fatigue(NOMINAL, samples=20, seed=3)
+    b = unc.sample_fatigue(NOMINAL, samples=20, seed=3)
+    c = unc.sample_fatigue(NOMINAL, samples=50, seed=3)
+    d = unc.sample_fatigue(NOMINAL, samples=20, seed=4)
+    assert a == b and c[:20] == a and a != d
+
+
+def test_lognormal_default_has_the_stated_median_and_cv():
+    s = unc.sample_fatigue(NOMINAL, samples=40000, seed=0)
+    for j, (F, R) in NOMINAL.items():
+        for k, nominal in ((0, F), (1, R)):
+            x = np.array([d[j][k] for d in s])
+            assert np.median(x) == pytest.approx(nominal, rel=0.01)
+            assert x.std() / x.mean() == pytest.approx(0.3, abs=0.01)
+    fx = np.array([d["elbow"][0] for d in s])
+    kx = np.array([d["knee"][0] for d in s])
+    assert abs(np.corrcoef(np.log(fx), np.log(kx))[0, 1]) < 0.03  # independent joints
+
+
+def test_uniform_fixed_shared_and_per_joint():
+    cfg = {**unc.DEFAULTS, "distribution": "uniform", "cv_F": 0.2, "cv_R": 0.0}
+    s = unc.sample_fatigue(NOMINAL, cfg, samples=20000, seed=1)
+    F = np.array([d["elbow"][0] for d in s])
+    assert F.mean() == pytest.approx(0.00912, rel=0.01) and F.std() / F.mean() == pytest.approx(0.2, abs=0.01)
+    assert F.min() >= 0.00912 * (1 - 0.2 * math.sqrt(3)) and all(d["elbow"][1] == 0.00094 for d in s)
+    fixed = unc.sample_fatigue(NOMINAL, {**unc.DEFAULTS, "distribution": "fixed"}, samples=3)
+    assert all(d == NOMINAL for d in fixed)
+    shared = unc.sample_fatigue(NOMINAL, {**unc.DEFAULTS, "shared_across_joints": True}, samples=10)
+    for d in shared:
+        assert d["elbow"][0] / 0.00912 == pytest.approx(d["knee"][0] / 0.015, rel=1e-12)
+    per = unc.sample_fatigue(NOMINAL, {**unc.DEFAULTS, "joints": {"knee": {"distribution": "fixed"}}}, samples=5)
+    assert all(d["knee"] == NOMINAL["knee"] for d in per) and len({d["elbow"] for d in per}) == 5
+
+
+def test_normalization_errors():
+    with pytest.raises(ValueError, match=r"uncertainty.cv_F: must be a number >= 0"):
+        ex.experiment_from_dict({"uncertainty": {"cv_F": -0.1}})
+    with pytest.raises(ValueError, match="uniform distribution with cv = 0.7"):
+        ex.experiment_from_dict({"uncertainty": {"distribution": "uniform", "cv_R": 0.7}})
+    with pytest.raises(ValueError, match=r"uncertainty.joints.hip: unknown key; valid keys in \[uncertainty.joints"):
+        ex.experiment_from_dict({"uncertainty": {"joints": {"hip": {"cv_F": 0.1}}}})
+    with pytest.raises(ValueError, match=r"uncertainty.joints.elbow.sigma: unknown key"):
+        ex.experiment_from_dict({"uncertainty": {"joints": {"elbow": {"sigma": 0.1}}}})
+    with pytest.raises(ValueError, match=r"uncertainty.percentiles\[0\]: must be a number >= 0 and <= 100"):
+        ex.experiment_from_dict({"uncertainty": {"percentiles": [101]}})
+    cfg = ex.experiment_from_dict({"uncertainty": {}}).uncertainty
+    assert cfg["samples"] == 200 and cfg["distribution"] == "lognormal" and cfg["cv_F"] == cfg["cv_R"] == 0.3
+
+
+def test_summary_percentiles_and_fractions():
+    s = unc.summarize([10.0, 20.0, 30.0, 40.0, 50.0], ["elbow"] * 3 + ["ankle"] * 2, [["elbow", "knee"]] * 5, 6, [5, 50, 95], nominal=30.0)
+    assert s["samples"] == 6 and s["succeeded"] == 5 and s["failed"] == 1
+    assert s["percentiles_s"] == {"5": 12.0, "50": 30.0, "95": 48.0}
+    assert s["failing_joint_fraction"] == {"elbow": 0.6, "ankle": 0.4}
+    assert s["co_failing_fraction"] == {"elbow": 1.0, "knee": 1.0}
+    inf = unc.summarize([10.0, math.inf], ["elbow", "spine"], [[], []], 2, [50, 95])
+    assert inf["held_forever"] == 1 and math.isfinite(inf["percentiles_s"]["50"])
+
+
+@pytest.fixture(scope="module")
+def in_process(model, statics, params):
+    problem = build_problem(model, statics, "converged")
+    return unc.endurance_distribution(problem, model, statics, Task.from_params(params), samples=12, seed=5)
+
+
+def test_in_process_monte_carlo(in_process):
+    r = in_process
+    assert len(r.samples) == 12 and all(r.success) and len(r.endurance_s) == 12
+    s = r.summary
+    p = [s["percentiles_s"][k] for k in ("5", "25", "50", "75", "95")]
+    assert p == sorted(p) and s["min_s"] <= p[0] and p[-1] <= s["max_s"]
+    assert s["nominal_endurance_s"] == pytest.approx(52.2965, rel=1e-4)
+    assert sum(s["failing_joint_fraction"].values()) == pytest.approx(1.0)
+    assert len(set(r.endurance_s)) == 12  # F, R really change the answer
+
+
+def test_experiment_monte_carlo_equals_in_process_and_resumes(in_process, tmp_path):
+    exp = ex.experiment_from_dict({"uncertainty": {"samples": 12, "seed": 5, "workers": 1}})
+    r = unc.run_uncertainty(exp, tmp_path, progress=False)
+    assert r.samples == in_process.samples
+    assert r.endurance_s == pytest.approx(in_process.endurance_s, rel=1e-9)
+    assert r.failing_joint == in_process.failing_joint
+    assert (tmp_path / "uncertainty.csv").is_file() and (tmp_path / "uncertainty_summary.json").is_file()
+    again = unc.run_uncertainty(exp, tmp_path, progress=False)
+    assert again.summary["computed"] == 0 and again.summary["skipped"] == 12
+    assert again.summary["percentiles_s"] == r.summary["percentiles_s"]
+
+
+def test_fixed_samples_are_all_run(tmp_path):
+    exp = ex.experiment_from_dict({"task": {"box_mass_kg": 30.0}, "uncertainty": {"samples": 3, "distribution": "fixed", "workers": 1}})
+    r = unc.run_uncertainty(exp, tmp_path, progress=False)
+    assert r.summary["samples"] == 3 and len(set(r.endurance_s)) == 1
