@@ -158,3 +158,62 @@ def test_simulate_bad_input(tmp_path, capsys, argv, fragment):
     err = capsys.readouterr().err
     assert fragment in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def saved_result(tmp_path_factory):
+    path = tmp_path_factory.mktemp("res") / "r.json"
+    assert main(["solve", "--quiet", "--json", str(path)]) == 0
+    return path
+
+
+def test_plot_writes_the_figures(tmp_path, saved_result, capsys):
+    out = tmp_path / "plots"
+    assert main(["plot", str(saved_result), "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"fatigue.png", "fatigue.svg", "posture.png", "posture.svg", "summary.png"} <= names
+
+
+def test_plot_refuses_a_failed_result(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    assert main(["solve", "--box-mass", "60", "--allow-failure", "--quiet", "--json", str(bad)]) == 0
+    capsys.readouterr()
+    assert main(["plot", str(bad), "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    assert "allow-failure" in err and len(err.strip().splitlines()) == 1
+
+
+def test_plot_of_a_missing_file_is_one_line(tmp_path, capsys):
+    assert main(["plot", str(tmp_path / "nope.json"), "--out", str(tmp_path)]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_show_html_without_serving(tmp_path, saved_result, capsys):
+    page = tmp_path / "v.html"
+    assert main(["show", str(saved_result), "--html", str(page), "--no-serve"]) == 0
+    assert page.stat().st_size > 100_000
+    assert "opens offline" in capsys.readouterr().out
+
+
+def test_max_load_cli(tmp_path, capsys):
+    out = tmp_path / "m.json"
+    assert main(["max-load", "--endurance", "60", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data[0]["success"] and 20 < data[0]["mass_kg"] < 30
+    assert main(["max-load", "--endurance", "-5"]) == 2
+
+
+def test_run_rejects_an_unknown_key(tmp_path, capsys):
+    exp = tmp_path / "e.toml"
+    exp.write_text("[task]\nbox_mass = 3\n")
+    assert main(["run", str(exp), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "box_mass" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("sub", ["torques", "simulate", "solve", "plot", "show", "run", "max-load"])
+def test_every_subcommand_has_help(capsys, sub):
+    with pytest.raises(SystemExit) as exc:
+        main([sub, "--help"])
+    assert exc.value.code == 0
+    assert len(capsys.readouterr().out) > 200

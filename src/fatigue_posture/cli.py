@@ -326,6 +326,34 @@ def _cmd_show(args) -> int:
         viewer.close()
 
 
+# ---------------------------------------------------------------- run / max-load
+def _cmd_run(args) -> int:
+    from .experiments import run_experiment_cli
+
+    return run_experiment_cli(
+        args.experiment,
+        args.out,
+        progress=not args.quiet,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        plots=not args.no_plots,
+    )
+
+
+def _cmd_max_load(args) -> int:
+    from .maxload import max_load_cli
+
+    return max_load_cli(
+        args.endurance,
+        wrist=tuple(args.wrist) if args.wrist else None,
+        urdf=args.urdf,
+        json_path=args.json,
+        plot_path=args.plot,
+        bisection_check=args.check,
+        starts=args.starts,
+    )
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="fatigue-posture",
@@ -427,6 +455,35 @@ def _build_parser() -> argparse.ArgumentParser:
     v.add_argument("--open", action="store_true", help="open the URL in the default web browser")
     v.add_argument("--allow-failure", action="store_true", help="show an unconverged result")
     v.set_defaults(func=_cmd_show)
+
+    r = sub.add_parser(
+        "run",
+        help="run an experiment file: one task, sweeps, max load, uncertainty (see examples/reference.toml)",
+        description="Run the studies of an experiment TOML file; sweeps append to OUT/sweep.csv as cases finish "
+        "and resume when run again.",
+    )
+    r.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml", help="experiment file (see examples/)")
+    r.add_argument("--out", type=Path, metavar="DIR", help="output directory (default: results/<file stem>)")
+    r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (default: local processes)")
+    r.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the number of cores)")
+    r.add_argument("--no-plots", action="store_true", help="do not write the study plots")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    m = sub.add_parser(
+        "max-load",
+        help="largest box mass (kg) that can be held for a required time, and the posture to use",
+        description="Maximum acceptable load: maximize the box mass subject to the posture constraints and the exact "
+        "3CC failure margins at the required endurance time.",
+    )
+    m.add_argument("--endurance", type=float, nargs="+", required=True, metavar="S", help="required endurance time(s), s")
+    m.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help="wrist position forward and up, m (default: 0.4 1.05)")
+    m.add_argument("--starts", type=int, default=1, metavar="N", help="starting points per required time (default: 1)")
+    m.add_argument("--check", action="store_true", help="cross-check by bisection on the box mass with the endurance solver")
+    m.add_argument("--json", type=Path, metavar="PATH", help="write the answers as JSON (kg, rad, s)")
+    m.add_argument("--plot", type=Path, metavar="PNG", help="plot maximum mass against required endurance")
+    m.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the human model (default: the bundled paper model)")
+    m.set_defaults(func=_cmd_max_load)
     return parser
 
 
