@@ -26,6 +26,17 @@ def statics(model):
     return build_statics(model, backend="native")
 
 
+@pytest.fixture(scope="session")
+def result(model, statics, params):
+    """The paper's case solved with the converged formulation (one start), shared by plot and viewer tests."""
+    from fatigue_posture.problem import Task, build_problem
+    from fatigue_posture.solve import solve
+
+    r = solve(build_problem(model, statics, "converged"), model, statics, Task.from_params(params))
+    assert r.success, r.message
+    return r
+
+
 def random_postures(model, n, seed):
     """``n`` seeded random configurations: revolute joints uniform within Table 4, translations in ±1 m."""
     rng = np.random.default_rng(seed)

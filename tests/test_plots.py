@@ -18,17 +18,8 @@ from fatigue_posture.plots import (
     plot_summary,
     write_plots,
 )
-from fatigue_posture.problem import Task, build_problem
-from fatigue_posture.solve import solve
 
 SVG = "{http://www.w3.org/2000/svg}"
-
-
-@pytest.fixture(scope="module")
-def result(model, statics, params):
-    r = solve(build_problem(model, statics, "converged"), model, statics, Task.from_params(params))
-    assert r.success, r.message
-    return r
 
 
 @pytest.fixture(scope="module")

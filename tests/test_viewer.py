@@ -12,8 +12,6 @@ import umsgpack
 
 import browser
 from fatigue_posture import viewer
-from fatigue_posture.problem import Task, build_problem
-from fatigue_posture.solve import solve
 from fatigue_posture.viewer import (
     fatigue_fraction_color,
     joint_marker_positions,
@@ -21,13 +19,6 @@ from fatigue_posture.viewer import (
     static_html,
     write_static_html,
 )
-
-
-@pytest.fixture(scope="module")
-def result(model, statics, params):
-    r = solve(build_problem(model, statics, "converged"), model, statics, Task.from_params(params))
-    assert r.success, r.message
-    return r
 
 
 @pytest.fixture(scope="module")
