@@ -217,3 +217,44 @@ def test_every_subcommand_has_help(capsys, sub):
         main([sub, "--help"])
     assert exc.value.code == 0
     assert len(capsys.readouterr().out) > 200
+
+
+def test_simulate_plot(tmp_path):
+    png = tmp_path / "elbow.png"
+    assert main(["simulate", "--joint", "elbow", "--target-load", "0.7", "--plot", str(png)]) == 0
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(png)
+    assert img.shape[1] > 400 and len(np.unique(img[..., :3].round(2).reshape(-1, 3), axis=0)) > 20
+
+
+def test_show_serves_until_interrupted(saved_result):
+    """The live viewer: the URL it prints answers over loopback; Ctrl-C stops it with exit 0."""
+    import signal
+    import time
+    import urllib.request
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fatigue_posture.cli", "show", str(saved_result)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.time() + 60
+        url = None
+        while time.time() < deadline and url is None:
+            line = proc.stdout.readline()
+            if "http://127.0.0.1:" in line:
+                url = line.split()[2]
+        assert url, proc.stderr.read() if proc.poll() is not None else "no URL printed"
+        with urllib.request.urlopen(url, timeout=20) as resp:
+            assert resp.status == 200 and b"meshcat" in resp.read().lower()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+        proc.stderr.close()
