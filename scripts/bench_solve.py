@@ -48,7 +48,7 @@ def main(argv=None) -> int:
             if not stats["success"]:
                 print(f"{formulation}: solver failed ({stats['return_status']})", file=sys.stderr)
                 return 1
-            iters, T = stats["iter_count"], float(sol["x"][-1])
+            iters, T = stats["iter_count"], float(problem.unpack(sol["x"])[1])
         med = statistics.median(times)
         print(f"{formulation:<12} {build:>10.3f} {med:>17.4f} {iters:>11d} {T:>8.2f} {paper_cpu / med:>17.0f}×")
     return 0

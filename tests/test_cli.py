@@ -87,7 +87,7 @@ def test_infeasible_solve_exits_1_with_one_line_and_no_file(tmp_path, capsys):
     assert code == 1
     cap = capsys.readouterr()
     assert len(cap.err.strip().splitlines()) == 1
-    assert "wrist" in cap.err and "infeasible" in cap.err
+    assert "wrist" in cap.err and "no feasible posture found" in cap.err
     assert "Table 6" not in cap.out
     assert not out.exists() and not (tmp_path / "d").exists()
 
@@ -258,3 +258,38 @@ def test_show_serves_until_interrupted(saved_result):
             proc.wait()
         proc.stdout.close()
         proc.stderr.close()
+
+
+def test_solve_paper_formulation_from_the_cli(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    assert main(["solve", "--formulation", "paper", "--quiet", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["success"] and data["formulation"] == "paper"
+    assert data["inputs"]["problem"]["grid_points"] == 11 and data["inputs"]["problem"]["control_points"] == 13
+    assert len(data["spline"]["elbow"]["MA"]) == 13
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["solve", "--formulation", "paper", "--grid-points", "21", "--control-points", "13"], "grid points + 2"),
+        (["solve", "--grid-points", "21"], "--formulation paper only"),
+        (["solve", "--json", "/"], "is a directory"),
+        (["solve", "--out", "/nonexistent-dir/x"], "does not exist"),
+        (["show", "--no-serve"], "needs --html"),
+        (["simulate", "--joint", "elbow", "--target-load", "0.5", "--samples", "1"], "--samples must be >= 2"),
+    ],
+)
+def test_outputs_and_options_are_checked_before_computing(capsys, argv, fragment):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and len(err.strip().splitlines()) == 1
+
+
+def test_corrupt_result_file_is_one_line(tmp_path, saved_result, capsys):
+    bad = tmp_path / "bad.json"
+    data = json.loads(saved_result.read_text())
+    data["q"] = "oops"
+    bad.write_text(json.dumps(data))
+    assert main(["plot", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "not a valid fatigue-posture result" in capsys.readouterr().err

@@ -3,8 +3,6 @@
 import json
 import os
 import subprocess
-import sys
-from pathlib import Path
 
 from test_readme import ROOT, quick_start_commands
 
@@ -31,4 +29,3 @@ def test_quick_start_command_gives_the_promised_files(tmp_path):
         assert (out / name).stat().st_size > 1000, name
     for joint in result["target_load"]:
         assert (out / f"fatigue_{joint}.png").is_file()
-    assert sys.executable  # the test's own interpreter is not used by the command

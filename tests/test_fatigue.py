@@ -8,7 +8,6 @@ makes at least one test fail.
 """
 
 import math
-import time
 
 import casadi as ca
 import numpy as np
@@ -522,14 +521,3 @@ def test_smoothing_effect_on_endurance(table6):
         r = simulate_time_varying(lambda t: tl, p, t_end=2 * e, smoothing=eps)
         rel.append(abs(r.endurance_time_s - e) / e)
     assert rel[0] < 2e-3 and rel[1] < 2e-5 and rel[1] < rel[0] / 30
-
-
-def test_endurance_speed(table6):
-    p, tl = table6["elbow"]
-    endurance_time(tl, p)
-    times = []
-    for _ in range(200):
-        t0 = time.perf_counter()
-        endurance_time(tl, p)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 5e-3

@@ -81,12 +81,71 @@ def test_converged_posture_does_not_depend_on_the_start(converged, model, static
 
 
 def test_converged_is_locally_optimal(converged_result, model, statics, task):
-    """No joint can be spared: loosening the binding joint's torque by 1 % is needed to gain time."""
+    """No feasible neighbour holds longer: perturb along the constraint manifold, re-simulate exactly.
+
+    Independent of IPOPT: random directions in the null space of the active
+    equalities (feet, wrist), projected back onto them by Gauss–Newton, kept
+    when every bound and inequality still holds; the exact 3CC endurance of
+    each neighbour may not exceed the optimum (beyond second order).
+    """
+    from fatigue_posture.fatigue import target_load
+    from fatigue_posture.solve import resimulate
+
     r = converged_result
-    binding = [j for j, v in r.failure_condition.items() if abs(v) < 1e-6]
-    assert binding, "at the optimum at least one joint fails exactly at T"
-    # more starts do not find a longer hold
-    assert r.endurance_time_s >= max(s["T"] for s in r.starts) - 1e-9
+    names = model.joint_names
+    q0 = np.array([r.q[n] for n in names])
+    col = {n: k for k, n in enumerate(statics.frame_names)}
+    foot = model.params.foot
+    lo, hi = (np.asarray(b) for b in _bounds(model, task))
+    tlo, thi = model.torque_limits()
+
+    def equalities(q):
+        p = np.asarray(statics.frames(q))
+        return np.array([
+            p[0, col["ankle"]] - foot.ankle_z, p[1, col["ankle"]] - foot.ground_y, p[1, col["ball"]] - foot.ground_y,
+            p[0, col["wrist"]] - task.wrist_z, p[1, col["wrist"]] - task.wrist_y,
+        ])
+
+    def jac(q, h=1e-7):
+        return np.column_stack([(equalities(q + h * e) - equalities(q - h * e)) / (2 * h) for e in np.eye(q.size)])
+
+    def endurance(q):
+        st = statics.evaluate(q, task.box_mass)
+        tau = np.array([st.torques[n] for n in names])
+        if np.any(q < lo) or np.any(q > hi) or np.any(tau < tlo) or np.any(tau > thi):
+            return None
+        if not task.support[0] <= st.zmp_z_m <= task.support[1]:
+            return None
+        ts = []
+        for j in r.target_load:
+            k = model.index(j)
+            ts.append(resimulate(task, j, float(target_load(tau[k], tlo[k], thi[k]))).endurance_time_s)
+        return min(ts)
+
+    T_star = endurance(q0)
+    assert T_star == pytest.approx(r.resimulated_endurance_time_s, rel=1e-9)
+    rng = np.random.default_rng(77)
+    _, _, vt = np.linalg.svd(jac(q0))
+    null = vt[5:]  # 10 joints − 5 equalities
+    tested = 0
+    for _ in range(60):
+        d = rng.normal(size=null.shape[0]) @ null
+        q = q0 + 1e-3 * d / np.linalg.norm(d)
+        for _ in range(20):  # back onto the equality manifold
+            q = q - np.linalg.lstsq(jac(q), equalities(q), rcond=None)[0]
+        assert np.abs(equalities(q)).max() < 1e-10
+        T = endurance(q)
+        if T is None:
+            continue
+        tested += 1
+        assert T <= T_star * (1 + 1e-5), (T, T_star)
+    assert tested >= 10
+
+
+def _bounds(model, task):
+    from fatigue_posture.problem import _posture_bounds
+
+    return _posture_bounds(model, task)
 
 
 def test_paper_formulation_solves_and_satisfies_its_constraints(paper_result, model, statics, task):
@@ -119,14 +178,13 @@ def test_paper_formulation_is_limited_by_its_discretization(paper_result, conver
 def test_unreachable_wrist_is_infeasible_and_named(converged, model, statics, params):
     r = solve(converged, model, statics, Task.from_params(params, wrist_z=2.0, wrist_y=1.0), starts=2)
     assert not r.success
-    assert r.message.startswith("infeasible task")
-    assert "wrist" in r.message
+    assert r.message.startswith("no feasible posture found: the wrist target is out of reach")
 
 
 def test_too_heavy_box_is_infeasible_and_named(converged, model, statics, params):
     r = solve(converged, model, statics, Task.from_params(params, box_mass=60.0), starts=2)
     assert not r.success
-    assert r.message.startswith("infeasible task: the box is too heavy")
+    assert r.message.startswith("no feasible posture found: the box is too heavy")
     assert "torque limits" in r.message and "elbow" in r.message
 
 

@@ -11,7 +11,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -41,19 +40,31 @@ def _finite(name: str, values: Sequence[float]) -> None:
 
 def write_json_atomic(path: str | Path, payload: dict) -> Path:
     """Write JSON to ``path`` via a temporary file, so no half-written file is left."""
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        raise CliError(f"cannot write {path}: directory {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
+    from .results import atomic_write_text
+
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(payload, fh, indent=2)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+        return atomic_write_text(path, json.dumps(payload, indent=2) + "\n")
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _check_output(option: str, path: Path | None, directory: bool = False) -> None:
+    """Fail fast (before computing) on an output path that cannot be written."""
+    if path is None:
+        return
+    path = Path(path)
+    if directory:
+        if path.exists() and not path.is_dir():
+            raise CliError(f"{option} {path} exists and is not a directory")
+        parent = path.parent
+    else:
+        if path.is_dir():
+            raise CliError(f"{option} {path} is a directory; give a file name")
+        parent = path.parent
+    if not parent.is_dir():
+        raise CliError(f"{option} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise CliError(f"{option} {path}: directory {parent} is not writable")
 
 
 # ---------------------------------------------------------------- torques
@@ -61,6 +72,7 @@ def _cmd_torques(args) -> int:
     from .model import load_model
     from .statics import build_statics
 
+    _check_output("--json", args.json)
     model = load_model(args.urdf)
     if len(args.q) != model.nq:
         raise CliError(
@@ -114,6 +126,10 @@ def _cmd_simulate(args) -> int:
         raise CliError(f"--target-load must be a fraction of strength in (0, 1], got {tl}")
     if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0):
         raise CliError(f"--t-end must be a positive number of seconds, got {args.t_end}")
+    if args.samples < 2:
+        raise CliError(f"--samples must be >= 2, got {args.samples}")
+    _check_output("--json", args.json)
+    _check_output("--plot", args.plot)
     jp = ThreeCompartmentParams.from_parameters(args.joint, params)
     sim = simulate_constant_load(tl, jp, args.initial, parameters=params)
     if sim.holds_forever:
@@ -196,7 +212,8 @@ def _print_tables(result, params) -> None:
     )
     together = [j for j in result.co_failing_joints if j != result.failing_joint]
     also = f" (within 0.01 %: {', '.join(together)})" if together else ""
-    print(f"first to fail: {result.failing_joint}{also}; ZMP z = {result.zmp_z_m:.4f} m")
+    first = result.failing_joint or "none (every fatigue joint holds forever)"
+    print(f"first to fail: {first}{also}; ZMP z = {result.zmp_z_m:.4f} m")
     s = result.solver
     print(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time")
 
@@ -213,6 +230,10 @@ def _cmd_solve(args) -> int:
         v = getattr(args, opt)
         if v is not None and v < 4:
             raise CliError(f"--{opt.replace('_', '-')} must be >= 4, got {v}")
+    if args.formulation == "converged" and (args.grid_points is not None or args.control_points is not None):
+        raise CliError("--grid-points and --control-points apply to --formulation paper only")
+    _check_output("--json", args.json)
+    _check_output("--out", args.out, directory=True)
     model = load_model(args.urdf)
     task = _task_from_args(args, model)
     statics = build_statics(model)
@@ -250,9 +271,7 @@ def _write_outputs(args, result) -> None:
     from .viewer import write_static_html
 
     out = args.out
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(exist_ok=True)
     paths = [result.save(out / "result.json")]
     paths += write_plots(result, out, allow_failure=args.allow_failure)
     paths.append(write_static_html(result, out / "viewer.html"))
@@ -273,6 +292,7 @@ def _load_result_arg(path):
 def _cmd_plot(args) -> int:
     from .plots import write_plots
 
+    _check_output("--out", args.out, directory=True)
     result = _load_result_arg(args.result)
     try:
         paths = write_plots(result, args.out, allow_failure=args.allow_failure)
@@ -302,17 +322,20 @@ def _cmd_show(args) -> int:
     from .plots import check_plottable
     from .viewer import serve, write_static_html
 
+    if args.no_serve and not args.html:
+        raise CliError("--no-serve needs --html PATH (otherwise there is nothing to do)")
+    _check_output("--html", args.html)
     result = _load_result_arg(args.result) or _solve_default(args)
     try:
         check_plottable(result, args.allow_failure)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     if args.html:
-        write_static_html(result, args.html)
+        write_static_html(result, args.html, urdf=args.urdf)
         print(f"wrote {args.html} (self-contained, opens offline)")
         if args.no_serve:
             return EXIT_OK
-    viewer, url = serve(result, open_browser=args.open)
+    viewer, url = serve(result, open_browser=args.open, urdf=args.urdf)
     print(f"Meshcat viewer: {url}  (Ctrl-C to stop)", flush=True)
     try:
         while viewer.running:
@@ -355,6 +378,10 @@ def _cmd_max_load(args) -> int:
 
 
 def _build_parser() -> argparse.ArgumentParser:
+    from .params import load_parameters
+
+    P = load_parameters()  # defaults shown in --help come from the parameter file
+    wrist = f"{P.task.wrist_z:g} {P.task.wrist_y:g}"
     parser = _Parser(
         prog="fatigue-posture",
         description="Optimal box-carrying posture and endurance time (10-DOF planar human model, 3CC fatigue).",
@@ -406,9 +433,9 @@ def _build_parser() -> argparse.ArgumentParser:
         help="optimal posture and endurance time of a box-carrying task (default: the paper's case)",
         description="Maximize the endurance time of holding a box (paper Section 4); prints the Table 6/7 analogues.",
     )
-    s.add_argument("--box-mass", type=float, metavar="KG", help="box mass, kg (default: the paper's 25.5)")
+    s.add_argument("--box-mass", type=float, metavar="KG", help=f"box mass, kg (default: the paper's {P.task.box_mass:g})")
     s.add_argument(
-        "--wrist", type=float, nargs=2, metavar=("Z", "Y"), help="wrist position forward and up, m (default: 0.4 1.05)"
+        "--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})"
     )
     s.add_argument(
         "--formulation",
@@ -418,8 +445,8 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--starts", type=int, default=4, metavar="N", help="deterministic starting points, the first is the paper's guess (default: 4)")
     s.add_argument("--seed", type=int, default=0, help="seed of the extra starting points (default: 0)")
-    s.add_argument("--grid-points", type=int, metavar="N", help="paper formulation: collocation points (default: 11)")
-    s.add_argument("--control-points", type=int, metavar="N", help="paper formulation: B-spline control points (default: 13)")
+    s.add_argument("--grid-points", type=int, metavar="N", help=f"paper formulation: collocation points (default: {P.discretization.grid_points})")
+    s.add_argument("--control-points", type=int, metavar="N", help=f"paper formulation: B-spline control points, >= grid points + 2 (default: {P.discretization.control_points})")
     s.add_argument("--json", type=Path, metavar="PATH", help="write the result JSON here")
     s.add_argument(
         "--out", type=Path, metavar="DIR", help="write result.json, the plots (PNG, SVG) and viewer.html into this directory"
@@ -454,6 +481,7 @@ def _build_parser() -> argparse.ArgumentParser:
     v.add_argument("--no-serve", action="store_true", help="with --html: write the page and exit without serving")
     v.add_argument("--open", action="store_true", help="open the URL in the default web browser")
     v.add_argument("--allow-failure", action="store_true", help="show an unconverged result")
+    v.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the result's model if its stored path is not on this machine")
     v.set_defaults(func=_cmd_show)
 
     r = sub.add_parser(
@@ -477,7 +505,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "3CC failure margins at the required endurance time.",
     )
     m.add_argument("--endurance", type=float, nargs="+", required=True, metavar="S", help="required endurance time(s), s")
-    m.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help="wrist position forward and up, m (default: 0.4 1.05)")
+    m.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
     m.add_argument("--starts", type=int, default=1, metavar="N", help="starting points per required time (default: 1)")
     m.add_argument("--check", action="store_true", help="cross-check by bisection on the box mass with the endurance solver")
     m.add_argument("--json", type=Path, metavar="PATH", help="write the answers as JSON (kg, rad, s)")
@@ -500,6 +528,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"fatigue-posture: error: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except RuntimeError as exc:  # e.g. the meshcat server or a worker pool failed
+        print(f"fatigue-posture: error: {exc}", file=sys.stderr)
+        return EXIT_NO_RESULT
 
 
 if __name__ == "__main__":

@@ -437,6 +437,8 @@ def build_problem(
     """
     if formulation not in FORMULATIONS:
         raise ValueError(f"formulation must be one of {', '.join(FORMULATIONS)} (got {formulation!r})")
+    if formulation == "converged" and (grid_points is not None or control_points is not None):
+        raise ValueError("grid points and control points apply to the paper formulation only (--formulation paper)")
     fatigue_joints = tuple(fatigue_joints)
     for j in fatigue_joints:
         model.index(j)
@@ -471,6 +473,17 @@ def build_problem(
         disc = model.params.discretization
         mcp = control_points or disc.control_points
         ngrid = grid_points or disc.grid_points
+        if ngrid < 2 or mcp < disc.spline_degree + 1:
+            raise ValueError(
+                f"the paper formulation needs >= 2 grid points and >= {disc.spline_degree + 1} control points"
+                f" (got {ngrid} and {mcp})"
+            )
+        if mcp < ngrid + 2:
+            # per joint: 3m unknowns, m (unity) + 2 (initial) + 2·ngrid (Eq. 31–32) equalities
+            raise ValueError(
+                f"control points ({mcp}) must be at least grid points + 2 ({ngrid + 2}): with fewer, the compartment"
+                " equations outnumber the spline's degrees of freedom"
+            )
         P = ca.SX.sym("P", mcp, 3 * n)  # columns: MR_1..MR_n, MA_1..MA_n, MF_1..MF_n
         x = ca.vertcat(q, ca.vec(P), T)
         fractions = np.linspace(0.0, 1.0, ngrid)

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-__all__ = ["SolveResult", "load_result"]
+__all__ = ["SolveResult", "load_result", "atomic_write_text"]
 
 _INF = "inf"
 
@@ -39,6 +41,31 @@ def _decode(obj):
     if isinstance(obj, list):
         return [_decode(v) for v in obj]
     return obj
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same directory, then rename.
+
+    A reader never sees a half-written file, and a failed write leaves
+    nothing behind (the temporary file is removed).
+
+    Raises:
+        ValueError: ``path`` is a directory or its directory does not exist.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"cannot write {path}: it is a directory")
+    if not path.parent.is_dir():
+        raise ValueError(f"cannot write {path}: directory {path.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
 
 
 @dataclass
@@ -113,19 +140,25 @@ class SolveResult:
 
     def save(self, path: str | Path) -> Path:
         """Write the result as JSON (atomically: a temporary file, then rename)."""
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(self.to_json_dict(), indent=2) + "\n", encoding="utf-8")
-        tmp.replace(path)
-        return path
+        return atomic_write_text(path, json.dumps(self.to_json_dict(), indent=2) + "\n")
 
     @classmethod
     def from_json_dict(cls, data: dict) -> "SolveResult":
+        if not isinstance(data, dict):
+            raise ValueError("not a fatigue-posture result: the JSON is not an object")
         names = {f.name for f in fields(cls)}
         missing = names - set(data) - {"spline"}
         if missing:
             raise ValueError(f"not a fatigue-posture result: missing keys {', '.join(sorted(missing))}")
-        return cls(**{k: _decode(v) for k, v in data.items() if k in names})
+        result = cls(**{k: _decode(v) for k, v in data.items() if k in names})
+        try:
+            float(result.endurance_time_s), float(result.resimulated_endurance_time_s)
+            {str(k): float(v) for k, v in result.q.items()}
+            {str(k): float(v) for k, v in result.target_load.items()}
+            result.inputs["task"]["box_mass"]
+        except (TypeError, ValueError, KeyError, AttributeError) as exc:
+            raise ValueError(f"not a valid fatigue-posture result: bad or missing value ({exc!r})") from None
+        return result
 
 
 def load_result(path: str | Path) -> SolveResult:

@@ -28,7 +28,8 @@ __all__ = ["solve", "initial_guess", "resimulate", "fatigue_histories"]
 
 _FEAS_TOL = 1e-6  # constraint violation accepted as feasible (scaled units of each group)
 _TL_MIN = 1e-12  # smallest target load passed to the exact simulator
-_CO_FAIL_REL = 1e-4  # joints failing within 0.01 % of the first are reported as failing together
+_CO_FAIL_REL = 1e-4
+_RESIM_REL_TOL = 0.01  # converged formulation: optimizer T and exact re-simulation must agree  # joints failing within 0.01 % of the first are reported as failing together
 
 
 def initial_guess(
@@ -114,8 +115,14 @@ def _describe_violation(problem: BuiltProblem, model: HumanModel, name: str, k: 
     return f"cannot meet {desc}{detail}; violation {value:.3g}"
 
 
-def _diagnose(problem, model, statics, task, summary, viol) -> str:
-    """One line naming the constraint that cannot be met (staged posture problems), or the solver status."""
+def _diagnose(problem, model, statics, task, summary, viol, n_starts) -> str:
+    """One line saying which constraint no start could meet, or that the solver did not converge.
+
+    Three nested posture problems (reach; + balance; + strength) are solved
+    from two starting points; the first without a feasible point names the
+    reason. All solvers here are local: "no feasible posture found" means
+    none was found, not a proof that none exists.
+    """
     from .problem import _posture_bounds, build_feasibility_stages
 
     if not problem.feasibility_stages:
@@ -136,16 +143,30 @@ def _diagnose(problem, model, statics, task, summary, viol) -> str:
                 best = (v, np.asarray(sol["x"]).ravel())
         v, x = best
         if v.max() > _FEAS_TOL:
-            sl = stage.groups[stage.name][0]
+            name, sl = max(((n, sl) for n, (sl, _) in stage.groups.items()), key=lambda ns: v[ns[1]].max())
             k = int(np.argmax(v[sl]))
-            detail = _describe_violation(problem, model, stage.name, k, float(v[sl][k]))
-            return f"infeasible task: {stage.reason}: {detail}"
+            detail = _describe_violation(problem, model, name, k, float(v[sl][k]))
+            return f"no feasible posture found: {stage.reason}; the closest point found misses: {detail}"
         guesses = [x]
+    # the posture constraints alone can be met: look at the fatigue side at the solver's best point
+    q = np.asarray(problem.unpack(summary["x"])[0]).ravel() if "x" in summary else None
+    rc0 = task.initial_state[0] + task.initial_state[1]
+    if q is not None and rc0 < 1.0:
+        tau = np.asarray(statics.statics(q, task.box_mass)[0]).ravel()
+        lo, hi = model.torque_limits()
+        for j in problem.fatigue_joints:
+            k = model.index(j)
+            tl = float(target_load(tau[k], lo[k], hi[k]))
+            if tl > rc0:
+                return (
+                    f"no feasible posture found: the initial fatigue state leaves RC(0) = {rc0:.3g} of strength,"
+                    f" below the target load of the {j} ({tl:.3g}) at the closest posture found"
+                )
     name, (value, k) = max(viol.items(), key=lambda kv: kv[1][0])
-    if value > _FEAS_TOL:
-        detail = _describe_violation(problem, model, name, k, value)
-        return f"infeasible task: {detail} (IPOPT: {summary['status']})"
-    return f"not converged: IPOPT returned {summary['status']} after {summary['iterations']} iterations"
+    return (
+        f"not converged: no start of {n_starts} reached a feasible optimum (best: IPOPT {summary['status']},"
+        f" largest violation {value:.3g} in {problem.groups[name][1]}); the posture constraints alone can be met"
+    )
 
 
 def resimulate(task: Task, joint: str, TL: float):
@@ -208,7 +229,7 @@ def solve(
             "start": k,
             "status": stats["return_status"],
             "success": bool(stats["success"]) and worst[1][0] <= _FEAS_TOL,
-            "iterations": int(stats["iter_count"]),
+            "iterations": int(stats.get("iter_count", 0)),
             "wall_time_s": wall,
             "T": T_k,
             "max_violation": worst[1][0],
@@ -218,7 +239,10 @@ def solve(
             progress(k, starts, summary)
     good = [r for r in runs if r[0]["success"]]
     if good:
-        summary, x, viol = max(good, key=lambda r: r[0]["T"])
+        best_T = max(r[0]["T"] for r in good)
+        # among starts tied on T, prefer IPOPT's full convergence over "acceptable level"
+        tied = [r for r in good if r[0]["T"] >= best_T * (1 - 1e-9)]
+        summary, x, viol = max(tied, key=lambda r: (r[0]["status"] == "Solve_Succeeded", r[0]["T"]))
     else:
         summary, x, viol = min(runs, key=lambda r: r[0]["max_violation"])
     return _result(problem, model, statics, task, summary, x, viol, runs)
@@ -318,7 +342,19 @@ def _result(problem, model, statics, task, summary, x, viol, runs) -> SolveResul
             f"{failing} fails first{together}"
         )
     else:
-        message = _diagnose(problem, model, statics, task, summary, viol)
+        message = _diagnose(problem, model, statics, task, dict(summary, x=x), viol, len(runs))
+    if success and problem.formulation == "converged" and math.isfinite(T):
+        if abs(T - resim_T) > _RESIM_REL_TOL * resim_T:
+            success = False
+            message = (
+                f"not an answer: the exact re-simulation ({resim_T:.4g} s) disagrees with the optimizer's"
+                f" T = {T:.4g} s by more than {_RESIM_REL_TOL:.0%}"
+            )
+    elif success and problem.formulation == "paper" and abs(T - resim_T) > 0.05 * resim_T:
+        message += (
+            f"; note: the exact re-simulation of this posture differs by {abs(T - resim_T) / resim_T:.0%}"
+            " (discretization of the paper formulation)"
+        )
     solver = {k: summary[k] for k in ("status", "success", "iterations", "wall_time_s")}
     inputs = json.loads(
         json.dumps(

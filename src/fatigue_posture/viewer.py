@@ -67,7 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import SolveResult
+from .results import SolveResult, atomic_write_text
 
 __all__ = [
     "MESHCAT_INSTALL_HINT",
@@ -157,7 +157,7 @@ def result_urdf_path(result: SolveResult, urdf: str | Path | None = None) -> Pat
     bundled = default_urdf_path()
     if not stored or Path(stored).name == bundled.name:
         return bundled
-    raise ValueError(f"the result's URDF {stored} does not exist; pass the model with urdf=PATH")
+    raise ValueError(f"the result's URDF {stored} does not exist; pass the model with urdf=PATH (CLI: --urdf PATH)")
 
 
 def _pin_models(urdf_path: Path):
@@ -589,9 +589,7 @@ def write_static_html(result: SolveResult, path: str | Path, **kwargs) -> Path:
     if not path.parent.is_dir():
         raise ValueError(f"cannot write {path}: directory {path.parent} does not exist")
     text = static_html(result, **kwargs)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    atomic_write_text(path, text)
     return path
 
 
