@@ -99,6 +99,11 @@ def main(argv=None) -> int:
         status = r.solver["status"] if r.success else f"FAILED: {r.message}"
         w(f"| {n} | {n + 2} | {_fmt(r.endurance_time_s, 2)} | {_fmt(r.resimulated_endurance_time_s, 2)} | "
           f"{r.failing_joint} | {status} | {_fmt(r.solver['wall_time_s'])} |")
+    unb = solve(build_problem(model, statics, "paper", bounded_control_points=False, ipopt_options=STRICT), model,
+                statics, task, starts=min(args.starts, 3))
+    w(f"| 11, control points not bounded to [0, 1] | 13 | {_fmt(unb.endurance_time_s, 2)} | "
+      f"{_fmt(unb.resimulated_endurance_time_s, 2)} | {unb.failing_joint} | "
+      f"{unb.solver['status'] if unb.success else 'FAILED: ' + unb.message} | {_fmt(unb.solver['wall_time_s'])} |")
     w(f"| exact (converged) | – | {_fmt(conv.endurance_time_s, 2)} | {_fmt(conv.resimulated_endurance_time_s, 2)} | "
       f"{conv.failing_joint} | {conv.solver['status']} | {_fmt(conv.solver['wall_time_s'])} |")
     w("")
