@@ -221,12 +221,118 @@ def test_run_experiment_cli_exit_codes(tmp_path, capsys):
     assert "base case: converged" in out.out and "wrote" in out.out
     heavy = write(tmp_path, "[task]\nbox_mass_kg = 60.0\n", "heavy.toml")
     assert ex.run_experiment_cli(heavy, tmp_path / "h", progress=False) == 1
-    assert "infeasible task" in capsys.readouterr().out
+    assert "too heavy" in capsys.readouterr().out  # the reason; "no feasible posture found" by local solves
     bad = write(tmp_path, "[task]\nbox_mass = 1\n", "bad.toml")
     assert ex.run_experiment_cli(bad, tmp_path / "b", progress=False) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "task.box_mass" in err[0] and "valid keys" in err[0]
     assert ex.run_experiment_cli(tmp_path / "missing.toml", tmp_path / "m", progress=False) == 2
+
+
+def test_default_solver_starts_is_four():
+    exp = ex.experiment_from_dict({})
+    assert exp.base["solver"]["starts"] == ex.DEFAULT_STARTS == 4  # as `fatigue-posture solve --starts`
+    assert ex.experiment_from_dict({"solver": {"starts": 1}}).base["solver"]["starts"] == 1
+
+
+@pytest.mark.parametrize("examples_with_solver", ["box_mass_sweep.toml", "reach_map.toml", "uncertainty.toml", "scaled_subject_with_hip.toml", "reference.toml"])
+def test_examples_use_four_starts(examples_with_solver):
+    path = next(p for p in EXAMPLES if p.name == examples_with_solver)
+    assert ex.load_experiment(path).base["solver"]["starts"] == 4
+    assert "best of 4" in path.read_text() or "best of these local solves" in path.read_text()
+
+
+def test_write_json_leaves_nothing_when_the_write_fails(tmp_path, monkeypatch):
+    target = tmp_path / "summary.json"
+    assert ex._write_json(target, {"a": 1}) == target and json.loads(target.read_text()) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+    def broken_replace(self, other):
+        raise OSError("rename failed")
+
+    monkeypatch.setattr(Path, "replace", broken_replace)
+    with pytest.raises(OSError, match="rename failed"):
+        ex._write_json(tmp_path / "new.json", {"b": 2})
+    monkeypatch.undo()
+    original_write = Path.write_text
+
+    def partial_write(self, text, *a, **k):
+        original_write(self, text[:3], *a, **k)
+        raise OSError("disk full")
+
+    monkeypatch.setattr(Path, "write_text", partial_write)
+    with pytest.raises(OSError, match="disk full"):
+        ex._write_json(tmp_path / "other.json", {"c": 3})
+    monkeypatch.undo()
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]  # no target, no .NAME.tmp
+
+
+def _must_not_solve(*args, **kwargs):
+    raise AssertionError("the base case was solved before the scheduler was checked")
+
+
+@pytest.mark.parametrize(
+    "address, phrase",
+    [
+        ("tcp://127.0.0.1:1", "cannot connect to the Dask scheduler tcp://127.0.0.1:1"),
+        ("127.0.0.1", "missing port"),
+        ("foo://127.0.0.1:8786", "unknown protocol"),
+    ],
+)
+def test_run_with_a_bad_scheduler_fails_fast_and_writes_nothing(tmp_path, capsys, monkeypatch, address, phrase):
+    pytest.importorskip("distributed")
+    import time
+
+    import fatigue_posture.solve
+
+    monkeypatch.setattr(fatigue_posture.solve, "solve", _must_not_solve)
+    path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0]\n")
+    out = tmp_path / "out"
+    t0 = time.perf_counter()
+    assert ex.run_experiment_cli(path, out, progress=False, scheduler=address) == 2
+    assert time.perf_counter() - t0 < 10.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and phrase in err[0] and "Traceback" not in err[0], err
+    assert not out.exists()
+
+
+def test_run_checks_the_files_scheduler_before_solving(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed")
+    import fatigue_posture.solve
+
+    monkeypatch.setattr(fatigue_posture.solve, "solve", _must_not_solve)
+    path = write(tmp_path, '[sweep]\nscheduler = "tcp://127.0.0.1:1"\n[sweep.axes]\ntask.box_mass_kg = [10.0]\n')
+    assert ex.run_experiment_cli(path, tmp_path / "out", progress=False) == 2
+    assert "cannot connect" in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
+def test_run_on_a_dask_scheduler_address(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0]\n[uncertainty]\nsamples = 2\n")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        assert ex.run_experiment_cli(path, tmp_path / "out", progress=False, plots=False, scheduler=cluster.scheduler_address) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["sweep"]["executor"] == "dask" and summary["sweep"]["succeeded"] == 2
+    assert summary["uncertainty"]["succeeded"] == 2 and summary["uncertainty"]["starts"] == 4
+    assert "is among the co-failing joints" in capsys.readouterr().out
+
+
+def _die(case, save_dir=None):
+    """Stands in for execute_case in a spawned worker: the worker process dies."""
+    import os
+
+    os._exit(3)
+
+
+def test_run_turns_a_broken_worker_pool_into_one_line(tmp_path, capsys, monkeypatch):
+    from fatigue_posture import sweep as sw
+
+    monkeypatch.setattr(sw, "execute_case", _die)  # pickled by reference: the spawned workers import it from here
+    path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0, 30.0]\n")
+    assert ex.run_experiment_cli(path, tmp_path / "out", progress=False, workers=2) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "worker process died" in err[0] and "run again to resume" in err[0], err
+    assert (tmp_path / "out" / "sweep.csv").read_text().count("\n") == 1  # the header only: no case recorded as done
 
 
 def test_default_out_dir(tmp_path, monkeypatch):

@@ -81,7 +81,7 @@ def test_curve_decreases_and_is_bounded_by_strength(model, statics, mlp):
     assert all(r.success for r in curve)
     masses = [r.mass_kg for r in sorted(curve, key=lambda r: r.required_endurance_s)]
     assert all(b < a for a, b in zip(masses, masses[1:]))
-    assert max(masses) < 40.0  # a 40 kg box is too heavy for the elbow even for an instant
+    assert max(masses) < 40.0  # the best answer found for 1 s is below 40 kg (a local optimum, not a bound)
     for r in curve:
         assert r.resimulated_endurance_s >= r.required_endurance_s * (1 - 1e-6)
 
@@ -104,13 +104,72 @@ def test_bad_required_time(model, statics, mlp):
 
 def test_max_load_cli(tmp_path, capsys):
     path = tmp_path / "ml.json"
-    assert max_load_cli([60.0], wrist=(0.4, 1.05), json_path=path) == 0
+    png = tmp_path / "ml.png"
+    assert max_load_cli([60.0], wrist=(0.4, 1.05), json_path=path, plot_path=png) == 0
     out = capsys.readouterr().out
     assert "T = 60 s" in out and "max load" in out and "posture (rad)" in out
     data = json.loads(path.read_text())
     assert data[0]["success"] and data[0]["required_endurance_s"] == 60.0
+    assert png.stat().st_size > 1000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ml.json", "ml.png"]  # no temp files left
     assert max_load_cli(-1.0) == 2
     assert "positive" in capsys.readouterr().err
+
+
+def _never(*args, **kw):
+    raise AssertionError("computed although the output path is bad")
+
+
+@pytest.mark.parametrize(
+    "kw, phrase",
+    [
+        ({"json_path": "MISSING/sub/ml.json"}, "--json"),
+        ({"plot_path": "MISSING/ml.png"}, "--plot"),
+        ({"plot_path": "ml.unknown"}, "unknown image type"),
+        ({"json_path": "."}, "is a directory"),
+    ],
+)
+def test_max_load_cli_checks_output_paths_before_computing(tmp_path, capsys, monkeypatch, kw, phrase):
+    import fatigue_posture.maxload as ml
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(ml, "max_load_curve", _never)
+    assert max_load_cli([60.0], **kw) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and phrase in err[0] and err[0].startswith("fatigue-posture: error:")
+    assert list(tmp_path.iterdir()) == []  # no directory created, nothing written
+
+
+@pytest.fixture(scope="module")
+def answer_and_failure(at_60, model, statics, mlp):
+    far = max_load(model, statics, 30.0, wrist=(3.0, 1.0), problem=mlp)  # out of reach: no feasible posture found
+    assert not far.success
+    return at_60, far
+
+
+def test_max_load_cli_without_an_answer_writes_nothing(tmp_path, capsys, monkeypatch, answer_and_failure):
+    import fatigue_posture.maxload as ml
+
+    good, bad = answer_and_failure
+    monkeypatch.setattr(ml, "max_load_curve", lambda *a, **k: [good, bad])
+    json_path, png = tmp_path / "ml.json", tmp_path / "ml.png"
+    assert max_load_cli([60.0, 30.0], json_path=json_path, plot_path=png) == 1
+    cap = capsys.readouterr()
+    reasons = [line for line in cap.err.splitlines() if "no answer" in line]
+    assert len(reasons) == 1 and "T = 30 s" in reasons[0] and bad.message in reasons[0]  # one line per required time
+    assert "T = 60 s" in cap.out and "T = 30 s" not in cap.out
+    assert list(tmp_path.iterdir()) == []
+    # the caller asked to keep failures: both results in the JSON (success flags), the answers in the plot; still exit 1
+    assert max_load_cli([60.0, 30.0], json_path=json_path, plot_path=png, keep_failures=True) == 1
+    data = json.loads(json_path.read_text())
+    assert [r["success"] for r in data] == [True, False] and png.is_file()
+    capsys.readouterr()
+    # the real run, out of reach: the reason per required time on stderr, nothing written
+    monkeypatch.undo()
+    assert max_load_cli([30.0, 60.0], wrist=(3.0, 1.0), json_path=tmp_path / "far.json") == 1
+    err = [line for line in capsys.readouterr().err.splitlines() if "no answer" in line]
+    assert len(err) == 2 and all("no feasible posture" in line for line in err)
+    assert not (tmp_path / "far.json").exists()
 
 
 def test_experiment_max_load_table(tmp_path):

@@ -127,8 +127,8 @@ def test_serial_sweep_records_infeasible_cases_and_goes_on(serial_run):
     assert res.total == 6 and res.computed == 6 and res.skipped == 0 and res.executor == "serial"
     rows = res.rows
     assert [r["task.box_mass_kg"] for r in rows] == exp.sweep["axes"]["task.box_mass_kg"]
-    last = rows[-1]  # 42 kg: too heavy for the elbow
-    assert not last["success"] and last["message"].startswith("infeasible task") and "elbow" in last["message"]
+    last = rows[-1]  # 42 kg: no start finds a feasible posture (a local verdict); the reason is recorded
+    assert last["success"] is False and "too heavy" in last["message"]
     ok = [r for r in rows if r["success"]]
     assert len(ok) == 5 and res.failed == 1
     T = [r["resimulated_endurance_s"] for r in ok]
@@ -161,16 +161,41 @@ def test_local_processes_give_the_same_table(serial_run, tmp_path):
     assert_same_table(res.rows, par.rows)
 
 
-def test_dask_local_cluster_gives_the_same_table(serial_run, tmp_path):
+def test_dask_worker_processes_give_the_same_table(serial_run, tmp_path):
+    """A LocalCluster of real worker processes (the distributed path: pickling, worker-side NLP cache)."""
     distributed = pytest.importorskip("distributed")
     exp, res = serial_run
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         dsk = sw.run_sweep(exp, tmp_path / "by_address", scheduler=cluster.scheduler_address, progress=False)
         with distributed.Client(cluster) as client:
+            worker_pids = set(client.run(os.getpid).values())
             dsk2 = sw.run_sweep(exp, tmp_path / "by_client", scheduler=client, progress=False)
     assert dsk.executor == "dask" and dsk.computed == 6
+    pids = {int(r["worker"].rsplit(":", 1)[1]) for r in dsk.rows + dsk2.rows}
+    assert pids <= worker_pids and os.getpid() not in pids  # every case ran in a worker process
     assert_same_table(res.rows, dsk.rows)
     assert_same_table(res.rows, dsk2.rows)
+
+
+def test_dask_scheduler_without_workers_is_refused(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(ValueError, match="has no workers"):
+            sw.connect_scheduler(cluster.scheduler_address, timeout_s=1.0)
+
+
+def _raise_in_worker(case, save_dir=None):
+    raise MemoryError("worker out of memory")
+
+
+def test_a_failing_dask_task_stops_the_run_with_a_runtime_error(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    exp = small_experiment(n=2)
+    monkeypatch.setattr(sw, "execute_case", _raise_in_worker)  # threads: the patched function runs
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(RuntimeError, match="Dask cluster failed.*MemoryError.*run again to resume"):
+            sw.run_sweep(exp, tmp_path, scheduler=cluster.scheduler_address, progress=False)
+    assert sw.read_table(tmp_path / "sweep.csv") == []  # nothing recorded as done
 
 
 def test_invalid_case_is_recorded_and_the_sweep_goes_on(tmp_path):
@@ -196,18 +221,19 @@ def _rows_in(path: Path) -> int:
     return max(0, path.read_bytes().count(b"\n") - 1)
 
 
+def _cli(*args) -> list[str]:
+    """The console entry point as a user runs it (``fatigue-posture run …``)."""
+    return [sys.executable, "-m", "fatigue_posture.cli", "run", *map(str, args)]
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_killed_sweep_resumes_without_losing_or_repeating_cases(tmp_path, workers):
-    """Start the 50-case example in a subprocess, SIGKILL it half-way, resume, check the table."""
+    """`fatigue-posture run` the 50-case example, SIGKILL it half-way, run it again, check the table."""
     example = EXAMPLES / "box_mass_sweep.toml"
     out = tmp_path / "out"
     table = out / "sweep.csv"
-    code = (
-        "import sys\n"
-        "from fatigue_posture.experiments import run_experiment_cli\n"
-        f"sys.exit(run_experiment_cli({str(example)!r}, {str(out)!r}, progress=False, workers={workers}, plots=False))\n"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    cmd = _cli(example, "--out", out, "--workers", workers, "--quiet", "--no-plots")
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 120
         while _rows_in(table) < 12 and proc.poll() is None and time.monotonic() < deadline:
@@ -219,25 +245,29 @@ def test_killed_sweep_resumes_without_losing_or_repeating_cases(tmp_path, worker
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+        proc.stderr.close()
     before = sw.read_table(table)
     assert 12 <= len(before) < 50
     done_before = {r["case_id"] for r in before}
 
+    again = subprocess.Popen(_cli(example, "--out", out, "--workers", 1, "--quiet", "--no-plots"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    stdout, stderr = again.communicate(timeout=600)
+    assert again.returncode == 0, stderr
+    assert f"sweep: 50 cases ({50 - len(before)} computed, {len(before)} already done)" in stdout, stdout
     exp = ex.load_experiment(example)
-    res = sw.run_sweep(exp, out, workers=1, progress=False)
-    assert res.total == 50
-    assert res.skipped == len(before) and res.computed == 50 - len(before)
     lines = table.read_text().splitlines()
     assert len(lines) == 51  # header + one line per case: nothing lost, nothing twice
-    ids = [r["case_id"] for r in sw.read_table(table)]
+    rows = sw.read_table(table)
+    ids = [r["case_id"] for r in rows]
     assert len(ids) == len(set(ids)) == 50
     assert set(ids) == {c["id"] for c in sw.plan_cases(exp)}
-    mine = [r for r in res.rows if r["worker"].endswith(f":{os.getpid()}")]
-    assert {r["case_id"] for r in mine}.isdisjoint(done_before) and len(mine) == res.computed
+    mine = [r for r in rows if r["worker"].endswith(f":{again.pid}")]  # serial: computed in the resuming process
+    assert {r["case_id"] for r in mine} == set(ids) - done_before
 
-    rows = sorted(res.rows, key=lambda r: r["task.box_mass_kg"])
+    rows = sorted(rows, key=lambda r: r["task.box_mass_kg"])
     ok = [r for r in rows if r["success"]]
     T = [r["resimulated_endurance_s"] for r in ok]
     assert all(b <= a * (1 + 1e-9) for a, b in zip(T, T[1:])), "endurance must not increase with the box mass"
     heavy = [r for r in rows if not r["success"]]
-    assert heavy and all(r["task.box_mass_kg"] > 39.0 and "too heavy" in r["message"] for r in heavy)
+    # no start found a feasible posture for the heaviest boxes; the recorded reason names the strength limit
+    assert heavy and all(r["success"] is False and r["task.box_mass_kg"] > 39.0 and "too heavy" in r["message"] for r in heavy)

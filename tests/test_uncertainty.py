@@ -63,42 +63,84 @@ def test_normalization_errors():
 
 
 def test_summary_percentiles_and_fractions():
-    s = unc.summarize([10.0, 20.0, 30.0, 40.0, 50.0], ["elbow"] * 3 + ["ankle"] * 2, [["elbow", "knee"]] * 5, 6, [5, 50, 95], nominal=30.0)
-    assert s["samples"] == 6 and s["succeeded"] == 5 and s["failed"] == 1
+    first = ["elbow", "knee", "elbow", "ankle", "ankle"]  # the first of each group: a tie-break
+    co = [["elbow", "knee"], ["knee", "elbow"], ["elbow", "knee"], ["ankle", "elbow"], ["ankle"]]
+    s = unc.summarize([10.0, 20.0, 30.0, 40.0, 50.0], first, co, 6, [5, 50, 95], nominal=30.0)
+    assert s["samples"] == 6 and s["succeeded"] == 5 and s["failed"] == 1 and s["failing_samples"] == 5
     assert s["percentiles_s"] == {"5": 12.0, "50": 30.0, "95": 48.0}
-    assert s["failing_joint_fraction"] == {"elbow": 0.6, "ankle": 0.4}
-    assert s["co_failing_fraction"] == {"elbow": 1.0, "knee": 1.0}
-    inf = unc.summarize([10.0, math.inf], ["elbow", "spine"], [[], []], 2, [50, 95])
+    assert s["co_failing_fraction"] == {"elbow": 0.8, "knee": 0.6, "ankle": 0.4}
+    assert list(s["co_failing_fraction"]) == ["elbow", "knee", "ankle"]  # most frequent first
+    assert s["co_failing_group_fraction"] == {"elbow+knee": 0.6, "ankle": 0.2, "ankle+elbow": 0.2}
+    assert s["first_failing_fraction_tie_broken"] == {"ankle": 0.4, "elbow": 0.4, "knee": 0.2}
+    assert "failing_joint_fraction" not in s  # no unlabelled "fails first" numbers
+    # held forever: no failing joint; the joint fractions are over the samples that fail
+    inf = unc.summarize([10.0, math.inf], ["elbow", ""], [["elbow"], []], 2, [50, 95])
     assert inf["held_forever"] == 1 and math.isfinite(inf["percentiles_s"]["50"])
+    assert inf["failing_samples"] == 1 and inf["co_failing_fraction"] == {"elbow": 1.0}
+    assert unc.summarize([], [], [], 3)["co_failing_fraction"] == {}
+
+
+N_MC = 15  # seed 0: with one start, samples 9 and 14 stop at a local optimum (4.9 % and 12 % low)
 
 
 @pytest.fixture(scope="module")
-def in_process(model, statics, params):
-    problem = build_problem(model, statics, "converged")
-    return unc.endurance_distribution(problem, model, statics, Task.from_params(params), samples=12, seed=5)
+def problem(model, statics):
+    return build_problem(model, statics, "converged")
+
+
+@pytest.fixture(scope="module")
+def in_process(model, statics, params, problem):
+    return unc.endurance_distribution(problem, model, statics, Task.from_params(params), samples=N_MC, seed=0)
+
+
+@pytest.fixture(scope="module")
+def one_start(model, statics, params, problem):
+    return unc.endurance_distribution(problem, model, statics, Task.from_params(params), samples=N_MC, seed=0, starts=1)
 
 
 def test_in_process_monte_carlo(in_process):
     r = in_process
-    assert len(r.samples) == 12 and all(r.success) and len(r.endurance_s) == 12
+    assert len(r.samples) == N_MC and all(r.success) and len(r.endurance_s) == N_MC
     s = r.summary
+    assert s["starts"] == ex.DEFAULT_STARTS == 4
     p = [s["percentiles_s"][k] for k in ("5", "25", "50", "75", "95")]
     assert p == sorted(p) and s["min_s"] <= p[0] and p[-1] <= s["max_s"]
     assert s["nominal_endurance_s"] == pytest.approx(52.2965, rel=1e-4)
-    assert sum(s["failing_joint_fraction"].values()) == pytest.approx(1.0)
-    assert len(set(r.endurance_s)) == 12  # F, R really change the answer
+    assert len(set(r.endurance_s)) == N_MC  # F, R really change the answer
+    # every sample's first failing joint is one of its co-failing joints; the fractions count the groups
+    assert all(f in co for f, co in zip(r.failing_joint, r.co_failing))
+    assert sum(s["first_failing_fraction_tie_broken"].values()) == pytest.approx(1.0)
+    for j, f in s["co_failing_fraction"].items():
+        assert f == pytest.approx(sum(j in co for co in r.co_failing) / N_MC)
+    assert sum(s["co_failing_group_fraction"].values()) == pytest.approx(1.0)
 
 
-def test_experiment_monte_carlo_equals_in_process_and_resumes(in_process, tmp_path):
-    exp = ex.experiment_from_dict({"uncertainty": {"samples": 12, "seed": 5, "workers": 1}})
+def test_default_starts_avoid_the_local_optima_of_one_start(in_process, one_start):
+    """Multi-start never loses and, on samples 9 and 14 of seed 0, finds a clearly better optimum."""
+    assert one_start.summary["starts"] == 1 and one_start.samples == in_process.samples
+    four, one = in_process.endurance_s, one_start.endurance_s
+    assert all(a >= b * (1 - 1e-9) for a, b in zip(four, one))
+    assert four[9] > 1.04 * one[9] and four[14] > 1.1 * one[14]
+
+
+def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, one_start, tmp_path):
+    exp = ex.experiment_from_dict({"uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
+    assert exp.base["solver"]["starts"] == 4
     r = unc.run_uncertainty(exp, tmp_path, progress=False)
+    assert r.summary["starts"] == 4
     assert r.samples == in_process.samples
     assert r.endurance_s == pytest.approx(in_process.endurance_s, rel=1e-9)
-    assert r.failing_joint == in_process.failing_joint
+    assert r.co_failing == in_process.co_failing
+    assert r.summary["co_failing_fraction"] == pytest.approx(in_process.summary["co_failing_fraction"])
     assert (tmp_path / "uncertainty.csv").is_file() and (tmp_path / "uncertainty_summary.json").is_file()
     again = unc.run_uncertainty(exp, tmp_path, progress=False)
-    assert again.summary["computed"] == 0 and again.summary["skipped"] == 12
+    assert again.summary["computed"] == 0 and again.summary["skipped"] == N_MC
     assert again.summary["percentiles_s"] == r.summary["percentiles_s"]
+    # [solver] starts = 1 is followed too (and reproduces the single-start local optima)
+    exp1 = ex.experiment_from_dict({"solver": {"starts": 1}, "uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
+    r1 = unc.run_uncertainty(exp1, tmp_path / "one", progress=False)
+    assert r1.summary["starts"] == 1
+    assert r1.endurance_s == pytest.approx(one_start.endurance_s, rel=1e-9)
 
 
 def test_fixed_samples_are_all_run(tmp_path):

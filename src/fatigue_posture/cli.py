@@ -374,6 +374,7 @@ def _cmd_max_load(args) -> int:
         plot_path=args.plot,
         bisection_check=args.check,
         starts=args.starts,
+        keep_failures=args.keep_failures,
     )
 
 
@@ -511,6 +512,7 @@ def _build_parser() -> argparse.ArgumentParser:
     m.add_argument("--json", type=Path, metavar="PATH", help="write the answers as JSON (kg, rad, s)")
     m.add_argument("--plot", type=Path, metavar="PNG", help="plot maximum mass against required endurance")
     m.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the human model (default: the bundled paper model)")
+    m.add_argument("--keep-failures", action="store_true", help="write --json/--plot even when a required time has no answer")
     m.set_defaults(func=_cmd_max_load)
     return parser
 

@@ -38,7 +38,7 @@ Layout (every table and key is optional; the defaults are the paper's case;
 
     [solver]
     formulation = "converged"          # or "paper"
-    starts = 1
+    starts = 4                         # best of N deterministic local solves (as ``solve --starts``)
     seed = 0
 
     [sweep]        -> fatigue_posture.sweep       (grid or list of cases)
@@ -47,7 +47,11 @@ Layout (every table and key is optional; the defaults are the paper's case;
 
 The file is read into an :class:`Experiment`: ``base`` is the normalized case
 (a plain, JSON-able dict with the key names above, every default filled in,
-paths absolute); a sweep case is ``base`` with some leaves replaced
+paths absolute); every case (the base case, each sweep case and each
+Monte Carlo sample) is solved from ``[solver] starts`` deterministic starting
+points (default :data:`DEFAULT_STARTS` = 4, the ``solve --starts`` default)
+and keeps the best converged one: the best of N local solves, not a
+certified global optimum. A sweep case is ``base`` with some leaves replaced
 (:meth:`Experiment.case_spec`). Unknown keys and wrong types raise
 ``ValueError`` with one line naming the key by its table path and listing the
 valid keys or the expected type.
@@ -120,9 +124,12 @@ __all__ = [
     "set_path",
     "SWEEPABLE",
     "DEFAULT_STRENGTH_SCALING",
+    "DEFAULT_STARTS",
 ]
 
 DEFAULT_STRENGTH_SCALING = "mass_stature"
+#: default ``[solver] starts``: like ``fatigue-posture solve --starts``; one start can stop at a local optimum
+DEFAULT_STARTS = 4
 STRENGTH_SCALINGS = ("mass_stature", "none")
 _GLOBAL_JOINTS = ("global_forward", "global_up", "global_rotation")
 _FORMULATIONS = ("converged", "paper")
@@ -438,9 +445,12 @@ def _scaled_urdf_cache(params: PaperParameters, key: str) -> Path:
     text = urdf_string(params)
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
         fd, tmp = tempfile.mkstemp(prefix=".subject_", suffix=".urdf", dir=folder)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)  # gone after the replace; a failed write leaves nothing
     return path
 
 
@@ -523,7 +533,7 @@ def _defaults(params: PaperParameters) -> dict:
             "initial_state": {"MR": t.initial_MR, "MA": t.initial_MA, "MF": t.initial_MF},
             "joints": {j: {"F_per_s": v.F, "R_per_s": v.R} for j, v in params.fatigue.joints.items()},
         },
-        "solver": {"formulation": "converged", "starts": 1, "seed": 0},
+        "solver": {"formulation": "converged", "starts": DEFAULT_STARTS, "seed": 0},
     }
 
 
@@ -770,11 +780,17 @@ class ExperimentOutcome:
 
 
 def _write_json(path: Path, payload) -> Path:
+    """Write JSON atomically: into ``.NAME.tmp`` next to ``path``, then rename; a failed write leaves neither."""
     from .results import _encode
 
+    path = Path(path)
+    text = json.dumps(_encode(payload), indent=2, sort_keys=False) + "\n"
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(_encode(payload), indent=2, sort_keys=False) + "\n", encoding="utf-8")
-    tmp.replace(path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -802,7 +818,10 @@ def run_experiment(
         exp: from :func:`load_experiment`.
         out_dir: output directory (created).
         scheduler: Dask scheduler address (or a ``distributed.Client``) for
-            the sweep and Monte Carlo cases; default: local processes.
+            the sweep and Monte Carlo cases; default: local processes (the
+            sweep: the file's ``sweep.scheduler``). An address is connected
+            to and checked (a worker that can import fatigue_posture) before
+            anything is solved or written.
         workers: local worker processes (default: the file's, else all
             cores; 1 = serial in this process).
         progress: True for a progress line on stderr, a callable
@@ -813,13 +832,45 @@ def run_experiment(
         An :class:`ExperimentOutcome`; ``ok`` is False when the base case
         failed and there is no other study, when every sweep case failed, or
         when the maximum-load study gave no answer.
+
+    Raises:
+        ValueError: bad input, e.g. an unreachable scheduler (nothing written then).
+        RuntimeError: a sweep's workers or cluster failed mid-run (finished
+            cases stay in their table; run again to resume).
     """
+    from . import sweep
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output directory {out} exists and is not a directory")
+    opened: dict = {}  # address → the client connected here (closed at the end)
+
+    def connected(s):
+        if not isinstance(s, str):
+            return s  # None or a distributed.Client
+        if s not in opened:
+            opened[s] = sweep.connect_scheduler(s)[0]
+        return opened[s]
+
+    try:
+        # connect (and fail on a bad address) before the base solve and before any file is written
+        if scheduler is not None:
+            scheduler = connected(scheduler)
+        sweep_scheduler = scheduler
+        if exp.sweep is not None and sweep_scheduler is None:
+            sweep_scheduler = connected(exp.sweep["scheduler"])
+        return _run_studies(exp, out, sweep_scheduler, scheduler, workers, progress, plots)
+    finally:
+        for client in opened.values():
+            client.close()
+
+
+def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, plots) -> ExperimentOutcome:
     from . import maxload, sweep, uncertainty
     from .problem import build_problem
     from .solve import solve
     from .statics import build_statics
 
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     outcome = ExperimentOutcome(out_dir=out)
     outcome.files["experiment"] = _write_json(out / "experiment.json", exp.to_dict())
@@ -860,7 +911,7 @@ def run_experiment(
     ok = True
     if exp.sweep is not None:
         studies += 1
-        res = sweep.run_sweep(exp, out, scheduler=scheduler, workers=workers, progress=progress)
+        res = sweep.run_sweep(exp, out, scheduler=sweep_scheduler, workers=workers, progress=progress)
         outcome.files.update({f"sweep_{k}": v for k, v in res.files.items()})
         summary["sweep"] = res.summary()
         if plots:
@@ -913,6 +964,11 @@ def run_experiment(
     return outcome
 
 
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def default_out_dir(path: str | Path) -> Path:
     """Default output directory of ``fatigue-posture run FILE``: ``results/<file stem>`` in the cwd."""
     return Path.cwd() / "results" / Path(path).stem
@@ -931,9 +987,12 @@ def run_experiment_cli(
     """``fatigue-posture run EXPERIMENT.toml [--out DIR] [--scheduler ADDRESS] [--workers N]``.
 
     Prints a short summary to ``stream`` (stdout) and errors as one line on
-    stderr. Returns the exit code: 0 done, 1 ran but no valid answer (see
-    :func:`run_experiment`), 2 bad input (the file, an option, an unreachable
-    Dask scheduler), 130 interrupted (Ctrl-C; rerun to resume).
+    stderr (no traceback). Returns the exit code: 0 done; 1 ran but no valid
+    answer (see :func:`run_experiment`), or the sweep's workers / Dask cluster
+    failed mid-run (finished cases are kept; rerun to resume); 2 bad input
+    (the file, an option, an unreachable or unusable Dask scheduler, checked
+    before anything is solved or written); 130 interrupted (Ctrl-C; rerun to
+    resume).
     """
     stream = stream or sys.stdout
     try:
@@ -944,8 +1003,11 @@ def run_experiment_cli(
         t0 = time.perf_counter()
         outcome = run_experiment(exp, out, scheduler=scheduler, workers=workers, progress=progress, plots=plots)
     except (ValueError, OSError) as exc:
-        print(f"fatigue-posture: error: {exc}", file=sys.stderr)
+        print(f"fatigue-posture: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # broken worker pool, lost Dask cluster: the run started, results so far are kept
+        print(f"fatigue-posture: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("fatigue-posture: interrupted; finished cases are in the results table, run again to resume", file=sys.stderr)
         return 130
@@ -956,13 +1018,16 @@ def run_experiment_cli(
         w = s["sweep"]
         print(
             f"sweep: {w['total']} cases ({w['computed']} computed, {w['skipped']} already done), {w['succeeded']} succeeded,"
-            f" {w['failed']} failed/infeasible; table {w['table']}",
+            f" {w['failed']} failed (no feasible posture found, or not converged); table {w['table']}",
             file=stream,
         )
     if "uncertainty" in s:
         u = s["uncertainty"]
         pct = ", ".join(f"P{k}={v:.2f}" for k, v in u.get("percentiles_s", {}).items())
         print(f"uncertainty: {u['samples']} samples, {u['succeeded']} succeeded; endurance {pct} s", file=stream)
+        co = ", ".join(f"{j} {100 * f:.1f} %" for j, f in u.get("co_failing_fraction", {}).items())
+        if co:
+            print(f"uncertainty: share of the failing samples in which each joint is among the co-failing joints: {co}", file=stream)
     if "max_load" in s:
         for r in s["max_load"]:
             mark = "" if r["success"] else f" (FAILED: {r['message']})"

@@ -312,7 +312,7 @@ def _result(model, statics, problem, task, T_req, x, g, lbg, ubg, ok, status, it
     else:
         viol = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
         worst = max(problem.groups.items(), key=lambda kv: float(np.max(viol[kv[1][0]])) if viol[kv[1][0]].size else 0.0)
-        message = f"no feasible posture for {T_req:g} s: cannot meet {worst[1][1]} (IPOPT: {status})"
+        message = f"no feasible posture found for {T_req:g} s: cannot meet {worst[1][1]} (IPOPT: {status})"
     return MaxLoadResult(
         required_endurance_s=T_req,
         wrist_z_m=task.wrist_z,
@@ -442,18 +442,27 @@ def max_load_cli(
     plot_path=None,
     bisection_check: bool = False,
     starts: int = 1,
+    keep_failures: bool = False,
     stream=None,
 ) -> int:
     """``fatigue-posture max-load --endurance S [S …] [--wrist Z Y] [--urdf PATH] [--json PATH] [--plot PNG] [--check]``.
 
-    Prints one line per required time (mass, posture summary, limiting
-    joints) to ``stream``; errors as one line on stderr. Exit code: 0 every
-    answer found, 1 some required time has no answer, 2 bad input.
+    Checks ``json_path`` and ``plot_path`` first (their directory must exist;
+    it is not created; a plot needs an image suffix), then prints one line per
+    required time with an answer (mass, posture summary, limiting joints) to
+    ``stream`` and one line per required time without an answer (the reason)
+    on stderr. When some required time has no answer, the JSON and the plot
+    are not written unless ``keep_failures`` (then the JSON holds every
+    result with its ``success`` flag and the plot the answers found).
+
+    Exit code: 0 every answer found; 1 some required time has no answer;
+    2 bad input (nothing computed, nothing written).
     """
     from pathlib import Path
 
     from .model import load_model
     from .statics import build_statics
+    from .study_plots import check_output_path
 
     stream = stream or sys.stdout
     values = [endurance_s] if isinstance(endurance_s, (int, float)) else list(endurance_s)
@@ -467,6 +476,10 @@ def max_load_cli(
             raise ValueError(f"--wrist values must be finite numbers (m), got {list(wrist)}")
         if starts < 1:
             raise ValueError(f"--starts must be >= 1, got {starts}")
+        if json_path:
+            check_output_path(json_path, "--json")
+        if plot_path:
+            check_output_path(plot_path, "--plot", plot=True)
         model = load_model(urdf)
         statics = build_statics(model)
         results = max_load_curve(model, statics, values, wrist=wrist, starts=starts, bisection_check=bisection_check)
@@ -475,19 +488,31 @@ def max_load_cli(
         print(f"fatigue-posture: error: {msg}", file=sys.stderr)
         return 2
     for r in results:
+        where = f"T = {r.required_endurance_s:g} s, wrist ({r.wrist_z_m:g}, {r.wrist_y_m:g}) m"
+        if not r.success:
+            print(f"fatigue-posture: {where}: no answer: {r.message}", file=sys.stderr)
+            continue
         extra = f"; bisection with solve(): {r.bisection_mass_kg:.4f} kg" if r.bisection_mass_kg is not None else ""
-        print(f"T = {r.required_endurance_s:g} s, wrist ({r.wrist_z_m:g}, {r.wrist_y_m:g}) m: {r.message}{extra}", file=stream)
-        if r.success:
-            angles = ", ".join(f"{j} {r.q[j]:.3f}" for j in ("spine", "shoulder", "elbow", "hip", "knee", "ankle") if j in r.q)
-            print(f"  posture (rad): {angles}", file=stream)
-    if json_path:
-        from .experiments import _write_json
+        print(f"{where}: {r.message}{extra}", file=stream)
+        angles = ", ".join(f"{j} {r.q[j]:.3f}" for j in ("spine", "shoulder", "elbow", "hip", "knee", "ankle") if j in r.q)
+        print(f"  posture (rad): {angles}", file=stream)
+    complete = all(r.success for r in results)
+    if not complete and not keep_failures:
+        if json_path or plot_path:
+            print("fatigue-posture: nothing written (not every required time has an answer)", file=sys.stderr)
+        return 1
+    try:
+        if json_path:
+            from .experiments import _write_json
 
-        _write_json(Path(json_path), [r.to_json_dict() for r in results])
-        print(f"wrote {json_path}", file=stream)
-    if plot_path and any(r.success for r in results):
-        from .study_plots import plot_max_load_curve
+            _write_json(Path(json_path), [r.to_json_dict() for r in results])
+            print(f"wrote {json_path}", file=stream)
+        if plot_path and any(r.success for r in results):
+            from .study_plots import plot_max_load_curve
 
-        plot_max_load_curve(results, plot_path)
-        print(f"wrote {plot_path}", file=stream)
-    return 0 if all(r.success for r in results) else 1
+            plot_max_load_curve(results, plot_path)
+            print(f"wrote {plot_path}", file=stream)
+    except (ValueError, OSError) as exc:
+        print(f"fatigue-posture: error: {exc}", file=sys.stderr)
+        return 2
+    return 0 if complete else 1

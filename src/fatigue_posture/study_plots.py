@@ -4,20 +4,31 @@ Matplotlib's Agg canvas is used directly (no pyplot, no global backend
 change), so the functions work headless and in worker processes.
 
 * :func:`plot_endurance_vs_parameter` — endurance against a swept parameter
-  (e.g. box mass), log scale, each point marked by the joint that fails
-  first; infeasible cases on the bottom axis, held-forever cases on the top.
+  (e.g. box mass), log scale, each point marked by the joints that fail
+  (the co-failing set: one joint, or a star for a group failing together);
+  cases without an answer on the bottom axis, held-forever cases on the top.
 * :func:`plot_endurance_map` — endurance over a grid of wrist positions (any
-  two swept parameters), log colour scale, infeasible cells hatched grey, the
-  failing joint's initial in each cell.
+  two swept parameters), log colour scale, cells without an answer grey, the
+  failing joints' initials in each cell (stacked when they fail together).
 * :func:`plot_max_load_curve` — maximum box mass against required endurance.
 * :func:`plot_endurance_histogram` — Monte Carlo endurance histogram with
-  percentile lines and the failing-joint frequencies.
+  percentile lines and how often each joint is among the co-failing joints.
 * :func:`plot_sweep` — picks the plot for a sweep's axes.
+
+The optimum usually makes several joints fail together (within 0.01 %); the
+"first" of them is a tie-break, so the plots show the set
+(``co_failing_joints`` of the results table), never a single "first" joint
+when there are several.
+
+A plot is written atomically (``.NAME.tmp`` next to it, then renamed; a
+failed write leaves nothing) into an existing directory: the parent
+directory is never created here (:func:`check_output_path`).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -26,6 +37,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 __all__ = [
+    "check_output_path",
     "plot_endurance_vs_parameter",
     "plot_endurance_vs_mass",
     "plot_endurance_map",
@@ -61,12 +73,85 @@ def _style(joint: str):
     return JOINT_STYLE.get(joint, ("0.4", "o"))
 
 
-def _save(fig: Figure, path) -> Path:
+def _formats() -> dict:
+    return FigureCanvasAgg(Figure()).get_supported_filetypes()
+
+
+def check_output_path(path, option: str = "output", plot: bool = False) -> Path:
+    """Check that ``path`` can be written, without creating anything.
+
+    The parent directory must exist and be writable, ``path`` must not be a
+    directory, and a plot needs a known image suffix (``.png``, ``.svg``, …).
+
+    Raises:
+        ValueError: one line naming ``option`` and the problem.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=120)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise ValueError(f"{option} {path} is a directory; give a file name")
+    if not parent.is_dir():
+        what = "is not a directory" if parent.exists() else "does not exist"
+        raise ValueError(f"{option} {path}: the directory {parent} {what} (it is not created)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {path}: the directory {parent} is not writable")
+    if plot:
+        suffix = path.suffix.lower().lstrip(".")
+        if suffix not in _formats():
+            raise ValueError(f"{option} {path}: unknown image type {path.suffix or '(no suffix)'!r}; use one of {', '.join('.' + f for f in sorted(_formats()))}")
     return path
+
+
+def _save(fig: Figure, path) -> Path:
+    path = check_output_path(path, "plot", plot=True)
+    FigureCanvasAgg(fig)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        fig.savefig(tmp, dpi=120, format=path.suffix.lower().lstrip("."))
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _co_failing(r: Mapping) -> list[str]:
+    """The co-failing joints of a row (``co_failing_joints``: ``;``-joined text or a list), else its failing joint."""
+    v = r.get("co_failing_joints")
+    if isinstance(v, str):
+        js = [j for j in v.split(";") if j]
+    elif isinstance(v, (list, tuple)):
+        js = [str(j) for j in v if j]
+    else:
+        js = []
+    if not js and r.get("failing_joint"):
+        js = [r["failing_joint"]]
+    return js
+
+
+_GROUP_COLOURS = ("k", "tab:pink", "tab:olive", "tab:cyan", "0.45", "tab:gray")
+
+
+def _group_style(js: Sequence[str], groups: dict) -> tuple[str, str, str]:
+    """(colour, marker, legend label) of a co-failing set: the joint's style alone, a star for a group."""
+    if len(js) == 1:
+        color, marker = _style(js[0])
+        return color, marker, f"{js[0]} fails"
+    key = " + ".join(sorted(js))
+    if key not in groups:
+        groups[key] = len(groups)
+    k = groups[key]
+    if k >= len(_GROUP_COLOURS) - 1:
+        return _GROUP_COLOURS[-1], "*", "several joints fail together"
+    return _GROUP_COLOURS[k], "*", f"{key} fail together"
+
+
+def _initials(js: Sequence[str]) -> str:
+    """Cell text of a co-failing set: the joints' first two letters, one per line (``"el\\nkn"``)."""
+    if not js:
+        return "?"
+    if len(js) > 4:
+        return f"{len(js)}\njoints"
+    return "\n".join(j[:2] for j in sorted(js))  # alphabetical: the order inside a group is a tie-break
 
 
 def _rows(rows_or_path) -> list[dict]:
@@ -83,7 +168,7 @@ def _endurance(r: Mapping) -> float:
 
 
 def plot_endurance_vs_parameter(rows, path, column: str = "task.box_mass_kg", title: str | None = None) -> Path:
-    """Endurance (exact re-simulation) against ``column``; marker = failing joint.
+    """Endurance (exact re-simulation) against ``column``; marker = the co-failing joints.
 
     Args:
         rows: results-table rows (:func:`fatigue_posture.sweep.read_table`) or the CSV path.
@@ -105,19 +190,20 @@ def plot_endurance_vs_parameter(rows, path, column: str = "task.box_mass_kg", ti
     ys = [_endurance(r) for r in ok if math.isfinite(_endurance(r))]
     ax.plot(xs, ys, "-", color="0.6", lw=1, zorder=1)
     seen = set()
+    groups: dict = {}
     for r in ok:
-        j, t = r["failing_joint"], _endurance(r)
-        color, marker = _style(j)
-        label = None if j in seen else f"{j} fails first"
-        seen.add(j)
+        t = _endurance(r)
         if math.isfinite(t):
-            ax.plot(float(r[column]), t, marker, color=color, ms=6, label=label, zorder=3)
+            color, marker, label = _group_style(_co_failing(r) or ["?"], groups)
+            ms = 9 if marker == "*" else 6
+            ax.plot(float(r[column]), t, marker, color=color, ms=ms, label=None if label in seen else label, zorder=3)
+            seen.add(label)
         else:
             ax.plot(float(r[column]), y_top, "^", color="tab:gray", ms=7, clip_on=False, label=None if "forever" in seen else "held forever", zorder=3)
             seen.add("forever")
     bad = [r for r in rows if not r["success"]]
     if bad:
-        ax.plot([float(r[column]) for r in bad], [y_bottom] * len(bad), "x", color="k", ms=7, clip_on=False, label="infeasible / failed", zorder=3)
+        ax.plot([float(r[column]) for r in bad], [y_bottom] * len(bad), "x", color="k", ms=7, clip_on=False, label="no answer (no feasible posture found / not converged)", zorder=3)
     ax.set_yscale("log")
     ax.set_ylim(y_bottom, y_top)
     ax.set_xlabel(_label(column))
@@ -151,7 +237,7 @@ def plot_endurance_map(rows, path, x: str = "task.wrist_z_m", y: str = "task.wri
         if r["success"]:
             t = _endurance(r)
             grid[i, k] = t if math.isfinite(t) else np.nan
-            joint[(i, k)] = r["failing_joint"] if math.isfinite(t) else "∞"
+            joint[(i, k)] = _co_failing(r) if math.isfinite(t) else "∞"
         else:
             failed[i, k] = True
             joint[(i, k)] = None
@@ -174,11 +260,12 @@ def plot_endurance_map(rows, path, x: str = "task.wrist_z_m", y: str = "task.wri
         mesh = ax.pcolormesh(ex_, ey_, np.ma.masked_invalid(grid), cmap="viridis", norm=norm, shading="flat")
         fig.colorbar(mesh, ax=ax, label="endurance time (s)")
     for (i, k), j in joint.items():
-        text = "×" if j is None else ("∞" if j == "∞" else j[:2])
-        ax.text(xs[k], ys[i], text, ha="center", va="center", fontsize=7, color="w" if j not in (None, "∞") else "k")
+        text = "×" if j is None else ("∞" if j == "∞" else _initials(j))
+        size = 7 if j in (None, "∞") or len(j) <= 2 else 5.5
+        ax.text(xs[k], ys[i], text, ha="center", va="center", fontsize=size, linespacing=0.95, color="w" if j not in (None, "∞") else "k")
     ax.set_xlabel(_label(x))
     ax.set_ylabel(_label(y))
-    ax.set_title(title or "Endurance over wrist positions (text: failing joint; ×: infeasible)")
+    ax.set_title(title or "Endurance over wrist positions (text: the joints failing together; ×: no answer)", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -192,12 +279,13 @@ def plot_max_load_curve(results: Sequence, path) -> Path:
     ax = fig.add_subplot()
     ax.plot([r.required_endurance_s for r in ok], [r.mass_kg for r in ok], "-", color="0.5", lw=1)
     seen = set()
+    groups: dict = {}
     for r in ok:
-        j = r.limiting_joints[0] if r.limiting_joints else r.failing_joint
-        color, marker = _style(j)
-        label = None if (r.limiting, j) in seen else f"{r.limiting}: {j}"
-        seen.add((r.limiting, j))
-        ax.plot(r.required_endurance_s, r.mass_kg, marker, color=color, ms=6, label=label)
+        js = list(r.limiting_joints) or ([r.failing_joint] if r.failing_joint else [])
+        color, marker, _ = _group_style(js or ["?"], groups)
+        label = f"{r.limiting}: {' + '.join(js) if len(js) <= 3 else 'several joints'}"
+        ax.plot(r.required_endurance_s, r.mass_kg, marker, color=color, ms=9 if marker == "*" else 6, label=None if label in seen else label)
+        seen.add(label)
     bad = [r for r in results if not r.success]
     for r in bad:
         ax.axvline(r.required_endurance_s, color="k", ls=":", lw=0.8)
@@ -237,9 +325,9 @@ def plot_endurance_histogram(mc, path, bins: int | None = None) -> Path:
     nominal = summary.get("nominal_endurance_s")
     if nominal is not None and math.isfinite(nominal):
         ax.axvline(nominal, color="tab:red", lw=1.5, label=f"nominal {nominal:.1f} s")
-    frac = summary.get("failing_joint_fraction", {})
+    frac = summary.get("co_failing_fraction", {})
     if frac:
-        ax.plot([], [], " ", label="fails first: " + ", ".join(f"{j} {100 * f:.0f}%" for j, f in frac.items()))
+        ax.plot([], [], " ", label="co-failing in (share of samples): " + ", ".join(f"{j} {100 * f:.0f}%" for j, f in frac.items()))
     ax.set_xlabel("endurance time (s)")
     ax.set_ylabel("samples")
     n = summary.get("samples", len(values))
@@ -249,7 +337,7 @@ def plot_endurance_histogram(mc, path, bins: int | None = None) -> Path:
         if math.isfinite(v):
             ax.text(v, ax.get_ylim()[1] * 0.99, f"P{q}\n{v:.1f}", ha="center", va="top", fontsize=7, bbox={"fc": "w", "ec": "none", "alpha": 0.8})
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="center right")
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False, ncol=1)
     fig.tight_layout()
     return _save(fig, path)
 

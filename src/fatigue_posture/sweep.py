@@ -18,6 +18,20 @@ A sweep is declared in the experiment file::
 Any leaf of :data:`fatigue_posture.experiments.SWEEPABLE` can be an axis:
 task, subject, fatigue (``fatigue.joints.elbow.F_per_s``) and solver options.
 
+Each case is solved with the experiment's ``[solver] starts`` (default 4)
+deterministic starting points and keeps the best converged one: a case's
+answer is the best of N *local* solves, not a certified global optimum, and
+a case recorded as failed ("no feasible posture found …") means that no start
+found a feasible posture, not that none exists.
+
+Results-table columns include ``failing_joint`` and ``co_failing_joints``:
+the optimum usually makes several joints fail together (a max–min optimum),
+and ``co_failing_joints`` (``;``-separated) lists every joint whose exact
+endurance is within 0.01 % of the first failure. Within such a group the
+order is a tie-break at the ~1e-7 s level, so ``failing_joint`` (the first of
+the group) should be read as "one of ``co_failing_joints``"; the plots mark
+the group (or "several").
+
 Every case is identified by :func:`fatigue_posture.experiments.case_id`, a
 hash of its fully resolved inputs. Its result is appended to the results
 table (CSV, one flushed line per case) as soon as it finishes, by the one
@@ -66,6 +80,7 @@ __all__ = [
     "SweepOutcome",
     "Progress",
     "parquet_available",
+    "connect_scheduler",
 ]
 
 _SWEEP_KEYS = ("mode", "axes", "cases", "workers", "save_results", "scheduler")
@@ -332,8 +347,8 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
         message=res.message,
         endurance_s=float(res.endurance_time_s),
         resimulated_endurance_s=float(res.resimulated_endurance_time_s),
-        failing_joint=res.failing_joint,
-        co_failing_joints=";".join(res.co_failing_joints),
+        failing_joint=res.failing_joint if res.success else "",  # a non-answer has no failing joints
+        co_failing_joints=";".join(res.co_failing_joints) if res.success else "",
         solver_status=res.solver["status"],
         iterations=int(res.solver["iterations"]),
     )
@@ -618,25 +633,36 @@ def _run_processes(pending, workers, save_dir, emit, init_spec, start_method="sp
     ctx = multiprocessing.get_context(start_method)
     window = max(2 * workers, 4)
     it = iter(pending)
+    broken = RuntimeError(
+        "a sweep worker process died (killed, out of memory, or, when the sweep is called from a script, the call is not"
+        ' under `if __name__ == "__main__":` - workers are spawned); finished cases are in the table, run again to resume,'
+        " or run serially with workers=1"
+    )
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(init_spec,)) as pool:
         running = set()
         try:
-            for c in itertools.islice(it, window):
-                running.add(pool.submit(execute_case, c, save_dir))
-            while running:
-                finished, running = wait(running, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    try:
-                        row = f.result()
-                    except BrokenProcessPool:
-                        raise RuntimeError(
-                            "a sweep worker process died; when calling the sweep from a script, put the call under"
-                            " `if __name__ == \"__main__\":` (workers are spawned), or run serially with workers=1"
-                        ) from None
-                    emit(row)
-                    nxt = next(it, None)
-                    if nxt is not None:
-                        running.add(pool.submit(execute_case, nxt, save_dir))
+            try:
+                for c in itertools.islice(it, window):
+                    running.add(pool.submit(execute_case, c, save_dir))
+                while running:
+                    finished, running = wait(running, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        try:
+                            row = f.result()
+                        except BrokenProcessPool:
+                            raise
+                        except Exception as exc:  # noqa: BLE001 - execute_case never raises for a case: infrastructure
+                            text = str(exc).splitlines()[0] if str(exc) else ""
+                            raise RuntimeError(
+                                f"a sweep worker failed ({type(exc).__name__}: {text}); finished cases are in the table,"
+                                " run again to resume"
+                            ) from exc
+                        emit(row)
+                        nxt = next(it, None)
+                        if nxt is not None:
+                            running.add(pool.submit(execute_case, nxt, save_dir))
+            except BrokenProcessPool:
+                raise broken from None
         except BaseException:
             for f in running:
                 f.cancel()
@@ -644,37 +670,119 @@ def _run_processes(pending, workers, save_dir, emit, init_spec, start_method="sp
             raise
 
 
-def _run_dask(pending, scheduler, save_dir, emit):
+_SCHEMES = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
+
+
+def _worker_probe() -> str:
+    """Runs on every Dask worker at connection time: unpickling it needs fatigue_posture there."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _probe_address(address: str, timeout_s: float) -> None:
+    """Parse a scheduler address and, for tcp/tls, open a plain TCP connection (fails in ms when refused)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
     try:
-        from distributed import Client, as_completed
+        scheme, location = parse_address(address)
+    except Exception as exc:  # noqa: BLE001 - any parse error is a bad address
+        raise ValueError(f"not a Dask scheduler address: {address!r} ({exc})") from None
+    if scheme not in _SCHEMES:
+        raise ValueError(f"not a Dask scheduler address: {address!r} (unknown protocol {scheme!r}; e.g. tcp://HOST:8786)")
+    if scheme in ("tcp", "tls"):
+        try:
+            host, port = parse_host_port(location)
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"not a Dask scheduler address: {address!r} ({exc}; e.g. tcp://HOST:8786)") from None
+        try:
+            with socket.create_connection((host, int(port)), timeout=timeout_s):
+                pass
+        except OSError as exc:
+            reason = exc.strerror or str(exc) or type(exc).__name__
+            raise ValueError(f"cannot connect to the Dask scheduler {address}: {reason}") from None
+
+
+def connect_scheduler(scheduler, timeout_s: float = 20.0):
+    """Connect to a Dask scheduler and check it can run cases, before anything is computed.
+
+    Args:
+        scheduler: an address (``tcp://HOST:PORT``) or a ``distributed.Client``.
+        timeout_s: for the connection and for waiting for a first worker.
+
+    Returns:
+        ``(client, owned)``; close the client when ``owned``.
+
+    Raises:
+        ValueError: one line: dask.distributed missing, a malformed or
+            unreachable address, no worker within ``timeout_s``, or workers
+            that cannot import fatigue_posture.
+    """
+    try:
+        from distributed import Client
     except ImportError:
         raise ValueError('a Dask scheduler needs dask.distributed: pip install "fatigue-posture[dask]"') from None
-    own = not isinstance(scheduler, Client)
-    if own:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ValueError(f"cannot connect to the Dask scheduler {scheduler}: {exc}") from None
-    else:
-        client = scheduler
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise ValueError(f"a Dask scheduler address must be a string like tcp://HOST:8786, got {scheduler!r}")
+    address = scheduler.strip()
+    _probe_address(address, min(timeout_s, 5.0))
     try:
-        nthreads = sum(client.nthreads().values()) or 1
-        window = max(4 * nthreads, 8)
-        it = iter(pending)
-        first = [client.submit(execute_case, c, save_dir, pure=False) for c in itertools.islice(it, window)]
-        queue = as_completed(first)
+        client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, AssertionError (protocol), ...
+        raise ValueError(f"cannot connect to the Dask scheduler {address}: {str(exc) or type(exc).__name__}") from None
+    try:
+        if not client.nthreads():
+            try:
+                client.wait_for_workers(1, timeout=timeout_s)
+            except Exception:  # noqa: BLE001 - TimeoutError
+                raise ValueError(f"the Dask scheduler {address} has no workers (waited {timeout_s:g} s)") from None
+        try:
+            client.run(_worker_probe)
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(
+                f"the Dask workers of {address} cannot run fatigue-posture ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''});"
+                " install it on every worker"
+            ) from None
+    except BaseException:
+        client.close()
+        raise
+    return client, True
+
+
+def _infrastructure_error(exc: BaseException) -> RuntimeError:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return RuntimeError(
+        f"the Dask cluster failed while running cases ({type(exc).__name__}: {text}); finished cases are in the table,"
+        " run again to resume"
+    )
+
+
+def _run_dask(pending, scheduler, save_dir, emit):
+    client, own = connect_scheduler(scheduler)
+    from distributed import as_completed
+
+    try:
+        try:
+            nthreads = sum(client.nthreads().values()) or 1
+            window = max(4 * nthreads, 8)
+            it = iter(pending)
+            first = [client.submit(execute_case, c, save_dir, pure=False) for c in itertools.islice(it, window)]
+            queue = as_completed(first, loop=client.loop)
+        except Exception as exc:  # noqa: BLE001 - lost scheduler etc.
+            raise _infrastructure_error(exc) from exc
         for fut in queue:
             try:
                 row = fut.result()
-            except Exception as exc:  # infrastructure, not a case result: stop, do not record it as done
-                raise RuntimeError(
-                    f"a Dask task failed ({type(exc).__name__}: {exc}); is fatigue-posture installed on every worker?"
-                ) from exc
+            except Exception as exc:  # noqa: BLE001 - infrastructure, not a case result: stop, do not record it as done
+                raise _infrastructure_error(exc) from exc
             emit(row)
             fut.release()
             nxt = next(it, None)
             if nxt is not None:
-                queue.add(client.submit(execute_case, nxt, save_dir, pure=False))
+                try:
+                    queue.add(client.submit(execute_case, nxt, save_dir, pure=False))
+                except Exception as exc:  # noqa: BLE001
+                    raise _infrastructure_error(exc) from exc
     finally:
         if own:
             client.close()
@@ -708,6 +816,12 @@ def run_cases(
     Returns:
         A :class:`SweepOutcome`. KeyboardInterrupt stops the run; every row
         written until then stays in the table.
+
+    Raises:
+        ValueError: bad input: another sweep's table, a locked table, an
+            unreachable or unusable Dask scheduler (checked before any case runs).
+        RuntimeError: the infrastructure failed mid-run (a worker process
+            died, the Dask cluster was lost); finished rows stay in the table.
     """
     table_path = Path(table_path)
     if save_dir is not None:

@@ -2,9 +2,16 @@
 
 Each sample draws F and R of every fatigue joint, solves the task (optimal
 posture and endurance) with the built NLP — F and R are NLP parameters, so
-nothing is rebuilt — and records the endurance and the failing joint. The
+nothing is rebuilt — and records the endurance and the failing joints. The
 result is the distribution of the endurance time (percentiles 5, 25, 50, 75,
-95 by default) and how often each joint fails first.
+95 by default) and how often each joint is among the joints that fail.
+
+Each sample is solved from the experiment's ``[solver] starts`` deterministic
+starting points (default 4, as ``fatigue-posture solve``) and keeps the best
+converged one. With a single start some samples stop at a local optimum
+(with the defaults, 14 of 200 samples were up to 16 % low), which biases the
+lower percentiles; raise ``starts`` if the tails matter. Every sample is
+still the best of N local solves, not a certified global optimum.
 
 Defaults and their source
 -------------------------
@@ -34,9 +41,19 @@ Sample i uses ``numpy.random.default_rng(seed)`` draws i (a standard normal
 and a uniform pair per joint and parameter, always both), so the first N
 samples of a larger study are the N samples of a smaller one.
 
-The optimum usually makes several joints fail together (a max–min
-optimum); the "failing joint" is the first of them in the exact
-re-simulation, and ``co_failing`` counts every joint within 0.01 % of it.
+Failing joints. The optimum usually makes several joints fail together (a
+max–min optimum): ``co_failing_joints`` of a sample are every joint whose
+exact endurance is within 0.01 % of the first failure. Inside such a group
+the "first" joint differs from the others by ~1e-7 s, a tie-break of the
+solver's last digits, not a finding. The summary therefore reports:
+
+* ``co_failing_fraction``: joint → fraction of the failing samples (finite
+  endurance) in which it is among the co-failing joints (the fractions sum
+  to more than 1 when joints fail together);
+* ``co_failing_group_fraction``: co-failing set (``"ankle+elbow"``) →
+  fraction of the failing samples;
+* ``first_failing_fraction_tie_broken``: joint → fraction of the failing
+  samples in which it is the first of its group — secondary, tie-broken.
 """
 
 from __future__ import annotations
@@ -177,8 +194,10 @@ class UncertaintyResult:
 
     Attributes:
         endurance_s: re-simulated endurance of every successful sample, s (sample order).
-        failing_joint: the failing joint of every successful sample.
-        co_failing: the co-failing joints of every successful sample.
+        failing_joint: the first failing joint of every successful sample
+            (tie-broken inside its co-failing group; "" when held forever).
+        co_failing: the co-failing joints of every successful sample (the
+            set to report, see the module docstring).
         samples: list of joint → (F, R) drawn, in sample order.
         success: per sample.
         messages: per sample.
@@ -205,11 +224,30 @@ def _percentiles(values: Sequence[float], qs: Sequence[float]) -> dict:
 
 
 def summarize(endurance: Sequence[float], failing: Sequence[str], co_failing: Sequence[Sequence[str]], n_samples: int, percentiles: Sequence[float] = DEFAULTS["percentiles"], nominal: float | None = None) -> dict:
-    """Percentiles, mean, spread and failing-joint frequencies of a Monte Carlo study."""
+    """Percentiles, mean, spread and failing-joint frequencies of a Monte Carlo study.
+
+    Args:
+        endurance, failing, co_failing: per successful sample: re-simulated
+            endurance (s), first failing joint, co-failing joints.
+        n_samples: all samples (successful or not).
+        percentiles: which percentiles of ``endurance``.
+        nominal: the unperturbed case's endurance, copied into the summary.
+
+    The joint fractions are over the successful samples with a finite
+    endurance (``failing_samples``); held-forever samples have no failing
+    joint (module docstring: co-failing vs tie-broken first joint).
+    """
     finite = [t for t in endurance if math.isfinite(t)]
-    counts = Counter(failing)
-    co = Counter(j for js in co_failing for j in js)
+    fails = [(f, list(c) or ([f] if f else [])) for t, f, c in zip(endurance, failing, co_failing) if math.isfinite(t)]
+    n_fail = len(fails)
+    first = Counter(f for f, _ in fails)
+    co = Counter(j for _, js in fails for j in dict.fromkeys(js))
+    groups = Counter("+".join(sorted(set(js))) for _, js in fails)
     ok = len(endurance)
+
+    def frac(counter: Counter) -> dict:
+        return {k: c / n_fail for k, c in sorted(counter.items(), key=lambda kv: (-kv[1], kv[0]))} if n_fail else {}
+
     return {
         "samples": n_samples,
         "succeeded": ok,
@@ -221,8 +259,10 @@ def summarize(endurance: Sequence[float], failing: Sequence[str], co_failing: Se
         "min_s": float(min(endurance)) if endurance else None,
         "max_s": float(max(endurance)) if endurance else None,
         "held_forever": ok - len(finite),
-        "failing_joint_fraction": {j: c / ok for j, c in counts.most_common()} if ok else {},
-        "co_failing_fraction": {j: c / ok for j, c in co.most_common()} if ok else {},
+        "failing_samples": n_fail,
+        "co_failing_fraction": frac(co),
+        "co_failing_group_fraction": frac(groups),
+        "first_failing_fraction_tie_broken": frac(first),
     }
 
 
@@ -235,7 +275,7 @@ def endurance_distribution(
     seed: int = DEFAULTS["seed"],
     *,
     cfg: Mapping | None = None,
-    starts: int = 1,
+    starts: int | None = None,
     progress: Callable[[int, int, dict], None] | None = None,
 ) -> UncertaintyResult:
     """Monte Carlo in this process with one built NLP (``problem`` from ``build_problem``).
@@ -245,11 +285,15 @@ def endurance_distribution(
         task: the task; its F, R are the nominal values.
         samples, seed: Monte Carlo size and seed.
         cfg: distribution settings (keys of :data:`DEFAULTS`; default: DEFAULTS).
-        starts: solver starts per sample.
+        starts: solver starts per sample (default
+            :data:`fatigue_posture.experiments.DEFAULT_STARTS` = 4, as an
+            experiment's ``[solver] starts``); the best converged start is kept.
         progress: called after each sample with (done, total, row).
     """
+    from .experiments import DEFAULT_STARTS
     from .solve import solve
 
+    starts = DEFAULT_STARTS if starts is None else int(starts)
     cfg = {**DEFAULTS, **(cfg or {}), "samples": samples, "seed": seed}
     draws = sample_fatigue(task.fatigue, cfg)
     nominal = solve(problem, model, statics, task, starts=starts)
@@ -265,7 +309,7 @@ def endurance_distribution(
         if progress:
             progress(i + 1, len(draws), {"success": r.success})
     summary = summarize(T, fj, co, len(draws), cfg["percentiles"], nominal.resimulated_endurance_time_s if nominal.success else None)
-    summary.update(seed=seed, distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")})
+    summary.update(seed=seed, starts=starts, distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")})
     return UncertaintyResult(endurance_s=T, failing_joint=fj, co_failing=co, samples=draws, success=ok, messages=msg, summary=summary)
 
 
@@ -281,7 +325,9 @@ def run_uncertainty(
     """The ``[uncertainty]`` study of an experiment, through the sweep engine (parallel, resumable).
 
     Writes ``uncertainty.csv`` (+ ``.parquet``) with one row per sample and
-    ``uncertainty_summary.json``. Sample i has the case id of its inputs
+    ``uncertainty_summary.json``. Every sample is solved with the
+    experiment's ``[solver] starts`` (default 4; recorded as ``starts`` in the
+    summary). Sample i has the case id of its inputs
     salted with i, so repeated identical samples (``"fixed"``) are all run.
     ``nominal_endurance_s`` (the unperturbed case) is copied into the summary.
     """
@@ -317,6 +363,7 @@ def run_uncertainty(
     summary = summarize(T, fj, co, len(rows), cfg["percentiles"], nominal_endurance_s)
     summary.update(
         seed=cfg["seed"],
+        starts=exp.base["solver"]["starts"],
         distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")},
         table=str(outcome.table),
         computed=outcome.computed,
