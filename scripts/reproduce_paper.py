@@ -24,8 +24,7 @@ from fatigue_posture.solve import solve
 from fatigue_posture.statics import build_statics, feet_on_ground_posture
 
 REFINEMENT = (11, 21, 41, 81)
-#: full IPOPT convergence for the table (no "acceptable level" stop): slower, same T to 4 digits
-STRICT = {"acceptable_iter": 0}
+
 
 
 def _fmt(x, nd=3):
@@ -53,7 +52,7 @@ def main(argv=None) -> int:
     w = lines.append
 
     conv = solve(build_problem(model, statics, "converged"), model, statics, task, starts=args.starts)
-    pap = solve(build_problem(model, statics, "paper", ipopt_options=STRICT), model, statics, task, starts=args.starts)
+    pap = solve(build_problem(model, statics, "paper"), model, statics, task, starts=args.starts)
     for r in (conv, pap):
         if not r.success:
             print(f"warning: {r.formulation} formulation: {r.message}", file=sys.stderr)
@@ -89,17 +88,17 @@ def main(argv=None) -> int:
     w("")
 
     w("**Refinement of the paper formulation** (control points = grid points + 2, so the knots are the grid; "
-      f"{min(args.starts, 3)} starts each; IPOPT run to full convergence, `acceptable_iter = 0`):")
+      f"{min(args.starts, 3)} starts each):")
     w("")
     w("| collocation points | control points | T optimizer (s) | T re-simulated (s) | first to fail | status | wall time (s) |")
     w("|---|---|---|---|---|---|---|")
     for n in REFINEMENT:
-        r = solve(build_problem(model, statics, "paper", grid_points=n, control_points=n + 2, ipopt_options=STRICT),
+        r = solve(build_problem(model, statics, "paper", grid_points=n, control_points=n + 2),
                   model, statics, task, starts=min(args.starts, 3))
         status = r.solver["status"] if r.success else f"FAILED: {r.message}"
         w(f"| {n} | {n + 2} | {_fmt(r.endurance_time_s, 2)} | {_fmt(r.resimulated_endurance_time_s, 2)} | "
           f"{r.failing_joint} | {status} | {_fmt(r.solver['wall_time_s'])} |")
-    unb = solve(build_problem(model, statics, "paper", bounded_control_points=False, ipopt_options=STRICT), model,
+    unb = solve(build_problem(model, statics, "paper", bounded_control_points=False), model,
                 statics, task, starts=min(args.starts, 3))
     w(f"| 11, control points not bounded to [0, 1] | 13 | {_fmt(unb.endurance_time_s, 2)} | "
       f"{_fmt(unb.resimulated_endurance_time_s, 2)} | {unb.failing_joint} | "

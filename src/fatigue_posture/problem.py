@@ -40,7 +40,7 @@ from typing import Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-from .fatigue import activation_drive_casadi, target_load_casadi
+from .fatigue import target_load_casadi
 from .model import GLOBAL_JOINTS, HumanModel
 from .params import PaperParameters
 from .statics import Statics
@@ -469,7 +469,6 @@ def build_problem(
     else:
         from . import splines
 
-        rates = SimpleNamespace(L_D=L_D, L_R=L_R)  # symbolic NLP parameters
         disc = model.params.discretization
         mcp = control_points or disc.control_points
         ngrid = grid_points or disc.grid_points
@@ -489,19 +488,17 @@ def build_problem(
         fractions = np.linspace(0.0, 1.0, ngrid)
         res_r, res_a, unity, rc, init, final = [], [], [], [], [], []
         for i in range(n):
-            pr, pa, pf = P[:, i], P[:, n + i], P[:, 2 * n + i]
-            mr = splines.values(pr, fractions, degree=disc.spline_degree)
-            ma = splines.values(pa, fractions, degree=disc.spline_degree)
-            mf = splines.values(pf, fractions, degree=disc.spline_degree)
-            dmr = splines.time_derivative(pr, T, fractions, degree=disc.spline_degree)
-            dma = splines.time_derivative(pa, T, fractions, degree=disc.spline_degree)
-            c = activation_drive_casadi(mr, ma, TL[i], rates)  # Eq. 11–13, exact switching
-            res_r.append(dmr + c - R[i] * mf)  # Eq. 31
-            res_a.append(dma - c + F[i] * ma)  # Eq. 32
-            unity.append(pr + pa + pf - 1)  # Eq. 34 on the control points
-            rc.append(mr + ma - TL[i])  # Eq. 35 at the grid points
-            init.append(ca.vertcat(pa[0] - MA0, pr[0] - MR0))  # Eq. 40–41 (Eq. 42 by unity)
-            final.append(pr[-1] + pa[-1] - TL[i])  # RC(T) − TL(T): M(T) = last control point
+            rates = SimpleNamespace(F=F[i], R=R[i], L_D=L_D, L_R=L_R)  # symbolic NLP parameters
+            e = splines.joint_constraint_expressions(
+                P[:, i], P[:, n + i], P[:, 2 * n + i], T, TL[i], rates, mcp, disc.spline_degree, fractions,
+                (MR0, MA0, MF0),
+            )
+            res_r.append(e["ode_R"])  # Eq. 31 at the grid points (C of Eq. 11–13, exact switching)
+            res_a.append(e["ode_A"])  # Eq. 32 (Eq. 33 follows from these and unity)
+            unity.append(e["unity"])  # Eq. 34 on the control points
+            rc.append(e["rc"])  # Eq. 35 at the grid points
+            init.append(e["initial"][:2])  # Eq. 40–41 (Eq. 42 by unity)
+            final.append(e["failure"])  # RC(T) − TL(T): M(T) = last control point
         groups += [
             ("compartment_R", ca.vertcat(*res_r), 0.0, 0.0, "resting compartment equation (Eq. 31)"),
             ("compartment_A", ca.vertcat(*res_a), 0.0, 0.0, "active compartment equation (Eq. 32)"),
@@ -525,6 +522,7 @@ def build_problem(
         "ipopt.tol": 1e-9,
         "ipopt.constr_viol_tol": 1e-9,
         "ipopt.max_iter": 3000,
+        "ipopt.acceptable_iter": 0,  # no early "acceptable level" stop: converge to tol or report failure
         "ipopt.linear_solver": "mumps",
     }
     for k, v in (ipopt_options or {}).items():

@@ -49,6 +49,7 @@ __all__ = [
     "time_derivative",
     "fit_control_points",
     "fatigue_constraint_function",
+    "joint_constraint_expressions",
     "multi_joint_constraint_function",
     "coupled_failure_product",
     "coupled_failure_constraint",
@@ -236,8 +237,14 @@ def _resolve(n_control, degree, fractions, parameters):
     return p, m, deg, fr
 
 
-def _joint_expressions(P_R, P_A, P_F, T, TL, fp: ThreeCompartmentParams, m, deg, fr, init, smoothing):
-    """CasADi expressions of one joint's constraints; ``TL`` is 1×1 or n×1."""
+def joint_constraint_expressions(P_R, P_A, P_F, T, TL, fp, m, deg, fr, init, smoothing=0.0):
+    """CasADi expressions of one joint's constraints (see :func:`fatigue_constraint_function`).
+
+    ``fp`` needs attributes ``F``, ``R``, ``L_D``, ``L_R`` — numbers
+    (a :class:`ThreeCompartmentParams`) or CasADi symbols (the optimizer
+    passes them as NLP parameters); ``TL`` is 1×1 or n×1; ``init`` is
+    ``(M_R0, M_A0, M_F0)``. Returns a dict keyed like the function outputs.
+    """
     import casadi as ca
 
     B = ca.DM(basis_matrix(fr, m, deg))
@@ -320,7 +327,7 @@ def fatigue_constraint_function(
     S = getattr(ca, symbolic)
     PR, PA, PF, T = S.sym("PR", m), S.sym("PA", m), S.sym("PF", m), S.sym("T")
     TL = S.sym("TL", fr.size if tl_per_point else 1)
-    out = _joint_expressions(PR, PA, PF, T, TL, params, m, deg, fr, init, smoothing)
+    out = joint_constraint_expressions(PR, PA, PF, T, TL, params, m, deg, fr, init, smoothing)
     return ca.Function(
         name or f"fatigue_{params.joint or 'joint'}",
         [PR, PA, PF, T, TL],
@@ -365,7 +372,7 @@ def multi_joint_constraint_function(
     TL = S.sym("TL", fr.size if tl_per_point else 1, J)
     cols = {k: [] for k in _OUTPUTS}
     for j, fp in enumerate(joint_params):
-        o = _joint_expressions(PR[:, j], PA[:, j], PF[:, j], T, TL[:, j], fp, m, deg, fr, init, smoothing)
+        o = joint_constraint_expressions(PR[:, j], PA[:, j], PF[:, j], T, TL[:, j], fp, m, deg, fr, init, smoothing)
         for k in _OUTPUTS:
             cols[k].append(o[k])
     outs = [ca.horzcat(*cols[k]) for k in _OUTPUTS]
