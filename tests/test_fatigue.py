@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
+from fatigue_posture.params import load_parameters
 from fatigue_posture.fatigue import (
     Regime,
     ThreeCompartmentParams,
@@ -34,7 +35,7 @@ from fatigue_posture.fatigue import (
     target_load_casadi,
 )
 
-FATIGUE_JOINTS = ("spine", "shoulder", "elbow", "knee", "ankle")
+FATIGUE_JOINTS = tuple(load_parameters().fatigue.joints)  # Table 3 joints, from the parameter file
 HYP = settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 

@@ -7,6 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
+from fatigue_posture.params import load_parameters
 from fatigue_posture.fatigue import ThreeCompartmentParams, activation_drive, joint_target_load, simulate_constant_load
 from fatigue_posture.splines import (
     basis_matrix,
@@ -21,7 +22,7 @@ from fatigue_posture.splines import (
     values,
 )
 
-FATIGUE_JOINTS = ("spine", "shoulder", "elbow", "knee", "ankle")
+FATIGUE_JOINTS = tuple(load_parameters().fatigue.joints)  # Table 3 joints, from the parameter file
 HYP = settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 

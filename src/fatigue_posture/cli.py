@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -50,21 +49,19 @@ def write_json_atomic(path: str | Path, payload: dict) -> Path:
 
 def _check_output(option: str, path: Path | None, directory: bool = False) -> None:
     """Fail fast (before computing) on an output path that cannot be written."""
+    from .results import check_output_file
+
     if path is None:
         return
     path = Path(path)
-    if directory:
-        if path.exists() and not path.is_dir():
-            raise CliError(f"{option} {path} exists and is not a directory")
-        parent = path.parent
-    else:
-        if path.is_dir():
-            raise CliError(f"{option} {path} is a directory; give a file name")
-        parent = path.parent
-    if not parent.is_dir():
-        raise CliError(f"{option} {path}: directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise CliError(f"{option} {path}: directory {parent} is not writable")
+    if directory and path.exists() and not path.is_dir():
+        raise CliError(f"{option} {path} exists and is not a directory")
+    # a directory that exists must be writable (probe a file in it); a new one needs a writable parent
+    target = path / "result.json" if directory and path.is_dir() else path
+    try:
+        check_output_file(target, option)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
 
 
 # ---------------------------------------------------------------- torques

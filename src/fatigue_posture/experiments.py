@@ -103,6 +103,7 @@ from types import MappingProxyType
 from typing import Any, Callable, Mapping, Sequence
 
 from .params import PaperParameters, load_parameters
+from .results import atomic_write_text
 
 __all__ = [
     "Experiment",
@@ -444,13 +445,7 @@ def _scaled_urdf_cache(params: PaperParameters, key: str) -> Path:
     path = folder / f"subject_{digest}.urdf"
     text = urdf_string(params)
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
-        fd, tmp = tempfile.mkstemp(prefix=".subject_", suffix=".urdf", dir=folder)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
-        finally:
-            Path(tmp).unlink(missing_ok=True)  # gone after the replace; a failed write leaves nothing
+        atomic_write_text(path, text)
     return path
 
 
@@ -780,18 +775,10 @@ class ExperimentOutcome:
 
 
 def _write_json(path: Path, payload) -> Path:
-    """Write JSON atomically: into ``.NAME.tmp`` next to ``path``, then rename; a failed write leaves neither."""
+    """Write JSON atomically (:func:`fatigue_posture.results.atomic_write_text`); inf as "inf"."""
     from .results import _encode
 
-    path = Path(path)
-    text = json.dumps(_encode(payload), indent=2, sort_keys=False) + "\n"
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return atomic_write_text(path, json.dumps(_encode(payload), indent=2, sort_keys=False) + "\n")
 
 
 def run_experiment(

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import SolveResult
+from .results import SolveResult, atomic_write
 
 __all__ = [
     "DPI",
@@ -112,11 +112,8 @@ def _save(fig, path: str | Path) -> Path:
 
     # no timestamps and fixed SVG ids: the same result gives the same file; SVG text stays text
     meta = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(fmt)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "fatigue-posture"}):
-        fig.savefig(tmp, dpi=DPI, format=fmt, metadata=meta)
-    tmp.replace(path)
-    return path
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format=fmt, metadata=meta))
 
 
 def check_plottable(result: SolveResult, allow_failure: bool = False) -> None:

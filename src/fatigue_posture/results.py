@@ -14,8 +14,9 @@ import os
 import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import Callable
 
-__all__ = ["SolveResult", "load_result", "atomic_write_text"]
+__all__ = ["SolveResult", "load_result", "atomic_write", "atomic_write_text", "check_output_file"]
 
 _INF = "inf"
 
@@ -43,9 +44,29 @@ def _decode(obj):
     return obj
 
 
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same directory, then rename.
+def check_output_file(path: str | Path, option: str = "output") -> Path:
+    """Check, before any work and without creating anything, that ``path`` can be written.
 
+    Raises:
+        ValueError: one line naming ``option``: ``path`` is a directory, or
+            its directory is missing or not writable.
+    """
+    path = Path(path)
+    parent = path.parent
+    if path.is_dir():
+        raise ValueError(f"{option} {path} is a directory; give a file name")
+    if not parent.is_dir():
+        what = "is not a directory" if parent.exists() else "does not exist"
+        raise ValueError(f"{option} {path}: the directory {parent} {what} (it is not created)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {path}: the directory {parent} is not writable")
+    return path
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Write a file through a temporary file in the same directory, then rename it to ``path``.
+
+    ``write(tmp)`` produces the content at ``tmp`` (same suffix as ``path``).
     A reader never sees a half-written file, and a failed write leaves
     nothing behind (the temporary file is removed).
 
@@ -57,15 +78,19 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
         raise ValueError(f"cannot write {path}: it is a directory")
     if not path.parent.is_dir():
         raise ValueError(f"cannot write {path}: directory {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        write(Path(tmp))
+        Path(tmp).replace(path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)  # gone after the replace; left only by a failed write
     return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """:func:`atomic_write` of UTF-8 text."""
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 @dataclass

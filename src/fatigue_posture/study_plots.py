@@ -28,13 +28,14 @@ directory is never created here (:func:`check_output_path`).
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from .results import atomic_write, check_output_file
 
 __all__ = [
     "check_output_path",
@@ -86,15 +87,7 @@ def check_output_path(path, option: str = "output", plot: bool = False) -> Path:
     Raises:
         ValueError: one line naming ``option`` and the problem.
     """
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise ValueError(f"{option} {path} is a directory; give a file name")
-    if not parent.is_dir():
-        what = "is not a directory" if parent.exists() else "does not exist"
-        raise ValueError(f"{option} {path}: the directory {parent} {what} (it is not created)")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"{option} {path}: the directory {parent} is not writable")
+    path = check_output_file(path, option)
     if plot:
         suffix = path.suffix.lower().lstrip(".")
         if suffix not in _formats():
@@ -105,13 +98,7 @@ def check_output_path(path, option: str = "output", plot: bool = False) -> Path:
 def _save(fig: Figure, path) -> Path:
     path = check_output_path(path, "plot", plot=True)
     FigureCanvasAgg(fig)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        fig.savefig(tmp, dpi=120, format=path.suffix.lower().lstrip("."))
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format=path.suffix.lower().lstrip(".")))
 
 
 def _co_failing(r: Mapping) -> list[str]:

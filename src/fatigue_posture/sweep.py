@@ -67,6 +67,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from . import experiments as ex
+from .results import atomic_write
 
 __all__ = [
     "normalize_sweep",
@@ -518,11 +519,7 @@ def write_parquet(csv_path: str | Path, parquet_path: str | Path) -> Path | None
             columns[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64()) if any(isinstance(v, float) for v in vals) else pa.array(vals, pa.int64())
         else:
             columns[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())
-    parquet_path = Path(parquet_path)
-    tmp = parquet_path.with_name(f".{parquet_path.name}.tmp")
-    pq.write_table(pa.table(columns), tmp)
-    tmp.replace(parquet_path)
-    return parquet_path
+    return atomic_write(parquet_path, lambda tmp: pq.write_table(pa.table(columns), tmp))
 
 
 # --------------------------------------------------------------------------- progress

@@ -586,11 +586,9 @@ fpCommands.forEach(function (b64) {{
 def write_static_html(result: SolveResult, path: str | Path, **kwargs) -> Path:
     """Write :func:`static_html` to ``path`` (atomically) and return the path."""
     path = Path(path)
-    if not path.parent.is_dir():
+    if not path.parent.is_dir():  # checked before the (slow) page is built
         raise ValueError(f"cannot write {path}: directory {path.parent} does not exist")
-    text = static_html(result, **kwargs)
-    atomic_write_text(path, text)
-    return path
+    return atomic_write_text(path, static_html(result, **kwargs))
 
 
 # ------------------------------------------------------------------ live server
