@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fatigue_posture.model import load_model
+from fatigue_posture.body.model import load_model
 from fatigue_posture.params import load_parameters
-from fatigue_posture.statics import build_statics
+from fatigue_posture.body.statics import build_statics
 
 
 @pytest.fixture(scope="session")
@@ -29,8 +29,9 @@ def statics(model):
 @pytest.fixture(scope="session")
 def result(model, statics, params):
     """The paper's case solved with the converged formulation (one start), shared by plot and viewer tests."""
-    from fatigue_posture.problem import Task, build_problem
-    from fatigue_posture.solve import solve
+    from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.task import Task
+    from fatigue_posture.optimize.solve import solve
 
     r = solve(build_problem(model, statics, "converged"), model, statics, Task.from_params(params))
     assert r.success, r.message

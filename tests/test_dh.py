@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from fatigue_posture import dh
-from fatigue_posture.dh import DHJoint, DHTable, LinkInertial
+from fatigue_posture import reference as dh
+from fatigue_posture.reference import DHJoint, DHTable, LinkInertial
 from fatigue_posture.params import load_parameters
 
 from conftest import ur5_urdf_path
@@ -732,9 +732,9 @@ def test_dh_landmarks_and_dynamics_equal_the_urdf_model(model):
     ],
 )
 def test_dh_crosscheck_catches_a_wrong_urdf(tmp_path, model, old, new):
-    from fatigue_posture.model import load_model
-    from fatigue_posture.statics import build_statics
-    from fatigue_posture.urdf import urdf_string
+    from fatigue_posture.body.model import load_model
+    from fatigue_posture.body.statics import build_statics
+    from fatigue_posture.body.urdf import urdf_string
 
     text = urdf_string()
     assert old in text

@@ -8,11 +8,12 @@ from pathlib import Path
 import pytest
 
 from fatigue_posture import experiments as ex
-from fatigue_posture.model import default_urdf_path, load_model
-from fatigue_posture.problem import Task, build_problem
-from fatigue_posture.solve import solve
-from fatigue_posture.statics import build_statics
-from fatigue_posture.urdf import write_urdf
+from fatigue_posture.body.model import default_urdf_path, load_model
+from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.task import Task
+from fatigue_posture.optimize.solve import solve
+from fatigue_posture.body.statics import build_statics
+from fatigue_posture.body.urdf import write_urdf
 
 EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.toml"))
 PAPER_T = 52.29651315504585  # converged formulation, paper's case (tests/test_solve.py)

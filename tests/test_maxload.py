@@ -14,8 +14,10 @@ from fatigue_posture.maxload import (
     max_load_cli,
     max_load_curve,
 )
-from fatigue_posture.problem import Task, build_problem
-from fatigue_posture.solve import resimulate, solve
+from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.task import Task
+from fatigue_posture.optimize.solve import solve
+from fatigue_posture.task import resimulate
 
 PAPER_T = 52.29651315504585  # the paper's case (25.5 kg), converged formulation
 

@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from fatigue_posture.problem import Task, build_problem
+from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.task import Task
 from fatigue_posture.results import SolveResult, load_result
-from fatigue_posture.solve import solve
+from fatigue_posture.optimize.solve import solve
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +90,7 @@ def test_converged_is_locally_optimal(converged_result, model, statics, task):
     each neighbour may not exceed the optimum (beyond second order).
     """
     from fatigue_posture.fatigue import target_load
-    from fatigue_posture.solve import resimulate
+    from fatigue_posture.task import resimulate
 
     r = converged_result
     names = model.joint_names

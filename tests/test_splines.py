@@ -9,7 +9,7 @@ from scipy.interpolate import BSpline
 
 from fatigue_posture.params import load_parameters
 from fatigue_posture.fatigue import ThreeCompartmentParams, activation_drive, joint_target_load, simulate_constant_load
-from fatigue_posture.splines import (
+from fatigue_posture.fatigue.splines import (
     basis_matrix,
     clamped_uniform_knots,
     coupled_failure_constraint,

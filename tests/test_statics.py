@@ -5,8 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fatigue_posture.model import GLOBAL_JOINTS
-from fatigue_posture.statics import build_statics, feet_on_ground_posture, pinocchio_casadi_available
+from fatigue_posture.body.model import GLOBAL_JOINTS
+from fatigue_posture.body.statics import build_statics, feet_on_ground_posture, pinocchio_casadi_available
 from conftest import random_postures, ur5_urdf_path
 
 N_POSTURES = 25
@@ -154,7 +154,7 @@ def test_feet_on_ground_posture_places_the_ankle(model, statics, params):
 def test_symbolic_kinematics_of_another_robot_matches_pinocchio():
     """The symbolic forward kinematics is generic: UR5 (RY/RZ joints, rotated placements) from example-robot-data."""
     import casadi as ca
-    from fatigue_posture.statics import _joint_placements_native
+    from fatigue_posture.body.statics import _joint_placements_native
 
     path = ur5_urdf_path()
     pm = pin.buildModelFromUrdf(str(path))

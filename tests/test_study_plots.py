@@ -5,7 +5,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from fatigue_posture import study_plots as sp
+from fatigue_posture.views import study_plots as sp
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

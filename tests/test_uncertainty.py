@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from fatigue_posture import experiments as ex
-from fatigue_posture import uncertainty as unc
-from fatigue_posture.problem import Task, build_problem
+from fatigue_posture.studies import uncertainty as unc
+from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.task import Task
 
 NOMINAL = {"elbow": (0.00912, 0.00094), "knee": (0.015, 0.00149)}
 

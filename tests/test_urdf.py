@@ -5,8 +5,8 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from fatigue_posture.model import default_urdf_path
-from fatigue_posture.urdf import dh_zero_pose_frames, urdf_string
+from fatigue_posture.body.model import default_urdf_path
+from fatigue_posture.body.urdf import dh_zero_pose_frames, urdf_string
 
 from conftest import random_postures
 
@@ -76,7 +76,7 @@ def test_yourdfpy_forward_kinematics_equals_pinocchio(model):
 
 
 def test_model_rejects_a_urdf_without_the_task_frames(tmp_path):
-    from fatigue_posture.model import load_model
+    from fatigue_posture.body.model import load_model
 
     bad = tmp_path / "bad.urdf"
     bad.write_text(urdf_string().replace('"heel"', '"heel2"'), encoding="utf-8")

@@ -1,24 +1,74 @@
-"""fatigue-posture: optimal box-carrying posture and endurance time.
+"""fatigue-posture: the posture to hold a box for as long as possible, and how long that is.
 
-Public API (see the README for the workflow):
+A planar 10-degree-of-freedom human model (URDF, Pinocchio), the
+three-compartment controller (3CC) muscle fatigue model and a CasADi/IPOPT
+optimizer that maximizes endurance time (the paper: "Joint fatigue-based
+optimal posture prediction for maximizing endurance time in box carrying
+task"). SI units everywhere (m, kg, N, N·m, rad, s).
 
-* parameters: :func:`load_parameters` (the paper's tables, frozen dataclasses);
-* model: :func:`load_model` (a URDF as a Pinocchio model with named joints);
-* statics: :func:`build_statics` (named CasADi functions of a held posture);
-* the paper's own equations: :mod:`fatigue_posture.dh`.
+Workflow::
+
+    import fatigue_posture as fp
+
+    r = fp.solve(box_mass_kg=20, wrist=(0.4, 1.0))   # optimal posture and endurance (SolveResult)
+    r                                                # summary; r.success says whether it is an answer
+    r.to_dataframe()                                 # one row per joint (pandas)
+    fp.plot_fatigue(r); fp.plot_posture(r)           # matplotlib Figures (pass a path to save)
+    fp.show(r)                                       # the 3D viewer inline in a notebook
+    r.save("result.json"); fp.load_result("result.json")
+
+    fp.max_load(60)                                  # heaviest box held for 60 s (MaxLoadResult)
+    fp.simulate("elbow", 0.8)                        # one joint under a constant load, exact 3CC
+    fp.run_experiment("examples/box_mass_sweep.toml", out="results/sweep")
+
+Errors: bad input raises :class:`InputError` (a ``ValueError``) with a
+one-line message; every error is a :class:`FatiguePostureError`.
+
+Layers (each imports only from those above it): ``params``/``io``/``errors``
+→ ``body``, ``fatigue``, ``subject``, ``reference`` → ``task``, ``results`` →
+``optimize`` → ``views``, ``studies`` → ``api``, ``cli``.
 """
 
-from .model import HumanModel, load_model
-from .params import PaperParameters, load_parameters
-from .statics import Statics, StaticsResult, build_statics
+from __future__ import annotations
 
-__all__ = [
-    "HumanModel",
-    "PaperParameters",
-    "Statics",
-    "StaticsResult",
-    "build_statics",
-    "load_model",
-    "load_parameters",
-]
-__version__ = "0.1.0"
+import importlib
+
+__version__ = "0.2.0"
+
+#: public name → (module, attribute); imported on first use so ``import fatigue_posture`` stays fast
+_LAZY = {
+    "solve": ("fatigue_posture.api", "solve"),
+    "max_load": ("fatigue_posture.api", "max_load"),
+    "simulate": ("fatigue_posture.api", "simulate"),
+    "run_experiment": ("fatigue_posture.api", "run_experiment"),
+    "load_experiment": ("fatigue_posture.api", "load_experiment"),
+    "show": ("fatigue_posture.api", "show"),
+    "paper_task": ("fatigue_posture.api", "paper_task"),
+    "load_result": ("fatigue_posture.results", "load_result"),
+    "SolveResult": ("fatigue_posture.results", "SolveResult"),
+    "MaxLoadResult": ("fatigue_posture.results", "MaxLoadResult"),
+    "Task": ("fatigue_posture.task", "Task"),
+    "plot_fatigue": ("fatigue_posture.views.plots", "plot_fatigue"),
+    "plot_summary": ("fatigue_posture.views.plots", "plot_summary"),
+    "plot_posture": ("fatigue_posture.views.posture_plot", "plot_posture"),
+    "load_model": ("fatigue_posture.body.model", "load_model"),
+    "load_parameters": ("fatigue_posture.params", "load_parameters"),
+    "FatiguePostureError": ("fatigue_posture.errors", "FatiguePostureError"),
+    "InputError": ("fatigue_posture.errors", "InputError"),
+}
+
+__all__ = sorted(_LAZY) + ["__version__"]
+
+
+def __getattr__(name: str):
+    try:
+        module, attr = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'fatigue_posture' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -16,6 +16,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
 
+from .errors import InputError
+
 __all__ = [
     "JointParams",
     "SegmentParams",
@@ -175,11 +177,21 @@ class PaperParameters:
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
 
+    @property
+    def global_joint_names(self) -> tuple[str, ...]:
+        """The global (floating) joints q1–q3: those carrying a virtual link (no Table 2 segment)."""
+        return tuple(j.name for j in self.joints if not j.segment)
+
+    @property
+    def anatomical_joint_names(self) -> tuple[str, ...]:
+        """Every joint but the global ones (q4–q10)."""
+        return tuple(j.name for j in self.joints if j.segment)
+
     def joint(self, name: str) -> JointParams:
         for j in self.joints:
             if j.name == name:
                 return j
-        raise KeyError(f"unknown joint {name!r}; valid: {', '.join(self.joint_names)}")
+        raise InputError(f"unknown joint {name!r}; valid: {', '.join(self.joint_names)}")
 
     @property
     def segment_mass_total(self) -> float:

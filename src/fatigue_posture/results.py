@@ -1,96 +1,42 @@
-"""The result of one posture–fatigue solve, with save/load to JSON.
+"""Result records: numbers only, no solver state, with save/load, summaries and tables.
 
-A :class:`SolveResult` holds numbers only (no solver state), so plots,
-viewers and reports take a result, never a solver. Every result carries the
-solver status; ``success`` is True only for a converged, feasible solve whose
-re-simulation confirms it.
+:class:`SolveResult` (the optimal posture and endurance of one task) and
+:class:`MaxLoadResult` (the heaviest box for a required time) hold numbers
+only, so plots, viewers and reports take a result, never a solver. Every
+result carries its solver status; ``success`` is True only for a converged,
+feasible answer whose exact re-simulation confirms it.
+
+In a notebook a result shows itself as a short summary (``repr``) or an HTML
+table (``_repr_html_``); :meth:`SolveResult.to_dict` gives plain data and
+:meth:`SolveResult.to_dataframe` one row per joint (pandas, optional).
 """
 
 from __future__ import annotations
 
+import html
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Callable
 
-__all__ = ["SolveResult", "load_result", "atomic_write", "atomic_write_text", "check_output_file"]
+from .errors import InputError
+from .io import decode_json, encode_json, write_json
+from .params import load_parameters
+from .task import Task, resimulate
 
-_INF = "inf"
-
-
-def _encode(obj):
-    """JSON cannot hold inf: write it as the string "inf"."""
-    if isinstance(obj, float) and math.isinf(obj):
-        return _INF if obj > 0 else "-" + _INF
-    if isinstance(obj, dict):
-        return {k: _encode(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_encode(v) for v in obj]
-    return obj
+__all__ = ["SolveResult", "MaxLoadResult", "load_result", "fatigue_histories"]
 
 
-def _decode(obj):
-    if obj == _INF:
-        return math.inf
-    if obj == "-" + _INF:
-        return -math.inf
-    if isinstance(obj, dict):
-        return {k: _decode(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_decode(v) for v in obj]
-    return obj
+def _seconds(t: float) -> str:
+    return f"{t:.2f} s" if math.isfinite(t) else "held forever"
 
 
-def check_output_file(path: str | Path, option: str = "output") -> Path:
-    """Check, before any work and without creating anything, that ``path`` can be written.
-
-    Raises:
-        ValueError: one line naming ``option``: ``path`` is a directory, or
-            its directory is missing or not writable.
-    """
-    path = Path(path)
-    parent = path.parent
-    if path.is_dir():
-        raise ValueError(f"{option} {path} is a directory; give a file name")
-    if not parent.is_dir():
-        what = "is not a directory" if parent.exists() else "does not exist"
-        raise ValueError(f"{option} {path}: the directory {parent} {what} (it is not created)")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"{option} {path}: the directory {parent} is not writable")
-    return path
-
-
-def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
-    """Write a file through a temporary file in the same directory, then rename it to ``path``.
-
-    ``write(tmp)`` produces the content at ``tmp`` (same suffix as ``path``).
-    A reader never sees a half-written file, and a failed write leaves
-    nothing behind (the temporary file is removed).
-
-    Raises:
-        ValueError: ``path`` is a directory or its directory does not exist.
-    """
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"cannot write {path}: it is a directory")
-    if not path.parent.is_dir():
-        raise ValueError(f"cannot write {path}: directory {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
+def _needs_pandas():
     try:
-        write(Path(tmp))
-        Path(tmp).replace(path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)  # gone after the replace; left only by a failed write
-    return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """:func:`atomic_write` of UTF-8 text."""
-    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        import pandas
+    except ImportError:
+        raise ImportError("to_dataframe needs pandas: pip install pandas") from None
+    return pandas
 
 
 @dataclass
@@ -160,39 +106,199 @@ class SolveResult:
             return math.inf
         return abs(a - b) / b
 
+    @property
+    def task(self) -> Task:
+        """The :class:`~fatigue_posture.task.Task` this result answers."""
+        return Task.from_dict(self.inputs["task"])
+
+    # ------------------------------------------------------------ conversion
+    def to_dict(self) -> dict:
+        """Plain data (``inf`` kept as a float; :meth:`to_json_dict` encodes it for JSON)."""
+        return asdict(self)
+
     def to_json_dict(self) -> dict:
-        return _encode(asdict(self))
+        return encode_json(asdict(self))
+
+    def to_dataframe(self):
+        """One row per joint: angle (rad, deg), torque (N·m), and for fatigue joints TL, endurance, RC(T) − TL.
+
+        Needs pandas (``pip install pandas``).
+        """
+        pd = _needs_pandas()
+        prismatic = {j.name for j in load_parameters().joints if not j.revolute}
+        rows = []
+        for j, v in self.q.items():
+            rows.append(
+                {
+                    "joint": j,
+                    "q": v,
+                    "q_deg": math.nan if j in prismatic else math.degrees(v),
+                    "torque": self.torques.get(j, math.nan),
+                    "target_load": self.target_load.get(j, math.nan),
+                    "endurance_s": self.joint_endurance_s.get(j, math.nan),
+                    "failure_condition": self.failure_condition.get(j, math.nan),
+                    "co_failing": j in self.co_failing_joints,
+                }
+            )
+        return pd.DataFrame(rows).set_index("joint")
 
     def save(self, path: str | Path) -> Path:
         """Write the result as JSON (atomically: a temporary file, then rename)."""
-        return atomic_write_text(path, json.dumps(self.to_json_dict(), indent=2) + "\n")
+        return write_json(path, asdict(self))
 
     @classmethod
     def from_json_dict(cls, data: dict) -> "SolveResult":
         if not isinstance(data, dict):
-            raise ValueError("not a fatigue-posture result: the JSON is not an object")
+            raise InputError("not a fatigue-posture result: the JSON is not an object")
         names = {f.name for f in fields(cls)}
         missing = names - set(data) - {"spline"}
         if missing:
-            raise ValueError(f"not a fatigue-posture result: missing keys {', '.join(sorted(missing))}")
-        result = cls(**{k: _decode(v) for k, v in data.items() if k in names})
+            raise InputError(f"not a fatigue-posture result: missing keys {', '.join(sorted(missing))}")
+        result = cls(**{k: decode_json(v) for k, v in data.items() if k in names})
         try:
             float(result.endurance_time_s), float(result.resimulated_endurance_time_s)
             {str(k): float(v) for k, v in result.q.items()}
             {str(k): float(v) for k, v in result.target_load.items()}
             result.inputs["task"]["box_mass"]
         except (TypeError, ValueError, KeyError, AttributeError) as exc:
-            raise ValueError(f"not a valid fatigue-posture result: bad or missing value ({exc!r})") from None
+            raise InputError(f"not a valid fatigue-posture result: bad or missing value ({exc!r})") from None
         return result
 
+    # ------------------------------------------------------------ display
+    def summary(self) -> str:
+        """One line: status, endurance, failing joints and the task."""
+        task = self.inputs.get("task", {}) if isinstance(self.inputs, dict) else {}
+        where = ""
+        if isinstance(task, dict) and "box_mass" in task:
+            where = f"box {task['box_mass']:g} kg at wrist ({task['wrist_z']:g}, {task['wrist_y']:g}) m; "
+        if not self.success:
+            return f"{where}NO ANSWER: {self.message}"
+        joints = ", ".join(self.co_failing_joints) or "none"
+        return (
+            f"{where}endurance {_seconds(self.endurance_time_s)} (re-simulated {_seconds(self.resimulated_endurance_time_s)}),"
+            f" failing: {joints} ({self.formulation} formulation, {self.solver.get('status')})"
+        )
 
-def load_result(path: str | Path) -> SolveResult:
-    """Read a result JSON written by :meth:`SolveResult.save`."""
+    def __repr__(self) -> str:
+        return f"SolveResult({self.summary()})"
+
+    def _repr_html_(self) -> str:
+        rows = "".join(
+            f"<tr><td>{html.escape(j)}</td><td>{math.degrees(self.q[j]):.1f}</td><td>{self.torques[j]:.1f}</td>"
+            f"<td>{tl:.3f}</td><td>{_seconds(self.joint_endurance_s[j])}</td></tr>"
+            for j, tl in self.target_load.items()
+        )
+        return (
+            f"<p><b>fatigue-posture</b>: {html.escape(self.summary())}</p>"
+            "<table><tr><th>joint</th><th>angle (deg)</th><th>torque (N·m)</th><th>TL</th><th>endurance</th></tr>"
+            f"{rows}</table>"
+        )
+
+
+@dataclass
+class MaxLoadResult:
+    """The heaviest box for a required endurance time (SI units).
+
+    Attributes:
+        required_endurance_s: T_req, s.
+        wrist_z_m, wrist_y_m: wrist position, m.
+        mass_kg: the maximum box mass, kg (the solver's last iterate when not success).
+        success: converged, feasible, and the re-simulated endurance ≥ T_req.
+        message: one line: the answer and what limits it, or why there is none.
+        resimulated_endurance_s: exact endurance of the returned posture with mass_kg, s.
+        joint_endurance_s: exact endurance per fatigue joint, s.
+        failing_joint: the joint that fails first in the re-simulation.
+        limiting: "fatigue" (the failure margins bind) or "strength" (a torque limit binds).
+        limiting_joints: joints whose margin (or torque limit) is active.
+        q, torques, target_load: the posture (m, rad), its torques (N·m), TL per fatigue joint.
+        solver: {status, success, iterations, wall_time_s}.
+        bisection_mass_kg: the bisection cross-check (None unless asked).
+        inputs: the task (:meth:`Task.to_dict`).
+    """
+
+    required_endurance_s: float
+    wrist_z_m: float
+    wrist_y_m: float
+    mass_kg: float
+    success: bool
+    message: str
+    resimulated_endurance_s: float
+    joint_endurance_s: dict
+    failing_joint: str
+    limiting: str
+    limiting_joints: list
+    q: dict
+    torques: dict
+    target_load: dict
+    solver: dict
+    bisection_mass_kg: float | None = None
+    inputs: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def to_json_dict(self) -> dict:
+        return encode_json(asdict(self))
+
+    def save(self, path: str | Path) -> Path:
+        return write_json(path, asdict(self))
+
+    @classmethod
+    def from_json_dict(cls, data: dict) -> "MaxLoadResult":
+        names = {f.name for f in fields(cls)}
+        if not isinstance(data, dict) or not {"required_endurance_s", "mass_kg", "success"} <= set(data):
+            raise InputError("not a fatigue-posture max-load result")
+        return cls(**{k: decode_json(v) for k, v in data.items() if k in names})
+
+    def summary(self) -> str:
+        where = f"T = {self.required_endurance_s:g} s, wrist ({self.wrist_z_m:g}, {self.wrist_y_m:g}) m"
+        return f"{where}: {self.message}" if self.success else f"{where}: NO ANSWER: {self.message}"
+
+    def __repr__(self) -> str:
+        return f"MaxLoadResult({self.summary()})"
+
+    def _repr_html_(self) -> str:
+        return f"<p><b>fatigue-posture</b> max load: {html.escape(self.summary())}</p>"
+
+
+def load_result(path: str | Path):
+    """Read a result JSON: a :class:`SolveResult`, or the :class:`MaxLoadResult` list of ``max-load --json``."""
     path = Path(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ValueError(f"result file not found: {path}") from None
+        raise InputError(f"result file not found: {path}") from None
+    except IsADirectoryError:
+        raise InputError(f"{path} is a directory, not a result file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path} is not a text (JSON) file") from None
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path} is not JSON: {exc.msg} at line {exc.lineno}") from None
+        raise InputError(f"{path} is not JSON: {exc.msg} at line {exc.lineno}") from None
+    if isinstance(data, list) and data and all(isinstance(d, dict) and "required_endurance_s" in d for d in data):
+        return [MaxLoadResult.from_json_dict(d) for d in data]
+    if isinstance(data, dict) and "required_endurance_s" in data:
+        return MaxLoadResult.from_json_dict(data)
     return SolveResult.from_json_dict(data)
+
+
+def fatigue_histories(result: SolveResult, n: int = 600, t_end: float | None = None) -> dict:
+    """Exact compartment histories of every fatigue joint of a result (for plots and animations).
+
+    Args:
+        result: a solve result (its ``inputs["task"]`` gives the fatigue parameters).
+        n: samples on [0, t_end] (switch times are added).
+        t_end: s; default the optimizer's endurance time T.
+
+    Returns:
+        joint → :class:`fatigue_posture.fatigue.exact.Trajectory` (``t``, ``MR``, ``MA``, ``MF``,
+        ``RC``), plus the constant target load under key ``(joint, "TL")``.
+    """
+    task = result.task
+    t_end = result.endurance_time_s if t_end is None else t_end
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise InputError(f"cannot sample histories up to t_end = {t_end} s")
+    out = {}
+    for joint, tl in result.target_load.items():
+        out[joint] = resimulate(task, joint, tl).dense(n, t_end, continue_past_failure=True)
+        out[(joint, "TL")] = tl
+    return out

@@ -20,9 +20,9 @@ The optimum usually makes several joints fail together (within 0.01 %); the
 (``co_failing_joints`` of the results table), never a single "first" joint
 when there are several.
 
-A plot is written atomically (``.NAME.tmp`` next to it, then renamed; a
-failed write leaves nothing) into an existing directory: the parent
-directory is never created here (:func:`check_output_path`).
+Every function takes rows (dicts as in the results table), never a CSV
+path, returns a matplotlib ``Figure`` and, when given a path, writes it
+atomically into an existing directory (a failed write leaves nothing).
 """
 
 from __future__ import annotations
@@ -35,10 +35,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .results import atomic_write, check_output_file
+from ..errors import InputError
+from .figure import save_figure
 
 __all__ = [
-    "check_output_path",
     "plot_endurance_vs_parameter",
     "plot_endurance_vs_mass",
     "plot_endurance_map",
@@ -74,31 +74,12 @@ def _style(joint: str):
     return JOINT_STYLE.get(joint, ("0.4", "o"))
 
 
-def _formats() -> dict:
-    return FigureCanvasAgg(Figure()).get_supported_filetypes()
-
-
-def check_output_path(path, option: str = "output", plot: bool = False) -> Path:
-    """Check that ``path`` can be written, without creating anything.
-
-    The parent directory must exist and be writable, ``path`` must not be a
-    directory, and a plot needs a known image suffix (``.png``, ``.svg``, …).
-
-    Raises:
-        ValueError: one line naming ``option`` and the problem.
-    """
-    path = check_output_file(path, option)
-    if plot:
-        suffix = path.suffix.lower().lstrip(".")
-        if suffix not in _formats():
-            raise ValueError(f"{option} {path}: unknown image type {path.suffix or '(no suffix)'!r}; use one of {', '.join('.' + f for f in sorted(_formats()))}")
-    return path
-
-
-def _save(fig: Figure, path) -> Path:
-    path = check_output_path(path, "plot", plot=True)
+def _finish(fig: Figure, path):
+    """Return the figure, written to ``path`` (an image suffix, existing directory) when given."""
     FigureCanvasAgg(fig)
-    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format=path.suffix.lower().lstrip(".")))
+    if path is not None:
+        save_figure(fig, path, dpi=120)
+    return fig
 
 
 def _co_failing(r: Mapping) -> list[str]:
@@ -141,12 +122,10 @@ def _initials(js: Sequence[str]) -> str:
     return "\n".join(j[:2] for j in sorted(js))  # alphabetical: the order inside a group is a tie-break
 
 
-def _rows(rows_or_path) -> list[dict]:
-    if isinstance(rows_or_path, (str, Path)):
-        from .sweep import read_table
-
-        return read_table(rows_or_path)
-    return list(rows_or_path)
+def _rows(rows) -> list[dict]:
+    if isinstance(rows, (str, Path)):
+        raise InputError("study plots take the rows of a results table (studies.table.read_table), not a file path")
+    return list(rows)
 
 
 def _endurance(r: Mapping) -> float:
@@ -154,17 +133,17 @@ def _endurance(r: Mapping) -> float:
     return float(v) if v is not None else math.nan
 
 
-def plot_endurance_vs_parameter(rows, path, column: str = "task.box_mass_kg", title: str | None = None) -> Path:
+def plot_endurance_vs_parameter(rows, path=None, column: str = "task.box_mass_kg", title: str | None = None):
     """Endurance (exact re-simulation) against ``column``; marker = the co-failing joints.
 
     Args:
-        rows: results-table rows (:func:`fatigue_posture.sweep.read_table`) or the CSV path.
-        path: PNG to write.
+        rows: results-table rows (:func:`fatigue_posture.studies.table.read_table`).
+        path: image to write (optional).
         column: the swept column on the x axis.
     """
     rows = _rows(rows)
     if not rows or column not in rows[0]:
-        raise ValueError(f"no column {column!r} in the results table")
+        raise InputError(f"no column {column!r} in the results table")
     rows = sorted(rows, key=lambda r: float(r[column]))
     ok = [r for r in rows if r["success"]]
     finite = [_endurance(r) for r in ok if math.isfinite(_endurance(r)) and _endurance(r) > 0]
@@ -199,21 +178,21 @@ def plot_endurance_vs_parameter(rows, path, column: str = "task.box_mass_kg", ti
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title or f"Endurance against {_label(column)}")
     fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, path)
 
 
-def plot_endurance_vs_mass(rows, path, column: str = "task.box_mass_kg") -> Path:
+def plot_endurance_vs_mass(rows, path=None, column: str = "task.box_mass_kg"):
     """Endurance against box mass with the failing joint marked."""
     return plot_endurance_vs_parameter(rows, path, column, title="Endurance against box mass")
 
 
-def plot_endurance_map(rows, path, x: str = "task.wrist_z_m", y: str = "task.wrist_y_m", title: str | None = None) -> Path:
+def plot_endurance_map(rows, path=None, x: str = "task.wrist_z_m", y: str = "task.wrist_y_m", title: str | None = None):
     """Endurance over a grid of two swept parameters (default: wrist z, y); log colour scale."""
     from matplotlib.colors import LogNorm
 
     rows = _rows(rows)
     if not rows or x not in rows[0] or y not in rows[0]:
-        raise ValueError(f"the results table needs columns {x!r} and {y!r}")
+        raise InputError(f"the results table needs columns {x!r} and {y!r}")
     xs = sorted({float(r[x]) for r in rows})
     ys = sorted({float(r[y]) for r in rows})
     grid = np.full((len(ys), len(xs)), np.nan)
@@ -252,16 +231,17 @@ def plot_endurance_map(rows, path, x: str = "task.wrist_z_m", y: str = "task.wri
         ax.text(xs[k], ys[i], text, ha="center", va="center", fontsize=size, linespacing=0.95, color="w" if j not in (None, "∞") else "k")
     ax.set_xlabel(_label(x))
     ax.set_ylabel(_label(y))
-    ax.set_title(title or "Endurance over wrist positions (text: the joints failing together; ×: no answer)", fontsize=10)
+    what = "wrist positions" if {x, y} == {"task.wrist_z_m", "task.wrist_y_m"} else f"{_label(x)} × {_label(y)}"
+    ax.set_title(title or f"Endurance over {what} (text: the joints failing together; ×: no answer)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, path)
 
 
-def plot_max_load_curve(results: Sequence, path) -> Path:
+def plot_max_load_curve(results: Sequence, path=None):
     """Maximum box mass against required endurance (``MaxLoadResult`` list)."""
     ok = sorted((r for r in results if r.success), key=lambda r: r.required_endurance_s)
     if not ok:
-        raise ValueError("no successful maximum-load result to plot")
+        raise InputError("no successful maximum-load result to plot")
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
     ax.plot([r.required_endurance_s for r in ok], [r.mass_kg for r in ok], "-", color="0.5", lw=1)
@@ -274,24 +254,24 @@ def plot_max_load_curve(results: Sequence, path) -> Path:
         ax.plot(r.required_endurance_s, r.mass_kg, marker, color=color, ms=9 if marker == "*" else 6, label=None if label in seen else label)
         seen.add(label)
     bad = [r for r in results if not r.success]
-    for r in bad:
-        ax.axvline(r.required_endurance_s, color="k", ls=":", lw=0.8)
+    for k, r in enumerate(bad):
+        ax.axvline(r.required_endurance_s, color="k", ls=":", lw=0.8, label=None if k else "no answer (required time)")
     ax.set_xscale("log")
     ax.set_xlabel("required endurance time (s)")
     ax.set_ylabel("maximum box mass (kg)")
     r0 = ok[0]
     ax.set_title(f"Maximum acceptable load, wrist ({r0.wrist_z_m:g}, {r0.wrist_y_m:g}) m")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, title="limited by", title_fontsize=8)
+    ax.legend(fontsize=8, title="limited by (marker: the limiting joints)", title_fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, path)
 
 
-def plot_endurance_histogram(mc, path, bins: int | None = None) -> Path:
+def plot_endurance_histogram(mc, path=None, bins: int | None = None):
     """Histogram of Monte Carlo endurance times with percentile lines.
 
     Args:
-        mc: an :class:`fatigue_posture.uncertainty.UncertaintyResult`, or a
+        mc: an :class:`fatigue_posture.studies.uncertainty.UncertaintyResult`, or a
             sequence of endurance times (s).
         path: PNG to write.
     """
@@ -301,7 +281,7 @@ def plot_endurance_histogram(mc, path, bins: int | None = None) -> Path:
         values, summary = list(mc), {}
     finite = np.array([v for v in values if math.isfinite(v)], float)
     if finite.size == 0:
-        raise ValueError("no finite endurance time to plot")
+        raise InputError("no finite endurance time to plot")
     pct = summary.get("percentiles_s") or {f"{q:g}": float(np.percentile(finite, q)) for q in (5, 25, 50, 75, 95)}
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
@@ -326,14 +306,14 @@ def plot_endurance_histogram(mc, path, bins: int | None = None) -> Path:
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), frameon=False, ncol=1)
     fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, path)
 
 
 def plot_sweep(rows, sweep: Mapping, out_dir, stem: str = "sweep") -> dict:
     """The standard plot of a sweep: one axis → against it; two axes → a map.
 
     Returns:
-        {name: path} of the files written (raises ValueError if no standard plot fits).
+        {name: path} of the files written (raises InputError if no standard plot fits).
     """
     rows = _rows(rows)
     axes = list(sweep.get("axes", {}))
@@ -346,8 +326,12 @@ def plot_sweep(rows, sweep: Mapping, out_dir, stem: str = "sweep") -> dict:
     numeric = [a for a in axes if rows and isinstance(rows[0].get(a), (int, float))]
     out = Path(out_dir)
     if len(numeric) == 1:
-        return {f"{stem}_plot": plot_endurance_vs_parameter(rows, out / f"{stem}_endurance.png", numeric[0])}
+        path = out / f"{stem}_endurance.png"
+        plot_endurance_vs_parameter(rows, path, numeric[0])
+        return {f"{stem}_plot": path}
     if len(numeric) == 2:
         x, y = ("task.wrist_z_m", "task.wrist_y_m") if set(numeric) == {"task.wrist_z_m", "task.wrist_y_m"} else numeric
-        return {f"{stem}_plot": plot_endurance_map(rows, out / f"{stem}_map.png", x, y)}
-    raise ValueError(f"no standard plot for {len(numeric)} numeric swept parameters")
+        path = out / f"{stem}_map.png"
+        plot_endurance_map(rows, path, x, y)
+        return {f"{stem}_plot": path}
+    raise InputError(f"no standard plot for {len(numeric)} numeric swept parameters")

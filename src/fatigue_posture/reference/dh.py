@@ -70,20 +70,13 @@ __all__ = [
     "joint_positions",
     "point_positions",
     "center_of_mass",
-    "torques",
-    "gravity_torques",
-    "mass_matrix",
-    "kinetic_energy",
-    "potential_energy",
-    "human_dh_table",
-    "HUMAN_LANDMARKS",
-    "human_landmarks",
+    "as_point",
+    "as_direction",
 ]
 
 REVOLUTE = "revolute"
 PRISMATIC = "prismatic"
 
-_Z0_REVOLUTE = np.array([0.0, 0.0, 1.0, 0.0])
 
 
 # --------------------------------------------------------------------------
@@ -427,7 +420,7 @@ def forward_kinematics(table: DHTable, q, qd=None, qdd=None, base=None) -> DHKin
     return DHKinematics(A, B, C, T, dT, ddT, dA, Ap, base)
 
 
-def _point(p) -> np.ndarray:
+def as_point(p) -> np.ndarray:
     p = np.asarray(p, dtype=float).reshape(-1)
     if p.shape == (3,):
         return np.append(p, 1.0)
@@ -436,7 +429,7 @@ def _point(p) -> np.ndarray:
     raise ValueError("a point must be (x, y, z) or homogeneous (x, y, z, 1)")
 
 
-def _direction(v, name: str) -> np.ndarray:
+def as_direction(v, name: str) -> np.ndarray:
     v = np.asarray(v, dtype=float).reshape(-1)
     if v.shape == (3,):
         return np.append(v, 0.0)
@@ -448,7 +441,7 @@ def _direction(v, name: str) -> np.ndarray:
 def point_in_world(kin: DHKinematics, frame: int, point=(0.0, 0.0, 0.0)) -> np.ndarray:
     """World position (3,) of a point given in DH frame ``frame`` (-1 = base)."""
     M = kin.base if frame < 0 else kin.A[frame]
-    return (M @ _point(point))[:3]
+    return (M @ as_point(point))[:3]
 
 
 def frame_origins(table: DHTable, q, base=None) -> dict[str, np.ndarray]:
@@ -486,7 +479,7 @@ def center_of_mass(table: DHTable, q, base=None) -> np.ndarray:
     total = table.total_mass
     if total <= 0.0:
         raise ValueError("the table has no mass")
-    s = sum(link.mass * (kin.A[i] @ _point(link.com))[:3] for i, link in enumerate(table.links))
+    s = sum(link.mass * (kin.A[i] @ as_point(link.com))[:3] for i, link in enumerate(table.links))
     return s / total
 
 
@@ -495,162 +488,3 @@ def center_of_mass(table: DHTable, q, base=None) -> np.ndarray:
 # --------------------------------------------------------------------------
 ForceSpec = tuple  # (frame, point_in_frame, world_force)
 MomentSpec = tuple  # (frame, world_moment)
-
-
-def torques(
-    table: DHTable,
-    q,
-    qd=None,
-    qdd=None,
-    gravity=None,
-    forces: Iterable[ForceSpec] = (),
-    moments: Iterable[MomentSpec] = (),
-    base=None,
-) -> np.ndarray:
-    """Joint torques / forces by the recursive Lagrangian Eq. (2)-(6) on a tree.
-
-    Args:
-        table: the DH table.
-        q, qd, qdd: joint positions, velocities, accelerations (qd, qdd default 0).
-        gravity: world gravity vector, 3 or homogeneous 4 (last 0); default
-            ``table.gravity``.
-        forces: ``(frame, point_in_frame, world_force)`` triples: a force
-            ``f_k`` (world coordinates, 3 or 4 with last 0) applied at the
-            point ``r_k`` given in DH frame ``k`` (3 or homogeneous 4).
-            ``frame`` is a joint index or name.
-        moments: ``(frame, world_moment)`` pairs: a pure moment ``h_k``
-            (world coordinates) applied to link ``k``.
-        base: pose of DH frame 0 in the world (default identity).
-
-    Returns:
-        ``τ`` (n,), what the joints must produce:
-        ``τ = M q̈ + C q̇ + g(q) − Jᵀ f_ext`` (Pinocchio's ``rnea`` convention).
-    """
-    n = table.n
-    kin = forward_kinematics(table, q, qd, qdd, base)
-    g = _direction(table.gravity if gravity is None else gravity, "gravity")
-
-    # Backward recursions (3), (4), (6): children have larger indices.
-    D = np.empty((n, 4, 4))
-    E = np.empty((n, 4))
-    G = np.zeros((n, 4))
-    for k, h in moments:
-        k = table.index(k)
-        if k >= 0:
-            G[k] += _direction(h, "moment")
-    for i in range(n - 1, -1, -1):
-        Ii = table.links[i].pseudo_inertia()
-        D[i] = Ii @ kin.C[i].T
-        E[i] = Ii[:, 3]  # m_i r_i (homogeneous: last entry m_i)
-        for c in table.children(i):
-            D[i] += kin.T[c] @ D[c]
-            E[i] += kin.T[c] @ E[c]
-            G[i] += G[c]
-
-    tau = np.empty(n)
-    for i, joint in enumerate(table.joints):
-        tau[i] = np.trace(kin.dA[i] @ D[i]) - g @ kin.dA[i] @ E[i]
-        if joint.revolute:
-            tau[i] -= G[i] @ kin.Ap[i] @ _Z0_REVOLUTE
-
-    # External forces, Eq. (5): F_k = r_k, F_p = T_c F_c up the ancestor chain.
-    for k, r, f in forces:
-        k = table.index(k)
-        if k < 0:
-            continue  # a force on the base does no work on the joints
-        F = _point(r)
-        f = _direction(f, "force")
-        i = k
-        while i >= 0:
-            tau[i] -= f @ kin.dA[i] @ F
-            F = kin.T[i] @ F
-            i = table.joints[i].parent
-    return tau
-
-
-def gravity_torques(table: DHTable, q, gravity=None, forces=(), moments=(), base=None) -> np.ndarray:
-    """Static torques (q̇ = q̈ = 0): gravity plus external loads."""
-    return torques(table, q, gravity=gravity, forces=forces, moments=moments, base=base)
-
-
-def mass_matrix(table: DHTable, q, base=None) -> np.ndarray:
-    """Joint-space inertia matrix M(q) (columns of Eq. 2 with unit q̈)."""
-    n = table.n
-    zero = np.zeros(3)
-    return np.column_stack(
-        [torques(table, q, None, np.eye(n)[j], gravity=zero, base=base) for j in range(n)]
-    )
-
-
-def kinetic_energy(table: DHTable, q, qd, base=None) -> float:
-    """``K = ½ Σ_i tr(B_i I_i B_iᵀ)``."""
-    kin = forward_kinematics(table, q, qd, base=base)
-    return 0.5 * float(
-        sum(np.trace(kin.B[i] @ link.pseudo_inertia() @ kin.B[i].T) for i, link in enumerate(table.links))
-    )
-
-
-def potential_energy(table: DHTable, q, gravity=None, base=None) -> float:
-    """``V = −Σ_i m_i gᵀ A_i r_i`` (zero at the world origin)."""
-    kin = forward_kinematics(table, q, base=base)
-    g = _direction(table.gravity if gravity is None else gravity, "gravity")
-    return -float(sum(g @ kin.A[i] @ link.pseudo_inertia()[:, 3] for i, link in enumerate(table.links)))
-
-
-# --------------------------------------------------------------------------
-# The paper's human model (Table 1 + Table 2)
-# --------------------------------------------------------------------------
-def human_dh_table(params=None) -> DHTable:
-    """Table 1 (DH) and Table 2 (inertial data) as a :class:`DHTable`.
-
-    Args:
-        params: a :class:`fatigue_posture.params.PaperParameters`; default the
-            paper's (``load_parameters()``).
-
-    World frame = DH frame 0 = (x lateral, y up, z forward); gravity from
-    ``params.gravity``. Virtual links (no segment) are massless.
-    """
-    if params is None:
-        from .params import load_parameters
-
-        params = load_parameters()
-    names = [j.name for j in params.joints]
-    joints = []
-    links = []
-    for jp in params.joints:
-        if jp.dh_parent == "world":
-            parent = -1
-        else:
-            try:
-                parent = names.index(jp.dh_parent)
-            except ValueError:
-                raise ValueError(f"joint {jp.name!r}: unknown dh_parent {jp.dh_parent!r}") from None
-        joints.append(DHJoint(jp.name, parent, jp.type, jp.dh_theta, jp.dh_d, jp.dh_a, jp.dh_alpha))
-        if jp.segment:
-            seg = params.segments[jp.segment]
-            links.append(LinkInertial(seg.mass, seg.com_dh, tuple(seg.inertia_dh)))
-        else:
-            links.append(LinkInertial())
-    return DHTable(tuple(joints), tuple(links), params.gravity)
-
-
-#: Named points of the human model as ``(DH frame, point in that frame)``.
-#: DH frame i is at the distal end of link i, so e.g. the wrist is the origin
-#: of the elbow frame and the ankle the origin of the knee frame (the distal
-#: end of the tibia).
-HUMAN_LANDMARKS: Mapping[str, tuple[str, tuple[float, float, float]]] = {
-    "hip": ("global_rotation", (0.0, 0.0, 0.0)),
-    "shoulder": ("spine", (0.0, 0.0, 0.0)),
-    "elbow": ("shoulder", (0.0, 0.0, 0.0)),
-    "wrist": ("elbow", (0.0, 0.0, 0.0)),
-    "knee": ("hip", (0.0, 0.0, 0.0)),
-    "ankle": ("knee", (0.0, 0.0, 0.0)),
-    "ball": ("ankle", (0.0, 0.0, 0.0)),
-    "toe": ("mtp", (0.0, 0.0, 0.0)),
-}
-
-
-def human_landmarks(q, table: DHTable | None = None, base=None) -> dict[str, np.ndarray]:
-    """World positions of :data:`HUMAN_LANDMARKS` for the human table."""
-    table = human_dh_table() if table is None else table
-    return point_positions(table, q, HUMAN_LANDMARKS, base=base)

@@ -10,7 +10,7 @@ name with :meth:`HumanModel.to_pinocchio` / :meth:`HumanModel.from_pinocchio`.
 Redundancy (Section 2): q3 (global rotation), q4 (spine) and q7 (hip) sit at
 the same point, the pelvis, so ``(q3, q4, q7) → (q3 − δ, q4 + δ, q7 + δ)``
 leaves every body point unchanged. Compare postures by their absolute
-segment angles (:func:`fatigue_posture.statics.Statics.segment_angles`), not
+segment angles (:meth:`fatigue_posture.body.statics.Statics.segment_angles`), not
 by q.
 """
 
@@ -24,7 +24,8 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .params import PaperParameters, load_parameters
+from ..errors import InputError
+from ..params import PaperParameters, load_parameters
 
 __all__ = [
     "HumanModel",
@@ -70,7 +71,7 @@ SEGMENT_LINKS: Mapping[str, str] = MappingProxyType(
     }
 )
 
-_REPO_URDF = Path(__file__).resolve().parents[2] / "models" / "urdf" / "human2d_10dof.urdf"
+_REPO_URDF = Path(__file__).resolve().parents[3] / "models" / "urdf" / "human2d_10dof.urdf"
 
 
 def default_urdf_path() -> Path:
@@ -140,7 +141,7 @@ class HumanModel:
         try:
             return self._index[joint]
         except KeyError:
-            raise KeyError(f"unknown joint {joint!r}; valid: {', '.join(self.joint_names)}") from None
+            raise InputError(f"unknown joint {joint!r}; valid: {', '.join(self.joint_names)}") from None
 
     def to_pinocchio(self, q: Sequence[float]) -> np.ndarray:
         """Configuration in project order → Pinocchio order."""
@@ -173,7 +174,7 @@ class HumanModel:
 def _frame_id(model: pin.Model, name: str, kind: str) -> int:
     ftype = getattr(pin.FrameType, kind)
     if not model.existFrame(name, ftype):
-        raise ValueError(f"URDF has no {kind.lower()} frame {name!r} (needed by the task)")
+        raise InputError(f"URDF has no {kind.lower()} frame {name!r} (needed by the task)")
     return model.getFrameId(name, ftype)
 
 
@@ -193,23 +194,23 @@ def load_model(urdf_path: str | Path | None = None, params: PaperParameters | No
     params = params or load_parameters()
     path = Path(urdf_path) if urdf_path is not None else default_urdf_path()
     if not path.is_file():
-        raise ValueError(f"URDF file not found: {path}")
+        raise InputError(f"URDF file not found: {path}")
     model = pin.buildModelFromUrdf(str(path))
     model.gravity.linear = np.array(params.gravity)
     names = params.joint_names
     idx_q = []
     for name in names:
         if not model.existJointName(name):
-            raise ValueError(
+            raise InputError(
                 f"URDF {path.name} has no joint {name!r}; its joints: {', '.join(list(model.names)[1:])}"
             )
         jid = model.getJointId(name)
         if model.joints[jid].nq != 1 or model.joints[jid].nv != 1:
-            raise ValueError(f"joint {name!r} must be 1-DOF revolute or prismatic (got {model.joints[jid].shortname()})")
+            raise InputError(f"joint {name!r} must be 1-DOF revolute or prismatic (got {model.joints[jid].shortname()})")
         idx_q.append(model.joints[jid].idx_q)
     if model.nq != len(names):
         extra = [n for n in list(model.names)[1:] if n not in names]
-        raise ValueError(f"URDF {path.name} has joints not in the parameter file: {', '.join(extra)}")
+        raise InputError(f"URDF {path.name} has joints not in the parameter file: {', '.join(extra)}")
     frame_ids = {n: _frame_id(model, n, kind) for n, kind in POINT_FRAMES.items()}
     seg_ids = {s: _frame_id(model, link, "BODY") for s, link in SEGMENT_LINKS.items()}
     return HumanModel(

@@ -28,15 +28,14 @@ instead of ours. Tests compare both against numeric Pinocchio.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InputError
 from .model import GLOBAL_JOINTS, LATERAL_AXIS, PLANE_AXES, SEGMENT_LINKS, HumanModel
 
 __all__ = ["Statics", "StaticsResult", "build_statics", "feet_on_ground_posture", "pinocchio_casadi_available"]
@@ -76,7 +75,7 @@ def _joint_motion(jmodel, q: ca.SX) -> tuple[ca.SX, ca.SX, np.ndarray, bool]:
         axis = np.asarray(jmodel.extract().axis, dtype=float)
         revolute = False
     else:
-        raise ValueError(f"unsupported joint type {short}: only 1-DOF revolute or prismatic joints")
+        raise InputError(f"unsupported joint type {short}: only 1-DOF revolute or prismatic joints")
     if revolute:
         return _rotation(axis, q), ca.SX.zeros(3), axis, True
     return ca.SX.eye(3), ca.SX(axis) * q, axis, False
@@ -152,9 +151,6 @@ class StaticsResult:
     def to_json_dict(self) -> dict:
         return asdict(self)
 
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_json_dict(), indent=2) + "\n", encoding="utf-8")
-
 
 class Statics:
     """Named CasADi functions of the held-posture statics of a :class:`HumanModel`.
@@ -175,7 +171,7 @@ class Statics:
 
     def __init__(self, model: HumanModel, backend: str = "auto"):
         if backend not in ("auto", "native", "pinocchio-casadi"):
-            raise ValueError(f"backend must be auto, native or pinocchio-casadi (got {backend!r})")
+            raise InputError(f"backend must be auto, native or pinocchio-casadi (got {backend!r})")
         if backend == "auto":
             backend = "pinocchio-casadi" if pinocchio_casadi_available() else "native"
         self.model = model
@@ -259,7 +255,7 @@ class Statics:
         """Numeric statics of posture ``q`` (configuration order) with a box of ``box_mass`` kg."""
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.shape != (self.model.nq,):
-            raise ValueError(f"q must have {self.model.nq} values, got {q.size}")
+            raise InputError(f"q must have {self.model.nq} values, got {q.size}")
         tau, grf, zmp, com, tau_free = (np.asarray(v).reshape(-1) for v in self.statics(q, box_mass))
         p = np.asarray(self.frames(q))
         theta = np.asarray(self.segment_angles(q)).reshape(-1)

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
-from .params import PaperParameters, load_parameters
+from ..params import PaperParameters, load_parameters
 
 __all__ = [
     "build_urdf",

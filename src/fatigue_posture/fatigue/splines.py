@@ -38,8 +38,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .fatigue import ThreeCompartmentParams, activation_drive_casadi, initial_state
-from .params import PaperParameters, load_parameters
+from ..errors import InputError
+from ..params import PaperParameters, load_parameters
+from .backend import is_casadi
+from .three_compartment import ThreeCompartmentParams, activation_drive, initial_state
 
 __all__ = [
     "clamped_uniform_knots",
@@ -68,47 +70,20 @@ def clamped_uniform_knots(n_control: int, degree: int = 3) -> np.ndarray:
         knots ``k/(m - p)``, ``p + 1`` ones.
     """
     if degree < 0:
-        raise ValueError(f"degree must be >= 0, got {degree}")
+        raise InputError(f"degree must be >= 0, got {degree}")
     if n_control < degree + 1:
-        raise ValueError(f"a degree-{degree} B-spline needs at least {degree + 1} control points, got {n_control}")
+        raise InputError(f"a degree-{degree} B-spline needs at least {degree + 1} control points, got {n_control}")
     n_int = n_control - degree
     interior = np.arange(1, n_int) / n_int
     return np.concatenate([np.zeros(degree + 1), interior, np.ones(degree + 1)])
 
 
-def _cox_de_boor(x: np.ndarray, knots: np.ndarray, degree: int) -> np.ndarray:
-    """All ``len(knots) - degree - 1`` basis functions of ``degree`` at ``x`` (Cox–de Boor).
-
-    ``N_{i,0} = 1`` on ``[t_i, t_{i+1})`` (the last non-empty interval is closed
-    at the right end), ``N_{i,q} = (x - t_i)/(t_{i+q} - t_i) N_{i,q-1} +
-    (t_{i+q+1} - x)/(t_{i+q+1} - t_{i+1}) N_{i+1,q-1}``, with ``0/0 = 0``.
-    """
-    n0 = len(knots) - 1
-    N = np.zeros((x.size, n0))
-    last = np.max(np.nonzero(knots[1:] > knots[:-1])[0])
-    for i in range(n0):
-        if knots[i + 1] > knots[i]:
-            upper = (x <= knots[i + 1]) if i == last else (x < knots[i + 1])
-            N[:, i] = ((x >= knots[i]) & upper).astype(float)
-    for q in range(1, degree + 1):
-        M = np.zeros((x.size, n0 - q))
-        for i in range(n0 - q):
-            d1 = knots[i + q] - knots[i]
-            d2 = knots[i + q + 1] - knots[i + 1]
-            if d1 > 0.0:
-                M[:, i] += (x - knots[i]) / d1 * N[:, i]
-            if d2 > 0.0:
-                M[:, i] += (knots[i + q + 1] - x) / d2 * N[:, i + 1]
-        N = M
-    return N
-
-
 def basis_matrix(fractions, n_control: int, degree: int = 3, derivative: int = 0) -> np.ndarray:
     """Basis matrix ``B[k, j] = d^r B_j / dtau^r (tau_k)`` of the clamped uniform spline.
 
-    Derivatives use the coefficient form: ``d/dtau Σ P_j N_{j,p} = Σ Q_j
-    N_{j,p-1}`` on the knots without their end entries, ``Q_j = p (P_{j+1} -
-    P_j)/(t_{j+p+1} - t_{j+1})``; applied ``r`` times as difference matrices.
+    Evaluated with ``scipy.interpolate.BSpline`` (basis function j is the
+    spline with the j-th unit coefficient vector; derivatives with ``nu``).
+    The tests check it against an independent Cox–de Boor recursion.
 
     Args:
         fractions: time fractions ``tau = t/T`` in ``[0, 1]``.
@@ -121,24 +96,16 @@ def basis_matrix(fractions, n_control: int, degree: int = 3, derivative: int = 0
     """
     x = np.atleast_1d(np.asarray(fractions, dtype=float))
     if x.size and (x.min() < 0.0 or x.max() > 1.0):
-        raise ValueError("fractions must lie in [0, 1]")
+        raise InputError("fractions must lie in [0, 1]")
     if derivative < 0:
-        raise ValueError("derivative order must be >= 0")
-    knots = clamped_uniform_knots(n_control, degree)
+        raise InputError("derivative order must be >= 0")
     if derivative > degree:
         return np.zeros((x.size, n_control))
-    D = np.eye(n_control)
-    kn, p = knots, degree
-    for _ in range(derivative):
-        m = D.shape[0]
-        step = np.zeros((m - 1, m))
-        for j in range(m - 1):
-            den = kn[j + p + 1] - kn[j + 1]
-            if den > 0.0:
-                step[j, j], step[j, j + 1] = -p / den, p / den
-        D = step @ D
-        kn, p = kn[1:-1], p - 1
-    return _cox_de_boor(x, kn, p) @ D
+    from scipy.interpolate import BSpline
+
+    # the basis functions are the splines whose coefficient vectors are the unit vectors
+    basis = BSpline(clamped_uniform_knots(n_control, degree), np.eye(n_control), degree, extrapolate=True)
+    return np.asarray(basis(x, nu=derivative), dtype=float).reshape(x.size, n_control)
 
 
 def grid_fractions(n_points: int | None = None, parameters: PaperParameters | None = None) -> np.ndarray:
@@ -146,16 +113,12 @@ def grid_fractions(n_points: int | None = None, parameters: PaperParameters | No
     if n_points is None:
         n_points = (parameters or load_parameters()).discretization.grid_points
     if n_points < 2:
-        raise ValueError("need at least 2 grid points")
+        raise InputError("need at least 2 grid points")
     return np.linspace(0.0, 1.0, n_points)
 
 
-def _is_casadi(x) -> bool:
-    return type(x).__module__.startswith("casadi")
-
-
 def _matmul(B: np.ndarray, P):
-    if _is_casadi(P):
+    if is_casadi(P):
         import casadi as ca
 
         return ca.mtimes(ca.DM(B), P)
@@ -219,7 +182,7 @@ def fit_control_points(t, samples, T: float, n_control: int, degree: int = 3, *,
     B = basis_matrix(np.clip(t / T, 0.0, 1.0), n_control, degree)
     if clamp_ends:
         if not (np.isclose(t[0], 0.0) and np.isclose(t[-1], T)):
-            raise ValueError("clamp_ends needs samples at t = 0 and t = T")
+            raise InputError("clamp_ends needs samples at t = 0 and t = T")
         P = np.empty((n_control, Y.shape[1]))
         P[0], P[-1] = Y[0], Y[-1]
         rhs = Y - np.outer(B[:, 0], P[0]) - np.outer(B[:, -1], P[-1])
@@ -252,7 +215,7 @@ def joint_constraint_expressions(P_R, P_A, P_F, T, TL, fp, m, deg, fr, init, smo
     MR, MA, MF = B @ P_R, B @ P_A, B @ P_F
     dMR, dMA, dMF = dB @ P_R / T, dB @ P_A / T, dB @ P_F / T
     TLv = ca.repmat(TL, fr.size, 1) if TL.numel() == 1 else TL
-    C = activation_drive_casadi(MR, MA, TLv, fp, smoothing)  # Eq. 11-13, elementwise
+    C = activation_drive(MR, MA, TLv, fp, smoothing)  # Eq. 11-13, elementwise
     out = {
         "ode_R": dMR + C - fp.R * MF,  # Eq. 31
         "ode_A": dMA - C + fp.F * MA,  # Eq. 32
@@ -322,7 +285,7 @@ def fatigue_constraint_function(
 
     p, m, deg, fr = _resolve(n_control, degree, fractions, parameters)
     if tl_per_point and not np.isclose(fr[-1], 1.0):
-        raise ValueError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
+        raise InputError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
     init = initial_state(initial, p)
     S = getattr(ca, symbolic)
     PR, PA, PF, T = S.sym("PR", m), S.sym("PA", m), S.sym("PF", m), S.sym("T")
@@ -364,7 +327,7 @@ def multi_joint_constraint_function(
 
     p, m, deg, fr = _resolve(n_control, degree, fractions, parameters)
     if tl_per_point and not np.isclose(fr[-1], 1.0):
-        raise ValueError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
+        raise InputError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
     init = initial_state(initial, p)
     J = len(joint_params)
     S = getattr(ca, symbolic)
@@ -386,7 +349,7 @@ def coupled_failure_product(failure_values):
     """Eq. 39: ``Π_i [M_Ri(T) + M_Ai(T) - TL_i(T)]`` over the joints (floats or CasADi)."""
     vals = list(failure_values)
     if not vals:
-        raise ValueError("need at least one joint failure value")
+        raise InputError("need at least one joint failure value")
     prod = vals[0]
     for v in vals[1:]:
         prod = prod * v

@@ -66,6 +66,14 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..errors import InputError
+from ..io import write_json
+from ..optimize.solve import DEFAULT_STARTS, solve
+from .engine import run_cases
+from .schema import Bool, Choice, Num, check_table, fail
+from .spec import task_from_spec
+from .sweep import execute_case, init_worker, plan_cases, table_columns
+
 __all__ = [
     "DEFAULTS",
     "UncertaintyResult",
@@ -95,44 +103,42 @@ _JOINT_KEYS = ("distribution", "cv_F", "cv_R")
 
 def _check_cv(where: str, distribution: str, cv: float) -> None:
     if distribution == "uniform" and cv * math.sqrt(3.0) >= 1.0:
-        raise ValueError(f"{where}: a uniform distribution with cv = {cv:g} reaches zero; use cv < {1 / math.sqrt(3):.4f}")
+        raise InputError(f"{where}: a uniform distribution with cv = {cv:g} reaches zero; use cv < {1 / math.sqrt(3):.4f}")
 
 
 def normalize_uncertainty(raw, exp) -> dict:
     """Validate an ``[uncertainty]`` table (defaults: :data:`DEFAULTS`)."""
-    from . import experiments as ex
-
-    ex._check_table("uncertainty", raw, _KEYS)
+    check_table("uncertainty", raw, _KEYS)
     cfg = {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in DEFAULTS.items()}
-    num_cv = ex._Num("", ge=0.0)
+    num_cv = Num("", ge=0.0)
     for k, v in raw.items():
         where = f"uncertainty.{k}"
         if k == "samples":
-            cfg[k] = ex._Num(ge=1, integer=True).check(where, v)
+            cfg[k] = Num(ge=1, integer=True).check(where, v)
         elif k == "seed":
-            cfg[k] = ex._Num(ge=0, integer=True).check(where, v)
+            cfg[k] = Num(ge=0, integer=True).check(where, v)
         elif k == "distribution":
-            cfg[k] = ex._Choice(DISTRIBUTIONS).check(where, v)
+            cfg[k] = Choice(DISTRIBUTIONS).check(where, v)
         elif k in ("cv_F", "cv_R"):
             cfg[k] = num_cv.check(where, v)
         elif k == "shared_across_joints":
-            cfg[k] = ex._Bool().check(where, v)
+            cfg[k] = Bool().check(where, v)
         elif k == "workers":
-            cfg[k] = ex._Num(ge=1, integer=True).check(where, v)
+            cfg[k] = Num(ge=1, integer=True).check(where, v)
         elif k == "percentiles":
             if not isinstance(v, list) or not v:
-                ex._fail(where, "must be a non-empty array of numbers in [0, 100]")
-            cfg[k] = [ex._Num("%", ge=0.0, le=100.0).check(f"{where}[{i}]", x) for i, x in enumerate(v)]
+                fail(where, "must be a non-empty array of numbers in [0, 100]")
+            cfg[k] = [Num("%", ge=0.0, le=100.0).check(f"{where}[{i}]", x) for i, x in enumerate(v)]
         elif k == "joints":
             modelled = list(exp.base["fatigue"]["joints"])
-            ex._check_table(where, v, modelled, name=f"{where} (the modelled fatigue joints)")
+            check_table(where, v, modelled, name=f"{where} (the modelled fatigue joints)")
             joints = {}
             for j, t in v.items():
-                ex._check_table(f"{where}.{j}", t, _JOINT_KEYS)
+                check_table(f"{where}.{j}", t, _JOINT_KEYS)
                 entry = {}
                 for kk, x in t.items():
                     w = f"{where}.{j}.{kk}"
-                    entry[kk] = ex._Choice(DISTRIBUTIONS).check(w, x) if kk == "distribution" else num_cv.check(w, x)
+                    entry[kk] = Choice(DISTRIBUTIONS).check(w, x) if kk == "distribution" else num_cv.check(w, x)
                 joints[j] = entry
             cfg[k] = joints
     for j in exp.base["fatigue"]["joints"]:
@@ -160,12 +166,12 @@ def sample_fatigue(nominal: Mapping[str, tuple[float, float]], cfg: Mapping | No
     """Seeded samples of (F, R) per joint.
 
     Args:
-        nominal: joint → (F, R), 1/s (e.g. ``task.fatigue``).
+        nominal: joint → {"F": …, "R": …}, 1/s (e.g. ``task.fatigue``).
         cfg: an ``[uncertainty]`` configuration (default :data:`DEFAULTS`).
         samples, seed: override ``cfg``'s.
 
     Returns:
-        ``samples`` dicts joint → (F, R).
+        ``samples`` dicts joint → {"F": …, "R": …}.
     """
     cfg = dict(DEFAULTS if cfg is None else cfg)
     n = cfg["samples"] if samples is None else samples
@@ -182,8 +188,8 @@ def sample_fatigue(nominal: Mapping[str, tuple[float, float]], cfg: Mapping | No
         s = {}
         for k, j in enumerate(joints):
             d = per_joint[j]
-            F, R = nominal[j]
-            s[j] = (_draw(F, d["distribution"], d["cv_F"], z[k, 0], u[k, 0]), _draw(R, d["distribution"], d["cv_R"], z[k, 1], u[k, 1]))
+            F, R = nominal[j]["F"], nominal[j]["R"]
+            s[j] = {"F": _draw(F, d["distribution"], d["cv_F"], z[k, 0], u[k, 0]), "R": _draw(R, d["distribution"], d["cv_R"], z[k, 1], u[k, 1])}
         out.append(s)
     return out
 
@@ -198,7 +204,7 @@ class UncertaintyResult:
             (tie-broken inside its co-failing group; "" when held forever).
         co_failing: the co-failing joints of every successful sample (the
             set to report, see the module docstring).
-        samples: list of joint → (F, R) drawn, in sample order.
+        samples: list of joint → {"F", "R"} drawn, in sample order.
         success: per sample.
         messages: per sample.
         summary: percentiles and counts (see :func:`summarize`).
@@ -281,18 +287,15 @@ def endurance_distribution(
     """Monte Carlo in this process with one built NLP (``problem`` from ``build_problem``).
 
     Args:
-        problem, model, statics: as for :func:`fatigue_posture.solve.solve`.
+        problem, model, statics: as for :func:`fatigue_posture.optimize.solve.solve`.
         task: the task; its F, R are the nominal values.
         samples, seed: Monte Carlo size and seed.
         cfg: distribution settings (keys of :data:`DEFAULTS`; default: DEFAULTS).
         starts: solver starts per sample (default
-            :data:`fatigue_posture.experiments.DEFAULT_STARTS` = 4, as an
+            :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS` = 4, as an
             experiment's ``[solver] starts``); the best converged start is kept.
         progress: called after each sample with (done, total, row).
     """
-    from .experiments import DEFAULT_STARTS
-    from .solve import solve
-
     starts = DEFAULT_STARTS if starts is None else int(starts)
     cfg = {**DEFAULTS, **(cfg or {}), "samples": samples, "seed": seed}
     draws = sample_fatigue(task.fatigue, cfg)
@@ -331,25 +334,25 @@ def run_uncertainty(
     salted with i, so repeated identical samples (``"fixed"``) are all run.
     ``nominal_endurance_s`` (the unperturbed case) is copied into the summary.
     """
-    from . import experiments as ex
-    from . import sweep
-
     cfg = exp.uncertainty
     if cfg is None:
-        raise ValueError(f"experiment {exp.name} has no [uncertainty] table")
+        raise InputError(f"experiment {exp.name} has no [uncertainty] table")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    task = ex.task_from_spec(exp.base)
+    task = task_from_spec(exp.base)
     draws = sample_fatigue(task.fatigue, cfg)
     override_sets = [
-        {f"fatigue.joints.{j}.{k}": v for j, (F, R) in d.items() for k, v in (("F_per_s", F), ("R_per_s", R))} for d in draws
+        {f"fatigue.joints.{j}.{k}": v for j, fr in d.items() for k, v in (("F_per_s", fr["F"]), ("R_per_s", fr["R"]))} for d in draws
     ]
-    cases = sweep.plan_cases(exp, override_sets, tag="uncertainty.sample", id_salt="uncertainty-sample")
-    columns = sweep.table_columns(cases, exp)
-    outcome = sweep.run_cases(
+    cases = plan_cases(exp, override_sets, tag="uncertainty.sample", id_salt="uncertainty-sample")
+    columns = table_columns(cases, exp)
+    outcome = run_cases(
         cases,
         out / "uncertainty.csv",
         columns,
+        execute_case,
+        initializer=init_worker,
+        initargs=(cases[0]["spec"] if cases else None,),
         workers=workers if workers is not None else cfg["workers"],
         scheduler=scheduler,
         progress=progress,
@@ -373,7 +376,7 @@ def run_uncertainty(
     files = {"uncertainty_table": outcome.table}
     if outcome.parquet:
         files["uncertainty_parquet"] = outcome.parquet
-    files["uncertainty_summary"] = ex._write_json(out / "uncertainty_summary.json", summary)
+    files["uncertainty_summary"] = write_json(out / "uncertainty_summary.json", summary)
     order = {c["id"]: i for i, c in enumerate(cases)}
     samples = [draws[order[r["case_id"]]] for r in rows]
     return UncertaintyResult(

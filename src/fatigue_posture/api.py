@@ -1,0 +1,209 @@
+"""The Python API: the command line's operations as functions with the command line's defaults.
+
+::
+
+    import fatigue_posture as fp
+    r = fp.solve(box_mass_kg=20, wrist=(0.4, 1.0))     # SolveResult; r.success says whether it is an answer
+    fp.plot_fatigue(r)                                 # a matplotlib Figure
+    fp.show(r)                                         # the 3D viewer inline in a notebook
+    m = fp.max_load(60)                                # heaviest box held for 60 s at the paper's wrist
+    fp.simulate("elbow", 0.8).endurance_time_s         # one joint, exact 3CC
+    fp.run_experiment("examples/box_mass_sweep.toml", out="results/sweep")
+
+The model, its statics and the NLPs are built once per process and reused
+(:func:`fatigue_posture.optimize.session.session_for`), so repeated calls
+cost a solve, not a build. Bad input raises
+:class:`~fatigue_posture.errors.InputError` (a ``ValueError``) with the
+command line's one-line message; a run without an answer returns a result
+whose ``success`` is False and whose ``message`` says why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .errors import InputError
+from .optimize.session import session_for
+from .optimize.solve import DEFAULT_STARTS
+from .results import MaxLoadResult, SolveResult
+from .task import Task
+
+__all__ = ["paper_task", "solve", "max_load", "simulate", "run_experiment", "load_experiment", "show"]
+
+
+def _finite(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def paper_task(box_mass_kg: float | None = None, wrist: Sequence[float] | None = None, *, urdf=None, **overrides) -> Task:
+    """The paper's task (Section 5), with the box mass (kg), the wrist (z, y) in m and any :class:`Task` field replaced."""
+    params = session_for(urdf).params
+    if box_mass_kg is not None:
+        overrides["box_mass"] = _finite("box_mass_kg", box_mass_kg)
+    if wrist is not None:
+        try:
+            z, y = wrist
+        except (TypeError, ValueError):
+            raise InputError(f"wrist must be (z, y) in m, got {wrist!r}") from None
+        overrides["wrist_z"], overrides["wrist_y"] = _finite("wrist z", z), _finite("wrist y", y)
+    task = Task.from_params(params, **overrides)
+    task.validate()
+    return task
+
+
+def solve(
+    box_mass_kg: float | None = None,
+    wrist: Sequence[float] | None = None,
+    *,
+    task: Task | None = None,
+    formulation: str = "converged",
+    starts: int = DEFAULT_STARTS,
+    seed: int = 0,
+    urdf: str | Path | None = None,
+    grid_points: int | None = None,
+    control_points: int | None = None,
+    progress: Callable[[int, int, dict], None] | None = None,
+) -> SolveResult:
+    """The posture that holds the box longest, and how long (``fatigue-posture solve``).
+
+    Args:
+        box_mass_kg: box mass, kg (default: the paper's 25.5).
+        wrist: (z, y) wrist position, m (default: the paper's (0.4, 1.05)).
+        task: a whole :class:`Task` instead (box_mass_kg and wrist then replace its fields).
+        formulation: ``"converged"`` (exact, default) or ``"paper"`` (B-spline collocation).
+        starts: deterministic starting points (default 4); seed: their seed.
+        urdf: the human model (default: the bundled paper model).
+        grid_points, control_points: the paper formulation's discretization.
+        progress: called after each start with (k, starts, summary).
+    """
+    from .optimize.solve import solve as solve_problem
+
+    session = session_for(urdf)
+    if task is None:
+        task = paper_task(box_mass_kg, wrist, urdf=urdf)
+    else:
+        overrides = {}
+        if box_mass_kg is not None:
+            overrides["box_mass"] = _finite("box_mass_kg", box_mass_kg)
+        if wrist is not None:
+            overrides["wrist_z"], overrides["wrist_y"] = (_finite("wrist", v) for v in wrist)
+        task = replace(task, **overrides)
+    problem = session.endurance_problem(formulation, task.fatigue_joints, task.fatigue_model, grid_points, control_points)
+    return solve_problem(problem, session.model, session.statics, task, starts=starts, seed=seed, progress=progress)
+
+
+def max_load(
+    endurance_s: float | Sequence[float],
+    wrist: Sequence[float] | None = None,
+    *,
+    task: Task | None = None,
+    starts: int = 1,
+    check: bool = False,
+    urdf: str | Path | None = None,
+    progress: Callable | None = None,
+) -> MaxLoadResult | list[MaxLoadResult]:
+    """The heaviest box (kg) that can be held for ``endurance_s`` seconds (``fatigue-posture max-load``).
+
+    A sequence of times gives a list (one built NLP, each answer warm-starting
+    the next); ``check`` adds the bisection cross-check with the endurance solver.
+    """
+    from .optimize.maxload import max_load_curve
+
+    session = session_for(urdf)
+    task = task or paper_task(urdf=urdf)
+    times = [endurance_s] if isinstance(endurance_s, (int, float)) else list(endurance_s)
+    if not times:
+        raise InputError("endurance_s needs at least one required time (s)")
+    problem = session.max_load_problem(task.fatigue_joints, task.fatigue_model)
+    out = max_load_curve(session.model, session.statics, times, wrist, task=task, problem=problem, starts=starts,
+                         bisection_check=check, progress=progress)
+    return out[0] if isinstance(endurance_s, (int, float)) else out
+
+
+def simulate(joint: str, target_load: float, *, initial="active", task: Task | None = None):
+    """Exact 3CC solution of one joint under a constant target load (``fatigue-posture simulate``).
+
+    Args:
+        joint: a fatigue joint of the task (default task: the paper's Table 3 joints).
+        target_load: fraction of strength in (0, 1].
+        initial: ``"active"`` (the paper's M_A(0) = 1), ``"rest"`` or (M_R, M_A, M_F).
+        task: its fatigue model and parameters (default: the paper's).
+
+    Returns:
+        A :class:`~fatigue_posture.fatigue.exact.ConstantLoadResult`
+        (``endurance_time_s``, ``holds_forever``, ``sample(t)``, ``dense()``).
+    """
+    from .fatigue.three_compartment import initial_state, validate_target_load
+
+    task = task or paper_task()
+    tl = validate_target_load(target_load)
+    state = initial_state(initial, session_for().params)
+    return task.model.simulate_constant_load(tl, task.joint_params(joint), state)
+
+
+def load_experiment(path: str | Path):
+    """Read and check an experiment file (TOML); see ``examples/reference.toml``."""
+    from .studies.load import load_experiment as load
+
+    return load(path)
+
+
+def run_experiment(experiment, out: str | Path | None = None, *, scheduler=None, workers: int | None = None,
+                   progress: bool | Callable | None = True, plots: bool = True):
+    """Run every study of an experiment (a path or a loaded experiment) into ``out`` (``fatigue-posture run``).
+
+    ``out`` defaults to ``results/<file stem>``. Returns an
+    :class:`~fatigue_posture.studies.run.ExperimentOutcome` (files written, summary).
+    """
+    from .studies.run import default_out_dir
+    from .studies.run import run_experiment as run
+
+    if isinstance(experiment, (str, Path)):
+        path = Path(experiment)
+        experiment = load_experiment(path)
+        out = out if out is not None else default_out_dir(path)
+    elif out is None:
+        out = Path.cwd() / "results" / experiment.name
+    return run(experiment, out, scheduler=scheduler, workers=workers, progress=progress, plots=plots)
+
+
+def show(result: SolveResult, *, serve: bool = False, height_px: int = 520, **kwargs):
+    """Show a result's 3D scene: inline in a notebook (the self-contained page in an iframe), or served live.
+
+    Args:
+        result: a :class:`SolveResult`.
+        serve: start meshcat's server instead and return the
+            :class:`~fatigue_posture.views.server.LiveViewer` (its ``url``; ``close()`` stops it).
+        height_px: height of the inline frame.
+        kwargs: passed to :func:`~fatigue_posture.views.viewer.static_html` or
+            :func:`~fatigue_posture.views.server.serve` (e.g. ``allow_failure`` is not needed:
+            an unconverged result is shown titled NOT CONVERGED).
+
+    Returns:
+        An ``IPython.display.HTML`` object (displays itself in Jupyter) or the live viewer.
+    """
+    if not isinstance(result, SolveResult):
+        raise InputError(f"show needs a SolveResult, got {type(result).__name__}")
+    if serve:
+        from .views.server import serve as serve_live
+
+        return serve_live(result, **kwargs)[0]
+    import html
+
+    from .views.offline_page import static_html
+
+    page = static_html(result, **kwargs)
+    frame = (
+        f'<iframe srcdoc="{html.escape(page, quote=True)}" style="width:100%;height:{int(height_px)}px;border:0"'
+        ' sandbox="allow-scripts"></iframe>'
+    )
+    try:
+        from IPython.display import HTML
+    except ImportError:
+        return frame
+    return HTML(frame)

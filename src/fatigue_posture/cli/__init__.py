@@ -1,0 +1,176 @@
+"""Command-line interface: ``fatigue-posture SUBCOMMAND ...`` — every subcommand's printing and exit codes.
+
+Exit codes (:mod:`fatigue_posture.errors`): 0 success; 1 the computation ran
+but gave no valid answer (the reason is one line on stderr); 2 bad input
+(one line on stderr saying what is wrong and what is valid); 3 a file could
+not be written; 130 interrupted. Results go to stdout, progress and logs to
+stderr. This module imports only the standard library and the parameter file
+at start-up, so ``--help`` is fast; each subcommand imports what it needs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from ..errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, FatiguePostureError, InputError
+
+__all__ = ["main", "build_parser"]
+
+#: a negative number as an option value, exponent included (argparse's own pattern misses "-1.4e-09")
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump) and negative numbers in scientific notation."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message: str):  # noqa: D102
+        raise InputError(f"{message} (see '{self.prog} --help')")
+
+
+def _verbosity() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    group = common.add_mutually_exclusive_group()
+    group.add_argument("--quiet", "-q", action="store_true", help="print results and errors only (no progress, no logs)")
+    group.add_argument("--verbose", "-v", action="store_true", help="print more detail (every start, every file)")
+    return common
+
+
+def _json_option(p, what: str) -> None:
+    p.add_argument("--json", metavar="PATH", help=f"write {what} as JSON (SI units); '-' writes it to stdout")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of every subcommand (defaults shown in ``--help`` come from the parameter file)."""
+    from .. import __version__
+    from ..params import load_parameters
+
+    P = load_parameters()
+    wrist = f"{P.task.wrist_z:g} {P.task.wrist_y:g}"
+    common = _verbosity()
+    parser = _Parser(
+        prog="fatigue-posture",
+        description="Optimal box-carrying posture and endurance time (10-DOF planar human model, 3CC fatigue).",
+    )
+    parser.add_argument("--version", action="version", version=f"fatigue-posture {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    urdf_help = "URDF of the human model (default: the bundled paper model)"
+
+    t = sub.add_parser("torques", parents=[common], help="joint torques, ground reaction and ZMP of a held posture",
+                       description="Statics of a held posture: joint torques with the foot–ground balance, frames, ZMP.")
+    joints = " ".join(j.name for j in P.joints)
+    t.add_argument("--q", type=float, nargs="+", required=True, metavar="Q",
+                   help=f"{len(P.joints)} joint values in the order {joints}: global_forward, global_up in (m), the others in rad")
+    t.add_argument("--box-mass", type=float, default=0.0, metavar="KG", help="box mass held at the wrist, kg (default: 0)")
+    _json_option(t, "the statics")
+    t.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)
+    t.set_defaults(func="hold:cmd_torques")
+
+    f = sub.add_parser("simulate", parents=[common], help="endurance time of one joint under a constant target load (exact 3CC)",
+                       description="Exact three-compartment (3CC) simulation, paper Eq. 8–14, for a constant target load.")
+    f.add_argument("--joint", required=True, help=f"fatigue joint: {', '.join(P.fatigue.joints)} (Table 3)")
+    f.add_argument("--target-load", type=float, required=True, metavar="TL", help="target load, fraction of strength in (0, 1]")
+    f.add_argument("--initial", choices=("active", "rest"), default="active",
+                   help="initial state: active = M_A(0) = 1 as in the paper (default); rest = M_R(0) = 1")
+    f.add_argument("--t-end", type=float, metavar="S", help="simulate until this time, s, past failure if later (default: the endurance time)")
+    f.add_argument("--samples", type=int, default=1001, metavar="N", help="uniform samples in the JSON/plot (default: 1001, plus switch times)")
+    _json_option(f, "t (s), MR, MA, MF")
+    f.add_argument("--plot", type=Path, metavar="PNG", help="plot the compartments, RC and TL (.png, .svg or .pdf)")
+    f.set_defaults(func="hold:cmd_simulate")
+
+    s = sub.add_parser("solve", parents=[common], help="optimal posture and endurance time of a box-carrying task (default: the paper's case)",
+                       description="Maximize the endurance time of holding a box (paper Section 4); prints the Table 6/7 analogues.")
+    s.add_argument("--box-mass", type=float, metavar="KG", help=f"box mass, kg (default: the paper's {P.task.box_mass:g})")
+    s.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
+    s.add_argument("--formulation", choices=("paper", "converged"), default="converged",
+                   help="paper: B-spline collocation as in the paper; converged: exact 3CC reduction (default)")
+    s.add_argument("--starts", type=int, default=4, metavar="N", help="deterministic starting points, the first is the paper's guess (default: 4)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the extra starting points, >= 0 (default: 0)")
+    s.add_argument("--grid-points", type=int, metavar="N", help=f"paper formulation: collocation points (default: {P.discretization.grid_points})")
+    s.add_argument("--control-points", type=int, metavar="N",
+                   help=f"paper formulation: B-spline control points, >= grid points + 2 (default: {P.discretization.control_points})")
+    _json_option(s, "the result")
+    s.add_argument("--out", type=Path, metavar="DIR", help="write result.json, the plots (PNG, SVG) and viewer.html into DIR (created)")
+    s.add_argument("--allow-failure", action="store_true", help="exit 0 and write files even if the solve did not converge")
+    s.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)
+    s.set_defaults(func="hold:cmd_solve")
+
+    p = sub.add_parser("plot", parents=[common], help="plots of a result: fatigue curves (Figs. 4–8), posture (Fig. 3), summary",
+                       description="Write fatigue.png/.svg, fatigue_<joint>.png, posture.png/.svg and summary.png for a result JSON.")
+    p.add_argument("result", type=Path, metavar="RESULT.json", help="a result written by 'solve --json' or 'solve --out'")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--allow-failure", action="store_true", help="plot an unconverged result (titled NOT CONVERGED)")
+    p.set_defaults(func="hold:cmd_plot")
+
+    v = sub.add_parser("show", parents=[common], help="open a result in the Meshcat viewer (browser)",
+                       description="Serve the posture and the fatigue animation with Meshcat on http://127.0.0.1:7000/static/ "
+                       "(or the next free port) until interrupted.")
+    v.add_argument("result", type=Path, nargs="?", metavar="RESULT.json", help="result JSON (default: solve the paper's case first)")
+    v.add_argument("--html", type=Path, metavar="PATH", help="also write a self-contained static page (opens offline)")
+    v.add_argument("--no-serve", action="store_true", help="with --html: write the page and exit without serving")
+    v.add_argument("--host", default="127.0.0.1", help="address to serve the page on (default: 127.0.0.1, this machine only)")
+    v.add_argument("--port", type=int, metavar="N", help="web port (default: the first free port from 7000)")
+    v.add_argument("--open", action="store_true", help="open the URL in the default web browser")
+    v.add_argument("--allow-failure", action="store_true", help="show an unconverged result")
+    v.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the result's model if its stored path is not on this machine")
+    v.set_defaults(func="hold:cmd_show")
+
+    r = sub.add_parser("run", parents=[common], help="run an experiment file: one task, sweeps, max load, uncertainty (see examples/reference.toml)",
+                       description="Run the studies of an experiment TOML file; sweeps append to OUT/sweep.csv as cases finish "
+                       "and resume when run again.")
+    r.add_argument("experiment", type=Path, metavar="EXPERIMENT.toml", help="experiment file (see examples/)")
+    r.add_argument("--out", type=Path, metavar="DIR", help="output directory (created; default: results/<file stem>)")
+    r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (default: local processes)")
+    r.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the number of cores)")
+    r.add_argument("--no-plots", action="store_true", help="do not write the study plots")
+    r.set_defaults(func="studies:cmd_run")
+
+    m = sub.add_parser("max-load", parents=[common], help="largest box mass (kg) that can be held for a required time, and the posture",
+                       description="Maximum acceptable load: maximize the box mass subject to the posture constraints and the exact "
+                       "3CC failure margins at the required endurance time.")
+    m.add_argument("--endurance", type=float, nargs="+", required=True, metavar="S", help="required endurance time(s), s")
+    m.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
+    m.add_argument("--starts", type=int, default=1, metavar="N", help="starting points per required time (default: 1)")
+    m.add_argument("--check", action="store_true", help="cross-check by bisection on the box mass (kg) with the endurance solver")
+    _json_option(m, "the answers (kg, rad, s)")
+    m.add_argument("--plot", type=Path, metavar="PNG", help="plot maximum mass (kg) against required endurance (s)")
+    m.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)
+    m.add_argument("--keep-failures", action="store_true", help="write --json/--plot even when a required time has no answer")
+    m.set_defaults(func="studies:cmd_max_load")
+    return parser
+
+
+def _error(text: str) -> None:
+    print(f"fatigue-posture: error: {text}", file=sys.stderr, flush=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code."""
+    import importlib
+
+    try:
+        args = build_parser().parse_args(argv)
+        module, func = args.func.split(":")
+        return getattr(importlib.import_module(f"{__name__}.{module}"), func)(args)
+    except FatiguePostureError as exc:
+        _error(str(exc))
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("fatigue-posture: interrupted", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+    except OSError as exc:
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        _error(f"cannot access{where}: {exc.strerror or exc}")
+        return EXIT_OUTPUT
+    except ValueError as exc:  # a bad value caught below the command layer
+        text = str(exc).strip().splitlines()
+        _error(text[0] if text else type(exc).__name__)
+        return EXIT_BAD_INPUT

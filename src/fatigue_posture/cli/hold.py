@@ -1,0 +1,296 @@
+"""Subcommands about one held posture: ``torques``, ``simulate``, ``solve``, ``plot``, ``show``."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError
+from .output import Console, bad_input, check_json_target, finite, fmt_deg
+
+__all__ = ["cmd_torques", "cmd_simulate", "cmd_solve", "cmd_plot", "cmd_show"]
+
+
+def _check_dir(path, option: str = "--out") -> None:
+    from ..io import check_output_dir
+
+    if path is not None:
+        check_output_dir(path, option)
+
+
+def _check_file(path, option: str, image: bool = False) -> None:
+    from ..io import check_output_file
+
+    if path is not None:
+        check_output_file(path, option, image=image)
+
+
+# ---------------------------------------------------------------- torques
+def cmd_torques(args) -> int:
+    from ..optimize.session import session_for
+
+    con = Console(args)
+    check_json_target(args.json)
+    session = session_for(args.urdf)
+    model = session.model
+    if len(args.q) != model.nq:
+        raise bad_input(f"--q takes {model.nq} values in the order {' '.join(model.joint_names)} (m, rad); got {len(args.q)}")
+    finite("--q", args.q)
+    finite("--box-mass", [args.box_mass])
+    if args.box_mass < 0:
+        raise bad_input(f"--box-mass must be >= 0 kg, got {args.box_mass}")
+    result = session.statics.evaluate(args.q, args.box_mass)
+    lo, hi = model.torque_limits()
+    con.result(f"{'joint':<16} {'q':>10}     {'torque':>11}  {'Table 5 range':>18}")
+    for k, name in enumerate(model.joint_names):
+        prismatic = not model.params.joint(name).revolute
+        q_txt = f"{result.q[name]:>8.4f} m  " if prismatic else f"{fmt_deg(result.q[name]):>8} deg"
+        unit_t = "N" if prismatic else "N·m"
+        con.result(f"{name:<16} {q_txt} {result.torques[name]:>9.2f} {unit_t:<4} [{lo[k]:.1f}, {hi[k]:.1f}]")
+    grf = result.ground_reaction
+    con.result(f"ground reaction: fz = {grf['fz']:.2f} N, fy = {grf['fy']:.2f} N, moment = {grf['moment']:.2f} N·m (about x at the ankle)")
+    con.result(f"ZMP z = {result.zmp_z_m:.4f} m; combined COM (z, y) = ({result.com['z']:.4f}, {result.com['y']:.4f}) m")
+    if args.json:
+        payload = {
+            "torques": result.torques,
+            "frames": result.frames,
+            "zmp_z_m": result.zmp_z_m,
+            "ground_reaction": result.ground_reaction,
+            "segment_angles_rad": result.segment_angles_rad,
+            "com": result.com,
+            "q": result.q,
+            "box_mass_kg": result.box_mass_kg,
+            "units": {"torques": "N·m (revolute), N (prismatic)", "frames": "m", "angles": "rad"},
+        }
+        con.write_json(args.json, payload)
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------- simulate
+def cmd_simulate(args) -> int:
+    from ..fatigue.three_compartment import ThreeCompartmentParams, initial_state
+    from ..fatigue.exact import simulate_constant_load
+    from ..params import load_parameters
+
+    con = Console(args)
+    params = load_parameters()
+    valid = list(params.fatigue.joints)
+    if args.joint not in valid:
+        raise bad_input(f"--joint {args.joint!r} has no fatigue parameters; valid joints: {', '.join(valid)}")
+    tl = args.target_load
+    if not (math.isfinite(tl) and 0.0 < tl <= 1.0):
+        raise bad_input(f"--target-load must be a fraction of strength in (0, 1], got {tl}")
+    if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0):
+        raise bad_input(f"--t-end must be a positive number of seconds, got {args.t_end}")
+    if not 2 <= args.samples <= 1_000_000:
+        raise bad_input(f"--samples must be >= 2 and <= 1000000, got {args.samples}")
+    check_json_target(args.json)
+    _check_file(args.plot, "--plot", image=True)
+    jp = ThreeCompartmentParams.from_parameters(args.joint, params)
+    sim = simulate_constant_load(tl, jp, initial_state(args.initial, params))
+    if sim.holds_forever:
+        con.result(f"{args.joint}: target load {tl:g} can be held forever (RC stays above TL; threshold analysis in the README)")
+    elif sim.failed_at_start:
+        con.result(f"{args.joint}: target load {tl:g} exceeds the residual capacity at t = 0 (endurance 0 s)")
+    else:
+        con.result(f"{args.joint}: endurance time {sim.endurance_time_s:.4f} s at target load {tl:g} (initial state: {args.initial})")
+    traj = sim.dense(args.samples, args.t_end, continue_past_failure=args.t_end is not None)
+    if args.json:
+        payload = {
+            "joint": args.joint,
+            "target_load": tl,
+            "initial": args.initial,
+            "model": "3cc",
+            "endurance_time_s": sim.endurance_time_s,
+            "holds_forever": sim.holds_forever,
+            "t": traj.t.tolist(),
+            "MR": traj.MR.tolist(),
+            "MA": traj.MA.tolist(),
+            "MF": traj.MF.tolist(),
+            "units": {"t": "s", "MR": "fraction", "MA": "fraction", "MF": "fraction"},
+        }
+        con.write_json(args.json, payload)
+    if args.plot:
+        from ..views.plots import plot_compartments
+
+        plot_compartments(traj, tl, sim.endurance_time_s, args.joint, args.plot)
+        con.log(f"wrote {args.plot}")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------- solve
+def _print_tables(con: Console, result, paper) -> None:
+    """The Table 6 and Table 7 analogues; the paper's columns when the task is the paper's (``paper``)."""
+    angles = paper["angles_rad"] if paper else {}
+    torques = paper["torques_N_m"] if paper else {}
+    fail = paper["failure_condition"] if paper else {}
+    con.result()
+    head = f"Table 6 analogue ({result.formulation} formulation)" + ("   ours vs paper" if paper else "")
+    con.result(head)
+    if paper:
+        con.result(f"{'joint':<10} {'angle (deg)':>12} {'paper':>8} {'torque (N·m)':>13} {'paper':>8} {'TL':>7}")
+    else:
+        con.result(f"{'joint':<10} {'angle (deg)':>12} {'torque (N·m)':>13} {'TL':>7}")
+    for j in result.target_load:
+        if paper:
+            pa = f"{fmt_deg(angles[j]):>8}" if j in angles else f"{'':>8}"
+            pt = f"{torques[j]:>8.1f}" if j in torques else f"{'':>8}"
+            con.result(f"{j:<10} {fmt_deg(result.q[j]):>12} {pa} {result.torques[j]:>13.1f} {pt} {result.target_load[j]:>7.3f}")
+        else:
+            con.result(f"{j:<10} {fmt_deg(result.q[j]):>12} {result.torques[j]:>13.1f} {result.target_load[j]:>7.3f}")
+    con.result()
+    con.result("Table 7 analogue: failure condition RC(T) − TL(T), exact re-simulation at the optimizer's T")
+    con.result(f"{'joint':<10} {'ours':>10}" + (f" {'paper':>10}" if paper else "") + f" {'endurance (s)':>14}")
+    for j in sorted(result.failure_condition, key=result.failure_condition.get):
+        ref = (f" {fail[j]:>10.6f}" if j in fail else f" {'':>10}") if paper else ""
+        con.result(f"{j:<10} {result.failure_condition[j]:>10.6f}{ref} {result.joint_endurance_s[j]:>14.3f}")
+    con.result()
+    paper_T = f"; paper: {paper['endurance_time_s']} s" if paper else ""
+    con.result(
+        f"endurance time T = {result.endurance_time_s:.3f} s (optimizer), {result.resimulated_endurance_time_s:.3f} s"
+        f" (exact re-simulation){paper_T}"
+    )
+    together = [j for j in result.co_failing_joints if j != result.failing_joint]
+    also = f" (within 0.01 %: {', '.join(together)})" if together else ""
+    first = result.failing_joint or "none (every fatigue joint holds forever)"
+    con.result(f"first to fail: {first}{also}; ZMP z = {result.zmp_z_m:.4f} m")
+    s = result.solver
+    con.result(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time")
+
+
+def _task_from_args(args, params):
+    from ..task import Task
+
+    overrides = {}
+    if args.box_mass is not None:
+        finite("--box-mass", [args.box_mass])
+        if args.box_mass < 0:
+            raise bad_input(f"--box-mass must be >= 0 kg, got {args.box_mass}")
+        overrides["box_mass"] = args.box_mass
+    if args.wrist is not None:
+        finite("--wrist", args.wrist)
+        overrides["wrist_z"], overrides["wrist_y"] = args.wrist
+    task = Task.from_params(params, **overrides)
+    task.validate()
+    return task
+
+
+def cmd_solve(args) -> int:
+    from ..optimize.session import session_for
+    from ..optimize.solve import MAX_STARTS, solve
+
+    con = Console(args)
+    if not 1 <= args.starts <= MAX_STARTS:
+        raise bad_input(f"--starts must be >= 1 and <= {MAX_STARTS}, got {args.starts}")
+    if args.seed < 0:
+        raise bad_input(f"--seed must be >= 0, got {args.seed}")
+    for opt in ("grid_points", "control_points"):
+        v = getattr(args, opt)
+        if v is not None and not 4 <= v <= 2000:
+            raise bad_input(f"--{opt.replace('_', '-')} must be >= 4 and <= 2000, got {v}")
+    if args.formulation == "converged" and (args.grid_points is not None or args.control_points is not None):
+        raise bad_input("--grid-points and --control-points apply to --formulation paper only")
+    check_json_target(args.json)
+    _check_dir(args.out)
+    session = session_for(args.urdf)
+    task = _task_from_args(args, session.params)
+    problem = session.endurance_problem(args.formulation, task.fatigue_joints, task.fatigue_model, args.grid_points, args.control_points)
+    con.log(f"solving the {args.formulation} formulation ({problem.nx} variables) from {args.starts} start(s)")
+
+    def progress(k, n, summary):
+        con.log(f"  start {k + 1}/{n}: {summary['status']}, T = {summary['T']:.3f} s, {summary['iterations']} iterations",
+                level=1 if n > 1 else 2)
+
+    result = solve(problem, session.model, session.statics, task, starts=args.starts, seed=args.seed, progress=progress)
+    if not result.success:
+        con.no_answer(result.message)
+        if not args.allow_failure:
+            return EXIT_NO_ANSWER
+        con.log("--allow-failure: the numbers below are the solver's last iterate, NOT an optimum")
+    paper = session.params.paper_results if (args.urdf is None and task.is_paper_case(session.params)) else None
+    if not con.quiet:
+        _print_tables(con, result, paper)
+    if args.out:
+        _write_outputs(con, args, result)
+    if args.json:
+        con.write_json(args.json, result.to_dict())
+    return EXIT_OK
+
+
+def _write_outputs(con: Console, args, result) -> None:
+    """``--out DIR``: result.json, the plots and the offline viewer page (DIR created with its parents)."""
+    from ..io import prepare_output_dir
+    from ..views.plots import write_plots
+    from ..views.offline_page import write_static_html
+
+    out = prepare_output_dir(args.out)
+    con.log(f"writing result.json, the plots and viewer.html to {out}/ ...")
+    paths = [result.save(out / "result.json")]
+    paths += write_plots(result, out, allow_failure=args.allow_failure)
+    paths.append(write_static_html(result, out / "viewer.html"))
+    for p in paths:
+        con.log(f"wrote {p}", level=2)
+    con.log(f"wrote {len(paths)} files to {out}/ (result.json, plots, viewer.html)")
+
+
+# ---------------------------------------------------------------- plot / show
+def _load_solve_result(path):
+    from ..results import SolveResult, load_result
+
+    result = load_result(path)
+    if not isinstance(result, SolveResult):
+        raise InputError(f"{path} is a max-load result; plot and show take a result of 'solve'")
+    return result
+
+
+def cmd_plot(args) -> int:
+    from ..views.plots import write_plots
+
+    con = Console(args)
+    _check_dir(args.out)
+    result = _load_solve_result(args.result)
+    con.log(f"drawing the figures of {args.result} ...")
+    for p in write_plots(result, args.out, allow_failure=args.allow_failure):
+        con.log(f"wrote {p}")
+    return EXIT_OK
+
+
+def cmd_show(args) -> int:
+    from ..views.figure import check_plottable
+    from ..views.server import LOOPBACK_HOSTS, serve
+    from ..views.offline_page import write_static_html
+
+    con = Console(args)
+    if args.no_serve and not args.html:
+        raise bad_input("--no-serve needs --html PATH (otherwise there is nothing to do)")
+    if args.port is not None and not 1 <= args.port <= 65535:
+        raise bad_input(f"--port must be in [1, 65535], got {args.port}")
+    _check_file(args.html, "--html")
+    if args.result is not None:
+        result = _load_solve_result(args.result)
+    else:
+        from ..api import solve
+
+        con.log("no result file given: solving the paper's case (converged formulation) first")
+        result = solve()
+    check_plottable(result, args.allow_failure)
+    if args.html:
+        write_static_html(result, args.html, urdf=args.urdf)
+        con.log(f"wrote {args.html} (self-contained, opens offline)")
+        if args.no_serve:
+            return EXIT_OK
+    if args.host not in LOOPBACK_HOSTS:
+        con.warn(f"--host {args.host}: the viewer page is reachable from other machines on the network")
+    viewer, url = serve(result, open_browser=args.open, urdf=args.urdf, host=args.host, port=args.port)
+    con.result(f"Meshcat viewer: {url}  (Ctrl-C to stop)")
+    try:
+        while viewer.running:
+            time.sleep(0.5)
+        con.no_answer("the meshcat server stopped")
+        return EXIT_NO_ANSWER
+    except KeyboardInterrupt:
+        con.log("stopped")
+        return EXIT_OK
+    finally:
+        viewer.close()

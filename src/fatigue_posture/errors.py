@@ -1,0 +1,78 @@
+"""One exception hierarchy for the whole package.
+
+Every error the library raises on purpose is a :class:`FatiguePostureError`
+with a one-line message (what is wrong and what is valid) and the exit code
+the command line uses for it:
+
+* :class:`InputError` — bad input (an option, a file, a value out of range):
+  exit code 2. It is also a ``ValueError``, so ``except ValueError`` keeps
+  working in user code.
+* :class:`NoAnswerError` — the computation ran but gave no valid answer
+  (infeasible, not converged): exit code 1. It carries the result that says
+  why (``.result``), so a failure keeps its problem (pink's
+  ``NoSolutionFound``).
+* :class:`InfrastructureError` — something around the computation failed
+  (a worker process died, a Dask cluster or the meshcat server stopped):
+  exit code 1. It is also a ``RuntimeError``.
+* :class:`OutputError` — a file could not be written (disk full, permission):
+  exit code 3; the message names the file. It is also an ``OSError``.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "FatiguePostureError",
+    "InputError",
+    "NoAnswerError",
+    "InfrastructureError",
+    "OutputError",
+    "EXIT_OK",
+    "EXIT_NO_ANSWER",
+    "EXIT_BAD_INPUT",
+    "EXIT_OUTPUT",
+    "EXIT_INTERRUPTED",
+]
+
+EXIT_OK = 0
+EXIT_NO_ANSWER = 1
+EXIT_BAD_INPUT = 2
+EXIT_OUTPUT = 3
+EXIT_INTERRUPTED = 130
+
+
+class FatiguePostureError(Exception):
+    """Base class: a one-line message and the command line's exit code."""
+
+    exit_code = EXIT_NO_ANSWER
+
+    def __str__(self) -> str:
+        text = super().__str__().strip()
+        return text.splitlines()[0] if text else type(self).__name__
+
+
+class InputError(FatiguePostureError, ValueError):
+    """Bad input: the message says what is wrong and what is valid (exit code 2)."""
+
+    exit_code = EXIT_BAD_INPUT
+
+
+class NoAnswerError(FatiguePostureError):
+    """The computation ran but has no valid answer (exit code 1); ``result`` says why."""
+
+    exit_code = EXIT_NO_ANSWER
+
+    def __init__(self, message: str, result=None):
+        super().__init__(message)
+        self.result = result
+
+
+class InfrastructureError(FatiguePostureError, RuntimeError):
+    """A worker pool, a cluster or a server failed around the computation (exit code 1)."""
+
+    exit_code = EXIT_NO_ANSWER
+
+
+class OutputError(FatiguePostureError, OSError):
+    """A file could not be written; the message names it (exit code 3)."""
+
+    exit_code = EXIT_OUTPUT

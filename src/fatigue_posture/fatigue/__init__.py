@@ -1,0 +1,17 @@
+"""Muscle fatigue models of one joint under a target load.
+
+* :mod:`.three_compartment` — the 3CC model's equations (Eq. 8–14), written
+  once for numbers, numpy arrays and CasADi expressions;
+* :mod:`.exact` — the exact piecewise-exponential solution for a constant load;
+* :mod:`.ode` — the independent ``solve_ivp`` simulator for ``TL(t)``;
+* :mod:`.splines` — the B-splines and constraints of the paper's collocation;
+* :mod:`.models` — the :class:`FatigueModel` interface and the registry
+  :data:`FATIGUE_MODELS`.
+
+Only the lightweight names are re-exported here; import the modules for the rest.
+"""
+
+from .models import DEFAULT_FATIGUE_MODEL, FATIGUE_MODELS, FatigueModel, get_fatigue_model
+from .three_compartment import ThreeCompartmentParams
+
+__all__ = ["FatigueModel", "FATIGUE_MODELS", "DEFAULT_FATIGUE_MODEL", "get_fatigue_model", "ThreeCompartmentParams"]

@@ -1,0 +1,415 @@
+"""The three-compartment controller (3CC) model of the paper's Section 3.2, written once.
+
+Every joint *i* with fatigue parameters has three compartments, dimensionless
+fractions of its maximum strength: resting ``M_R``, active ``M_A`` and fatigued
+``M_F``, with ``M_R + M_A + M_F = 1`` (Eq. 34). Their flows (Eq. 8–10) are::
+
+    dM_R/dt = -C(t) + R·M_F                                   (8)
+    dM_A/dt =  C(t) - F·M_A                                   (9)
+    dM_F/dt =  F·M_A - R·M_F                                  (10)
+
+with the bidirectional drive ``C(t)`` (1/s × fraction) of Eq. 11–13::
+
+    M_A < TL and M_R > TL - M_A:  C = L_D·(TL - M_A)          (11)
+    M_A < TL and M_R < TL - M_A:  C = L_D·M_R                 (12)
+    M_A >= TL:                    C = L_R·(TL - M_A)          (13)
+
+and the target load ``TL`` of Eq. 14 (``tau/tau_U`` for ``tau >= 0``,
+``tau/tau_L`` for ``tau < 0``). ``F`` and ``R`` (Table 3) and ``L_D``, ``L_R``
+(Section 3.2) are rates in 1/s; times are in s. ``C`` is continuous across the
+regime boundaries, so the vector field is continuous and there are no
+sliding modes.
+
+Failure (Section 4.3.8): the residual capacity ``RC = M_R + M_A = 1 - M_F``
+drops below ``TL``. For a constant ``TL`` this is *exactly* the entry into
+regime 12 (``M_F > 1 - TL``).
+
+The functions here take numbers, numpy arrays or CasADi expressions
+(:func:`fatigue_posture.fatigue.backend.backend_of` picks the operations),
+so the optimizer's symbolic constraints and the simulators share one
+statement of the maths. A parameter object ``p`` is anything with attributes
+``F``, ``R``, ``L_D``, ``L_R`` (1/s): a :class:`ThreeCompartmentParams`, or a
+namespace of CasADi symbols.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Sequence, Union
+
+from ..errors import InputError
+from ..params import PaperParameters, load_parameters
+from .backend import backend_of
+
+__all__ = [
+    "Regime",
+    "ThreeCompartmentParams",
+    "InitialSpec",
+    "target_load",
+    "joint_target_load",
+    "activation_drive",
+    "derivatives",
+    "steady_state",
+    "infinite_endurance_threshold",
+    "failure_margin",
+    "initial_state",
+    "validate_target_load",
+    "SUM_TOL",
+    "TL_FLOOR",
+    "BOUNDARY_TOL",
+    "joint_params",
+    "leaves_downward",
+]
+
+InitialSpec = Union[str, Sequence[float]]
+
+#: allowed |M_R + M_A + M_F - 1| of a user-supplied state
+SUM_TOL = 1e-9
+#: smallest target load used inside logarithms (an unloaded joint is held forever)
+TL_FLOOR = 1e-9
+#: a state this close to a regime boundary is on it
+BOUNDARY_TOL = 1e-15
+
+
+class Regime(IntEnum):
+    """The three cases of ``C(t)``, numbered by the paper's equation."""
+
+    DEVELOP = 11  #: Eq. 11, ``C = L_D (TL - M_A)``: the deficit is recruited from M_R
+    EXHAUSTED = 12  #: Eq. 12, ``C = L_D M_R``: M_R cannot cover the deficit (failed)
+    RELAX = 13  #: Eq. 13, ``C = L_R (TL - M_A) <= 0``: excess M_A relaxes into M_R
+
+
+# ---------------------------------------------------------------------------
+# Eq. 14: target load
+# ---------------------------------------------------------------------------
+
+
+def _check_torque_limits(torque_lower: float, torque_upper: float) -> None:
+    if not (torque_lower < 0.0 < torque_upper):
+        raise InputError(
+            f"torque limits must satisfy torque_lower < 0 < torque_upper, got ({torque_lower}, {torque_upper})"
+        )
+
+
+def target_load(tau, torque_lower: float, torque_upper: float):
+    """Target load of Eq. 14: ``tau/tau_U`` for ``tau >= 0``, ``tau/tau_L`` for ``tau < 0``.
+
+    Args:
+        tau: joint torque(s), N·m (N for prismatic joints): a number, an array
+            or a CasADi expression.
+        torque_lower: strength limit ``tau_L < 0`` (Table 5), N·m.
+        torque_upper: strength limit ``tau_U > 0`` (Table 5), N·m.
+
+    Returns:
+        Dimensionless target load ``TL >= 0`` (a float for a scalar, an array
+        for an array, a CasADi expression for one). Above 1 the torque exceeds
+        the strength.
+
+    Raises:
+        InputError: the limits are not ``tau_L < 0 < tau_U``.
+    """
+    _check_torque_limits(torque_lower, torque_upper)
+    xp = backend_of(tau)
+    if xp.name == "numpy":
+        import numpy as np
+
+        tau = np.asarray(tau, dtype=float)
+    return xp.finish(xp.where(tau >= 0, tau / torque_upper, tau / torque_lower))
+
+
+def joint_target_load(tau, joint: str, parameters: PaperParameters | None = None):
+    """Eq. 14 with the Table 5 limits of ``joint`` (numbers, arrays or CasADi)."""
+    j = (parameters or load_parameters()).joint(joint)
+    return target_load(tau, j.torque_lower, j.torque_upper)
+
+
+def validate_target_load(TL) -> float:
+    """A constant target load as a float in (0, 1]; InputError otherwise."""
+    try:
+        tl = float(TL)
+    except (TypeError, ValueError):
+        raise InputError(f"target load must be a number in (0, 1], got {TL!r}") from None
+    if not (math.isfinite(tl) and 0.0 < tl <= 1.0):
+        raise InputError(
+            f"constant target load must be in (0, 1] (fraction of strength, Eq. 14), got {TL!r}; "
+            "TL > 1 exceeds the strength (fails at once), TL <= 0 is no load"
+        )
+    return tl
+
+
+# ---------------------------------------------------------------------------
+# Parameters of one joint (Table 3 + Section 3.2)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ThreeCompartmentParams:
+    """3CC parameters of one joint.
+
+    Attributes:
+        F: fatigue coefficient, 1/s (Table 3).
+        R: recovery coefficient, 1/s (Table 3).
+        L_D: force development factor, 1/s (Section 3.2).
+        L_R: relaxation factor, 1/s (Section 3.2).
+        joint: joint name, informative only.
+    """
+
+    F: float
+    R: float
+    L_D: float
+    L_R: float
+    joint: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("F", "R", "L_D", "L_R"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                raise InputError(f"3CC parameter {name} must be a finite positive rate in 1/s, got {v!r}")
+
+    @classmethod
+    def from_parameters(
+        cls,
+        joint: str,
+        parameters: PaperParameters | None = None,
+        *,
+        F: float | None = None,
+        R: float | None = None,
+        L_D: float | None = None,
+        L_R: float | None = None,
+    ) -> "ThreeCompartmentParams":
+        """The parameters of ``joint`` from the parameter file (Table 3, Section 3.2).
+
+        Any of ``F``, ``R``, ``L_D``, ``L_R`` given overrides the file. A joint
+        of the model without Table 3 values (the paper's hip) needs both ``F``
+        and ``R``.
+
+        Raises:
+            InputError: ``joint`` is not a joint of the model, or has no
+                fatigue parameters and ``F``/``R`` are missing.
+        """
+        p = parameters or load_parameters()
+        table = p.fatigue.joints
+        if joint not in table:
+            if joint not in p.joint_names:
+                raise InputError(
+                    f"unknown joint {joint!r}; joints with fatigue parameters: {', '.join(table)}; "
+                    f"all joints: {', '.join(p.joint_names)}"
+                )
+            if F is None or R is None:
+                raise InputError(
+                    f"joint {joint!r} has no fatigue parameters in {p.source_file or 'the parameter file'} "
+                    f"(Table 3 covers: {', '.join(table)}); pass both F and R (1/s) to use it"
+                )
+        row = table.get(joint)
+        return cls(
+            F=float(F if F is not None else row.F),
+            R=float(R if R is not None else row.R),
+            L_D=float(L_D if L_D is not None else p.fatigue.L_D),
+            L_R=float(L_R if L_R is not None else p.fatigue.L_R),
+            joint=joint,
+        )
+
+
+def joint_params(params: "ThreeCompartmentParams | str", parameters: PaperParameters | None = None) -> "ThreeCompartmentParams":
+    """``params`` itself, or the parameters of the joint named ``params`` from the parameter file."""
+    if isinstance(params, ThreeCompartmentParams):
+        return params
+    if isinstance(params, str):
+        return ThreeCompartmentParams.from_parameters(params, parameters)
+    raise TypeError(f"expected ThreeCompartmentParams or a joint name, got {type(params).__name__}")
+
+
+def leaves_downward(ma: float, mf: float, TL: float, p: ThreeCompartmentParams, dtl: float = 0.0, d2tl: float = 0.0) -> bool:
+    """On ``RC = TL`` (with ``M_A < TL``): does ``RC - TL`` decrease, i.e. is regime 12 entered?
+
+    Decided by the first non-zero of ``(RC - TL)' = R M_F - F M_A - TL'`` and
+    ``(RC - TL)'' = -(F M_A' - R M_F') - TL''`` with ``M_A' = L_D M_R - F M_A``
+    (``C`` is the same on both sides of the boundary) and ``M_F' = F M_A - R M_F``.
+    """
+    d1 = p.R * mf - p.F * ma - dtl
+    if d1 != 0.0:
+        return d1 < 0.0
+    mr = TL - ma
+    dma = p.L_D * mr - p.F * ma
+    dmf = p.F * ma - p.R * mf
+    return -(p.F * dma - p.R * dmf) - d2tl < 0.0
+
+
+# ---------------------------------------------------------------------------
+# Eq. 8–13 pointwise
+# ---------------------------------------------------------------------------
+
+
+def _smooth_max(a, b, eps, xp):
+    return 0.5 * (a + b + xp.sqrt((a - b) ** 2 + eps**2))
+
+
+def _smooth_min(a, b, eps, xp):
+    return 0.5 * (a + b - xp.sqrt((a - b) ** 2 + eps**2))
+
+
+def activation_drive(MR, MA, TL, p, smoothing: float = 0.0):
+    """The drive ``C`` of Eq. 11–13 (fraction/s), elementwise.
+
+    Exact switching (``smoothing = 0``, the paper's)::
+
+        C = L_R (TL - M_A)  if M_A >= TL               (13)
+            L_D (TL - M_A)  elif M_R > TL - M_A        (11)
+            L_D M_R         otherwise                  (12)
+
+    With ``smoothing = eps > 0`` the equivalent form (valid for ``M_R >= 0``)
+    ``C = L_R·min(D, 0) + L_D·min(max(D, 0), M_R)``, ``D = TL - M_A``, is used
+    with ``min/max(a, b) -> (a + b ∓ sqrt((a - b)² + eps²))/2``; the error is O(eps).
+
+    Args:
+        MR, MA, TL: resting and active fractions, target load (numbers,
+            arrays or CasADi expressions).
+        p: parameters (uses ``L_D``, ``L_R``, 1/s).
+        smoothing: ``eps`` (fraction), 0 for exact switching.
+    """
+    xp = backend_of(MR, MA, TL)
+    if xp.name == "numpy":
+        import numpy as np
+
+        MR, MA, TL = (np.asarray(v, dtype=float) for v in (MR, MA, TL))
+    D = TL - MA
+    if smoothing > 0.0:
+        c = p.L_R * _smooth_min(D, 0.0, smoothing, xp) + p.L_D * _smooth_min(
+            _smooth_max(D, 0.0, smoothing, xp), MR, smoothing, xp
+        )
+    else:
+        c = xp.where(MA >= TL, p.L_R * D, xp.where(MR > D, p.L_D * D, p.L_D * MR))
+    return xp.finish(c)
+
+
+def derivatives(MR, MA, MF, TL, p, smoothing: float = 0.0):
+    """Right-hand side of Eq. 8–10: ``(dM_R/dt, dM_A/dt, dM_F/dt)`` in 1/s; they sum to zero."""
+    C = activation_drive(MR, MA, TL, p, smoothing)
+    xp = backend_of(MR, MA, MF, TL)
+    if xp.name == "numpy":
+        import numpy as np
+
+        MA, MF = np.asarray(MA, dtype=float), np.asarray(MF, dtype=float)
+    return tuple(xp.finish(v) for v in (-C + p.R * MF, C - p.F * MA, p.F * MA - p.R * MF))
+
+
+def steady_state(TL, p) -> tuple:
+    """Fixed point of regime 11 for a constant ``TL``: ``(M_R*, M_A*, M_F*)``.
+
+    ``M_A* = L_D·TL/(L_D + F)`` (Eq. 9 with Eq. 11), ``M_F* = F·M_A*/R``
+    (Eq. 10), ``M_R* = 1 - M_A* - M_F*``. It is a state of regime 11 (and the
+    joint never fails once there) iff ``M_F* < 1 - TL``.
+    """
+    ma = p.L_D * TL / (p.L_D + p.F)
+    mf = p.F * ma / p.R
+    return (1.0 - ma - mf, ma, mf)
+
+
+def infinite_endurance_threshold(p):
+    """The target load ``TL_c`` below which the regime-11 steady state is sustainable.
+
+    ``M_F*(TL) < 1 - TL`` ⇔ ``TL < TL_c = R (L_D + F) / (R (L_D + F) + F L_D)``.
+
+    For ``TL > TL_c`` every trajectory fails in finite time. For ``TL < TL_c``
+    trajectories converge to the fixed point; whether a *transient* crosses
+    ``M_F = 1 - TL`` on the way is decided by the exact simulator, not
+    assumed. Works on numbers and CasADi symbols.
+    """
+    a = p.R * (p.L_D + p.F)
+    return a / (a + p.F * p.L_D)
+
+
+def failure_margin(T, TL, p, initial):
+    """Exact failure margin ``RC(T) − TL`` under a constant load (numbers, arrays or CasADi).
+
+    Under a constant target load the 3CC model (Eq. 8–13) is linear in each
+    regime. From a state with ``M_A ≥ TL`` it is in regime Eq. 13 until M_A
+    falls to TL at ``t_s``, then in regime Eq. 11 until failure; from
+    ``M_A < TL`` it starts in Eq. 11 (``t_s = 0``). In either regime, with L
+    the active factor and ``k = L + F``::
+
+        M_A(t) = a∞ + (a₀ − a∞) e^{−kτ},           a∞ = L·TL/k,
+        M_F(t) = f∞ + c₁ e^{−kτ} + c₂ e^{−Rτ},     f∞ = F a∞/R,
+        c₁ = F (a₀ − a∞)/(R − k),  c₂ = M_F0 − f∞ − c₁,
+
+    with τ the time since the regime began, and
+    ``t_s = ln((M_A0 − a∞)/(TL − a∞))/k`` for the Eq. 13 phase. Since
+    ``M_R + M_A + M_F = 1``, ``RC(T) − TL = 1 − M_F(T) − TL``; the joint fails
+    when it reaches zero (entry into regime Eq. 12). Valid until the first
+    failure (the optimizer's domain).
+
+    Args:
+        T: time, s. TL: target load in (0, 1].
+        p: parameters with ``F``, ``R``, ``L_D``, ``L_R`` (1/s).
+        initial: ``(M_R0, M_A0, M_F0)`` (sums to one).
+    """
+    MR0, MA0, MF0 = initial
+    F, R, L_D, L_R = p.F, p.R, p.L_D, p.L_R
+    xp = backend_of(T, TL, F, R, L_D, L_R, MR0, MA0, MF0)
+    TL = xp.fmax(TL, TL_FLOOR)
+
+    def phase(tau, a0, mf0, L):
+        k = L + F
+        a_inf = L * TL / k
+        f_inf = F * a_inf / R
+        c1 = F * (a0 - a_inf) / (R - k)
+        c2 = mf0 - f_inf - c1
+        ma = a_inf + (a0 - a_inf) * xp.exp(-k * tau)
+        mf = f_inf + c1 * xp.exp(-k * tau) + c2 * xp.exp(-R * tau)
+        return ma, mf
+
+    k13 = L_R + F
+    a13 = L_R * TL / k13
+    ratio = xp.fmax((MA0 - a13) / (TL - a13), 1.0)
+    relaxing = MA0 >= TL
+    t_s = xp.where(relaxing, xp.log(ratio) / k13, 0.0)
+    _, mf_13_T = phase(T, MA0, MF0, L_R)
+    ma_s, mf_s = phase(t_s, MA0, MF0, L_R)
+    a0_11 = xp.where(relaxing, ma_s, MA0)
+    mf0_11 = xp.where(relaxing, mf_s, MF0)
+    _, mf_11_T = phase(T - t_s, a0_11, mf0_11, L_D)
+    mf_T = xp.where(T < t_s, mf_13_T, mf_11_T)
+    return xp.finish(1 - mf_T - TL)
+
+
+# ---------------------------------------------------------------------------
+# Initial states
+# ---------------------------------------------------------------------------
+
+
+def _validate_state(state: Sequence[float]) -> tuple[float, float, float]:
+    try:
+        mr, ma, mf = (float(v) for v in state)
+    except (TypeError, ValueError):
+        raise InputError(f"initial state must be 'active', 'rest' or a triple (MR, MA, MF), got {state!r}") from None
+    for name, v in (("MR", mr), ("MA", ma), ("MF", mf)):
+        if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+            raise InputError(f"initial {name} must be a fraction in [0, 1], got {v!r}")
+    s = mr + ma + mf
+    if abs(s - 1.0) > SUM_TOL:
+        raise InputError(f"initial compartments must sum to 1 within {SUM_TOL:g} (Eq. 34), got MR+MA+MF = {s!r}")
+    return mr, ma, mf
+
+
+def initial_state(initial: InitialSpec = "active", parameters: PaperParameters | None = None) -> tuple[float, float, float]:
+    """Resolve an initial-state specification to ``(M_R, M_A, M_F)``.
+
+    Args:
+        initial: ``"active"`` — the paper's Eq. 40–42 (``M_A(0) = 1``, from the
+            parameter file); ``"rest"`` — ``M_R(0) = 1``; or a triple
+            ``(M_R, M_A, M_F)`` of fractions in [0, 1] summing to 1 within 1e-9.
+        parameters: parameter set for ``"active"`` (default: the paper's).
+
+    Raises:
+        InputError: invalid name, fraction outside [0, 1], or sum not 1.
+    """
+    if isinstance(initial, str):
+        if initial == "active":
+            t = (parameters or load_parameters()).task
+            return _validate_state((t.initial_MR, t.initial_MA, t.initial_MF))
+        if initial == "rest":
+            return (1.0, 0.0, 0.0)
+        raise InputError(f"initial state must be 'active', 'rest' or a triple (MR, MA, MF), got {initial!r}")
+    return _validate_state(initial)

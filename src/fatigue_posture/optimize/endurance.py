@@ -1,0 +1,297 @@
+"""Building the endurance NLPs (Section 4 of the paper), separate from solving.
+
+Two formulations share the posture part (Eq. 26–30, 36–38, :mod:`.posture`):
+
+* ``"paper"`` — the paper's design vector (Eq. 25): q, the B-spline control
+  points of M_R, M_A, M_F for each fatigue joint, and T. The 3CC equations are
+  collocated on a uniform time grid (paper: 11 points, step T/10).
+* ``"converged"`` — an exact reduction for a held posture: the target loads
+  are constant in time, so the fatigue state of each joint has a closed form
+  (piecewise exponential, regimes Eq. 13 then Eq. 11), and the endurance of
+  joint i is set by its own target load. The NLP is over (q, ln T) only, with
+  one exact failure-margin constraint ``RC_i(T) − TL_i ≥ 0`` per joint; the
+  discretization error is zero, so T does not depend on any grid.
+
+A third NLP, :func:`build_forever_problem`, asks first whether some posture
+keeps every target load below its infinite-endurance limit.
+
+Consistent statement of the paper's equalities (``"paper"``): imposing
+unity (Eq. 34) at every grid point together with all three compartment
+equations (Eq. 31–33) and all three initial conditions (Eq. 40–42) gives
+linearly dependent equalities (the sum of Eq. 31–33 is d/dt of Eq. 34), which
+violates the constraint qualification a Newton-type solver relies on. We
+impose unity on the control points (the B-spline partition of unity then
+carries it to every t), Eq. 31 and 32 at the grid points (Eq. 33 follows
+from them and unity), and the initial conditions of M_A and M_R (M_F(0)
+follows).
+
+Task data that change between cases (box mass, wrist target, fatigue
+parameters, initial state) are named NLP parameters (:meth:`Task.nlp_values`),
+so a built problem is reused across cases without rebuilding; bounds
+(lower-body ranges, support) are set at solve time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from ..body.model import HumanModel
+from ..errors import InputError
+from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
+from ..fatigue.three_compartment import target_load
+from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
+from .posture import posture_bounds, posture_constraints, regularization
+
+__all__ = ["EnduranceProblem", "build_problem", "build_forever_problem", "FORMULATIONS", "T_BOUNDS_S", "joint_fatigue_symbols"]
+
+FORMULATIONS = ("paper", "converged")
+#: range of the endurance time T, s (a light box is held forever: the upper bound then binds)
+T_BOUNDS_S = (1e-2, 1e5)
+
+
+@dataclass
+class EnduranceProblem(BuiltNLP):
+    """A built endurance NLP (see the module docstring).
+
+    Attributes (besides :class:`~fatigue_posture.optimize.nlp.BuiltNLP`'s):
+        formulation: ``"paper"`` or ``"converged"``.
+        fatigue_model: the fatigue model's name (its parameters are NLP parameters).
+        log_T: the design variable is ln T (converged) rather than T (paper).
+        T_bounds: (lower, upper) bound of T, s; an answer at the upper bound
+            means "held at least that long".
+        spline: for ``"paper"``: control points, grid points, degree, fractions.
+        builder_args: the arguments that built it (stored in results).
+        forever: the held-forever NLP (built on first use by the solver).
+        feasibility_stages: the diagnosis NLPs (built on first use).
+    """
+
+    formulation: str = "converged"
+    fatigue_model: str = DEFAULT_FATIGUE_MODEL
+    log_T: bool = False
+    T_bounds: tuple[float, float] = T_BOUNDS_S
+    spline: dict = field(default_factory=dict)
+    builder_args: dict = field(default_factory=dict)
+    forever: BuiltNLP | None = field(default=None, repr=False)
+    feasibility_stages: list = field(default_factory=list, repr=False)
+
+    def q_and_T(self, x) -> tuple[np.ndarray, float]:
+        """The posture (project order) and T (s) of a solution vector."""
+        v = self.x.unpack(x)
+        t = float(v["log_T"][0]) if self.log_T else float(v["T"][0])
+        return v["q"], (math.exp(t) if self.log_T else t)
+
+    def bounds_for(self, model: HumanModel, task) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Variable and constraint bounds for ``task`` (lower-body ranges, support, Eq. 39 tolerance)."""
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        rows = self.x.slice("q")
+        lbx[rows], ubx[rows] = posture_bounds(model, task)
+        lbg, ubg = self.constraint_bounds(task)
+        return lbx, ubx, lbg, ubg
+
+    def parameters(self, task) -> np.ndarray:
+        """The NLP parameter vector of ``task``."""
+        if task.fatigue_model != self.fatigue_model:
+            raise InputError(f"the problem was built for the {self.fatigue_model} fatigue model, the task uses {task.fatigue_model}")
+        return self.p.pack(task.nlp_values(self.fatigue_joints))
+
+
+def joint_fatigue_symbols(fatigue_model, P: Mapping, joints: Sequence[str]) -> list:
+    """Per-joint fatigue parameter objects from the symbolic parameter blocks ``P`` (see :func:`task_parameter_layout`)."""
+    shared = {"L_D": P["L_D"], "L_R": P["L_R"]}
+    return [fatigue_model.params(j, {k: P[k][i] for k in fatigue_model.joint_parameters}, shared) for i, j in enumerate(joints)]
+
+
+def _initial(P) -> tuple:
+    s = P["initial_state"]
+    return (s[0], s[1], s[2])
+
+
+def build_problem(
+    model: HumanModel,
+    statics,
+    formulation: str = "converged",
+    fatigue_joints: Sequence[str] | None = None,
+    grid_points: int | None = None,
+    control_points: int | None = None,
+    ipopt_options_override: Mapping[str, object] | None = None,
+    regularization_weight: float = 1e-6,
+    T_scale: float = 10.0,
+    bounded_control_points: bool = True,
+    fatigue_model: str = DEFAULT_FATIGUE_MODEL,
+) -> EnduranceProblem:
+    """Build the NLP of one formulation (see the module docstring).
+
+    Args:
+        model, statics: the human model and its statics functions.
+        formulation: ``"paper"`` or ``"converged"``.
+        fatigue_joints: joints with a fatigue model (default: Table 3's).
+        grid_points: collocation points of the paper formulation (default: the paper's 11).
+        control_points: B-spline control points (default: the paper's 13).
+        ipopt_options_override: extra IPOPT options.
+        regularization_weight: weight of the secondary objective q3² + q10² (rad²),
+            relative to the main objective (−ln T for ``"converged"``,
+            −T/T_scale for ``"paper"``).
+        T_scale: s, scaling of the paper formulation's objective −T/T_scale.
+        bounded_control_points: keep the paper formulation's control points in
+            [0, 1] (then, by the convex-hull property, every compartment stays
+            in [0, 1] at every t). The paper does not say; False lets the
+            spline leave [0, 1] between grid points.
+        fatigue_model: name of the fatigue model.
+
+    Raises:
+        InputError: unknown formulation or joint, or an inconsistent discretization.
+    """
+    if formulation not in FORMULATIONS:
+        raise InputError(f"formulation must be one of {', '.join(FORMULATIONS)} (got {formulation!r})")
+    if formulation == "converged" and (grid_points is not None or control_points is not None):
+        raise InputError("grid points and control points apply to the paper formulation only (--formulation paper)")
+    fm = get_fatigue_model(fatigue_model)
+    joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(model.params.fatigue.joints)
+    for j in joints:
+        model.index(j)
+    n = len(joints)
+    nq = model.nq
+    p_layout = task_parameter_layout(fm, n)
+    par, P = p_layout.symbols("p")
+    m, wz, wy = P["box_mass"], P["wrist"][0], P["wrist"][1]
+    jp = joint_fatigue_symbols(fm, P, joints)
+    initial = _initial(P)
+    lo_t, hi_t = model.torque_limits()
+
+    q = ca.SX.sym("q", nq)
+    tau, groups = posture_constraints(model, statics, q, m, wz, wy)
+    TL = [target_load(tau[model.index(j)], lo_t[model.index(j)], hi_t[model.index(j)]) for j in joints]
+    spline_info: dict = {}
+    log_T = formulation == "converged"
+    lo_T, hi_T = T_BOUNDS_S
+    if log_T:
+        # design variable ln T: endurance spans 1e-2 … 1e5 s (a light box is held
+        # forever), and max ln T has the same maximizer as max T, well scaled
+        s_T = ca.SX.sym("lnT")
+        T = ca.exp(s_T)
+        x_layout = Layout.of(("q", nq), ("log_T", 1))
+        x = ca.vertcat(q, s_T)
+        margins = ca.vertcat(*[fm.failure_margin(T, TL[i], jp[i], initial) for i in range(n)])
+        groups.append(("failure_margin", margins, 0.0, np.inf, "residual capacity ≥ target load until T (Eq. 35, 39)", joints))
+        lbx_extra, ubx_extra = [math.log(lo_T)], [math.log(hi_T)]
+        objective = -s_T
+    else:
+        from ..fatigue import splines
+
+        disc = model.params.discretization
+        mcp = control_points or disc.control_points
+        ngrid = grid_points or disc.grid_points
+        if ngrid < 2 or mcp < disc.spline_degree + 1:
+            raise InputError(
+                f"the paper formulation needs >= 2 grid points and >= {disc.spline_degree + 1} control points"
+                f" (got {ngrid} and {mcp})"
+            )
+        if mcp < ngrid + 2:
+            # per joint: 3m unknowns, m (unity) + 2 (initial) + 2·ngrid (Eq. 31–32) equalities
+            raise InputError(
+                f"control points ({mcp}) must be at least grid points + 2 ({ngrid + 2}): with fewer, the compartment"
+                " equations outnumber the spline's degrees of freedom"
+            )
+        T = ca.SX.sym("T")
+        Pc = ca.SX.sym("P", mcp, 3 * n)  # columns: MR_1..MR_n, MA_1..MA_n, MF_1..MF_n
+        x_layout = Layout.of(("q", nq), ("P", mcp * 3 * n), ("T", 1))
+        x = ca.vertcat(q, ca.vec(Pc), T)
+        fractions = np.linspace(0.0, 1.0, ngrid)
+        res_r, res_a, unity, rc, init, final = [], [], [], [], [], []
+        for i in range(n):
+            e = splines.joint_constraint_expressions(
+                Pc[:, i], Pc[:, n + i], Pc[:, 2 * n + i], T, TL[i], jp[i], mcp, disc.spline_degree, fractions, initial
+            )
+            res_r.append(e["ode_R"])  # Eq. 31 at the grid points (C of Eq. 11–13, exact switching)
+            res_a.append(e["ode_A"])  # Eq. 32 (Eq. 33 follows from these and unity)
+            unity.append(e["unity"])  # Eq. 34 on the control points
+            rc.append(e["rc"])  # Eq. 35 at the grid points
+            init.append(e["initial"][:2])  # Eq. 40–41 (Eq. 42 by unity)
+            final.append(e["failure"])  # RC(T) − TL(T): M(T) = last control point
+        groups += [
+            ("compartment_R", ca.vertcat(*res_r), 0.0, 0.0, "resting compartment equation (Eq. 31)"),
+            ("compartment_A", ca.vertcat(*res_a), 0.0, 0.0, "active compartment equation (Eq. 32)"),
+            ("unity", ca.vertcat(*unity), 0.0, 0.0, "unit summation (Eq. 34)"),
+            ("residual_capacity", ca.vertcat(*rc), 0.0, np.inf, "residual capacity ≥ target load (Eq. 35)"),
+            ("initial_state", ca.vertcat(*init), 0.0, 0.0, "initial compartments (Eq. 40–42)"),
+            ("coupled_failure", splines.coupled_failure_product(final), 0.0, 0.0, "coupled failure (Eq. 39)"),
+        ]
+        lbx_extra = [0.0 if bounded_control_points else -np.inf] * (mcp * 3 * n) + [lo_T]
+        ubx_extra = [1.0 if bounded_control_points else np.inf] * (mcp * 3 * n) + [hi_T]
+        spline_info = {"control_points": mcp, "grid_points": ngrid, "degree": disc.spline_degree, "fractions": fractions}
+        objective = -T / T_scale
+    g, lbg, ubg, index = stack_groups(groups)
+    f = objective + regularization(model, q, regularization_weight)
+    solver = ca.nlpsol(f"posture_{formulation}", "ipopt", {"x": x, "p": par, "f": f, "g": g}, ipopt_options(ipopt_options_override))
+    q_lo, q_hi = model.limits()
+    return EnduranceProblem(
+        name=formulation,
+        solver=solver,
+        x=x_layout,
+        p=p_layout,
+        lbx=np.concatenate([q_lo, lbx_extra]),
+        ubx=np.concatenate([q_hi, ubx_extra]),
+        lbg=lbg,
+        ubg=ubg,
+        groups=index,
+        fatigue_joints=joints,
+        g_function=ca.Function("g", [x, par], [g], ["x", "p"], ["g"]),
+        formulation=formulation,
+        fatigue_model=fm.name,
+        log_T=log_T,
+        spline=spline_info,
+        builder_args={
+            "formulation": formulation,
+            "fatigue_model": fm.name,
+            "fatigue_joints": list(joints),
+            "grid_points": spline_info.get("grid_points"),
+            "control_points": spline_info.get("control_points"),
+            "regularization": regularization_weight,
+            "bounded_control_points": bounded_control_points,
+        },
+    )
+
+
+def build_forever_problem(model: HumanModel, statics, fatigue_joints: Sequence[str], fatigue_model: str = DEFAULT_FATIGUE_MODEL) -> BuiltNLP:
+    """NLP over (q, δ): maximize δ s.t. the posture constraints and TL_i ≤ (1 − δ) TL_c,i for every joint.
+
+    δ > 0 at the optimum means some posture keeps every fatigue joint below
+    its infinite-endurance limit TL_c (:meth:`FatigueModel.endurance_limit`):
+    the task can be held forever (confirmed by the exact simulator before it
+    is reported). Parameters as for the converged problem.
+    """
+    fm = get_fatigue_model(fatigue_model)
+    joints = tuple(fatigue_joints)
+    p_layout = task_parameter_layout(fm, len(joints))
+    par, P = p_layout.symbols("p")
+    q = ca.SX.sym("q", model.nq)
+    delta = ca.SX.sym("delta")
+    tau, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1])
+    lo_t, hi_t = model.torque_limits()
+    rows = []
+    for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):
+        k = model.index(j)
+        rows.append(target_load(tau[k], lo_t[k], hi_t[k]) - (1 - delta) * fm.endurance_limit(jp))
+    groups.append(("forever", ca.vertcat(*rows), -np.inf, 0.0, "every target load below its endurance limit", joints))
+    g, lbg, ubg, index = stack_groups(groups)
+    x = ca.vertcat(q, delta)
+    opts = ipopt_options(tol=1e-9, max_iter=1000, constr_viol_tol=None, acceptable_iter=None, linear_solver=None)
+    solver = ca.nlpsol("forever", "ipopt", {"x": x, "p": par, "f": -delta + regularization(model, q, 1e-6), "g": g}, opts)
+    q_lo, q_hi = model.limits()
+    return BuiltNLP(
+        name="forever",
+        solver=solver,
+        x=Layout.of(("q", model.nq), ("delta", 1)),
+        p=p_layout,
+        lbx=np.append(q_lo, -1.0),
+        ubx=np.append(q_hi, 1.0),
+        lbg=lbg,
+        ubg=ubg,
+        groups=index,
+        fatigue_joints=joints,
+    )

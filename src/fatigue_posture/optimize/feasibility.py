@@ -1,0 +1,118 @@
+"""Why a task has no answer: three nested posture problems name the first constraint no start could meet.
+
+When no start of an endurance or max-load solve reaches a feasible optimum,
+:func:`diagnose` solves the posture constraints alone, in three nested
+stages — reach (feet + wrist), + balance (ZMP), + strength (torque limits) —
+from two starting points each; the first stage without a feasible point
+names the reason. If all three can be met, the fatigue side is examined (an
+initial fatigue state below the target load) or the run is reported as not
+converged. All solvers here are local: "no feasible posture found" means
+none was found, not a proof that none exists.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..body.model import HumanModel
+from ..body.statics import feet_on_ground_posture
+from ..fatigue.three_compartment import target_load
+from .nlp import FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups
+from .posture import posture_bounds, posture_constraints, regularization
+
+__all__ = ["FeasibilityStage", "build_feasibility_stages", "diagnose", "describe_violation"]
+
+_PLAN = (
+    (("feet", "wrist"), "wrist", "the wrist target is out of reach with the feet in place"),
+    (("feet", "wrist", "zmp"), "zmp", "the posture cannot keep the ZMP inside the foot support"),
+    (("feet", "wrist", "zmp", "torque_limits"), "torque_limits", "the box is too heavy for the joint strengths"),
+)
+
+
+@dataclass
+class FeasibilityStage(BuiltNLP):
+    """A posture-only NLP with a subset of the constraints; ``reason`` is what its infeasibility means."""
+
+    reason: str = ""
+
+
+def build_feasibility_stages(model: HumanModel, statics) -> list[FeasibilityStage]:
+    """The three nested posture problems over q with parameters (box mass, wrist)."""
+    p_layout = Layout.of(("box_mass", 1), ("wrist", 2))
+    par, P = p_layout.symbols("p")
+    q = ca.SX.sym("q", model.nq)
+    _, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1])
+    by_name = {g[0]: g for g in groups}
+    q_lo, q_hi = model.limits()
+    stages = []
+    for names, added, reason in _PLAN:
+        g, lbg, ubg, index = stack_groups([by_name[n] for n in names])
+        opts = ipopt_options(max_iter=500, tol=None, constr_viol_tol=None, acceptable_iter=None, linear_solver=None)
+        solver = ca.nlpsol(f"feasibility_{added}", "ipopt", {"x": q, "p": par, "f": regularization(model, q, 1e-3), "g": g}, opts)
+        stages.append(
+            FeasibilityStage(name=added, solver=solver, x=Layout.of(("q", model.nq)), p=p_layout, lbx=q_lo, ubx=q_hi,
+                             lbg=lbg, ubg=ubg, groups=index, reason=reason)
+        )
+    return stages
+
+
+def describe_violation(nlp: BuiltNLP, name: str, k: int, value: float) -> str:
+    """One phrase: which constraint (with the paper's equation) and entry is missed, and by how much."""
+    grp = nlp.groups[name]
+    detail = ""
+    if name in ("torque_limits", "failure_margin"):
+        detail = f" at the {grp.entry(k)} joint"
+    elif name == "wrist":
+        detail = f" ({grp.entry(k)} off by {value:.3g} m)"
+    return f"cannot meet {grp.description}{detail}; violation {value:.3g}"
+
+
+def diagnose(problem: BuiltNLP, stages: list[FeasibilityStage], model: HumanModel, statics, task, best_x, violations: dict, n_starts: int, status: str) -> str:
+    """One line saying which constraint no start could meet, or that the solver did not converge.
+
+    Args:
+        problem: the NLP that found no answer (its groups name the violation).
+        stages: from :func:`build_feasibility_stages`.
+        model, statics, task: the case.
+        best_x: the solution vector of the least-violating start (its ``q`` block is examined).
+        violations: that start's :meth:`BuiltNLP.violations`.
+        n_starts: how many starts were tried.
+        status: IPOPT's status of that start.
+    """
+    lbx, ubx = posture_bounds(model, task)
+    p = stages[0].p.pack({"box_mass": task.box_mass, "wrist": (task.wrist_z, task.wrist_y)})
+    guesses = [feet_on_ground_posture(model, {}), np.clip(np.zeros(model.nq), lbx, ubx)]
+    for stage in stages:
+        lbg, ubg = stage.constraint_bounds(task)
+        best = None
+        for x0 in guesses:
+            run = stage.run(x0, p, lbx, ubx, lbg, ubg)
+            if best is None or run.max_violation < best.max_violation:
+                best = run
+        if best.max_violation > FEASIBILITY_TOL:
+            name, (value, k) = max(best.violations.items(), key=lambda kv: kv[1][0])
+            detail = describe_violation(stage, name, k, value)
+            return f"no feasible posture found: {stage.reason}; the closest point found misses: {detail}"
+        guesses = [best.x]
+    # the posture constraints alone can be met: look at the fatigue side at the solver's best point
+    q = problem.x.unpack(best_x)["q"]
+    rc0 = task.initial_state[0] + task.initial_state[1]
+    if rc0 < 1.0:
+        tau = np.asarray(statics.statics(q, task.box_mass)[0]).ravel()
+        lo, hi = model.torque_limits()
+        for j in problem.fatigue_joints:
+            k = model.index(j)
+            tl = float(target_load(tau[k], lo[k], hi[k]))
+            if tl > rc0:
+                return (
+                    f"no feasible posture found: the initial fatigue state leaves RC(0) = {rc0:.3g} of strength,"
+                    f" below the target load of the {j} ({tl:.3g}) at the closest posture found"
+                )
+    name, (value, k) = max(violations.items(), key=lambda kv: kv[1][0])
+    return (
+        f"not converged: no start of {n_starts} reached a feasible optimum (best: IPOPT {status},"
+        f" largest violation {value:.3g} in {problem.groups[name].description}); the posture constraints alone can be met"
+    )

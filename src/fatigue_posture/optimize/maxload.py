@@ -1,0 +1,316 @@
+"""Maximum acceptable load: the heaviest box that can be held for a required time.
+
+For a required endurance time T_req and a wrist position, the exact problem
+with the converged formulation (see :mod:`fatigue_posture.optimize.endurance`) is
+
+    maximize m over (q, m)
+    subject to the posture constraints of the paper (joint limits and
+    lower-body ranges Eq. 26, 36–38; torque limits Eq. 27; feet Eq. 28; ZMP
+    Eq. 29; wrist Eq. 30) with the box mass m a variable, and
+    RC_i(T_req) − TL_i ≥ 0 for every fatigue joint i (the exact closed-form
+    failure margin of the fatigue model).
+
+T_req, the wrist position, the fatigue parameters and the initial state are
+named NLP parameters, so one built NLP serves a whole curve of required
+times. Independently, :func:`max_load_bisection` bisects on m with
+:func:`fatigue_posture.optimize.solve.solve` (maximum endurance at fixed m,
+which decreases with m) until the endurance equals T_req; the two agree
+(tested).
+
+Every answer is re-checked with :func:`fatigue_posture.task.recheck_posture`
+(statics and the exact simulator at the answer's mass): ``success`` needs the
+re-simulated endurance to be at least T_req (relative tolerance 1e-6) and the
+constraints to hold.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Callable, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from ..body.model import GLOBAL_JOINTS, HumanModel
+from ..body.statics import feet_on_ground_posture
+from ..errors import InputError
+from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
+from ..fatigue.three_compartment import target_load
+from ..results import MaxLoadResult
+from ..task import Task, recheck_posture
+from .endurance import joint_fatigue_symbols
+from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
+from .posture import posture_bounds, posture_constraints, regularization
+
+__all__ = ["build_max_load_problem", "max_load", "max_load_curve", "max_load_bisection", "MAX_MASS_KG"]
+
+#: upper bound of the box mass, kg
+MAX_MASS_KG = 1000.0
+_M_SCALE = 10.0
+_RESIM_REL_TOL = 1e-6
+_ACTIVE_TOL = 1e-6
+
+
+def build_max_load_problem(
+    model: HumanModel,
+    statics,
+    fatigue_joints: Sequence[str] | None = None,
+    regularization_weight: float = 1e-6,
+    ipopt_options_override: Mapping[str, object] | None = None,
+    fatigue_model: str = DEFAULT_FATIGUE_MODEL,
+) -> BuiltNLP:
+    """Build the NLP "maximize m s.t. posture constraints and RC_i(T_req) ≥ TL_i" (module docstring).
+
+    Variables ``q``, ``box_mass``; parameters ``required_endurance``, ``wrist``
+    and the fatigue blocks of :meth:`Task.nlp_values`.
+    """
+    fm = get_fatigue_model(fatigue_model)
+    joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(model.params.fatigue.joints)
+    p_layout = task_parameter_layout(fm, len(joints), first=(("required_endurance", 1), ("wrist", 2)))
+    par, P = p_layout.symbols("p")
+    T = P["required_endurance"]
+    initial = (P["initial_state"][0], P["initial_state"][1], P["initial_state"][2])
+    q = ca.SX.sym("q", model.nq)
+    m = ca.SX.sym("m")
+    tau, groups = posture_constraints(model, statics, q, m, P["wrist"][0], P["wrist"][1])
+    lo_t, hi_t = model.torque_limits()
+    margins = []
+    for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):
+        k = model.index(j)
+        margins.append(fm.failure_margin(T, target_load(tau[k], lo_t[k], hi_t[k]), jp, initial))
+    groups.append(("failure_margin", ca.vertcat(*margins), 0.0, np.inf, "residual capacity ≥ target load at the required time (Eq. 35)", joints))
+    g, lbg, ubg, index = stack_groups(groups)
+    f = -m / _M_SCALE + regularization(model, q, regularization_weight)
+    opts = ipopt_options(ipopt_options_override, tol=1e-10, constr_viol_tol=1e-10, acceptable_iter=None, linear_solver=None)
+    solver = ca.nlpsol("max_load", "ipopt", {"x": ca.vertcat(q, m), "p": par, "f": f, "g": g}, opts)
+    q_lo, q_hi = model.limits()
+    return BuiltNLP(
+        name="max_load",
+        solver=solver,
+        x=Layout.of(("q", model.nq), ("box_mass", 1)),
+        p=p_layout,
+        lbx=np.append(q_lo, 0.0),
+        ubx=np.append(q_hi, MAX_MASS_KG),
+        lbg=lbg,
+        ubg=ubg,
+        groups=index,
+        fatigue_joints=joints,
+        extras={"fatigue_model": fm.name},
+    )
+
+
+def _task_for(model: HumanModel, task: Task | None, wrist) -> Task:
+    task = task or Task.from_params(model.params)
+    if wrist is not None:
+        z, y = (float(v) for v in wrist)
+        task = replace(task, wrist_z=z, wrist_y=y)
+    task.validate()
+    return task
+
+
+def _starts(model: HumanModel, problem: BuiltNLP, lbx, ubx, starts: int, seed: int, warm: np.ndarray | None):
+    out = []
+    if warm is not None:
+        out.append(np.clip(warm, lbx, ubx))
+    out.append(problem.x.pack({"q": np.zeros(model.nq), "box_mass": 10.0}))
+    for k in range(1, starts):
+        rng = np.random.default_rng(seed + k)
+        q = feet_on_ground_posture(model, model.q_dict(rng.uniform(lbx[: model.nq], ubx[: model.nq])))
+        out.append(problem.x.pack({"q": q, "box_mass": rng.uniform(1.0, 40.0)}))
+    return out
+
+
+def _check_required_time(required_endurance_s) -> float:
+    if isinstance(required_endurance_s, bool) or not isinstance(required_endurance_s, (int, float)) or not (
+        math.isfinite(required_endurance_s) and required_endurance_s > 0
+    ):
+        raise InputError(f"required endurance must be a positive finite number of seconds, got {required_endurance_s}")
+    return float(required_endurance_s)
+
+
+def max_load(
+    model: HumanModel,
+    statics,
+    required_endurance_s: float,
+    wrist: tuple[float, float] | None = None,
+    *,
+    task: Task | None = None,
+    problem: BuiltNLP | None = None,
+    starts: int = 1,
+    seed: int = 0,
+    warm_start: np.ndarray | None = None,
+    bisection_check: bool = False,
+) -> MaxLoadResult:
+    """The heaviest box that can be held for ``required_endurance_s`` and the posture to use.
+
+    Args:
+        model, statics: the human model.
+        required_endurance_s: T_req > 0, s.
+        wrist: (z, y) wrist position, m (default: the task's).
+        task: fatigue parameters, initial state, lower-body ranges and
+            support (default: the paper's task); its box mass is ignored.
+        problem: a built max-load NLP (default: built here).
+        starts: starting points (0: q = 0, m = 10 kg; more: seeded random).
+        seed: seed of the random starts.
+        warm_start: x = (q, m) of a previous answer, tried first.
+        bisection_check: also run :func:`max_load_bisection` and store its mass.
+    """
+    T_req = _check_required_time(required_endurance_s)
+    task = _task_for(model, task, wrist)
+    problem = problem or build_max_load_problem(model, statics, task.fatigue_joints, fatigue_model=task.fatigue_model)
+    values = task.nlp_values(problem.fatigue_joints)
+    values["required_endurance"] = T_req
+    p = problem.p.pack(values)
+    q_lo, q_hi = posture_bounds(model, task)
+    lbx, ubx = problem.lbx.copy(), problem.ubx.copy()
+    lbx[problem.x.slice("q")], ubx[problem.x.slice("q")] = q_lo, q_hi
+    lbg, ubg = problem.constraint_bounds(task)
+    best, wall = None, 0.0
+    for x0 in _starts(model, problem, lbx, ubx, starts, seed, warm_start):
+        run = problem.run(x0, p, lbx, ubx, lbg, ubg)
+        wall += run.wall_time_s
+        ok = run.feasible_optimum
+        mass = problem.x.unpack(run.x)["box_mass"][0]
+        key = (ok, mass if ok else -run.max_violation)
+        if best is None or key > best[0]:
+            best = (key, run)
+    res = _result(model, statics, problem, task, T_req, best[1], lbg, ubg, wall)
+    if bisection_check:
+        res.bisection_mass_kg = max_load_bisection(model, statics, T_req, task=task)
+    return res
+
+
+def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, lbg, ubg, wall: float) -> MaxLoadResult:
+    xs = problem.x.unpack(run.x)
+    q, m = xs["q"], float(xs["box_mass"][0])
+    check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
+    jt = check.joint_endurance_s
+    resim = check.endurance_s
+    failing = min(jt, key=jt.get)
+    g = run.g
+    margins = g[problem.groups["failure_margin"].rows]
+    tau_norm = g[problem.groups["torque_limits"].rows]
+    active_fatigue = [j for j, v in zip(problem.fatigue_joints, margins) if v <= _ACTIVE_TOL]
+    active_strength = [model.joint_names[k] for k, v in enumerate(tau_norm) if v <= _ACTIVE_TOL or v >= 1 - _ACTIVE_TOL]
+    active_strength = [j for j in active_strength if j not in GLOBAL_JOINTS]
+    if active_fatigue:
+        limiting, limiting_joints = "fatigue", sorted(active_fatigue, key=jt.get)
+    elif active_strength:
+        limiting, limiting_joints = "strength", active_strength
+    else:
+        limiting, limiting_joints = "none", []
+    ok = run.feasible_optimum
+    holds = resim >= T_req * (1 - _RESIM_REL_TOL)
+    success = bool(ok and holds and m > 0)
+    if success:
+        what = (
+            f"fatigue of {', '.join(limiting_joints)}" if limiting == "fatigue" else
+            f"the strength of {', '.join(limiting_joints)}" if limiting == "strength" else "no active constraint"
+        )
+        resim_s = "held forever" if not math.isfinite(resim) else f"re-simulated {resim:.3f} s"
+        message = f"max load {m:.3f} kg for {T_req:g} s ({resim_s}); limited by {what}"
+    elif ok and not holds:
+        message = f"solver answer {m:.3f} kg does not hold for {T_req:g} s when re-simulated ({resim:.3f} s)"
+    elif ok:
+        message = f"no box can be held for {T_req:g} s at this wrist position (the best is an empty hand)"
+    else:
+        name = max(run.violations, key=lambda n: run.violations[n][0])
+        message = f"no feasible posture found for {T_req:g} s: cannot meet {problem.groups[name].description} (IPOPT: {run.status})"
+    st = check.statics
+    return MaxLoadResult(
+        required_endurance_s=T_req,
+        wrist_z_m=task.wrist_z,
+        wrist_y_m=task.wrist_y,
+        mass_kg=m,
+        success=success,
+        message=message,
+        resimulated_endurance_s=resim,
+        joint_endurance_s=jt,
+        failing_joint=failing,
+        limiting=limiting,
+        limiting_joints=limiting_joints,
+        q=st.q,
+        torques=st.torques,
+        target_load=check.target_load,
+        solver={"status": run.status, "success": bool(ok), "iterations": run.iterations, "wall_time_s": wall},
+        inputs=task.to_dict(),
+    )
+
+
+def max_load_curve(
+    model: HumanModel,
+    statics,
+    required_endurances_s: Sequence[float],
+    wrist: tuple[float, float] | None = None,
+    *,
+    task: Task | None = None,
+    problem: BuiltNLP | None = None,
+    starts: int = 1,
+    bisection_check: bool = False,
+    progress: Callable[[int, int, MaxLoadResult], None] | None = None,
+) -> list[MaxLoadResult]:
+    """Maximum mass against required endurance (one built NLP, each answer warm-starting the next).
+
+    Returns:
+        One :class:`MaxLoadResult` per required time, in the given order;
+        ``progress(done, total, result)`` is called after each.
+    """
+    times = [_check_required_time(t) for t in required_endurances_s]
+    task = _task_for(model, task, wrist)
+    problem = problem or build_max_load_problem(model, statics, task.fatigue_joints, fatigue_model=task.fatigue_model)
+    order = sorted(range(len(times)), key=lambda i: times[i])
+    out: list = [None] * len(times)
+    warm = None
+    for done, i in enumerate(order, 1):
+        r = max_load(model, statics, times[i], task=task, problem=problem, starts=starts, warm_start=warm, bisection_check=bisection_check)
+        if r.success:
+            warm = problem.x.pack({"q": [r.q[n] for n in model.joint_names], "box_mass": r.mass_kg})
+        out[i] = r
+        if progress:
+            progress(done, len(times), r)
+    return out
+
+
+def max_load_bisection(
+    model: HumanModel,
+    statics,
+    required_endurance_s: float,
+    wrist: tuple[float, float] | None = None,
+    *,
+    task: Task | None = None,
+    problem=None,
+    tol_kg: float = 1e-6,
+    starts: int = 1,
+) -> float:
+    """Cross-check: bisect on the box mass with :func:`~fatigue_posture.optimize.solve.solve` (max endurance at fixed m).
+
+    The endurance of a failed (infeasible) solve counts as 0. Returns the
+    largest mass (within ``tol_kg``) whose maximum endurance is ≥ T_req, or
+    0.0 when even an empty hand fails.
+    """
+    from .endurance import build_problem
+    from .solve import solve
+
+    task = _task_for(model, task, wrist)
+    problem = problem or build_problem(model, statics, "converged", fatigue_joints=task.fatigue_joints, fatigue_model=task.fatigue_model)
+    T_req = _check_required_time(required_endurance_s)
+
+    def endurance(m: float) -> float:
+        r = solve(problem, model, statics, replace(task, box_mass=m), starts=starts)
+        return r.resimulated_endurance_time_s if r.success else 0.0
+
+    if endurance(0.0) < T_req:
+        return 0.0
+    lo, hi = 0.0, 10.0
+    while endurance(hi) >= T_req:
+        lo, hi = hi, 2 * hi
+        if hi > MAX_MASS_KG:
+            return math.inf
+    while hi - lo > tol_kg:
+        mid = 0.5 * (lo + hi)
+        if endurance(mid) >= T_req:
+            lo = mid
+        else:
+            hi = mid
+    return lo

@@ -1,0 +1,258 @@
+"""One record for a built NLP: the solver, named variables and parameters, bounds, constraint groups.
+
+* :class:`Layout` names the blocks of a vector (``q``, ``log_T``; ``box_mass``,
+  ``wrist``, ``F``, …): :meth:`Layout.symbols` gives the CasADi symbols of each
+  block when building, :meth:`Layout.pack` the numeric vector from named
+  values when solving, :meth:`Layout.unpack` reads a solution by name — no
+  slot numbers anywhere.
+* :class:`BuiltNLP` holds an IPOPT solver with its ``x`` and ``p`` layouts,
+  default bounds, and named constraint groups (:meth:`BuiltNLP.violations`
+  names the group and the entry a solution misses). :meth:`BuiltNLP.run`
+  calls IPOPT once and returns an :class:`NLPRun` (numbers only).
+* :func:`ipopt_options` is the one IPOPT options dict (exact derivatives,
+  MUMPS, no early "acceptable" stop), with per-problem overrides.
+
+The parameter blocks of a task (box, wrist, fatigue model parameters,
+initial state) come from :meth:`fatigue_posture.task.Task.nlp_values`;
+:func:`task_parameter_layout` builds the matching layout for a fatigue model.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = [
+    "Layout",
+    "ConstraintGroup",
+    "BuiltNLP",
+    "NLPRun",
+    "ipopt_options",
+    "stack_groups",
+    "task_parameter_layout",
+    "FEASIBILITY_TOL",
+]
+
+#: constraint violation accepted as feasible (in the scaled units of each group)
+FEASIBILITY_TOL = 1e-6
+
+_IPOPT_BASE = {
+    "ipopt.print_level": 0,
+    "print_time": False,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-9,
+    "ipopt.constr_viol_tol": 1e-9,
+    "ipopt.max_iter": 3000,
+    "ipopt.acceptable_iter": 0,  # no early "acceptable level" stop: converge to tol or report failure
+    "ipopt.linear_solver": "mumps",
+}
+
+
+def ipopt_options(overrides: Mapping[str, object] | None = None, **defaults) -> dict:
+    """The IPOPT options of every NLP here, with ``defaults`` (``tol=1e-10``) and user ``overrides``.
+
+    Keys without a ``"ipopt."`` prefix are IPOPT options (``print_time`` is CasADi's).
+    """
+    opts = dict(_IPOPT_BASE)
+    for source in (defaults, overrides or {}):
+        for k, v in source.items():
+            key = k if k.startswith("ipopt.") or k == "print_time" else f"ipopt.{k}"
+            if v is None:
+                opts.pop(key, None)
+            else:
+                opts[key] = v
+    return opts
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Named blocks of a vector, in order: ``Layout.of(("q", 10), ("log_T", 1))``."""
+
+    blocks: tuple[tuple[str, int], ...]
+
+    @classmethod
+    def of(cls, *blocks: tuple[str, int]) -> "Layout":
+        names = [b[0] for b in blocks]
+        if len(set(names)) != len(names):
+            raise InputError(f"layout block names must be unique, got {names}")
+        return cls(tuple((str(n), int(s)) for n, s in blocks))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n for n, _ in self.blocks)
+
+    @property
+    def size(self) -> int:
+        return sum(s for _, s in self.blocks)
+
+    def slice(self, name: str) -> slice:
+        start = 0
+        for n, s in self.blocks:
+            if n == name:
+                return slice(start, start + s)
+            start += s
+        raise KeyError(f"no block {name!r} in the layout ({', '.join(self.names)})")
+
+    def symbols(self, prefix: str = "x") -> tuple[ca.SX, dict[str, ca.SX]]:
+        """A symbolic vector and its named blocks (each a column of the block's size)."""
+        vec = ca.SX.sym(prefix, self.size)
+        return vec, {n: vec[self.slice(n)] for n in self.names}
+
+    def pack(self, values: Mapping[str, object]) -> np.ndarray:
+        """The numeric vector from named values (every block given, with its size)."""
+        out = np.empty(self.size)
+        for n, s in self.blocks:
+            if n not in values:
+                raise KeyError(f"no value for block {n!r} (blocks: {', '.join(self.names)})")
+            v = np.asarray(values[n], dtype=float).reshape(-1)
+            if v.size != s:
+                raise ValueError(f"block {n!r} needs {s} values, got {v.size}")
+            out[self.slice(n)] = v
+        return out
+
+    def unpack(self, vec) -> dict[str, np.ndarray]:
+        v = np.asarray(vec, dtype=float).reshape(-1)
+        return {n: v[self.slice(n)] for n in self.names}
+
+
+def task_parameter_layout(fatigue_model, n_joints: int, first: Sequence[tuple[str, int]] = (("box_mass", 1), ("wrist", 2))) -> Layout:
+    """``first`` blocks, then the fatigue blocks of :meth:`Task.nlp_values`: L_D, L_R, initial state, per-joint parameters."""
+    blocks = list(first) + [("L_D", 1), ("L_R", 1), ("initial_state", 3)]
+    blocks += [(k, n_joints) for k in fatigue_model.joint_parameters]
+    return Layout.of(*blocks)
+
+
+@dataclass(frozen=True)
+class ConstraintGroup:
+    """One named group of constraint rows: where it sits in ``g`` and what it means (with the paper's equation)."""
+
+    name: str
+    rows: slice
+    description: str
+    entries: tuple[str, ...] = ()
+
+    def entry(self, k: int) -> str:
+        return self.entries[k] if k < len(self.entries) else str(k)
+
+
+def stack_groups(groups: Sequence[tuple]) -> tuple[ca.SX, np.ndarray, np.ndarray, dict[str, ConstraintGroup]]:
+    """``[(name, expr, lower, upper, description[, entries]), …]`` → (g, lbg, ubg, {name: ConstraintGroup})."""
+    g, lbg, ubg, index = [], [], [], {}
+    start = 0
+    for item in groups:
+        name, expr, lo, hi, desc = item[:5]
+        entries = tuple(item[5]) if len(item) > 5 else ()
+        n = expr.shape[0]
+        g.append(expr)
+        lbg.extend(np.broadcast_to(lo, n).tolist())
+        ubg.extend(np.broadcast_to(hi, n).tolist())
+        index[name] = ConstraintGroup(name, slice(start, start + n), desc, entries)
+        start += n
+    return ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float), index
+
+
+@dataclass
+class NLPRun:
+    """One IPOPT call: the solution (numbers only) and IPOPT's verdict."""
+
+    x: np.ndarray
+    g: np.ndarray
+    f: float
+    status: str
+    ipopt_success: bool
+    iterations: int
+    wall_time_s: float
+    max_violation: float
+    violations: dict
+
+    @property
+    def feasible_optimum(self) -> bool:
+        """IPOPT converged and every constraint holds within :data:`FEASIBILITY_TOL`."""
+        return self.ipopt_success and self.max_violation <= FEASIBILITY_TOL
+
+
+@dataclass
+class BuiltNLP:
+    """A built NLP (CasADi ``nlpsol`` with IPOPT) and everything needed to call and read it.
+
+    Attributes:
+        name: what it solves (``"converged"``, ``"paper"``, ``"forever"``, ``"max_load"``, …).
+        solver: the ``casadi.nlpsol`` function.
+        x, p: layouts of the design variables and the parameters.
+        lbx, ubx: default variable bounds.
+        lbg, ubg: default constraint bounds.
+        groups: constraint group name → :class:`ConstraintGroup`.
+        fatigue_joints: the fatigue joints, in the order of the per-joint blocks.
+        g_function: ``g(x, p)`` as a CasADi function (re-evaluation of a point).
+    """
+
+    name: str
+    solver: ca.Function
+    x: Layout
+    p: Layout
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    groups: dict
+    fatigue_joints: tuple[str, ...] = ()
+    g_function: ca.Function | None = None
+    extras: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def nx(self) -> int:
+        return self.x.size
+
+    def violations(self, g, lbg=None, ubg=None) -> dict[str, tuple[float, int]]:
+        """Constraint group → (largest violation, index within the group)."""
+        g = np.asarray(g, float).reshape(-1)
+        lbg = self.lbg if lbg is None else lbg
+        ubg = self.ubg if ubg is None else ubg
+        viol = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
+        out = {}
+        for name, grp in self.groups.items():
+            v = viol[grp.rows]
+            k = int(np.argmax(v)) if v.size else 0
+            out[name] = (float(v[k]) if v.size else 0.0, k)
+        return out
+
+    def constraint_bounds(self, task) -> tuple[np.ndarray, np.ndarray]:
+        """``lbg, ubg`` for ``task``: the ZMP group gets the task's support, Eq. 39 its tolerance."""
+        lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        if "zmp" in self.groups:
+            rows = self.groups["zmp"].rows
+            lbg[rows], ubg[rows] = task.support
+        if "coupled_failure" in self.groups:
+            rows = self.groups["coupled_failure"].rows
+            lbg[rows], ubg[rows] = -task.coupled_failure_tolerance, task.coupled_failure_tolerance
+        return lbg, ubg
+
+    def run(self, x0, p, lbx=None, ubx=None, lbg=None, ubg=None) -> NLPRun:
+        """One IPOPT solve from ``x0`` with parameters ``p`` (bounds default to the built ones)."""
+        lbx = self.lbx if lbx is None else lbx
+        ubx = self.ubx if ubx is None else ubx
+        lbg = self.lbg if lbg is None else lbg
+        ubg = self.ubg if ubg is None else ubg
+        t0 = time.perf_counter()
+        sol = self.solver(x0=np.clip(x0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        wall = time.perf_counter() - t0
+        stats = self.solver.stats()
+        g = np.asarray(sol["g"]).ravel()
+        viol = self.violations(g, lbg, ubg)
+        return NLPRun(
+            x=np.asarray(sol["x"]).ravel(),
+            g=g,
+            f=float(sol["f"]),
+            status=str(stats["return_status"]),
+            ipopt_success=bool(stats["success"]),
+            iterations=int(stats.get("iter_count", 0)),
+            wall_time_s=wall,
+            max_violation=max((v for v, _ in viol.values()), default=0.0),
+            violations=viol,
+        )

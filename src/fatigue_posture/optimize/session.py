@@ -1,0 +1,103 @@
+"""A model with its statics and built NLPs, built once and reused (build separate from solve).
+
+A :class:`Session` wraps one :class:`~fatigue_posture.body.model.HumanModel`:
+its statics functions and every NLP asked for so far (keyed by formulation,
+fatigue model, fatigue joints and discretization), built on first use. The
+Python API, the command line and the study workers share sessions through
+:func:`session_for`, a small per-thread cache (CasADi graph construction is
+not thread-safe, so building is serialized).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from pathlib import Path
+from typing import Sequence
+
+from ..body.model import HumanModel, load_model
+from ..body.statics import build_statics
+from ..params import PaperParameters
+from .endurance import EnduranceProblem, build_problem
+from .maxload import build_max_load_problem
+from .nlp import BuiltNLP
+
+__all__ = ["Session", "session_for", "BUILD_LOCK"]
+
+#: held while CasADi graphs are built (construction is not thread-safe)
+BUILD_LOCK = threading.RLock()
+_LOCAL = threading.local()
+_MAX_SESSIONS = 8  # models (with their NLPs) kept per thread, e.g. a sweep over subjects
+
+
+class Session:
+    """One model, its statics and its built NLPs.
+
+    Attributes:
+        model: the human model.
+        statics: its :class:`~fatigue_posture.body.statics.Statics`.
+    """
+
+    def __init__(self, model: HumanModel):
+        self.model = model
+        with BUILD_LOCK:
+            self.statics = build_statics(model)
+        self._problems: dict = {}
+
+    @property
+    def params(self) -> PaperParameters:
+        return self.model.params
+
+    def endurance_problem(
+        self,
+        formulation: str = "converged",
+        fatigue_joints: Sequence[str] | None = None,
+        fatigue_model: str = "3cc",
+        grid_points: int | None = None,
+        control_points: int | None = None,
+    ) -> EnduranceProblem:
+        """The endurance NLP (built on first use)."""
+        joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(self.params.fatigue.joints)
+        key = ("endurance", formulation, fatigue_model, joints, grid_points, control_points)
+        if key not in self._problems:
+            with BUILD_LOCK:
+                self._problems[key] = build_problem(
+                    self.model, self.statics, formulation, fatigue_joints=joints, grid_points=grid_points,
+                    control_points=control_points, fatigue_model=fatigue_model,
+                )
+        return self._problems[key]
+
+    def max_load_problem(self, fatigue_joints: Sequence[str] | None = None, fatigue_model: str = "3cc") -> BuiltNLP:
+        """The max-load NLP (built on first use)."""
+        joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(self.params.fatigue.joints)
+        key = ("max_load", fatigue_model, joints)
+        if key not in self._problems:
+            with BUILD_LOCK:
+                self._problems[key] = build_max_load_problem(self.model, self.statics, joints, fatigue_model=fatigue_model)
+        return self._problems[key]
+
+
+def session_for(urdf: str | Path | None = None, params: PaperParameters | None = None, key: str | None = None) -> Session:
+    """The calling thread's session for a URDF and parameter set (built on first use).
+
+    Args:
+        urdf: URDF path (default: the bundled paper model).
+        params: parameter set (default: the paper's).
+        key: cache key (default: the URDF path and the parameter file); two
+            calls with the same key share the session.
+    """
+    cache = getattr(_LOCAL, "cache", None)
+    if cache is None:
+        cache = _LOCAL.cache = OrderedDict()
+    if key is None:
+        key = repr((str(urdf) if urdf else None, params.source_file if params else None))
+    session = cache.get(key)
+    if session is None:
+        with BUILD_LOCK:
+            model = load_model(urdf, params)
+        session = cache[key] = Session(model)
+        while len(cache) > _MAX_SESSIONS:
+            cache.popitem(last=False)
+    else:
+        cache.move_to_end(key)
+    return session

@@ -1,0 +1,88 @@
+"""Reading experiment files (TOML) into :class:`~fatigue_posture.studies.spec.Experiment` records.
+
+Layout (every table and key is optional; the defaults are the paper's case;
+``examples/reference.toml`` lists and explains every key)::
+
+    name = "box-mass-sweep"            # used in messages and output names
+    description = "..."
+    [model]        urdf, parameters                (paths relative to the file)
+    [subject]      stature_m, body_mass_kg, strength_scaling
+    [task]         box_mass_kg, wrist_z_m, wrist_y_m, support_heel_z_m, support_toe_z_m,
+                   lower_body_reference_deg, lower_body_half_range_deg, coupled_failure_tolerance
+    [fatigue]      L_D_per_s, L_R_per_s, initial_state, modelled, [fatigue.joints.NAME] F_per_s, R_per_s
+    [solver]       formulation, starts, seed
+    [sweep]        -> fatigue_posture.studies.sweep          (grid or list of cases)
+    [uncertainty]  -> fatigue_posture.studies.uncertainty    (Monte Carlo over F and R)
+    [max_load]     -> fatigue_posture.studies.maxload_study  (largest box for required times)
+
+Unknown keys and wrong types raise :class:`~fatigue_posture.errors.InputError`
+with one line naming the key by its table path and listing the valid keys
+or the expected type.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+from typing import Mapping
+
+from ..errors import InputError
+from .maxload_study import normalize_max_load
+from .schema import Str, check_table
+from .spec import TOP_KEYS, Experiment, normalize_case
+from .sweep import normalize_sweep
+from .uncertainty import normalize_uncertainty
+
+__all__ = ["load_experiment", "experiment_from_dict"]
+
+
+def _normalize_experiment(raw: Mapping, base_dir: Path, source: Path | None, default_name: str) -> Experiment:
+    check_table("", raw, TOP_KEYS, name="top level")
+    name = Str().check("name", raw.get("name", default_name))
+    description = Str().check("description", raw.get("description", ""))
+    base = normalize_case(raw, base_dir)
+    exp = Experiment(name=name, description=description, source=source, base=base)
+    sweep = uncertainty = max_load = None
+    if "sweep" in raw:
+        sweep = normalize_sweep(raw["sweep"], exp)
+    if "uncertainty" in raw:
+        uncertainty = normalize_uncertainty(raw["uncertainty"], exp)
+    if "max_load" in raw:
+        max_load = normalize_max_load(raw["max_load"], exp)
+    return replace(exp, sweep=sweep, uncertainty=uncertainty, max_load=max_load)
+
+
+def experiment_from_dict(raw: Mapping, base_dir: str | Path | None = None, name: str = "experiment") -> Experiment:
+    """An :class:`Experiment` from a dict with the layout of an experiment file.
+
+    Args:
+        raw: the parsed TOML (or an equivalent dict).
+        base_dir: directory relative paths are resolved against (default: cwd).
+        name: default name when ``raw`` has none.
+    """
+    return _normalize_experiment(raw, Path(base_dir or Path.cwd()), None, name)
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment file (TOML).
+
+    Raises:
+        ValueError: one line: file not found, TOML syntax error, unknown key
+            (named with its table path, with the valid keys) or wrong type.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"experiment file not found: {path}") from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read experiment file {path}: {exc}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return _normalize_experiment(raw, path.resolve().parent, path.resolve(), path.stem)
+    except ValueError as exc:
+        raise InputError(f"{path.name}: {exc}") from None

@@ -1,0 +1,356 @@
+"""Case specs: the normalized content of an experiment file, and the model and task of a case.
+
+An experiment file is read (:mod:`.load`) into an :class:`Experiment` whose
+``base`` is the normalized case: a plain, JSON-able dict with the tables
+``model``, ``subject``, ``task``, ``fatigue``, ``solver``, every default
+filled in (the paper's case), paths absolute. A sweep case is ``base`` with
+some leaves replaced (:meth:`Experiment.case_spec`, type-checked against
+:data:`fatigue_posture.studies.schema.SWEEPABLE`). From a spec:
+
+* :func:`parameters_for` — its (scaled) parameter set;
+* :func:`session_for_spec` — its model, statics and built NLPs (cached per
+  thread, keyed by :func:`model_key`);
+* :func:`task_from_spec` — its :class:`~fatigue_posture.task.Task`;
+* :func:`case_id` — a stable hash of its resolved inputs (files by content).
+
+Every case is solved from ``[solver] starts`` deterministic starting points
+(default :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS` = 4) and keeps
+the best converged one: the best of N local solves, not a certified global
+optimum.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..errors import InputError
+from ..io import atomic_write_text
+from ..optimize.session import Session, session_for
+from ..optimize.solve import DEFAULT_STARTS
+from ..params import PaperParameters, load_parameters
+from ..subject import DEFAULT_STRENGTH_SCALING, scale_factors, scale_parameters
+from ..task import Task
+from .schema import FRACTION, RATE, SWEEPABLE, Num, Str, check_table, fail, get_path, leaf_spec
+
+__all__ = [
+    "Experiment",
+    "apply_overrides",
+    "check_case",
+    "normalize_case",
+    "is_scaled",
+    "parameters_for",
+    "model_key",
+    "model_source",
+    "session_for_spec",
+    "task_from_spec",
+    "case_id",
+    "TOP_KEYS",
+]
+
+_ID_LENGTH = 16
+#: the top-level keys of an experiment file
+TOP_KEYS = ("name", "description", "model", "subject", "task", "fatigue", "solver", "sweep", "uncertainty", "max_load")
+
+
+def _file_sha256(path: str) -> str:
+    st = os.stat(path)
+    return _file_sha256_cached(str(path), st.st_mtime_ns, st.st_size)
+
+
+@lru_cache(maxsize=64)
+def _file_sha256_cached(path: str, mtime_ns: int, size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def parameters_for(spec: Mapping) -> PaperParameters:
+    """The (scaled) parameter set of a case spec."""
+    base = load_parameters(spec["model"]["parameters"]) if spec["model"]["parameters"] else load_parameters()
+    sub = spec["subject"]
+    return scale_parameters(base, sub["stature_m"], sub["body_mass_kg"], sub["strength_scaling"])
+
+
+def is_scaled(spec: Mapping) -> bool:
+    """True when the case's subject differs from its parameter set's."""
+    base = load_parameters(spec["model"]["parameters"]) if spec["model"]["parameters"] else load_parameters()
+    f = scale_factors(base, spec["subject"]["stature_m"], spec["subject"]["body_mass_kg"], spec["subject"]["strength_scaling"])
+    return not (f["length"] == 1.0 and f["mass"] == 1.0 and f["strength"] == 1.0)
+
+
+def model_key(spec: Mapping) -> str:
+    """A string naming the model of a case (URDF and subject): cases with equal keys share a model."""
+    payload = {"model": spec["model"], "subject": spec["subject"]}
+    return json.dumps(payload, sort_keys=True)
+
+
+def _scaled_urdf_cache(params: PaperParameters, key: str) -> Path:
+    """Export the scaled URDF once per machine into a cache directory (atomic write)."""
+    from ..body.urdf import urdf_string
+
+    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+    folder = Path(tempfile.gettempdir()) / "fatigue-posture-urdf"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"subject_{digest}.urdf"
+    text = urdf_string(params)
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        atomic_write_text(path, text)
+    return path
+
+
+def model_source(spec: Mapping) -> tuple[Path | None, PaperParameters]:
+    """The URDF (None: the bundled model) and parameter set of a case spec.
+
+    A scaled subject gets its URDF exported from the scaled parameter set (to
+    a per-machine cache); a custom ``model.urdf`` is loaded with the
+    (unscaled) parameter set.
+    """
+    params = parameters_for(spec)
+    urdf = spec["model"]["urdf"]
+    if is_scaled(spec):
+        if urdf:
+            raise InputError("subject: scaling applies to the parameter set's own model; with model.urdf give no [subject] (or the URDF's subject)")
+        urdf = _scaled_urdf_cache(params, model_key(spec))
+    return (Path(urdf) if urdf else None), params
+
+
+def session_for_spec(spec: Mapping) -> Session:
+    """The model, statics and NLPs of a case spec (this thread's cache; built on first use)."""
+    urdf, params = model_source(spec)
+    return session_for(urdf, params, key=model_key(spec))
+
+
+def task_from_spec(spec: Mapping, params: PaperParameters | None = None) -> Task:
+    """The :class:`~fatigue_posture.task.Task` of a case spec (``params``: its parameter set)."""
+    params = params or parameters_for(spec)
+    t, f = spec["task"], spec["fatigue"]
+    heel = params.foot.heel_z if t["support_heel_z_m"] is None else t["support_heel_z_m"]
+    toe = params.foot.toe_z if t["support_toe_z_m"] is None else t["support_toe_z_m"]
+    s = f["initial_state"]
+    return Task(
+        box_mass=float(t["box_mass_kg"]),
+        wrist_z=float(t["wrist_z_m"]),
+        wrist_y=float(t["wrist_y_m"]),
+        fatigue={j: {"F": float(v["F_per_s"]), "R": float(v["R_per_s"])} for j, v in f["joints"].items()},
+        L_D=float(f["L_D_per_s"]),
+        L_R=float(f["L_R_per_s"]),
+        initial_state=(float(s["MR"]), float(s["MA"]), float(s["MF"])),
+        lower_body_reference={k: math.radians(v) for k, v in t["lower_body_reference_deg"].items()},
+        lower_body_half_range=math.radians(t["lower_body_half_range_deg"]),
+        support=(float(heel), float(toe)),
+        coupled_failure_tolerance=float(t["coupled_failure_tolerance"]),
+    )
+
+
+def case_id(spec: Mapping) -> str:
+    """Stable id of a case: a hash of its resolved inputs (files by content, not by path)."""
+    payload = copy.deepcopy(dict(spec))
+    for key in ("urdf", "parameters"):
+        p = payload["model"][key]
+        payload["model"][key] = f"sha256:{_file_sha256(p)}" if p else None
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:_ID_LENGTH]
+
+
+def _defaults(params: PaperParameters) -> dict:
+    """The paper's case as a normalized spec."""
+    t = params.task
+    return {
+        "model": {"urdf": None, "parameters": None},
+        "subject": {
+            "stature_m": params.stature,
+            "body_mass_kg": params.segment_mass_total,
+            "strength_scaling": DEFAULT_STRENGTH_SCALING,
+        },
+        "task": {
+            "box_mass_kg": t.box_mass,
+            "wrist_z_m": t.wrist_z,
+            "wrist_y_m": t.wrist_y,
+            "support_heel_z_m": None,
+            "support_toe_z_m": None,
+            "lower_body_reference_deg": {k: round(math.degrees(v), 12) for k, v in t.lower_body_reference.items()},
+            "lower_body_half_range_deg": round(math.degrees(t.lower_body_half_range), 12),
+            "coupled_failure_tolerance": t.coupled_failure_tolerance,
+        },
+        "fatigue": {
+            "L_D_per_s": params.fatigue.L_D,
+            "L_R_per_s": params.fatigue.L_R,
+            "initial_state": {"MR": t.initial_MR, "MA": t.initial_MA, "MF": t.initial_MF},
+            "joints": {j: {"F_per_s": v.F, "R_per_s": v.R} for j, v in params.fatigue.joints.items()},
+        },
+        "solver": {"formulation": "converged", "starts": DEFAULT_STARTS, "seed": 0},
+    }
+
+
+def _resolve_file(where: str, value, base_dir: Path) -> str:
+    Str("a file path (string)").check(where, value)
+    p = Path(value).expanduser()
+    if not p.is_absolute():
+        p = base_dir / p
+    if not p.is_file():
+        fail(where, f"file not found: {p}")
+    return str(p.resolve())
+
+
+def normalize_case(raw: Mapping, base_dir: Path) -> dict:
+    """Model, subject, task, fatigue and solver tables of a file → normalized base spec."""
+    model_raw = check_table("model", raw.get("model", {}), ("urdf", "parameters"))
+    parameters = _resolve_file("model.parameters", model_raw["parameters"], base_dir) if "parameters" in model_raw else None
+    try:
+        params = load_parameters(parameters) if parameters else load_parameters()
+    except (KeyError, TypeError, ValueError, tomllib.TOMLDecodeError) as exc:
+        fail("model.parameters", f"not a valid parameter file ({type(exc).__name__}: {exc})")
+    spec = _defaults(params)
+    spec["model"]["parameters"] = parameters
+    if "urdf" in model_raw:
+        spec["model"]["urdf"] = _resolve_file("model.urdf", model_raw["urdf"], base_dir)
+    joint_names = list(params.anatomical_joint_names)
+
+    sub = check_table("subject", raw.get("subject", {}), ("stature_m", "body_mass_kg", "strength_scaling"))
+    for k, v in sub.items():
+        spec["subject"][k] = leaf_spec(f"subject.{k}").check(f"subject.{k}", v)
+
+    task_keys = tuple(spec["task"])
+    task = check_table("task", raw.get("task", {}), task_keys)
+    for k, v in task.items():
+        where = f"task.{k}"
+        if k == "lower_body_reference_deg":
+            check_table(where, v, joint_names)
+            spec["task"][k] = {j: Num("deg").check(f"{where}.{j}", x) for j, x in v.items()}
+        else:
+            spec["task"][k] = leaf_spec(where).check(where, v)
+
+    fat = check_table("fatigue", raw.get("fatigue", {}), ("L_D_per_s", "L_R_per_s", "initial_state", "joints", "modelled"))
+    for k in ("L_D_per_s", "L_R_per_s"):
+        if k in fat:
+            spec["fatigue"][k] = RATE.check(f"fatigue.{k}", fat[k])
+    if "initial_state" in fat:
+        st = check_table("fatigue.initial_state", fat["initial_state"], ("MR", "MA", "MF"))
+        missing = [k for k in ("MR", "MA", "MF") if k not in st]
+        if missing:
+            fail("fatigue.initial_state", f"give all of MR, MA, MF (missing {', '.join(missing)})")
+        spec["fatigue"]["initial_state"] = {k: FRACTION.check(f"fatigue.initial_state.{k}", st[k]) for k in ("MR", "MA", "MF")}
+    table3 = spec["fatigue"]["joints"]
+    joints = dict(table3)
+    if "joints" in fat:
+        check_table("fatigue.joints", fat["joints"], joint_names)
+        for j, v in fat["joints"].items():
+            where = f"fatigue.joints.{j}"
+            check_table(where, v, ("F_per_s", "R_per_s"))
+            entry = dict(table3.get(j, {}))
+            for k, x in v.items():
+                entry[k] = RATE.check(f"{where}.{k}", x)
+            missing = [k for k in ("F_per_s", "R_per_s") if k not in entry]
+            if missing:
+                fail(where, f"{j} has no Table 3 parameters: give {' and '.join(missing)} (1/s)")
+            joints[j] = entry
+    if "modelled" in fat:
+        where = "fatigue.modelled"
+        names = fat["modelled"]
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+            fail(where, f"must be a non-empty array of joint names ({', '.join(joint_names)})")
+        for n in names:
+            if n not in joint_names:
+                fail(where, f"unknown joint {n!r}; valid: {', '.join(joint_names)}")
+            if n not in joints:
+                fail(where, f"{n} has no fatigue parameters: add [fatigue.joints.{n}] with F_per_s and R_per_s")
+        if len(set(names)) != len(names):
+            fail(where, "joint names must not repeat")
+        joints = {n: joints[n] for n in names}
+    spec["fatigue"]["joints"] = joints
+
+    sol = check_table("solver", raw.get("solver", {}), tuple(spec["solver"]))
+    for k, v in sol.items():
+        spec["solver"][k] = leaf_spec(f"solver.{k}").check(f"solver.{k}", v)
+    check_case(spec, "")
+    return spec
+
+
+def check_case(spec: Mapping, where: str = "") -> None:
+    """Cross-field checks of a normalized case (one-line ValueError naming the keys)."""
+    pre = f"{where}: " if where else ""
+    s = spec["fatigue"]["initial_state"]
+    total = s["MR"] + s["MA"] + s["MF"]
+    if abs(total - 1.0) > 1e-9:
+        raise InputError(f"{pre}fatigue.initial_state: MR + MA + MF must be 1, got {total:.12g}")
+    t = spec["task"]
+    if t["support_heel_z_m"] is not None and t["support_toe_z_m"] is not None and not t["support_heel_z_m"] < t["support_toe_z_m"]:
+        raise InputError(f"{pre}task.support_heel_z_m must be < task.support_toe_z_m, got {t['support_heel_z_m']} and {t['support_toe_z_m']}")
+    if spec["model"]["urdf"] and is_scaled(spec):
+        raise InputError(
+            f"{pre}subject: scaling (stature, body mass) applies to the parameter set's own model, not to model.urdf;"
+            " remove [subject] or model.urdf"
+        )
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A loaded experiment file.
+
+    Attributes:
+        name: ``name`` of the file (default: the file's stem).
+        description: free text.
+        source: the file it was read from (None for :func:`experiment_from_dict`).
+        base: the normalized base case (tables model, subject, task, fatigue, solver).
+        sweep: the normalized ``[sweep]`` table, or None.
+        uncertainty: the normalized ``[uncertainty]`` table, or None.
+        max_load: the normalized ``[max_load]`` table, or None.
+    """
+
+    name: str
+    description: str
+    source: Path | None
+    base: dict
+    sweep: dict | None = None
+    uncertainty: dict | None = None
+    max_load: dict | None = None
+
+    def case_spec(self, overrides: Mapping[str, Any] | None = None, where: str = "") -> dict:
+        """``base`` with the dotted-path ``overrides`` applied and checked (a new dict)."""
+        return apply_overrides(self.base, overrides or {}, where)
+
+    def task(self, overrides: Mapping[str, Any] | None = None) -> Task:
+        """The :class:`~fatigue_posture.task.Task` of the base case (with overrides)."""
+        return task_from_spec(self.case_spec(overrides))
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": str(self.source) if self.source else None,
+            "base": self.base,
+            "sweep": self.sweep,
+            "uncertainty": self.uncertainty,
+            "max_load": self.max_load,
+        }
+
+
+def apply_overrides(base: Mapping, overrides: Mapping[str, Any], where: str = "") -> dict:
+    """A copy of ``base`` with sweepable leaves replaced; each value type-checked."""
+    spec = copy.deepcopy(dict(base))
+    for path, value in overrides.items():
+        loc = f"{where}.{path}" if where else path
+        leaf = leaf_spec(path)
+        if leaf is None:
+            raise InputError(f"{loc}: not a parameter that can be varied; valid: {', '.join(SWEEPABLE)} (* = joint name)")
+        parent, _, key = path.rpartition(".")
+        try:
+            node = get_path(spec, parent)
+        except KeyError:
+            node = None
+        if not isinstance(node, dict) or key not in node:
+            if path.startswith("fatigue.joints."):
+                raise InputError(f"{loc}: {path.split('.')[2]} is not a modelled fatigue joint; modelled: {', '.join(spec['fatigue']['joints'])}")
+            if path.startswith("task.lower_body_reference_deg."):
+                raise InputError(f"{loc}: no lower-body reference for {key}; set: {', '.join(spec['task']['lower_body_reference_deg'])}")
+        node[key] = leaf.check(loc, value)
+    check_case(spec, where)
+    return spec

@@ -1,0 +1,337 @@
+"""Sweeps: many cases of one experiment, serial, in local processes or on Dask.
+
+A sweep is declared in the experiment file::
+
+    [sweep]
+    mode = "grid"        # "grid": cartesian product of the axes (first axis slowest)
+                         # "list": the i-th case takes the i-th value of every axis
+    workers = 2          # local worker processes (default: all cores; 1 = serial)
+    save_results = false # also write every case's full result JSON into sweep_cases/
+    [sweep.axes]
+    task.box_mass_kg = { start = 5.0, stop = 40.0, step = 2.5 }   # inclusive stop
+    # task.wrist_z_m = [0.3, 0.4, 0.5]                            # or explicit values
+    # subject.stature_m = { start = 1.6, stop = 1.9, num = 4 }    # or num points
+    [[sweep.cases]]      # explicit cases (any mode), appended after the axes' cases
+    task.wrist_z_m = 0.3
+    task.wrist_y_m = 1.2
+
+Any leaf of :data:`fatigue_posture.studies.schema.SWEEPABLE` can be an axis:
+task, subject, fatigue (``fatigue.joints.elbow.F_per_s``) and solver options.
+
+Each case is solved with the experiment's ``[solver] starts`` (default 4)
+deterministic starting points and keeps the best converged one: a case's
+answer is the best of N *local* solves, not a certified global optimum, and
+a case recorded as failed ("no feasible posture found …") means that no start
+found a feasible posture, not that none exists.
+
+Results-table columns include ``failing_joint`` and ``co_failing_joints``:
+the optimum usually makes several joints fail together (a max–min optimum),
+and ``co_failing_joints`` (``;``-separated) lists every joint whose exact
+endurance is within 0.01 % of the first failure. Within such a group the
+order is a tie-break at the ~1e-7 s level, so ``failing_joint`` (the first of
+the group) should be read as "one of ``co_failing_joints``"; the plots mark
+the group (or "several").
+
+Every case is identified by :func:`fatigue_posture.studies.spec.case_id`, a
+hash of its fully resolved inputs. Its result is appended to the results
+table (CSV, one flushed line per case) as soon as it finishes, by the one
+process that writes the table; an interrupted sweep re-reads the table,
+drops a partial last line, and computes only the cases whose id is not in it
+(failed and infeasible cases are results too and are not recomputed). At the
+end the table is also written as Parquet when pyarrow is installed.
+
+Execution (:mod:`.engine`): ``workers=1`` runs in this process; otherwise
+local processes whose workers build the model, statics and NLP once and
+reuse them for every case with the same model; with ``scheduler=ADDRESS``
+the cases run on a Dask cluster. Results do not depend on where a case ran.
+Angles are in rad (``q_<joint>``) with degree columns beside them
+(``q_<joint>_deg``) for people reading the table.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import socket
+import time
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+from ..errors import InputError
+from ..optimize.solve import solve
+from .engine import SweepOutcome, run_cases
+from .schema import SWEEPABLE, Bool, Choice, Num, Str, check_table, fail, flatten, get_path, leaf_spec, type_name
+from .spec import Experiment, case_id, parameters_for, session_for_spec, task_from_spec
+
+__all__ = ["normalize_sweep", "plan_cases", "table_columns", "execute_case", "init_worker", "run_sweep", "MAX_CASES"]
+
+_SWEEP_KEYS = ("mode", "axes", "cases", "workers", "save_results", "scheduler")
+_RANGE_KEYS = ("start", "stop", "step", "num")
+#: most cases in one sweep
+MAX_CASES = 1_000_000
+_STATUS_COLUMNS = (
+    "success",
+    "message",
+    "endurance_s",
+    "resimulated_endurance_s",
+    "failing_joint",
+    "co_failing_joints",
+)
+_TAIL_COLUMNS = ("solver_status", "iterations", "wall_time_s", "worker", "inputs")
+
+
+def _is_range(v) -> bool:
+    return isinstance(v, dict) and bool(v) and set(v) <= set(_RANGE_KEYS)
+
+
+def _expand_axis(where: str, v) -> list:
+    """Values of one axis: an array, a {start, stop, step} or {start, stop, num} table, or a scalar."""
+    if isinstance(v, list):
+        if not v:
+            fail(where, "must not be an empty array")
+        return list(v)
+    if isinstance(v, dict):
+        keys = set(v)
+        if not keys <= set(_RANGE_KEYS):
+            bad = sorted(keys - set(_RANGE_KEYS))[0]
+            fail(f"{where}.{bad}", f"unknown key; a range has keys {', '.join(_RANGE_KEYS)} (step or num)")
+        if not ({"start", "stop"} <= keys and len(keys & {"step", "num"}) == 1):
+            fail(where, "a range needs start, stop and one of step, num")
+        num = Num()
+        start, stop = num.check(f"{where}.start", v["start"]), num.check(f"{where}.stop", v["stop"])
+        if "num" in v:
+            n = Num(ge=1, integer=True).check(f"{where}.num", v["num"])
+            if n == 1:
+                return [start]
+            return [float(f"{start + (stop - start) * i / (n - 1):.12g}") for i in range(n)]
+        step = Num(gt=0.0).check(f"{where}.step", v["step"])
+        if stop < start:
+            fail(where, f"stop ({stop:g}) must be >= start ({start:g})")
+        n = int(math.floor((stop - start) / step + 1e-9)) + 1
+        if n > MAX_CASES:
+            fail(where, f"{n} values is too many (at most {MAX_CASES})")
+        return [float(f"{start + i * step:.12g}") for i in range(n)]
+    return [v]
+
+
+def normalize_sweep(raw, exp: Experiment) -> dict:
+    """Validate a ``[sweep]`` table → {"mode", "axes": {path: [values]}, "cases": [{path: value}], ...}."""
+    check_table("sweep", raw, _SWEEP_KEYS)
+    mode = Choice(("grid", "list")).check("sweep.mode", raw.get("mode", "grid"))
+    axes_raw = raw.get("axes", {})
+    if not isinstance(axes_raw, dict):
+        fail("sweep.axes", f"must be a table of parameter = values, got {type_name(axes_raw)}")
+    axes = {}
+    for path, v in flatten(axes_raw, is_leaf=_is_range).items():
+        where = f"sweep.axes.{path}"
+        if leaf_spec(path) is None:
+            fail(where, f"not a parameter that can be swept; valid: {', '.join(SWEEPABLE)} (* = joint name)")
+        values = _expand_axis(where, v)
+        for i, x in enumerate(values):
+            exp.case_spec({path: x}, where=f"{where}[{i}]")
+        axes[path] = values
+    cases = []
+    cases_raw = raw.get("cases", [])
+    if not isinstance(cases_raw, list) or not all(isinstance(c, dict) for c in cases_raw):
+        fail("sweep.cases", "must be an array of tables ([[sweep.cases]]) of parameter = value")
+    for i, c in enumerate(cases_raw):
+        flat = flatten(c)
+        exp.case_spec(flat, where=f"sweep.cases[{i}]")
+        cases.append(flat)
+    if mode == "list" and axes:
+        lengths = {p: len(v) for p, v in axes.items()}
+        if len(set(lengths.values())) > 1:
+            fail("sweep.axes", "mode = \"list\" needs axes of equal length, got " + ", ".join(f"{p}: {n}" for p, n in lengths.items()))
+    if not axes and not cases:
+        fail("sweep", "give [sweep.axes] and/or [[sweep.cases]]")
+    n = (math.prod(len(v) for v in axes.values()) if mode == "grid" else len(next(iter(axes.values())))) if axes else 0
+    if n + len(cases) > MAX_CASES:
+        fail("sweep", f"{n + len(cases)} cases is too many (at most {MAX_CASES})")
+    workers = raw.get("workers")
+    if workers is not None:
+        workers = Num(ge=1, integer=True).check("sweep.workers", workers)
+    scheduler = raw.get("scheduler")
+    if scheduler is not None:
+        scheduler = Str("a Dask scheduler address (string)").check("sweep.scheduler", scheduler)
+    return {
+        "mode": mode,
+        "axes": axes,
+        "cases": cases,
+        "workers": workers,
+        "save_results": Bool().check("sweep.save_results", raw.get("save_results", False)),
+        "scheduler": scheduler,
+    }
+
+
+def _override_sets(sweep: Mapping) -> list[dict]:
+    axes = sweep["axes"]
+    out = []
+    if axes:
+        paths = list(axes)
+        rows = itertools.product(*axes.values()) if sweep["mode"] == "grid" else zip(*axes.values())
+        out = [dict(zip(paths, r)) for r in rows]
+    return out + [dict(c) for c in sweep["cases"]]
+
+
+def plan_cases(
+    exp: Experiment, override_sets: Sequence[Mapping] | None = None, tag: str = "sweep", id_salt: str | None = None
+) -> list[dict]:
+    """The cases of a sweep (or of explicit override sets), in declaration order.
+
+    Args:
+        exp: the experiment (its ``base`` and, by default, its ``sweep``).
+        override_sets: dotted path → value per case (default: the sweep's).
+        tag: name of the cases in error messages.
+        id_salt: when given, case i's id also hashes ``f"{id_salt}:{i}"`` (so
+            identical inputs at different positions are distinct cases).
+
+    Returns:
+        dicts ``{"id", "index", "values", "spec"}``: ``values`` maps each varied
+        path to its value, ``spec`` is the resolved case (plain, picklable).
+        Duplicate cases (same id) are kept once.
+    """
+    sets = _override_sets(exp.sweep) if override_sets is None else list(override_sets)
+    cases, seen = [], set()
+    for i, ov in enumerate(sets):
+        spec = exp.case_spec(ov, where=f"{tag}[{i}]")
+        cid = case_id(spec)
+        if id_salt is not None:
+            cid = hashlib.sha256(f"{cid}|{id_salt}:{i}".encode()).hexdigest()[: len(cid)]
+        if cid in seen:
+            continue
+        seen.add(cid)
+        cases.append({"id": cid, "index": len(cases), "values": dict(ov), "spec": spec})
+    return cases
+
+
+def table_columns(cases: Sequence[Mapping], exp: Experiment) -> list[str]:
+    """Columns of the results table of ``cases``."""
+    varied: list[str] = []
+    for c in cases:
+        for p in c["values"]:
+            if p not in varied:
+                varied.append(p)
+    joints: list[str] = []
+    for c in cases:
+        for j in c["spec"]["fatigue"]["joints"]:
+            if j not in joints:
+                joints.append(j)
+    params = parameters_for(exp.base)
+    q_cols = []
+    for j in params.joints:
+        q_cols += [f"q_{j.name}", f"q_{j.name}_deg"] if j.revolute else [f"q_{j.name}"]
+    return (
+        ["case_id", "case_index"]
+        + varied
+        + list(_STATUS_COLUMNS)
+        + [f"TL_{j}" for j in joints]
+        + [f"T_{j}" for j in joints]
+        + q_cols
+        + list(_TAIL_COLUMNS)
+    )
+
+
+# --------------------------------------------------------------------------- worker side
+def init_worker(spec: Mapping | None) -> None:
+    """Process-pool initializer: build the base case's model and NLP once."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if spec is not None:
+        try:
+            session_for_spec(spec).endurance_problem(spec["solver"]["formulation"], tuple(spec["fatigue"]["joints"]))
+        except Exception:  # noqa: BLE001 - reported per case instead
+            pass
+
+
+def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
+    """Solve one case (in whatever process runs it) → the table row as a dict of values.
+
+    Never raises for a bad case: an exception becomes a failed row whose
+    message names it.
+    """
+    t0 = time.perf_counter()
+    spec = case["spec"]
+    row: dict = {"case_id": case["id"], "case_index": case["index"]}
+    for p in case["values"]:
+        row[p] = get_path(spec, p)
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    row["inputs"] = json.dumps(spec, sort_keys=True, separators=(",", ":"))
+    try:
+        session = session_for_spec(spec)
+        problem = session.endurance_problem(spec["solver"]["formulation"], tuple(spec["fatigue"]["joints"]))
+        task = task_from_spec(spec, session.params)
+        res = solve(problem, session.model, session.statics, task, starts=spec["solver"]["starts"], seed=spec["solver"]["seed"])
+    except Exception as exc:  # noqa: BLE001 - a case must never stop the sweep
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        row.update(
+            success=False,
+            message=f"invalid case: {type(exc).__name__}: {msg}",
+            endurance_s=math.nan,
+            resimulated_endurance_s=math.nan,
+            failing_joint="",
+            co_failing_joints="",
+            solver_status="error",
+            iterations=0,
+            wall_time_s=time.perf_counter() - t0,
+        )
+        return row
+    row.update(
+        success=bool(res.success),
+        message=res.message,
+        endurance_s=float(res.endurance_time_s),
+        resimulated_endurance_s=float(res.resimulated_endurance_time_s),
+        failing_joint=res.failing_joint if res.success else "",  # a non-answer has no failing joints
+        co_failing_joints=";".join(res.co_failing_joints) if res.success else "",
+        solver_status=res.solver["status"],
+        iterations=int(res.solver["iterations"]),
+    )
+    for j, v in res.target_load.items():
+        row[f"TL_{j}"] = float(v)
+    for j, v in res.joint_endurance_s.items():
+        row[f"T_{j}"] = float(v)
+    revolute = {j.name for j in session.params.joints if j.revolute}
+    for n, v in res.q.items():
+        row[f"q_{n}"] = float(v)
+        if n in revolute:
+            row[f"q_{n}_deg"] = math.degrees(float(v))
+    if save_dir:
+        res.save(Path(save_dir) / f"{case['id']}.json")
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def run_sweep(
+    exp: Experiment,
+    out_dir: str | Path,
+    *,
+    scheduler=None,
+    workers: int | None = None,
+    progress: bool | Callable | None = True,
+    parquet: bool = True,
+) -> SweepOutcome:
+    """Run the ``[sweep]`` of an experiment into ``out_dir/sweep.csv`` (resumes).
+
+    ``scheduler`` and ``workers`` override the file's ``sweep.scheduler`` /
+    ``sweep.workers``.
+    """
+    if exp.sweep is None:
+        raise InputError(f"experiment {exp.name} has no [sweep] table")
+    out = Path(out_dir)
+    cases = plan_cases(exp)
+    columns = table_columns(cases, exp)
+    save_dir = out / "sweep_cases" if exp.sweep["save_results"] else None
+    return run_cases(
+        cases,
+        out / "sweep.csv",
+        columns,
+        execute_case,
+        initializer=init_worker,
+        initargs=(cases[0]["spec"] if cases else None,),
+        workers=workers if workers is not None else exp.sweep["workers"],
+        scheduler=scheduler if scheduler is not None else exp.sweep["scheduler"],
+        progress=progress,
+        save_dir=save_dir,
+        parquet=parquet,
+    )

@@ -1,0 +1,127 @@
+"""Subject scaling: the paper's subject scaled to another stature and body mass.
+
+A subject of stature H and body mass M is the paper's subject (H₀ = 1.763 m,
+M₀ = 83.727 kg, the sum of Table 2's segment masses) scaled uniformly with
+s_L = H/H₀ and s_M = M/M₀:
+
+* every length (segment lengths = DH link lengths a, DH offsets d, segment
+  COMs, the foot points: ankle, ball, heel, toe) × s_L;
+* every segment mass × s_M;
+* every segment inertia × s_M·s_L²;
+* joint strengths (Table 5 torque limits of the anatomical joints) × s_M·s_L
+  (``strength_scaling = "mass_stature"``, the default) or unchanged (``"none"``).
+
+Lengths as fixed fractions of stature, masses as fixed fractions of body mass
+and radii of gyration as fixed fractions of segment length (hence inertia ∝
+M·H²) is the premise of the proportional anthropometric tables (Drillis &
+Contini 1966; Dempster 1955), as compiled in Winter, *Biomechanics and Motor
+Control of Human Movement*, 4th ed., 2009, Table 4.1 and Fig. 4.1. Scaling
+joint moments with body mass × height is the dimensionless normalization of
+Hof (1996), "Scaling gait data to body size", *Gait & Posture* 4:222–223.
+With both, the body's own gravity torques and the strengths scale alike, so a
+scaled subject holding a box of s_M times the mass at s_L times the wrist
+position has exactly the paper subject's target loads and endurance (tested).
+This is a similarity model: it keeps the GEBOD proportions of the paper's
+subject and does not model how proportions or strength change with body size
+or composition. Joint limits (angles), the lower-body ranges and the 3CC
+parameters are not scaled; the global translation limits (±5 m) are kept.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from types import MappingProxyType
+
+from .errors import InputError
+from .params import PaperParameters, load_parameters
+
+__all__ = ["scale_factors", "scale_parameters", "DEFAULT_STRENGTH_SCALING", "STRENGTH_SCALINGS"]
+
+DEFAULT_STRENGTH_SCALING = "mass_stature"
+STRENGTH_SCALINGS = ("mass_stature", "none")
+
+
+def scale_factors(params: PaperParameters, stature_m: float | None, body_mass_kg: float | None, strength_scaling: str = DEFAULT_STRENGTH_SCALING) -> dict:
+    """Scale factors of a subject relative to ``params`` (see the module docstring).
+
+    Returns:
+        {"length": s_L, "mass": s_M, "inertia": s_M s_L², "strength": s_M s_L or 1}.
+    """
+    if strength_scaling not in STRENGTH_SCALINGS:
+        raise InputError(f"strength_scaling must be one of {', '.join(STRENGTH_SCALINGS)}, got {strength_scaling!r}")
+    s_l = 1.0 if stature_m is None else float(stature_m) / params.stature
+    s_m = 1.0 if body_mass_kg is None else float(body_mass_kg) / params.segment_mass_total
+    if not (s_l > 0 and s_m > 0 and math.isfinite(s_l) and math.isfinite(s_m)):
+        raise InputError(f"stature and body mass must be positive finite numbers, got {stature_m}, {body_mass_kg}")
+    strength = s_m * s_l if strength_scaling == "mass_stature" else 1.0
+    return {"length": s_l, "mass": s_m, "inertia": s_m * s_l * s_l, "strength": strength}
+
+
+def scale_parameters(
+    params: PaperParameters | None = None,
+    stature_m: float | None = None,
+    body_mass_kg: float | None = None,
+    strength_scaling: str = DEFAULT_STRENGTH_SCALING,
+) -> PaperParameters:
+    """A parameter set for a subject of ``stature_m`` and ``body_mass_kg`` (uniform scaling).
+
+    Lengths ∝ stature, masses ∝ body mass, inertias ∝ mass·length², strengths
+    ∝ mass·stature (or unchanged); the rule and its sources are in the module
+    docstring. ``body_mass_kg`` is the total segment mass (the URDF's mass);
+    the reference is the sum of the segments of ``params`` (83.727 kg for the
+    paper's). Export the matching URDF with
+    :func:`fatigue_posture.body.urdf.write_urdf`.
+
+    Args:
+        params: the reference set (default: the paper's).
+        stature_m: m (default: the reference's, no length scaling).
+        body_mass_kg: kg (default: the reference's, no mass scaling).
+        strength_scaling: ``"mass_stature"`` (Hof 1996) or ``"none"``.
+    """
+    params = params or load_parameters()
+    f = scale_factors(params, stature_m, body_mass_kg, strength_scaling)
+    s_l, s_m, s_i, s_t = f["length"], f["mass"], f["inertia"], f["strength"]
+    if s_l == 1.0 and s_m == 1.0 and s_t == 1.0:
+        return params
+    segments = {
+        name: replace(
+            seg,
+            length=seg.length * s_l,
+            mass=seg.mass * s_m,
+            com_dh=tuple(c * s_l for c in seg.com_dh),
+            inertia_dh=tuple(i * s_i for i in seg.inertia_dh),
+        )
+        for name, seg in params.segments.items()
+    }
+    joints = []
+    for j in params.joints:
+        anatomical = j.name not in params.global_joint_names  # the global limits are not strengths
+        joints.append(
+            replace(
+                j,
+                dh_a=j.dh_a * s_l,
+                dh_d=j.dh_d * s_l,
+                torque_lower=j.torque_lower * (s_t if anatomical else 1.0),
+                torque_upper=j.torque_upper * (s_t if anatomical else 1.0),
+            )
+        )
+    foot = replace(
+        params.foot,
+        ankle_z=params.foot.ankle_z * s_l,
+        ball_z=params.foot.ball_z * s_l,
+        heel_z=params.foot.heel_z * s_l,
+        toe_z=params.foot.toe_z * s_l,
+    )
+    return replace(
+        params,
+        stature=params.stature * s_l,
+        body_mass_stated=params.segment_mass_total * s_m,
+        joints=tuple(joints),
+        segments=MappingProxyType(segments),
+        foot=foot,
+        source_file=(
+            f"{params.source_file} scaled to stature {params.stature * s_l:.4f} m, body mass "
+            f"{params.segment_mass_total * s_m:.3f} kg (strength: {strength_scaling})"
+        ),
+    )

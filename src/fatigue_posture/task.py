@@ -1,0 +1,239 @@
+"""A box-carrying task, and the exact re-check of a posture for it.
+
+:class:`Task` holds everything a solve needs besides the body: the box mass
+and wrist position, the fatigue model and its parameters per joint, the
+initial fatigue state, the lower-body ranges of Eq. 36–38 and the foot
+support. Its defaults are the paper's (Sections 4.3.3–4.3.11), read from the
+parameter file.
+
+:func:`recheck_posture` is the one re-check shared by every answer (solve,
+max-load): the posture's statics are re-evaluated, each fatigue joint's
+target load (Eq. 14) is formed and the joint is re-simulated with the exact
+3CC simulator, independently of the optimizer's expressions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Mapping, Sequence
+
+from .errors import InputError
+from .fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
+from .params import PaperParameters
+
+__all__ = [
+    "Task",
+    "PostureCheck",
+    "recheck_posture",
+    "resimulate",
+    "default_fatigue_joints",
+    "CO_FAILING_REL",
+]
+
+#: joints failing within this relative margin of the first are reported as failing together
+CO_FAILING_REL = 1e-4
+_TL_MIN = 1e-12  # smallest target load passed to the exact simulator (an unloaded joint holds forever)
+
+
+def default_fatigue_joints(params: PaperParameters) -> tuple[str, ...]:
+    """The joints with published 3CC parameters in the parameter file (Table 3), in its order."""
+    return tuple(params.fatigue.joints)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One box-carrying task (defaults: the paper's, Sections 4.3.3–4.3.11).
+
+    Attributes:
+        box_mass: box mass, kg.
+        wrist_z, wrist_y: wrist (box) position, forward and up, m.
+        fatigue: joint → {parameter: value} for the joints whose fatigue is
+            modelled (default Table 3: spine, shoulder, elbow, knee, ankle with
+            ``F``, ``R`` in 1/s); the names are the fatigue model's
+            ``joint_parameters``.
+        L_D, L_R: 3CC development and relaxation factors, 1/s.
+        initial_state: (M_R, M_A, M_F) at t = 0 for every fatigue joint.
+        lower_body_reference: joint → reference angle of Eq. 36–38, rad.
+        lower_body_half_range: half width of the Eq. 36–38 ranges, rad.
+        support: (heel z, toe z) of the support segment, m.
+        coupled_failure_tolerance: ε of Eq. 39.
+        fatigue_model: name in :data:`fatigue_posture.fatigue.FATIGUE_MODELS`.
+    """
+
+    box_mass: float
+    wrist_z: float
+    wrist_y: float
+    fatigue: Mapping[str, Mapping[str, float]]
+    L_D: float
+    L_R: float
+    initial_state: tuple[float, float, float]
+    lower_body_reference: Mapping[str, float]
+    lower_body_half_range: float
+    support: tuple[float, float]
+    coupled_failure_tolerance: float
+    fatigue_model: str = DEFAULT_FATIGUE_MODEL
+
+    @classmethod
+    def from_params(cls, params: PaperParameters, **overrides) -> "Task":
+        """The paper's task from the parameter file; keyword overrides replace fields."""
+        t = params.task
+        base = cls(
+            box_mass=t.box_mass,
+            wrist_z=t.wrist_z,
+            wrist_y=t.wrist_y,
+            fatigue={n: {"F": v.F, "R": v.R} for n, v in params.fatigue.joints.items()},
+            L_D=params.fatigue.L_D,
+            L_R=params.fatigue.L_R,
+            initial_state=(t.initial_MR, t.initial_MA, t.initial_MF),
+            lower_body_reference=dict(t.lower_body_reference),
+            lower_body_half_range=t.lower_body_half_range,
+            support=(params.foot.heel_z, params.foot.toe_z),
+            coupled_failure_tolerance=t.coupled_failure_tolerance,
+        )
+        return replace(base, **overrides) if overrides else base
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "Task":
+        """Inverse of :meth:`to_dict` (as stored in a result's ``inputs["task"]``)."""
+        d = dict(data)
+        d["fatigue"] = {k: dict(v) for k, v in d["fatigue"].items()}
+        d["initial_state"] = tuple(d["initial_state"])
+        d["support"] = tuple(d["support"])
+        d["lower_body_reference"] = dict(d["lower_body_reference"])
+        try:
+            return cls(**d)
+        except TypeError as exc:
+            raise InputError(f"not a task: {exc}") from None
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able dict (inverse: :meth:`from_dict`)."""
+        d = asdict(self)
+        d["fatigue"] = {k: dict(v) for k, v in self.fatigue.items()}
+        d["lower_body_reference"] = dict(self.lower_body_reference)
+        d["initial_state"] = list(self.initial_state)
+        d["support"] = list(self.support)
+        return d
+
+    @property
+    def fatigue_joints(self) -> tuple[str, ...]:
+        return tuple(self.fatigue)
+
+    @property
+    def model(self):
+        """The :class:`~fatigue_posture.fatigue.FatigueModel` of this task."""
+        return get_fatigue_model(self.fatigue_model)
+
+    def joint_params(self, joint: str):
+        """Numeric fatigue parameters of ``joint`` (with the shared ``L_D``, ``L_R``)."""
+        if joint not in self.fatigue:
+            raise InputError(f"{joint} is not a fatigue joint of the task; fatigue joints: {', '.join(self.fatigue)}")
+        return self.model.params(joint, self.fatigue[joint], {"L_D": self.L_D, "L_R": self.L_R})
+
+    def validate(self) -> None:
+        """Raise InputError with one line naming the bad field and the valid range."""
+        for name, value in (("box mass", self.box_mass), ("wrist z", self.wrist_z), ("wrist y", self.wrist_y)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise InputError(f"{name} must be a finite number, got {value}")
+        if self.box_mass < 0:
+            raise InputError(f"box mass must be >= 0 kg, got {self.box_mass}")
+        mr, ma, mf = self.initial_state
+        if min(self.initial_state) < 0 or max(self.initial_state) > 1 or abs(mr + ma + mf - 1) > 1e-9:
+            raise InputError(f"initial state (M_R, M_A, M_F) must be in [0, 1] and sum to 1, got {tuple(self.initial_state)}")
+        model = self.model
+        for name, values in self.fatigue.items():
+            missing = [k for k in model.joint_parameters if k not in values]
+            if missing:
+                raise InputError(f"fatigue parameters of {name}: the {model.name} model needs {', '.join(missing)}")
+            for k in model.joint_parameters:
+                v = values[k]
+                if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                    raise InputError(f"fatigue parameter {k} of {name} must be a positive finite rate (1/s), got {v}")
+        if not (self.L_D > 0 and self.L_R > 0):
+            raise InputError(f"L_D and L_R must be > 0 1/s, got {self.L_D}, {self.L_R}")
+        if not self.support[0] < self.support[1]:
+            raise InputError(f"support segment must have heel z < toe z, got {tuple(self.support)}")
+
+    def nlp_values(self, joints: Sequence[str]) -> dict:
+        """The task's values of the NLP parameter blocks (see :mod:`fatigue_posture.optimize.nlp`)."""
+        missing = [j for j in joints if j not in self.fatigue]
+        if missing:
+            raise InputError(f"task has no fatigue parameters for {', '.join(missing)}")
+        values = {
+            "box_mass": self.box_mass,
+            "wrist": (self.wrist_z, self.wrist_y),
+            "L_D": self.L_D,
+            "L_R": self.L_R,
+            "initial_state": tuple(self.initial_state),
+        }
+        for k in self.model.joint_parameters:
+            values[k] = [self.fatigue[j][k] for j in joints]
+        return values
+
+    def is_paper_case(self, params: PaperParameters) -> bool:
+        """True when this is exactly the paper's task (Section 5) for ``params``."""
+        return self == Task.from_params(params)
+
+
+def resimulate(task: Task, joint: str, TL: float):
+    """Exact solution of one joint of ``task`` under the constant load ``TL``.
+
+    Eq. 14 gives TL ≥ 0; an unloaded joint (TL = 0, outside the simulator's
+    (0, 1]) is simulated at TL = 1e-12, which it holds forever; TL > 1 is
+    clipped to 1 (it fails at once either way).
+    """
+    p = task.joint_params(joint)
+    return task.model.simulate_constant_load(min(max(TL, _TL_MIN), 1.0), p, tuple(task.initial_state))
+
+
+@dataclass
+class PostureCheck:
+    """The exact re-check of a held posture (SI units).
+
+    Attributes:
+        statics: the :class:`~fatigue_posture.body.statics.StaticsResult` of the posture.
+        target_load: fatigue joint → TL (Eq. 14).
+        joint_endurance_s: fatigue joint → exact endurance (``inf`` if held forever), s.
+        failure_condition: fatigue joint → RC(T) − TL at ``T`` (exact), when ``T`` was given.
+        endurance_s: min over the fatigue joints, s.
+        failing_joint: the first to fail ("" when every joint holds forever).
+        co_failing_joints: every joint within :data:`CO_FAILING_REL` of the first, first first.
+    """
+
+    statics: object
+    target_load: dict
+    joint_endurance_s: dict
+    failure_condition: dict = field(default_factory=dict)
+    endurance_s: float = math.inf
+    failing_joint: str = ""
+    co_failing_joints: list = field(default_factory=list)
+
+
+def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None, joints: Sequence[str] | None = None, T: float | None = None) -> PostureCheck:
+    """Re-evaluate posture ``q`` for ``task``: statics, Eq. 14, exact simulation of every fatigue joint.
+
+    Args:
+        model, statics: the :class:`~fatigue_posture.body.model.HumanModel` and its statics.
+        task: the task (fatigue parameters, initial state).
+        q: configuration in the project order (m, rad).
+        box_mass: kg (default: the task's).
+        joints: the fatigue joints (default: the task's).
+        T: s; when given (and finite), the failure conditions RC(T) − TL are sampled there.
+    """
+    m = task.box_mass if box_mass is None else float(box_mass)
+    st = statics.evaluate(q, m)
+    lo, hi = model.torque_limits()
+    tl, jt, fc = {}, {}, {}
+    from .fatigue.three_compartment import target_load
+
+    for j in joints or task.fatigue_joints:
+        k = model.index(j)
+        tl[j] = float(target_load(st.torques[j], lo[k], hi[k]))
+        sim = resimulate(task, j, tl[j])
+        jt[j] = sim.endurance_time_s
+        if T is not None and math.isfinite(T):
+            fc[j] = float(sim.sample([T], continue_past_failure=True).RC[0] - tl[j])
+    first = min(jt.values())
+    failing = min(jt, key=jt.get) if math.isfinite(first) else ""
+    co = sorted((j for j, t in jt.items() if t <= first * (1 + CO_FAILING_REL)), key=jt.get) if math.isfinite(first) else []
+    return PostureCheck(statics=st, target_load=tl, joint_endurance_s=jt, failure_condition=fc, endurance_s=first, failing_joint=failing, co_failing_joints=co)

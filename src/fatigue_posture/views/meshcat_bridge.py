@@ -1,0 +1,57 @@
+"""meshcat's ZeroMQ/WebSocket bridge, listening on a chosen host (loopback by default).
+
+meshcat's own ``python -m meshcat.servers.zmqserver`` serves its page on every
+interface (tornado's ``listen(port)``) while it prints ``127.0.0.1``. This
+entry point runs the same bridge with the web server bound to ``--host``
+(default ``127.0.0.1``) and the ZeroMQ command socket always on loopback, so
+nothing but this machine can push scenes. It is started as a subprocess by
+:func:`fatigue_posture.views.server.serve`, and reports its URLs on stdout as
+meshcat's does (``zmq_url=…``, ``web_url=…``) — the protocol the parent reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+
+
+def _bridge_class():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # meshcat imports zmq.eventloop.ioloop
+        from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    class HostBridge(ZMQWebSocketBridge):
+        """The bridge with its web server on ``web_host`` and ZeroMQ on 127.0.0.1."""
+
+        def __init__(self, web_host: str, port: int | None):
+            self.web_host = web_host
+            super().__init__(host="127.0.0.1", port=port)
+            self.web_url = f"http://{web_host}:{self.fileserver_port}/static/"
+
+        def make_app(self):
+            app = super().make_app()
+            listen, host = app.listen, self.web_host
+            app.listen = lambda port, **kw: listen(port, address=host, **kw)
+            return app
+
+    return HostBridge
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="fatigue_posture.views.meshcat_bridge")
+    parser.add_argument("--host", default="127.0.0.1", help="address the web page is served on (default: 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=None, help="web port (default: the first free from 7000)")
+    args = parser.parse_args(argv)
+    bridge = _bridge_class()(args.host, args.port)
+    sys.stdout.write(f"zmq_url={bridge.zmq_url}\nweb_url={bridge.web_url}\n")
+    sys.stdout.flush()
+    try:
+        bridge.run()
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

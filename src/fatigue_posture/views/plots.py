@@ -1,0 +1,315 @@
+"""Figures of a solve result: fatigue histories and the summary (matplotlib, no GUI).
+
+Every function takes a :class:`~fatigue_posture.results.SolveResult` (never
+solver state), returns a matplotlib ``Figure`` and, when given a path,
+writes it (the format follows the suffix: ``.png``, ``.svg``, ``.pdf``).
+Figures have fixed pixel sizes (:data:`~.figure.FIGURE_SIZES_PX`).
+
+* :func:`plot_fatigue`: five panels, one per fatigue joint, of M_R, M_A,
+  M_F, RC = M_A + M_R and TL over [0, T] (the paper's Figs. 4–8), from the
+  exact 3CC simulator (:func:`fatigue_posture.results.fatigue_histories`);
+  the endurance time T is a dashed line, every failing joint (the
+  co-failing set, within 0.01 % of the first) a cross at its failure, the
+  failing joints have red titles. :func:`plot_fatigue_joint` draws one joint.
+* :func:`plot_summary`: endurance (optimizer and re-simulated), failing
+  joint(s), solver status and the whole message, bars of the failure
+  conditions RC(T) − TL per joint (the paper's Table 7 beside ours when the
+  task is the paper's) and of each joint's endurance.
+* :func:`write_plots`: all of them (and the posture figure) into a directory,
+  all or nothing.
+* :func:`plot_compartments`: one constant-load simulation (a
+  :class:`~fatigue_posture.fatigue.exact.Trajectory`; ``fatigue-posture simulate --plot``).
+
+An unsuccessful result (``success`` False) is refused unless
+``allow_failure=True``; its figures are then titled "NOT CONVERGED".
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..params import load_parameters
+from ..results import SolveResult, fatigue_histories
+from ..task import CO_FAILING_REL, Task
+from .figure import (
+    RED,
+    STYLE,
+    check_plottable,
+    fmt_failure_condition,
+    fmt_seconds,
+    new_figure,
+    result_line,
+    save_figure,
+    status_title,
+)
+from .posture_plot import posture_figure
+
+__all__ = ["plot_fatigue", "plot_fatigue_joint", "plot_compartments", "plot_summary", "write_plots", "joint_order"]
+
+
+def _horizon(result: SolveResult) -> float:
+    T = float(result.endurance_time_s)
+    if math.isfinite(T) and T > 0:
+        return T
+    finite = [t for t in result.joint_endurance_s.values() if math.isfinite(t) and t > 0]
+    return 1.1 * max(finite) if finite else 600.0
+
+
+def joint_order(result: SolveResult) -> list[str]:
+    """Fatigue joints, first to fail first (the paper's figure order for its result)."""
+    joints = list(result.target_load)
+    return sorted(joints, key=lambda j: (result.joint_endurance_s.get(j, math.inf), joints.index(j)))
+
+
+def _histories(result: SolveResult, n: int):
+    return fatigue_histories(result, n=n, t_end=_horizon(result))
+
+
+def _curves(ax, tr, tl: float) -> np.ndarray:
+    t = np.asarray(tr.t, float)
+    # TL under M_A: after the first seconds M_A holds TL exactly, so TL is a wide band beneath
+    ax.plot([t[0], t[-1]], [tl, tl], **STYLE["TL"], alpha=0.55, zorder=1)
+    for key in ("MR", "MF", "RC", "MA"):
+        ax.plot(t, np.asarray(getattr(tr, key), float), **STYLE[key], zorder=2)
+    ax.set_xlim(0, t[-1])
+    ax.set_ylim(0, 1.08)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("fraction of maximum torque")
+    ax.grid(alpha=0.3)
+    return t
+
+
+def _finish(fig, path):
+    """Return the figure, written to ``path`` when one is given."""
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def _fatigue_panel(ax, result: SolveResult, joint: str, tr, tl: float, legend: bool) -> None:
+    t = _curves(ax, tr, tl)
+    T = float(result.endurance_time_s)
+    t_end = t[-1]
+    if math.isfinite(T) and T > 0:
+        ax.axvline(T, color="0.4", ls=":", lw=1.4)
+        ax.annotate(f"T = {T:.2f} s", (T, 1.02), xytext=(-4, 0), textcoords="offset points", ha="right", va="bottom", fontsize=9, color="0.3")
+    tj = float(result.joint_endurance_s.get(joint, math.inf))
+    fails = joint == result.failing_joint or joint in result.co_failing_joints
+    if math.isfinite(tj) and (fails or tj <= t_end * (1 + 1e-9)):
+        # a co-failing joint fails within CO_FAILING_REL of T: marked at the edge of the window
+        tj_drawn = min(tj, t_end * (1 + CO_FAILING_REL))
+        ax.plot([tj_drawn], [tl], marker="X", ms=10, color=RED, mec="white", mew=1.0, ls="none", zorder=5, clip_on=False, label="RC = TL (failure)")
+    first = joint == result.failing_joint
+    together = joint in result.co_failing_joints and not first
+    fc = result.failure_condition.get(joint, math.nan)
+    if first:
+        head, color = f"{joint}: fails first at {fmt_seconds(tj)}", RED
+    elif together:
+        head, color = f"{joint}: fails with {result.failing_joint} at {fmt_seconds(tj)}", RED
+    else:
+        head, color = f"{joint}: endurance {fmt_seconds(tj)}", "black"
+    ax.set_title(f"{head}\nTL = {tl:.3f}, RC(T) − TL = {fmt_failure_condition(fc)}", fontsize=10.5, color=color, loc="left")
+    if legend:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+
+
+def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
+    """Five-panel figure of M_R, M_A, M_F, RC and TL over [0, T] (paper Figs. 4–8)."""
+    check_plottable(result, allow_failure)
+    hist = _histories(result, n)
+    joints = joint_order(result)
+    fig = new_figure("fatigue")
+    cols = 2
+    rows = max(1, math.ceil((len(joints) + 1) / cols))
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True).ravel()
+    for ax, joint in zip(axes, joints):
+        _fatigue_panel(ax, result, joint, hist[joint], float(hist[(joint, "TL")]), legend=False)
+    for ax in axes[len(joints) + 1 :]:
+        ax.set_visible(False)
+    key = axes[len(joints)]
+    key.axis("off")
+    handles = [key.plot([], [], **STYLE[k])[0] for k in ("MA", "MR", "MF", "RC", "TL")]
+    handles.append(key.plot([], [], marker="X", ms=10, color=RED, ls="none", label="joint failure: RC = TL")[0])
+    handles.append(key.plot([], [], color="0.4", ls=":", lw=1.4, label="endurance time T")[0])
+    key.legend(handles=handles, loc="upper left", fontsize=10.5, frameon=False)
+    co = [j for j in result.co_failing_joints if j != result.failing_joint]
+    lines = [
+        f"endurance T = {fmt_seconds(result.endurance_time_s)} (optimizer)",
+        f"re-simulated: {fmt_seconds(result.resimulated_endurance_time_s)}",
+        f"first to fail: {result.failing_joint}" + (f"\n  together with {', '.join(co)}" if co else ""),
+        "exact 3CC solution at the held posture",
+    ]
+    key.text(0.0, 0.27, "\n".join(lines), transform=key.transAxes, va="top", fontsize=10.5)
+    title, color = status_title(result, f"Joint fatigue over the hold: {result_line(result)}")
+    fig.suptitle(title, color=color, fontsize=13)
+    for ax in axes[: len(joints)]:
+        ax.xaxis.set_tick_params(labelbottom=True)
+    return _finish(fig, path)
+
+
+def plot_fatigue_joint(result: SolveResult, joint: str, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
+    """M_R, M_A, M_F, RC and TL of one fatigue joint over [0, T] (one of the paper's Figs. 4–8)."""
+    check_plottable(result, allow_failure)
+    if joint not in result.target_load:
+        raise InputError(f"{joint!r} is not a fatigue joint of this result; valid: {', '.join(result.target_load)}")
+    hist = _histories(result, n)
+    fig = new_figure("fatigue_joint")
+    ax = fig.subplots()
+    _fatigue_panel(ax, result, joint, hist[joint], float(hist[(joint, "TL")]), legend=True)
+    title, color = status_title(result, f"{joint} fatigue: {result_line(result)}")
+    fig.suptitle(title, color=color, fontsize=11.5)
+    return _finish(fig, path)
+
+
+def plot_compartments(trajectory, target_load: float, endurance_time_s: float, joint: str, path: str | Path | None = None):
+    """One joint's M_R, M_A, M_F, RC and TL from a :class:`~fatigue_posture.fatigue.Trajectory`.
+
+    For a single constant-load simulation (``fatigue-posture simulate --plot``):
+    the endurance time (RC falls to TL) is marked if it lies in the sampled window.
+    """
+    t = np.asarray(trajectory.t, float)
+    if t.size < 2 or not np.all(np.isfinite(t)):
+        raise InputError("the trajectory needs at least two finite sample times")
+    fig = new_figure("fatigue_joint")
+    ax = fig.subplots()
+    _curves(ax, trajectory, float(target_load))
+    T = float(endurance_time_s)
+    if math.isfinite(T) and T <= t[-1] * (1 + 1e-9):
+        ax.axvline(T, color="0.4", ls=":", lw=1.4, label="endurance time")
+        ax.plot([T], [target_load], marker="X", ms=10, color=RED, mec="white", mew=1.0, ls="none", zorder=5, clip_on=False,
+                label="RC = TL (failure)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+    held = "held forever" if math.isinf(T) else f"endurance {T:.2f} s"
+    ax.set_title(f"{joint}: constant target load TL = {float(target_load):.3f}, {held}", fontsize=11, loc="left")
+    return _finish(fig, path)
+
+
+def _paper_reference(result: SolveResult) -> dict | None:
+    """The paper's Table 7 if the result's task is exactly the paper's (and its formulation's), else None."""
+    p = load_parameters()
+    try:
+        same = result.task.is_paper_case(p)
+    except (InputError, KeyError, TypeError):
+        return None
+    ref = p.paper_results.get("failure_condition") if same else None
+    return dict(ref) if ref else None
+
+
+def plot_summary(result: SolveResult, path: str | Path | None = None, *, allow_failure: bool = False):
+    """Endurance, failing joint(s), solver status, and RC(T) − TL per joint (Table 7 analogue)."""
+    check_plottable(result, allow_failure)
+    fig = new_figure("summary")
+    left, right = fig.subfigures(1, 2, width_ratios=[0.36, 0.64])
+    ax_fc, ax_e = right.subplots(1, 2, width_ratios=[1.25, 1.0])
+    s = result.solver
+    co = [j for j in result.co_failing_joints if j != result.failing_joint]
+    rel = result.relative_resimulation_error
+    task = result_line(result).rsplit(",", 1)[0]
+    lines = [
+        ("result", "converged" if result.success else "NOT CONVERGED"),
+        ("formulation", result.formulation),
+        ("task", task),
+        ("endurance T", f"{fmt_seconds(result.endurance_time_s)} (optimizer)"),
+        ("re-simulated", f"{fmt_seconds(result.resimulated_endurance_time_s)} (exact 3CC)"),
+        ("difference", f"{rel:.1e} relative" if math.isfinite(rel) else "n/a"),
+        ("first to fail", result.failing_joint),
+        ("fails with it", ", ".join(co) if co else "none (within 0.01 %)"),
+        ("ZMP z", f"{result.zmp_z_m:.4f} m"),
+        ("solver", str(s.get("status"))),
+        ("iterations", f"{s.get('iterations')} in {float(s.get('wall_time_s', math.nan)):.3f} s wall time"),
+    ]
+    y = 0.90
+    for k, v in lines:
+        strong = k in ("result", "endurance T", "first to fail")
+        left.text(0.03, y, k, fontsize=10.5, va="top", color="0.4")
+        left.text(0.30, y, v, fontsize=10.5, va="top", color=RED if (k == "result" and not result.success) else "black",
+                  fontweight="bold" if strong else "normal")
+        y -= 0.072
+    # the whole message: a failed run's reason is the point of the figure
+    left.text(0.03, y - 0.02, "\n".join(textwrap.wrap(result.message, 70)), fontsize=8.0, va="top", color="0.3")
+
+    joints = joint_order(result)
+    x = np.arange(len(joints))
+    fc = np.array([result.failure_condition.get(j, math.nan) for j in joints], float)
+    failing = [j == result.failing_joint or j in result.co_failing_joints for j in joints]
+    colors = [RED if f else "#4a78b0" for f in failing]
+    ref = _paper_reference(result)
+    w = 0.38 if ref else 0.7
+    off = w / 2 if ref else 0.0
+    ax_fc.bar(x - off, fc, w, color=colors, label="this result (exact 3CC at T)")
+    for xi, v in zip(x, fc):
+        ax_fc.annotate(fmt_failure_condition(v), (xi - off, max(v, 0.0)), xytext=(0, 3), textcoords="offset points",
+                       ha="center", va="bottom", fontsize=8, rotation=90)
+    values = list(fc)
+    if ref:
+        rv = np.array([ref.get(j, math.nan) for j in joints], float)
+        values += list(rv)
+        ax_fc.bar(x + off, rv, w, fc="none", ec="0.3", hatch="//", label="paper, Table 7")
+    ax_fc.axhline(0, color="black", lw=0.8)
+    ax_fc.set_xticks(x, joints, rotation=30)
+    ax_fc.set_ylabel("RC(T) − TL")
+    ax_fc.set_title("Failure condition at T (Table 7 analogue)\n0 = the joint fails at T", fontsize=10.5)
+    ax_fc.grid(axis="y", alpha=0.3)
+    ax_fc.legend(fontsize=8.5, loc="upper left")
+    top = max(float(np.nanmax(values)) if values else 0.0, 1e-3)
+    bottom = min(float(np.nanmin(values)) if values else 0.0, 0.0)
+    ax_fc.set_ylim(bottom * 1.2 - 0.02 * top, top * 1.45)
+
+    te = np.array([result.joint_endurance_s.get(j, math.inf) for j in joints], float)
+    T = float(result.endurance_time_s)
+    finite = te[np.isfinite(te)]
+    cap = 1.25 * max(float(finite.max()) if finite.size else 0.0, T if math.isfinite(T) else 0.0, 1.0)
+    ax_e.bar(x, np.where(np.isfinite(te), te, cap), 0.7, color=colors)
+    for xi, v in zip(x, te):
+        ax_e.annotate(f"{v:.1f}" if math.isfinite(v) else "∞", (xi, min(v, cap)), xytext=(0, 3), textcoords="offset points",
+                      ha="center", fontsize=8.5)
+    if math.isfinite(T):
+        ax_e.axhline(T, color="0.3", ls=":", lw=1.3, label=f"T = {T:.2f} s")
+        ax_e.legend(fontsize=8.5, loc="upper left")
+    ax_e.set_xticks(x, joints, rotation=30)
+    ax_e.set_ylabel("endurance (s)")
+    ax_e.set_ylim(0, cap * 1.12)
+    ax_e.set_title("Exact endurance of each joint\nat the held posture (s)", fontsize=10.5)
+    ax_e.grid(axis="y", alpha=0.3)
+    title, color = status_title(result, f"Summary: {result_line(result)}")
+    fig.suptitle(title, color=color, fontsize=12.5)
+    return _finish(fig, path)
+
+
+# ------------------------------------------------------------------ all
+def write_plots(result: SolveResult, out_dir: str | Path, *, allow_failure: bool = False, n: int = 600) -> list[Path]:
+    """Write fatigue.png/.svg, fatigue_<joint>.png, posture.png/.svg and summary.png into ``out_dir``.
+
+    All or nothing: the figures are drawn into a temporary directory beside
+    ``out_dir`` and moved in only when every one succeeded. ``out_dir`` is
+    created if missing (with its parents). Returns the written paths in that
+    order. Raises InputError for an unsuccessful result unless
+    ``allow_failure`` (the figures are then titled NOT CONVERGED).
+    """
+    check_plottable(result, allow_failure)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"cannot write plots into {out}: it is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    kw = {"allow_failure": allow_failure}
+    with tempfile.TemporaryDirectory(prefix=".plots.", dir=out) as tmp:
+        t = Path(tmp)
+        fatigue = plot_fatigue(result, None, n=n, **kw)
+        names = [("fatigue.png", fatigue), ("fatigue.svg", fatigue)]
+        names += [(f"fatigue_{j}.png", plot_fatigue_joint(result, j, None, n=n, **kw)) for j in joint_order(result)]
+        posture = posture_figure(result, **kw)
+        names += [("posture.png", posture), ("posture.svg", posture), ("summary.png", plot_summary(result, None, **kw))]
+        for name, fig in names:
+            save_figure(fig, t / name)
+        paths = []
+        for name, _ in names:
+            shutil.move(str(t / name), str(out / name))
+            paths.append(out / name)
+    return paths

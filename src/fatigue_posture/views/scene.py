@@ -1,0 +1,177 @@
+"""One description of what a result's picture contains, shared by the 2D figure and the 3D viewer.
+
+:func:`scene_of` turns a :class:`~fatigue_posture.results.SolveResult` into a
+:class:`Scene`: the body segments between the named points, the head circle
+and the box of the URDF's visuals (the head sphere on the trunk link, the box
+on the ``wrist`` link; without a readable URDF a 0.11 m head 0.691 m up the
+trunk and a 0.30 m × 0.25 m box), the foot support ``[heel, toe]``, the ZMP
+with the vertical ground reaction, the combined centre of mass, the wrist
+target, and the fatigue joints with their target load and whether they fail
+(the co-failing set). Coordinates are the sagittal plane (z forward, y up), m.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..results import SolveResult
+
+__all__ = [
+    "Scene",
+    "SceneJoint",
+    "scene_of",
+    "result_urdf_path",
+    "JOINT_POINT",
+    "SEGMENTS",
+    "DEFAULT_HEAD",
+    "DEFAULT_BOX",
+]
+
+#: Named point at which each fatigue joint sits (the spine joint is at the pelvis).
+JOINT_POINT = {"spine": "pelvis", "shoulder": "shoulder", "elbow": "elbow", "hip": "hip", "knee": "knee", "ankle": "ankle", "mtp": "ball"}
+#: Segments of the stick figure: (from point, to point).
+SEGMENTS = (
+    ("pelvis", "shoulder"),
+    ("shoulder", "elbow"),
+    ("elbow", "wrist"),
+    ("hip", "knee"),
+    ("knee", "ankle"),
+    ("heel", "ankle"),
+    ("ankle", "ball"),
+    ("ball", "toe"),
+)
+DEFAULT_HEAD = (0.11, 0.691)  # radius, distance up the trunk from the pelvis, m
+DEFAULT_BOX = (0.30, 0.25)  # depth (forward), height, m
+
+
+def result_urdf_path(result: SolveResult, urdf: str | Path | None = None) -> Path:
+    """The URDF of a result: ``urdf`` if given, else ``result.inputs["urdf"]``.
+
+    A result written on another machine names a path that may not exist
+    here; if its file name is the bundled model's, the bundled model is used.
+
+    Raises:
+        InputError: ``urdf`` does not exist, or the result's URDF is not here.
+    """
+    from ..body.model import default_urdf_path
+
+    if urdf is not None:
+        path = Path(urdf)
+        if not path.is_file():
+            raise InputError(f"URDF not found: {path}")
+        return path
+    stored = result.inputs.get("urdf") if isinstance(result.inputs, dict) else None
+    if stored and Path(stored).is_file():
+        return Path(stored)
+    bundled = default_urdf_path()
+    if not stored or Path(stored).name == bundled.name:
+        return bundled
+    raise InputError(f"the result's URDF {stored} does not exist; pass the model with urdf=PATH (CLI: --urdf PATH)")
+
+
+@dataclass(frozen=True)
+class SceneJoint:
+    """A fatigue joint in the picture: where it is, its target load, whether it fails (co-failing set)."""
+
+    name: str
+    point: np.ndarray
+    target_load: float
+    fails: bool
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything drawn for a result, in (z, y), m (see the module docstring)."""
+
+    points: dict
+    segments: tuple
+    head_center: np.ndarray
+    head_radius: float
+    box_corners: np.ndarray
+    support: tuple[float, float]
+    zmp_z: float
+    ground_force_y: float
+    com: np.ndarray
+    wrist_target: tuple[float, float] | None
+    box_mass: float | None
+    joints: tuple[SceneJoint, ...] = field(default_factory=tuple)
+    visuals_from_urdf: bool = False
+
+
+def _urdf_visuals(path: Path | None) -> tuple[tuple[float, float], tuple[float, float], bool]:
+    """(head radius, offset), (box depth, height) of the URDF's visuals, or the defaults."""
+    head, box, found = DEFAULT_HEAD, DEFAULT_BOX, False
+    if path is None:
+        return head, box, found
+    try:
+        root = ET.parse(str(path)).getroot()
+        for link in root.iter("link"):
+            for vis in link.iter("visual"):
+                geom = vis.find("geometry")
+                origin = vis.find("origin")
+                xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+                if link.get("name") == "trunk" and geom is not None and geom.find("sphere") is not None:
+                    head = (float(geom.find("sphere").get("radius")), xyz[1])
+                    found = True
+                if link.get("name") == "wrist" and geom is not None and geom.find("box") is not None:
+                    _, sy, sz = (float(v) for v in geom.find("box").get("size").split())
+                    box = (sz, sy)
+                    found = True
+    except (OSError, ET.ParseError, TypeError, ValueError, AttributeError):
+        pass
+    return head, box, found
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.hypot(*v))
+    return v / n if n > 0 else np.array([0.0, 1.0])
+
+
+def scene_of(result: SolveResult) -> Scene:
+    """The :class:`Scene` of a result (module docstring)."""
+    try:
+        urdf = result_urdf_path(result)
+    except InputError:
+        urdf = None
+    (head_r, head_off), (box_d, box_h), found = _urdf_visuals(urdf)
+    pts = {n: np.array([float(p["z"]), float(p["y"])]) for n, p in result.frames.items()}
+    pelvis, shoulder = pts["pelvis"], pts["shoulder"]
+    head_c = pelvis + head_off * _unit(shoulder - pelvis)
+    wrist, elbow = pts["wrist"], pts["elbow"]
+    ey = -_unit(wrist - elbow)  # the wrist link's y axis points back up the forearm
+    ez = np.array([ey[1], -ey[0]])  # its z axis (forward at zero rotation)
+    hz, hy = 0.5 * box_d, 0.5 * box_h
+    box = np.array([wrist + sz * hz * ez + sy * hy * ey for sz, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    task = result.inputs.get("task", {}) if isinstance(result.inputs, dict) else {}
+    task = task if isinstance(task, dict) else {}
+    support = task.get("support") or [pts["heel"][0], pts["toe"][0]]
+    target = None
+    if isinstance(task.get("wrist_z"), (int, float)) and isinstance(task.get("wrist_y"), (int, float)):
+        target = (float(task["wrist_z"]), float(task["wrist_y"]))
+    failing = set(result.co_failing_joints) | ({result.failing_joint} if result.failing_joint else set())
+    joints = tuple(
+        SceneJoint(j, pts[JOINT_POINT.get(j, j)], float(tl), j in failing)
+        for j, tl in result.target_load.items()
+        if JOINT_POINT.get(j, j) in pts
+    )
+    box_mass = task.get("box_mass")
+    return Scene(
+        points=pts,
+        segments=tuple((a, b) for a, b in SEGMENTS if a in pts and b in pts),
+        head_center=head_c,
+        head_radius=head_r,
+        box_corners=box,
+        support=(float(support[0]), float(support[1])),
+        zmp_z=float(result.zmp_z_m),
+        ground_force_y=float(result.ground_reaction.get("fy", 0.0)),
+        com=np.array([float(result.com["z"]), float(result.com["y"])]),
+        wrist_target=target,
+        box_mass=float(box_mass) if isinstance(box_mass, (int, float)) else None,
+        joints=joints,
+        visuals_from_urdf=found,
+    )
