@@ -24,17 +24,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import machine, median_time  # noqa: E402
 
-from fatigue_posture.fatigue import (  # noqa: E402
-    ThreeCompartmentParams,
-    endurance_time,
-    joint_target_load,
-    simulate_constant_load,
-    simulate_time_varying,
-)
+from fatigue_posture.fatigue.exact import endurance_time, simulate_constant_load  # noqa: E402
+from fatigue_posture.fatigue.ode import simulate_time_varying  # noqa: E402
+from fatigue_posture.fatigue.three_compartment import ThreeCompartmentParams, joint_target_load  # noqa: E402
 from fatigue_posture.params import load_parameters  # noqa: E402
-from fatigue_posture.splines import multi_joint_constraint_function  # noqa: E402
+from fatigue_posture.fatigue.splines import multi_joint_constraint_function  # noqa: E402
 
-JOINTS = ("spine", "shoulder", "elbow", "knee", "ankle")
 
 
 def main(argv=None) -> int:
@@ -46,12 +41,13 @@ def main(argv=None) -> int:
     tl = joint_target_load(p.paper_results["torques_N_m"]["elbow"], "elbow", p)
     e = endurance_time(tl, jp)
 
-    jps = [ThreeCompartmentParams.from_parameters(n, p) for n in JOINTS]
+    joints = tuple(p.fatigue.joints)
+    jps = [ThreeCompartmentParams.from_parameters(n, p) for n in joints]
     f = multi_joint_constraint_function(jps, parameters=p)
     m, n = p.discretization.control_points, p.discretization.grid_points
     rng = np.random.default_rng(0)
     P = rng.dirichlet(np.ones(3), size=(m, len(jps)))
-    TL = np.array([[joint_target_load(p.paper_results["torques_N_m"][j], j, p) for j in JOINTS]])
+    TL = np.array([[joint_target_load(p.paper_results["torques_N_m"][j], j, p) for j in joints]])
     args_f = [P[..., 0], P[..., 1], P[..., 2], 15.0, TL]
     PR, PA, PF, T, TLs = (f.sx_in(i) for i in range(f.n_in()))
     x = ca.vertcat(ca.vec(PR), ca.vec(PA), ca.vec(PF), T)

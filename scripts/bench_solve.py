@@ -16,10 +16,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import machine  # noqa: E402
 
-from fatigue_posture.model import load_model  # noqa: E402
-from fatigue_posture.problem import Task, build_problem  # noqa: E402
-from fatigue_posture.solve import initial_guess  # noqa: E402
-from fatigue_posture.statics import build_statics  # noqa: E402
+from fatigue_posture.body.model import load_model  # noqa: E402
+from fatigue_posture.optimize.endurance import build_problem  # noqa: E402
+from fatigue_posture.task import Task  # noqa: E402
+from fatigue_posture.optimize.solve import initial_guess  # noqa: E402
+from fatigue_posture.body.statics import build_statics  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -36,7 +37,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         problem = build_problem(model, statics, formulation)
         build = time.perf_counter() - t0
-        p = task.parameter_vector(problem.fatigue_joints)
+        p = problem.parameters(task)
         lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
         x0 = initial_guess(problem, model, task, start)
         times, iters, T = [], None, None
@@ -48,7 +49,7 @@ def main(argv=None) -> int:
             if not stats["success"]:
                 print(f"{formulation}: solver failed ({stats['return_status']})", file=sys.stderr)
                 return 1
-            iters, T = stats["iter_count"], float(problem.unpack(sol["x"])[1])
+            iters, T = stats["iter_count"], problem.q_and_T(sol["x"])[1]
         med = statistics.median(times)
         print(f"{formulation:<12} {build:>10.3f} {med:>17.4f} {iters:>11d} {T:>8.2f} {paper_cpu / med:>17.0f}×")
     return 0

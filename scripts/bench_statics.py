@@ -14,8 +14,8 @@ import pinocchio as pin
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import machine, median_time  # noqa: E402
 
-from fatigue_posture.model import GLOBAL_JOINTS, load_model  # noqa: E402
-from fatigue_posture.statics import build_statics  # noqa: E402
+from fatigue_posture.body.model import GLOBAL_JOINTS, load_model  # noqa: E402
+from fatigue_posture.body.statics import build_statics  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -20,8 +20,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import machine  # noqa: E402
 
-from fatigue_posture import experiments as ex  # noqa: E402
-from fatigue_posture import sweep as sw  # noqa: E402
+from fatigue_posture.optimize.solve import DEFAULT_STARTS  # noqa: E402
+from fatigue_posture.studies import sweep as sw  # noqa: E402
+from fatigue_posture.studies.load import experiment_from_dict  # noqa: E402
 
 
 def _timed(run):
@@ -40,11 +41,11 @@ def _timed(run):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=40, help="box masses in the sweep (default 40)")
-    parser.add_argument("--starts", type=int, default=ex.DEFAULT_STARTS, help=f"solver starts per case (default {ex.DEFAULT_STARTS})")
+    parser.add_argument("--starts", type=int, default=DEFAULT_STARTS, help=f"solver starts per case (default {DEFAULT_STARTS})")
     parser.add_argument("--workers", type=int, default=2, help="local / Dask worker processes (default 2)")
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask run")
     args = parser.parse_args(argv)
-    exp = ex.experiment_from_dict(
+    exp = experiment_from_dict(
         {"name": "bench", "solver": {"starts": args.starts}, "sweep": {"axes": {"task.box_mass_kg": {"start": 2.0, "stop": 39.0, "num": args.cases}}}}
     )
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))

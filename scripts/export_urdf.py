@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 from fatigue_posture.params import load_parameters
-from fatigue_posture.urdf import write_urdf
+from fatigue_posture.body.urdf import write_urdf
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "models" / "urdf" / "human2d_10dof.urdf"
 

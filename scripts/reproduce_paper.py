@@ -17,11 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fatigue_posture.fatigue import joint_endurance_times
-from fatigue_posture.model import load_model
-from fatigue_posture.problem import Task, build_problem
-from fatigue_posture.solve import solve
-from fatigue_posture.statics import build_statics, feet_on_ground_posture
+from fatigue_posture.fatigue.exact import joint_endurance_times
+from fatigue_posture.body.model import load_model
+from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.task import Task
+from fatigue_posture.optimize.solve import solve
+from fatigue_posture.body.statics import build_statics, feet_on_ground_posture
 
 REFINEMENT = (11, 21, 41, 81)
 

@@ -30,7 +30,7 @@ def statics(model):
 def result(model, statics, params):
     """The paper's case solved with the converged formulation (one start), shared by plot and viewer tests."""
     from fatigue_posture.optimize.endurance import build_problem
-from fatigue_posture.task import Task
+    from fatigue_posture.task import Task
     from fatigue_posture.optimize.solve import solve
 
     r = solve(build_problem(model, statics, "converged"), model, statics, Task.from_params(params))

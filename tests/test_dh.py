@@ -1,4 +1,4 @@
-"""Tests of fatigue_posture.dh: the paper's DH kinematics and recursive Lagrange.
+"""Tests of fatigue_posture.reference (formerly fatigue_posture.dh): the paper's DH kinematics and recursive Lagrange.
 
 1. Unit tests against hand-derived formulas and finite differences.
 2. An independent robot: the UR5 of example-robot-data, modelled by others

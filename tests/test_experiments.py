@@ -2,18 +2,25 @@
 
 import json
 import math
+import os
 import shutil
+import stat
 from pathlib import Path
 
 import pytest
 
-from fatigue_posture import experiments as ex
 from fatigue_posture.body.model import default_urdf_path, load_model
-from fatigue_posture.optimize.endurance import build_problem
-from fatigue_posture.task import Task
-from fatigue_posture.optimize.solve import solve
 from fatigue_posture.body.statics import build_statics
 from fatigue_posture.body.urdf import write_urdf
+from fatigue_posture.cli import main
+from fatigue_posture.io import file_mode, write_json
+from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.optimize.solve import DEFAULT_STARTS, solve
+from fatigue_posture.studies.load import experiment_from_dict, load_experiment
+from fatigue_posture.studies.run import default_out_dir, run_experiment
+from fatigue_posture.studies.spec import case_id, model_source, parameters_for, session_for_spec
+from fatigue_posture.subject import scale_factors, scale_parameters
+from fatigue_posture.task import Task
 
 EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.toml"))
 PAPER_T = 52.29651315504585  # converged formulation, paper's case (tests/test_solve.py)
@@ -27,7 +34,7 @@ def write(tmp_path, text, name="exp.toml"):
 
 def error_of(tmp_path, text) -> str:
     with pytest.raises(ValueError) as info:
-        ex.load_experiment(write(tmp_path, text))
+        load_experiment(write(tmp_path, text))
     msg = str(info.value)
     assert "\n" not in msg, msg
     return msg
@@ -35,7 +42,7 @@ def error_of(tmp_path, text) -> str:
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_every_example_loads(path):
-    exp = ex.load_experiment(path)
+    exp = load_experiment(path)
     assert exp.name and exp.base["solver"]["formulation"] in ("converged", "paper")
 
 
@@ -45,14 +52,14 @@ def test_examples_exist():
 
 
 def test_empty_file_is_the_papers_task(tmp_path, params):
-    exp = ex.load_experiment(write(tmp_path, ""))
+    exp = load_experiment(write(tmp_path, ""))
     assert exp.name == "exp"
     assert exp.task() == Task.from_params(params)
     assert exp.sweep is None and exp.uncertainty is None and exp.max_load is None
 
 
 def test_reference_example_equals_defaults(params):
-    exp = ex.load_experiment(next(p for p in EXAMPLES if p.name == "reference.toml"))
+    exp = load_experiment(next(p for p in EXAMPLES if p.name == "reference.toml"))
     assert exp.task() == Task.from_params(params)
 
 
@@ -108,28 +115,30 @@ def test_wrong_types_and_values_are_named(tmp_path, text, names):
 
 def test_missing_file_is_one_line(tmp_path):
     with pytest.raises(ValueError, match="experiment file not found"):
-        ex.load_experiment(tmp_path / "nope.toml")
+        load_experiment(tmp_path / "nope.toml")
 
 
 def test_fatigue_joints_hip_added_and_modelled_subset(tmp_path):
-    exp = ex.load_experiment(write(tmp_path, "[fatigue.joints.hip]\nF_per_s = 0.01\nR_per_s = 0.001\n"))
+    exp = load_experiment(write(tmp_path, "[fatigue.joints.hip]\nF_per_s = 0.01\nR_per_s = 0.001\n"))
     assert list(exp.base["fatigue"]["joints"]) == ["spine", "shoulder", "elbow", "knee", "ankle", "hip"]
-    assert exp.task().fatigue["hip"] == (0.01, 0.001)
-    exp = ex.load_experiment(write(tmp_path, "[fatigue]\nmodelled = ['elbow', 'shoulder']\n[fatigue.joints.elbow]\nF_per_s = 0.02\n"))
-    assert exp.task().fatigue == {"elbow": (0.02, 0.00094), "shoulder": (0.0182, 0.00168)}
+    assert exp.task().fatigue["hip"] == {"F": 0.01, "R": 0.001}
+    exp = load_experiment(write(tmp_path, "[fatigue]\nmodelled = ['elbow', 'shoulder']\n[fatigue.joints.elbow]\nF_per_s = 0.02\n"))
+    assert exp.task().fatigue == {"elbow": {"F": 0.02, "R": 0.00094}, "shoulder": {"F": 0.0182, "R": 0.00168}}
 
 
 def test_relative_urdf_path_and_content_hashed_ids(tmp_path):
     sub = tmp_path / "models"
     sub.mkdir()
     shutil.copy(default_urdf_path(), sub / "copy.urdf")
-    exp = ex.load_experiment(write(tmp_path, "[model]\nurdf = 'models/copy.urdf'\n"))
+    exp = load_experiment(write(tmp_path, "[model]\nurdf = 'models/copy.urdf'\n"))
     assert exp.base["model"]["urdf"] == str((sub / "copy.urdf").resolve())
-    default = ex.experiment_from_dict({"model": {"urdf": str(default_urdf_path())}})
-    assert ex.case_id(exp.base) == ex.case_id(default.base)  # same content, other path: same case
-    assert ex.case_id(exp.base) != ex.case_id(exp.case_spec({"task.box_mass_kg": 10.0}))
-    model = ex.model_for(exp.base)
-    assert model.urdf_path == (sub / "copy.urdf").resolve()
+    default = experiment_from_dict({"model": {"urdf": str(default_urdf_path())}})
+    assert case_id(exp.base) == case_id(default.base)  # same content, other path: same case
+    assert case_id(exp.base) != case_id(exp.case_spec({"task.box_mass_kg": 10.0}))
+    urdf, params = model_source(exp.base)
+    assert urdf == (sub / "copy.urdf").resolve() and params is not None
+    assert session_for_spec(exp.base).model.urdf_path == (sub / "copy.urdf").resolve()
+    assert model_source(default.base)[0] == default_urdf_path().resolve()
 
 
 def test_subject_with_custom_urdf_is_rejected(tmp_path):
@@ -139,7 +148,7 @@ def test_subject_with_custom_urdf_is_rejected(tmp_path):
 
 
 def test_apply_overrides_checks_paths_and_types():
-    exp = ex.experiment_from_dict({})
+    exp = experiment_from_dict({})
     spec = exp.case_spec({"task.box_mass_kg": 10, "fatigue.joints.elbow.F_per_s": 0.02})
     assert spec["task"]["box_mass_kg"] == 10.0 and spec["fatigue"]["joints"]["elbow"]["F_per_s"] == 0.02
     assert exp.base["task"]["box_mass_kg"] == 25.5  # the base is not modified
@@ -151,7 +160,7 @@ def test_apply_overrides_checks_paths_and_types():
 
 # --------------------------------------------------------------------------- scaling
 def test_scale_parameters_rule(params):
-    sp = ex.scale_parameters(params, stature_m=1.90, body_mass_kg=100.0)
+    sp = scale_parameters(params, stature_m=1.90, body_mass_kg=100.0)
     s_l, s_m = 1.90 / params.stature, 100.0 / params.segment_mass_total
     assert sp.stature == pytest.approx(1.90, rel=1e-15)
     assert sp.segment_mass_total == pytest.approx(100.0, rel=1e-12)
@@ -167,15 +176,15 @@ def test_scale_parameters_rule(params):
         factor = 1.0 if old.name.startswith("global") else s_m * s_l
         assert new.torque_upper == pytest.approx(old.torque_upper * factor, rel=1e-15)
     assert sp.foot.ball_z == pytest.approx(params.foot.ball_z * s_l) and sp.foot.heel_z == pytest.approx(params.foot.heel_z * s_l)
-    weak = ex.scale_parameters(params, 1.90, 100.0, strength_scaling="none")
+    weak = scale_parameters(params, 1.90, 100.0, strength_scaling="none")
     assert [j.torque_upper for j in weak.joints] == [j.torque_upper for j in params.joints]
-    assert ex.scale_parameters(params) is params
+    assert scale_parameters(params) is params
     with pytest.raises(ValueError, match="strength_scaling"):
-        ex.scale_parameters(params, 1.8, 80.0, strength_scaling="cube")
+        scale_parameters(params, 1.8, 80.0, strength_scaling="cube")
 
 
 def test_scaled_urdf_exports_and_loads(params, tmp_path):
-    sp = ex.scale_parameters(params, stature_m=1.60, body_mass_kg=60.0)
+    sp = scale_parameters(params, stature_m=1.60, body_mass_kg=60.0)
     path = write_urdf(tmp_path / "subject.urdf", sp)
     model = load_model(path, sp)
     assert model.body_mass == pytest.approx(60.0, rel=1e-9)
@@ -189,8 +198,8 @@ def test_scaled_urdf_exports_and_loads(params, tmp_path):
 
 def test_similar_subject_has_the_same_endurance(params, tmp_path):
     """Scaled subject, box mass × s_M at wrist × s_L: identical target loads, so identical T."""
-    sp = ex.scale_parameters(params, stature_m=1.90, body_mass_kg=100.0)
-    f = ex.scale_factors(params, 1.90, 100.0)
+    sp = scale_parameters(params, stature_m=1.90, body_mass_kg=100.0)
+    f = scale_factors(params, 1.90, 100.0)
     model = load_model(write_urdf(tmp_path / "s.urdf", sp), sp)
     statics = build_statics(model)
     task = Task.from_params(sp, box_mass=25.5 * f["mass"], wrist_z=0.4 * f["length"], wrist_y=1.05 * f["length"])
@@ -203,57 +212,67 @@ def test_similar_subject_has_the_same_endurance(params, tmp_path):
 def test_run_experiment_scaled_subject(tmp_path):
     path = write(tmp_path, 'name = "tall"\n[subject]\nstature_m = 1.85\nbody_mass_kg = 95.0\n[task]\nbox_mass_kg = 20.0\n')
     out = tmp_path / "out"
-    outcome = ex.run_experiment(ex.load_experiment(path), out, progress=False)
+    outcome = run_experiment(load_experiment(path), out, progress=False)
     assert outcome.ok
     for name in ("experiment.json", "result.json", "summary.json", "subject.urdf", "subject_parameters.json"):
         assert (out / name).is_file(), name
     sub = json.loads((out / "subject_parameters.json").read_text())
     assert sub["factors"]["length"] == pytest.approx(1.85 / 1.763)
-    model = load_model(out / "subject.urdf", ex.parameters_for(ex.load_experiment(path).base))
+    model = load_model(out / "subject.urdf", parameters_for(load_experiment(path).base))
     assert model.body_mass == pytest.approx(95.0, rel=1e-9)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["base_case"]["success"] and summary["base_case"]["endurance_time_s"] > 0
 
 
+def run_cli(path, out, *options) -> int:
+    """``fatigue-posture run PATH --out OUT [options]`` in this process; returns the exit code."""
+    return main(["run", str(path), "--out", str(out), *map(str, options)])
+
+
 def test_run_experiment_cli_exit_codes(tmp_path, capsys):
     good = write(tmp_path, "[task]\nbox_mass_kg = 15.0\n", "good.toml")
-    assert ex.run_experiment_cli(good, tmp_path / "g", progress=False) == 0
+    assert run_cli(good, tmp_path / "g") == 0
     out = capsys.readouterr()
-    assert "base case: converged" in out.out and "wrote" in out.out
+    assert "base case: converged" in out.out and "wrote" in out.err  # results on stdout, logs on stderr
+    assert "wrote" not in out.out
     heavy = write(tmp_path, "[task]\nbox_mass_kg = 60.0\n", "heavy.toml")
-    assert ex.run_experiment_cli(heavy, tmp_path / "h", progress=False) == 1
+    assert run_cli(heavy, tmp_path / "h", "--quiet") == 1
     assert "too heavy" in capsys.readouterr().out  # the reason; "no feasible posture found" by local solves
     bad = write(tmp_path, "[task]\nbox_mass = 1\n", "bad.toml")
-    assert ex.run_experiment_cli(bad, tmp_path / "b", progress=False) == 2
+    assert run_cli(bad, tmp_path / "b", "--quiet") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "task.box_mass" in err[0] and "valid keys" in err[0]
-    assert ex.run_experiment_cli(tmp_path / "missing.toml", tmp_path / "m", progress=False) == 2
+    assert run_cli(tmp_path / "missing.toml", tmp_path / "m", "--quiet") == 2
 
 
 def test_default_solver_starts_is_four():
-    exp = ex.experiment_from_dict({})
-    assert exp.base["solver"]["starts"] == ex.DEFAULT_STARTS == 4  # as `fatigue-posture solve --starts`
-    assert ex.experiment_from_dict({"solver": {"starts": 1}}).base["solver"]["starts"] == 1
+    exp = experiment_from_dict({})
+    assert exp.base["solver"]["starts"] == DEFAULT_STARTS == 4  # as `fatigue-posture solve --starts`
+    assert experiment_from_dict({"solver": {"starts": 1}}).base["solver"]["starts"] == 1
 
 
 @pytest.mark.parametrize("examples_with_solver", ["box_mass_sweep.toml", "reach_map.toml", "uncertainty.toml", "scaled_subject_with_hip.toml", "reference.toml"])
 def test_examples_use_four_starts(examples_with_solver):
     path = next(p for p in EXAMPLES if p.name == examples_with_solver)
-    assert ex.load_experiment(path).base["solver"]["starts"] == 4
+    assert load_experiment(path).base["solver"]["starts"] == 4
     assert "best of 4" in path.read_text() or "best of these local solves" in path.read_text()
 
 
 def test_write_json_leaves_nothing_when_the_write_fails(tmp_path, monkeypatch):
     target = tmp_path / "summary.json"
-    assert ex._write_json(target, {"a": 1}) == target and json.loads(target.read_text()) == {"a": 1}
+    assert write_json(target, {"a": 1}) == target and json.loads(target.read_text()) == {"a": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+    # ordinary permissions (0666 minus the umask, as open() gives), not a temporary file's 0600
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~umask == file_mode()
 
     def broken_replace(self, other):
         raise OSError("rename failed")
 
     monkeypatch.setattr(Path, "replace", broken_replace)
     with pytest.raises(OSError, match="rename failed"):
-        ex._write_json(tmp_path / "new.json", {"b": 2})
+        write_json(tmp_path / "new.json", {"b": 2})
     monkeypatch.undo()
     original_write = Path.write_text
 
@@ -263,13 +282,22 @@ def test_write_json_leaves_nothing_when_the_write_fails(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Path, "write_text", partial_write)
     with pytest.raises(OSError, match="disk full"):
-        ex._write_json(tmp_path / "other.json", {"c": 3})
+        write_json(tmp_path / "other.json", {"c": 3})
     monkeypatch.undo()
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]  # no target, no .NAME.tmp
 
 
 def _must_not_solve(*args, **kwargs):
     raise AssertionError("the base case was solved before the scheduler was checked")
+
+
+def _forbid_solving(monkeypatch):
+    """Any solve of the run (base case, sweep cases in this process) fails the test."""
+    import fatigue_posture.studies.run
+    import fatigue_posture.studies.sweep
+
+    monkeypatch.setattr(fatigue_posture.studies.run, "solve", _must_not_solve)
+    monkeypatch.setattr(fatigue_posture.studies.sweep, "solve", _must_not_solve)
 
 
 @pytest.mark.parametrize(
@@ -284,13 +312,11 @@ def test_run_with_a_bad_scheduler_fails_fast_and_writes_nothing(tmp_path, capsys
     pytest.importorskip("distributed")
     import time
 
-    import fatigue_posture.solve
-
-    monkeypatch.setattr(fatigue_posture.solve, "solve", _must_not_solve)
+    _forbid_solving(monkeypatch)
     path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0]\n")
     out = tmp_path / "out"
     t0 = time.perf_counter()
-    assert ex.run_experiment_cli(path, out, progress=False, scheduler=address) == 2
+    assert run_cli(path, out, "--quiet", "--scheduler", address) == 2
     assert time.perf_counter() - t0 < 10.0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and phrase in err[0] and "Traceback" not in err[0], err
@@ -299,11 +325,9 @@ def test_run_with_a_bad_scheduler_fails_fast_and_writes_nothing(tmp_path, capsys
 
 def test_run_checks_the_files_scheduler_before_solving(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
-    import fatigue_posture.solve
-
-    monkeypatch.setattr(fatigue_posture.solve, "solve", _must_not_solve)
+    _forbid_solving(monkeypatch)
     path = write(tmp_path, '[sweep]\nscheduler = "tcp://127.0.0.1:1"\n[sweep.axes]\ntask.box_mass_kg = [10.0]\n')
-    assert ex.run_experiment_cli(path, tmp_path / "out", progress=False) == 2
+    assert run_cli(path, tmp_path / "out", "--quiet") == 2
     assert "cannot connect" in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
@@ -311,7 +335,7 @@ def test_run_on_a_dask_scheduler_address(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0]\n[uncertainty]\nsamples = 2\n")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
-        assert ex.run_experiment_cli(path, tmp_path / "out", progress=False, plots=False, scheduler=cluster.scheduler_address) == 0
+        assert run_cli(path, tmp_path / "out", "--quiet", "--no-plots", "--scheduler", cluster.scheduler_address) == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["sweep"]["executor"] == "dask" and summary["sweep"]["succeeded"] == 2
     assert summary["uncertainty"]["succeeded"] == 2 and summary["uncertainty"]["starts"] == 4
@@ -326,11 +350,11 @@ def _die(case, save_dir=None):
 
 
 def test_run_turns_a_broken_worker_pool_into_one_line(tmp_path, capsys, monkeypatch):
-    from fatigue_posture import sweep as sw
+    from fatigue_posture.studies import sweep as sw
 
     monkeypatch.setattr(sw, "execute_case", _die)  # pickled by reference: the spawned workers import it from here
     path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0, 30.0]\n")
-    assert ex.run_experiment_cli(path, tmp_path / "out", progress=False, workers=2) == 1
+    assert run_cli(path, tmp_path / "out", "--quiet", "--workers", 2) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "worker process died" in err[0] and "run again to resume" in err[0], err
     assert (tmp_path / "out" / "sweep.csv").read_text().count("\n") == 1  # the header only: no case recorded as done
@@ -338,12 +362,12 @@ def test_run_turns_a_broken_worker_pool_into_one_line(tmp_path, capsys, monkeypa
 
 def test_default_out_dir(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert ex.default_out_dir("some/dir/study.toml") == tmp_path / "results" / "study"
+    assert default_out_dir("some/dir/study.toml") == tmp_path / "results" / "study"
 
 
 def test_task_from_spec_support_follows_the_subject(params):
-    exp = ex.experiment_from_dict({"subject": {"stature_m": 2 * params.stature}})
+    exp = experiment_from_dict({"subject": {"stature_m": 2 * params.stature}})
     assert exp.task().support == pytest.approx((2 * params.foot.heel_z, 2 * params.foot.toe_z))
-    exp = ex.experiment_from_dict({"subject": {"stature_m": 2 * params.stature}, "task": {"support_heel_z_m": -0.01, "support_toe_z_m": 0.1}})
+    exp = experiment_from_dict({"subject": {"stature_m": 2 * params.stature}, "task": {"support_heel_z_m": -0.01, "support_toe_z_m": 0.1}})
     assert exp.task().support == (-0.01, 0.1)
     assert math.isclose(exp.task().lower_body_half_range, math.radians(15.0))

@@ -17,22 +17,20 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from fatigue_posture.params import load_parameters
-from fatigue_posture.fatigue import (
+from fatigue_posture.errors import InputError
+from fatigue_posture.fatigue.affine import brent_root
+from fatigue_posture.fatigue.exact import endurance_time, joint_endurance_times, simulate_constant_load
+from fatigue_posture.fatigue.ode import simulate_time_varying
+from fatigue_posture.fatigue.three_compartment import (
     Regime,
     ThreeCompartmentParams,
     activation_drive,
-    activation_drive_casadi,
     derivatives,
-    endurance_time,
     infinite_endurance_threshold,
     initial_state,
-    joint_endurance_times,
     joint_target_load,
-    simulate_constant_load,
-    simulate_time_varying,
     steady_state,
     target_load,
-    target_load_casadi,
 )
 
 FATIGUE_JOINTS = tuple(load_parameters().fatigue.joints)  # Table 3 joints, from the parameter file
@@ -145,7 +143,7 @@ def test_target_load_eq14_branches(params):
     assert np.all(tl >= 0.0)
     np.testing.assert_allclose(tl, np.where(taus >= 0, taus / j.torque_upper, taus / j.torque_lower))
     x = ca.SX.sym("tau")
-    f = ca.Function("tl", [x], [target_load_casadi(x, j.torque_lower, j.torque_upper)])
+    f = ca.Function("tl", [x], [target_load(x, j.torque_lower, j.torque_upper)])
     for t in taus:
         assert float(f(t)) == pytest.approx(target_load(t, j.torque_lower, j.torque_upper))
     assert float(ca.Function("g", [x], [joint_target_load(x, "elbow", params)])(-95.0)) == pytest.approx(
@@ -183,7 +181,7 @@ def test_params_errors(params):
     assert "spine" in str(exc.value) and "ankle" in str(exc.value)
     with pytest.raises(ValueError):
         ThreeCompartmentParams.from_parameters("hip", params, F=0.01)
-    with pytest.raises(KeyError, match="unknown joint 'wrist'.*spine"):
+    with pytest.raises(InputError, match="unknown joint 'wrist'.*spine"):
         ThreeCompartmentParams.from_parameters("wrist", params)
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="F must be"):
@@ -237,7 +235,7 @@ def test_drive_matches_paper_and_casadi(p, s, tl):
     ref = drive_reference(mr, ma, tl, p)
     assert activation_drive(mr, ma, tl, p) == pytest.approx(ref, abs=1e-15)
     x = ca.SX.sym("x", 3)
-    f = ca.Function("c", [x], [activation_drive_casadi(x[0], x[1], x[2], p)])
+    f = ca.Function("c", [x], [activation_drive(x[0], x[1], x[2], p)])
     assert float(f([mr, ma, tl])) == pytest.approx(ref, abs=1e-15)
 
 
@@ -522,3 +520,88 @@ def test_smoothing_effect_on_endurance(table6):
         r = simulate_time_varying(lambda t: tl, p, t_end=2 * e, smoothing=eps)
         rel.append(abs(r.endurance_time_s - e) / e)
     assert rel[0] < 2e-3 and rel[1] < 2e-5 and rel[1] < rel[0] / 30
+
+
+# --- root search ----------------------------------------------------------------------
+
+
+def _seeded_root_problems(seed, n=12):
+    """``(f, a, b, root)``: monotone functions with one known root ``r`` in a random bracket."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        a = rng.uniform(-50.0, 10.0)
+        b = a + rng.uniform(1e-3, 80.0)
+        r = rng.uniform(a, b)
+        s = 10.0 ** rng.uniform(-2.0, 2.0)
+        c = rng.uniform(0.1, 3.0)
+        kind = i % 6
+        if kind == 0:  # nearly linear, with a curved part
+            f = lambda x, r=r, s=s, c=c: s * (x - r) + c * ((x - r) ** 3)
+        elif kind == 1:  # exponential on one side, flat on the other
+            f = lambda x, r=r, s=s: math.expm1(min(s * (x - r), 700.0))
+        elif kind == 2:  # saturating
+            f = lambda x, r=r, s=s: math.tanh(s * (x - r))
+        elif kind == 3:  # triple root (flat at the root)
+            f = lambda x, r=r, s=s: s * (x - r) ** 3
+        elif kind == 4:  # decreasing, oscillating derivative
+            f = lambda x, r=r, c=c: -(x - r) - 0.5 * (math.sin(c * x) - math.sin(c * r)) / c
+        else:  # like the 3CC switching functions: constant plus two exponential modes
+            f = lambda x, r=r, s=s, c=c: (math.exp(-s * 0.01 * (x - a)) - math.exp(-s * 0.01 * (r - a))) + c * (
+                math.exp(-0.2 * (x - a)) - math.exp(-0.2 * (r - a))
+            )
+        out.append((f, a, b, r))
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_brent_root_is_scipy_brentq(seed):
+    """Our Brent (fatigue.affine.brent_root) is SciPy's brentq algorithm: the same roots, to ~1e-12."""
+    for f, a, b, r in _seeded_root_problems(seed):
+        assert f(a) * f(b) <= 0.0
+        for xtol, rtol in ((1e-13, 1e-15), (2e-12, 4 * np.finfo(float).eps), (1e-6, 1e-15)):
+            ours = brent_root(f, a, b, xtol=xtol, rtol=rtol)
+            ref = brentq(f, a, b, xtol=xtol, rtol=rtol, maxiter=500)
+            assert ours == pytest.approx(ref, rel=0, abs=1e-12 + 1e-15 * abs(ref)), (seed, a, b, xtol)
+            # and both are at the root we planted (within the requested tolerance)
+            assert abs(ours - r) <= 2 * (xtol + rtol * abs(r)) + 1e-14, (seed, a, b, r, xtol)
+        assert brent_root(f, b, a) == pytest.approx(brentq(f, b, a, xtol=1e-13, rtol=1e-15, maxiter=500), abs=1e-12)
+
+
+def test_brent_root_endpoints_and_errors():
+    assert brent_root(lambda x: x - 1.0, 1.0, 3.0) == 1.0 == brentq(lambda x: x - 1.0, 1.0, 3.0)
+    assert brent_root(lambda x: x - 3.0, 1.0, 3.0) == 3.0 == brentq(lambda x: x - 3.0, 1.0, 3.0)
+    assert brent_root(lambda x: x * x - 2.0, 0.0, 2.0) == pytest.approx(math.sqrt(2.0), abs=1e-13)
+    with pytest.raises(ValueError, match="opposite signs"):
+        brent_root(lambda x: x * x + 1.0, -1.0, 1.0)
+    with pytest.raises(ValueError):  # SciPy refuses the same bracket
+        brentq(lambda x: x * x + 1.0, -1.0, 1.0)
+    with pytest.raises(RuntimeError):
+        brent_root(lambda x: math.atan(x - 0.3), -1e6, 1e6, maxiter=3)
+
+
+# --- the model registry -------------------------------------------------------------------
+
+
+def test_registry_3cc_is_this_model(table6, params):
+    from fatigue_posture.errors import InputError
+    from fatigue_posture.fatigue import FATIGUE_MODELS, FatigueModel, get_fatigue_model
+    from fatigue_posture.fatigue.three_compartment import failure_margin
+
+    assert set(FATIGUE_MODELS) == {"3cc"}
+    fm = get_fatigue_model("3cc")
+    assert isinstance(fm, FatigueModel) and fm.joint_parameters == ("F", "R") and fm.shared_parameters == ("L_D", "L_R")
+    with pytest.raises(InputError, match="unknown fatigue model 'xyz'; valid: 3cc"):
+        get_fatigue_model("xyz")
+    p, tl = table6["elbow"]
+    shared = {"L_D": p.L_D, "L_R": p.L_R}
+    assert fm.params("elbow", {"F": p.F, "R": p.R}, shared) == p
+    assert fm.endurance_limit(p) == infinite_endurance_threshold(p)
+    assert fm.simulate_constant_load(tl, p, (0.0, 1.0, 0.0)).endurance_time_s == endurance_time(tl, p)
+    # symbolic parameters (as the optimizer builds them) give the same margin as the numbers
+    s = ca.SX.sym("s", 4)
+    sym = fm.params("elbow", {"F": s[0], "R": s[1]}, {"L_D": s[2], "L_R": s[3]})
+    f = ca.Function("m", [s], [fm.failure_margin(10.0, tl, sym, (0.0, 1.0, 0.0))])
+    assert float(f([p.F, p.R, p.L_D, p.L_R])) == pytest.approx(float(failure_margin(10.0, tl, p, (0.0, 1.0, 0.0))), abs=1e-14)
+    e = endurance_time(tl, p)
+    assert abs(float(failure_margin(e, tl, p, (0.0, 1.0, 0.0)))) < 1e-9  # the margin vanishes at the exact endurance

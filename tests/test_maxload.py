@@ -1,4 +1,4 @@
-"""Maximum acceptable load: exact NLP vs bisection with solve(), re-simulation holds, CLI."""
+"""Maximum acceptable load: exact NLP vs bisection with solve(), re-simulation holds, CLI (``fatigue-posture max-load``)."""
 
 import json
 import math
@@ -6,18 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from fatigue_posture import experiments as ex
-from fatigue_posture.maxload import (
-    build_max_load_problem,
-    max_load,
-    max_load_bisection,
-    max_load_cli,
-    max_load_curve,
-)
+from fatigue_posture.cli import main
 from fatigue_posture.optimize.endurance import build_problem
-from fatigue_posture.task import Task
+from fatigue_posture.optimize.maxload import build_max_load_problem, max_load, max_load_bisection, max_load_curve
 from fatigue_posture.optimize.solve import solve
-from fatigue_posture.task import resimulate
+from fatigue_posture.studies.load import experiment_from_dict
+from fatigue_posture.studies.run import run_experiment
+from fatigue_posture.task import Task, resimulate
 
 PAPER_T = 52.29651315504585  # the paper's case (25.5 kg), converged formulation
 
@@ -107,14 +102,15 @@ def test_bad_required_time(model, statics, mlp):
 def test_max_load_cli(tmp_path, capsys):
     path = tmp_path / "ml.json"
     png = tmp_path / "ml.png"
-    assert max_load_cli([60.0], wrist=(0.4, 1.05), json_path=path, plot_path=png) == 0
+    assert main(["max-load", "--endurance", "60", "--wrist", "0.4", "1.05", "--json", str(path), "--plot", str(png)]) == 0
     out = capsys.readouterr().out
-    assert "T = 60 s" in out and "max load" in out and "posture (rad)" in out
+    # the posture line is printed in degrees by the new CLI (was "posture (rad)" in the old max_load_cli)
+    assert "T = 60 s" in out and "max load" in out and "posture (deg)" in out
     data = json.loads(path.read_text())
     assert data[0]["success"] and data[0]["required_endurance_s"] == 60.0
     assert png.stat().st_size > 1000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ml.json", "ml.png"]  # no temp files left
-    assert max_load_cli(-1.0) == 2
+    assert main(["max-load", "--endurance", "-1"]) == 2
     assert "positive" in capsys.readouterr().err
 
 
@@ -123,20 +119,22 @@ def _never(*args, **kw):
 
 
 @pytest.mark.parametrize(
-    "kw, phrase",
+    "options, phrase",
     [
-        ({"json_path": "MISSING/sub/ml.json"}, "--json"),
-        ({"plot_path": "MISSING/ml.png"}, "--plot"),
-        ({"plot_path": "ml.unknown"}, "unknown image type"),
-        ({"json_path": "."}, "is a directory"),
+        (["--json", "MISSING/sub/ml.json"], "--json"),
+        (["--plot", "MISSING/ml.png"], "--plot"),
+        (["--plot", "ml.unknown"], "unknown image type"),
+        (["--json", "."], "is a directory"),
     ],
 )
-def test_max_load_cli_checks_output_paths_before_computing(tmp_path, capsys, monkeypatch, kw, phrase):
-    import fatigue_posture.maxload as ml
+def test_max_load_cli_checks_output_paths_before_computing(tmp_path, capsys, monkeypatch, options, phrase):
+    import fatigue_posture.optimize.maxload as ml
+    import fatigue_posture.optimize.session as session
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(ml, "max_load_curve", _never)
-    assert max_load_cli([60.0], **kw) == 2
+    monkeypatch.setattr(session, "session_for", _never)  # not even the model is built
+    assert main(["max-load", "--endurance", "60", *options]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and phrase in err[0] and err[0].startswith("fatigue-posture: error:")
     assert list(tmp_path.iterdir()) == []  # no directory created, nothing written
@@ -150,37 +148,38 @@ def answer_and_failure(at_60, model, statics, mlp):
 
 
 def test_max_load_cli_without_an_answer_writes_nothing(tmp_path, capsys, monkeypatch, answer_and_failure):
-    import fatigue_posture.maxload as ml
+    import fatigue_posture.optimize.maxload as ml
 
     good, bad = answer_and_failure
     monkeypatch.setattr(ml, "max_load_curve", lambda *a, **k: [good, bad])
     json_path, png = tmp_path / "ml.json", tmp_path / "ml.png"
-    assert max_load_cli([60.0, 30.0], json_path=json_path, plot_path=png) == 1
+    assert main(["max-load", "--endurance", "60", "30", "--json", str(json_path), "--plot", str(png)]) == 1
     cap = capsys.readouterr()
     reasons = [line for line in cap.err.splitlines() if "no answer" in line]
     assert len(reasons) == 1 and "T = 30 s" in reasons[0] and bad.message in reasons[0]  # one line per required time
     assert "T = 60 s" in cap.out and "T = 30 s" not in cap.out
     assert list(tmp_path.iterdir()) == []
     # the caller asked to keep failures: both results in the JSON (success flags), the answers in the plot; still exit 1
-    assert max_load_cli([60.0, 30.0], json_path=json_path, plot_path=png, keep_failures=True) == 1
+    args = ["max-load", "--endurance", "60", "30", "--json", str(json_path), "--plot", str(png), "--keep-failures"]
+    assert main(args) == 1
     data = json.loads(json_path.read_text())
     assert [r["success"] for r in data] == [True, False] and png.is_file()
     capsys.readouterr()
     # the real run, out of reach: the reason per required time on stderr, nothing written
     monkeypatch.undo()
-    assert max_load_cli([30.0, 60.0], wrist=(3.0, 1.0), json_path=tmp_path / "far.json") == 1
+    assert main(["max-load", "--endurance", "30", "60", "--wrist", "3.0", "1.0", "--json", str(tmp_path / "far.json")]) == 1
     err = [line for line in capsys.readouterr().err.splitlines() if "no answer" in line]
     assert len(err) == 2 and all("no feasible posture" in line for line in err)
     assert not (tmp_path / "far.json").exists()
 
 
 def test_experiment_max_load_table(tmp_path):
-    exp = ex.experiment_from_dict({"max_load": {"endurance_s": 60}})
+    exp = experiment_from_dict({"max_load": {"endurance_s": 60}})
     assert exp.max_load == {"endurance_s": [60.0], "bisection_check": False, "starts": 1}
     with pytest.raises(ValueError, match=r"max_load.endurance_s\[1\]: must be a number > 0"):
-        ex.experiment_from_dict({"max_load": {"endurance_s": [60, -1]}})
+        experiment_from_dict({"max_load": {"endurance_s": [60, -1]}})
     with pytest.raises(ValueError, match="max_load.endurance_s: required"):
-        ex.experiment_from_dict({"max_load": {}})
-    out = ex.run_experiment(ex.experiment_from_dict({"max_load": {"endurance_s": [30.0, 60.0]}}), tmp_path, progress=False)
+        experiment_from_dict({"max_load": {}})
+    out = run_experiment(experiment_from_dict({"max_load": {"endurance_s": [30.0, 60.0]}}), tmp_path, progress=False)
     assert out.ok and (tmp_path / "max_load.json").is_file() and (tmp_path / "max_load.png").is_file()
     assert [r["success"] for r in out.summary["max_load"]] == [True, True]

@@ -4,6 +4,7 @@ import math
 
 import pytest
 
+from fatigue_posture.errors import InputError
 from fatigue_posture.params import load_parameters
 
 
@@ -49,7 +50,7 @@ def test_parameters_are_frozen(params):
 
 
 def test_unknown_joint_names_valid_ones(params):
-    with pytest.raises(KeyError, match="valid: global_forward"):
+    with pytest.raises(InputError, match="valid: global_forward"):
         params.joint("neck")
 
 

@@ -2,22 +2,25 @@
 
 import dataclasses
 import math
+import stat
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
 
 import browser
-from fatigue_posture.plots import (
-    FIGURE_SIZES_PX,
-    _posture_geometry,
-    plot_fatigue,
+from fatigue_posture.errors import InputError
+from fatigue_posture.io import file_mode
+from fatigue_posture.views.figure import FIGURE_SIZES_PX
+from fatigue_posture.views.plots import (
     plot_compartments,
+    plot_fatigue,
     plot_fatigue_joint,
-    plot_posture,
     plot_summary,
     write_plots,
 )
+from fatigue_posture.views.posture_plot import plot_posture
+from fatigue_posture.views.scene import scene_of
 
 SVG = "{http://www.w3.org/2000/svg}"
 
@@ -47,6 +50,7 @@ def test_write_plots_writes_every_figure(plots, result):
     assert names[:2] == ["fatigue.png", "fatigue.svg"] and names[-1] == "summary.png"
     assert all(p.parent == out and p.stat().st_size > 5000 for p in paths)
     assert not list(out.glob(".*")), "temporary files left behind"
+    assert {stat.S_IMODE(p.stat().st_mode) for p in paths} == {file_mode()}  # 0666 minus the umask, not 0600
 
 
 def test_pngs_have_the_documented_size_and_are_not_blank(plots):
@@ -89,8 +93,66 @@ def test_svg_renders_in_a_browser(plots, tmp_path):
 
 
 def test_svg_output_is_deterministic(result, tmp_path):
-    a, b = plot_posture(result, tmp_path / "a.svg"), plot_posture(result, tmp_path / "b.svg")
+    a, b = tmp_path / "a.svg", tmp_path / "b.svg"
+    plot_posture(result, a)
+    plot_posture(result, b)
     assert a.read_bytes() == b.read_bytes()
+
+
+def test_plot_functions_return_figures_and_write_only_when_given_a_path(result, tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    monkeypatch.chdir(tmp_path)
+    figs = [
+        plot_fatigue(result),
+        plot_fatigue_joint(result, result.failing_joint),
+        plot_posture(result),
+        plot_summary(result),
+    ]
+    assert all(isinstance(f, Figure) for f in figs)
+    assert not list(tmp_path.iterdir())  # no path: nothing written
+    fig = plot_summary(result, tmp_path / "s.png")
+    assert isinstance(fig, Figure) and (tmp_path / "s.png").is_file()
+    w, h = FIGURE_SIZES_PX["summary"]
+    assert browser.load_rgb(tmp_path / "s.png").shape == (h, w, 3)
+
+
+def _failure_markers(ax) -> int:
+    return sum(1 for line in ax.get_lines() if line.get_marker() == "X" and len(line.get_xdata()) == 1)
+
+
+def test_every_co_failing_joint_gets_the_failure_marker(result):
+    co = set(result.co_failing_joints)
+    assert len(co) >= 2 and result.failing_joint in co  # the paper's case: a group failing together
+    from matplotlib.colors import to_hex
+    from matplotlib.text import Text
+
+    for joint in result.target_load:
+        (ax,) = plot_fatigue_joint(result, joint).axes
+        title = ax.get_title(loc="left")
+        (title_text,) = [t for t in ax.findobj(Text) if t.get_text() == title]
+        if joint in co:  # the cross at its failure and a red title, like the first joint
+            assert _failure_markers(ax) == 1, joint
+            assert to_hex(title_text.get_color()) == "#d62728", joint
+        else:
+            assert _failure_markers(ax) == 0, joint
+            assert to_hex(title_text.get_color()) == "#000000", joint
+    fig = plot_fatigue(result)
+    marked = [ax.get_title(loc="left").split(":")[0] for ax in fig.axes if ax.get_visible() and _failure_markers(ax)]
+    assert set(marked) == co
+
+
+def test_summary_shows_the_whole_message(failed):
+    from matplotlib.text import Text
+
+    long = dataclasses.replace(
+        failed,
+        message="not converged: IPOPT returned Maximum_Iterations_Exceeded after 3000 iterations; the closest point found"
+        " misses: cannot meet wrist at the box position (Eq. 30) (z off by 0.154 m); violation 0.154 (the end)",
+    )
+    fig = plot_summary(long, allow_failure=True)
+    shown = " ".join(" ".join(t.get_text().split()) for t in fig.findobj(Text))
+    assert long.message in shown
 
 
 def test_unsuccessful_results_are_refused(failed, tmp_path):
@@ -103,6 +165,7 @@ def test_unsuccessful_results_are_refused(failed, tmp_path):
     ):
         with pytest.raises(ValueError) as exc:
             call()
+        assert isinstance(exc.value, InputError)
         msg = str(exc.value)
         assert "\n" not in msg and "allow_failure" in msg and "Maximum_Iterations_Exceeded" in msg
     assert not list(tmp_path.iterdir())
@@ -116,25 +179,46 @@ def test_unsuccessful_results_plot_titled_not_converged_when_allowed(failed, tmp
 
 
 def test_bad_arguments_are_reported(result, tmp_path):
-    with pytest.raises(ValueError, match="not a fatigue joint"):
+    with pytest.raises(InputError, match="not a fatigue joint"):
         plot_fatigue_joint(result, "hip", tmp_path / "h.png")
-    with pytest.raises(ValueError, match="unsupported figure format"):
+    with pytest.raises(InputError, match=r"unknown image type '\.jpeg'; use one of \.png, \.svg, \.pdf"):
         plot_posture(result, tmp_path / "p.jpeg")
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(InputError, match="does not exist"):
         plot_posture(result, tmp_path / "missing" / "p.png")
     with pytest.raises(TypeError):
         plot_posture({"q": {}}, tmp_path / "p.png")
+    assert not list(tmp_path.iterdir())  # nothing written, no directory created
+
+
+def test_write_plots_is_all_or_nothing(result, tmp_path, monkeypatch):
+    """A figure that fails to write: no new figure in the directory, the old ones untouched, no temporary files."""
+    from matplotlib.figure import Figure
+
+    out = tmp_path / "figs"
+    out.mkdir()
+    (out / "fatigue.png").write_bytes(b"old figure")
+    real = Figure.savefig
+
+    def failing_second_file(self, fname, *a, **k):  # fatigue.png is written (to the temporary dir), fatigue.svg fails
+        if str(fname).endswith(".svg"):
+            raise OSError("disk full")
+        return real(self, fname, *a, **k)
+
+    monkeypatch.setattr(Figure, "savefig", failing_second_file)
+    with pytest.raises(OSError, match="disk full"):
+        write_plots(result, out)
+    assert [p.name for p in out.iterdir()] == ["fatigue.png"] and (out / "fatigue.png").read_bytes() == b"old figure"
 
 
 def test_posture_geometry_follows_the_urdf_visuals(result):
-    geo = _posture_geometry(result)
-    assert geo["visuals"].from_urdf
-    box = geo["box"]
+    sc = scene_of(result)
+    assert sc.visuals_from_urdf
+    box = sc.box_corners
     wrist = np.array([result.frames["wrist"]["z"], result.frames["wrist"]["y"]])
     np.testing.assert_allclose(box.mean(axis=0), wrist, atol=1e-12)
     sides = sorted(np.hypot(*(box[k] - box[k - 1])) for k in range(4))
     np.testing.assert_allclose(sides, [0.25, 0.25, 0.30, 0.30], atol=1e-12)  # URDF box 0.3 × 0.25 (× 0.3)
-    head, radius = geo["head"]
+    head, radius = sc.head_center, sc.head_radius
     pelvis = np.array([result.frames["pelvis"]["z"], result.frames["pelvis"]["y"]])
     shoulder = np.array([result.frames["shoulder"]["z"], result.frames["shoulder"]["y"]])
     assert radius == pytest.approx(0.11)
@@ -152,16 +236,20 @@ def test_infinite_endurance_is_plotted(result, tmp_path):
         co_failing_joints=[],
     )
     for fn, name in ((plot_fatigue, "f.png"), (plot_summary, "s.png"), (plot_posture, "p.png")):
-        img = browser.load_rgb(fn(held, tmp_path / name))
+        fn(held, tmp_path / name)
+        img = browser.load_rgb(tmp_path / name)
         assert browser.non_blank(img, min_fraction=0.03)
 
 
 def test_plot_compartments_of_one_simulation(tmp_path, params):
-    from fatigue_posture.fatigue import ThreeCompartmentParams, simulate_constant_load
+    from fatigue_posture.fatigue import ThreeCompartmentParams
+    from fatigue_posture.fatigue.exact import simulate_constant_load
 
     sim = simulate_constant_load(0.5, ThreeCompartmentParams.from_parameters("elbow", params), "active", parameters=params)
     traj = sim.dense(400, None, continue_past_failure=False)
-    img = browser.load_rgb(plot_compartments(traj, 0.5, sim.endurance_time_s, "elbow", tmp_path / "sim.png"))
+    plot_compartments(traj, 0.5, sim.endurance_time_s, "elbow", tmp_path / "sim.png")
+    img = browser.load_rgb(tmp_path / "sim.png")
     assert img.shape == (*FIGURE_SIZES_PX["fatigue_joint"][::-1], 3) and browser.non_blank(img, 0.03)
-    root = ET.parse(plot_compartments(traj, 0.5, sim.endurance_time_s, "elbow", tmp_path / "sim.svg")).getroot()
+    plot_compartments(traj, 0.5, sim.endurance_time_s, "elbow", tmp_path / "sim.svg")
+    root = ET.parse(tmp_path / "sim.svg").getroot()
     assert "endurance 115.73 s" in " ".join(t.text or "" for t in root.iter(f"{SVG}text"))

@@ -6,12 +6,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fatigue_posture.fatigue import ThreeCompartmentParams, simulate_constant_load
-from fatigue_posture.problem import Task, build_problem, failure_margin
+from fatigue_posture.fatigue.exact import simulate_constant_load
+from fatigue_posture.fatigue.three_compartment import ThreeCompartmentParams, failure_margin
+from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.task import Task
 
 
 def _margin(T, TL, p, state):
-    return float(failure_margin(T, TL, p.F, p.R, p.L_D, p.L_R, *state))
+    return float(failure_margin(T, TL, p, state))
 
 
 @pytest.mark.parametrize("state", [(0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.3, 0.5, 0.2)])
@@ -34,9 +36,9 @@ def test_failure_margin_is_the_exact_simulator(params, state):
 
 
 def test_failure_margin_derivatives_match_finite_differences(params):
-    fj = params.fatigue.joints["elbow"]
+    p = ThreeCompartmentParams.from_parameters("elbow", params)
     T, TL = ca.SX.sym("T"), ca.SX.sym("TL")
-    g = failure_margin(T, TL, fj.F, fj.R, params.fatigue.L_D, params.fatigue.L_R, 0.0, 1.0, 0.0)
+    g = failure_margin(T, TL, p, (0.0, 1.0, 0.0))
     f = ca.Function("g", [T, TL], [g, ca.jacobian(g, ca.vertcat(T, TL))])
     for t, tl in ((5.0, 0.6), (30.0, 0.8), (0.3, 0.7)):
         h = 1e-6
@@ -60,7 +62,8 @@ def test_task_defaults_are_the_paper_case(params):
         ({"box_mass": -1.0}, "box mass"),
         ({"wrist_z": float("nan")}, "wrist z"),
         ({"initial_state": (0.5, 0.6, 0.0)}, "sum to 1"),
-        ({"fatigue": {"elbow": (0.0, 0.001)}}, "fatigue parameters of elbow"),
+        ({"fatigue": {"elbow": {"F": 0.0, "R": 0.001}}}, "fatigue parameter F of elbow"),
+        ({"fatigue": {"elbow": {"F": 0.01}}}, "fatigue parameters of elbow.*needs R"),
     ],
 )
 def test_task_validation_names_the_field(params, override, fragment):
@@ -86,3 +89,37 @@ def test_bounds_include_the_lower_body_ranges(model, statics, params):
 def test_unknown_formulation_is_rejected(model, statics):
     with pytest.raises(ValueError, match="formulation must be one of"):
         build_problem(model, statics, "fast")
+
+
+def test_task_round_trips_and_fills_the_named_nlp_parameters(model, statics, params):
+    """Task.to_dict/from_dict (as stored in results), and the named NLP blocks built from the task."""
+    import json
+
+    task = Task.from_params(params, box_mass=12.0)
+    assert task.fatigue_model == "3cc"
+    assert task.fatigue["elbow"] == {"F": params.fatigue.joints["elbow"].F, "R": params.fatigue.joints["elbow"].R}
+    assert Task.from_dict(json.loads(json.dumps(task.to_dict()))) == task
+    assert Task.from_params(params).is_paper_case(params) and not task.is_paper_case(params)
+    problem = build_problem(model, statics, "converged")
+    assert problem.x.names == ("q", "log_T") and problem.log_T
+    assert set(problem.p.names) == {"box_mass", "wrist", "L_D", "L_R", "initial_state", "F", "R"}
+    v = problem.p.unpack(problem.parameters(task))
+    assert v["box_mass"][0] == 12.0 and tuple(v["wrist"]) == (task.wrist_z, task.wrist_y)
+    assert list(v["F"]) == [task.fatigue[j]["F"] for j in problem.fatigue_joints]
+    assert list(v["R"]) == [task.fatigue[j]["R"] for j in problem.fatigue_joints]
+    assert tuple(v["initial_state"]) == task.initial_state and (v["L_D"][0], v["L_R"][0]) == (task.L_D, task.L_R)
+    q = np.linspace(-0.1, 0.1, model.nq)
+    q_back, T = problem.q_and_T(problem.x.pack({"q": q, "log_T": math.log(52.0)}))
+    np.testing.assert_array_equal(q_back, q)
+    assert T == pytest.approx(52.0, rel=1e-15)
+    with pytest.raises(ValueError, match="no fatigue parameters for hip"):
+        build_problem(model, statics, "converged", fatigue_joints=("elbow", "hip")).parameters(task)
+
+
+def test_unknown_joints_are_input_errors(model, statics, params):
+    from fatigue_posture.errors import InputError
+
+    with pytest.raises(InputError, match="neck"):
+        model.index("neck")
+    with pytest.raises(InputError, match="neck"):
+        build_problem(model, statics, "converged", fatigue_joints=("elbow", "neck"))

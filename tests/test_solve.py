@@ -89,7 +89,7 @@ def test_converged_is_locally_optimal(converged_result, model, statics, task):
     when every bound and inequality still holds; the exact 3CC endurance of
     each neighbour may not exceed the optimum (beyond second order).
     """
-    from fatigue_posture.fatigue import target_load
+    from fatigue_posture.fatigue.three_compartment import target_load
     from fatigue_posture.task import resimulate
 
     r = converged_result
@@ -144,9 +144,9 @@ def test_converged_is_locally_optimal(converged_result, model, statics, task):
 
 
 def _bounds(model, task):
-    from fatigue_posture.problem import _posture_bounds
+    from fatigue_posture.optimize.posture import posture_bounds
 
-    return _posture_bounds(model, task)
+    return posture_bounds(model, task)
 
 
 def test_paper_formulation_solves_and_satisfies_its_constraints(paper_result, model, statics, task):
@@ -201,11 +201,12 @@ def test_lighter_box_holds_longer(converged, model, statics, params, converged_r
     assert light.endurance_time_s > converged_result.endurance_time_s
 
 
-def test_result_round_trips_through_json(tmp_path, converged_result):
+def test_result_round_trips_through_json(tmp_path, converged_result, task):
     path = converged_result.save(tmp_path / "r.json")
     back = load_result(path)
     assert back == converged_result
     assert isinstance(back, SolveResult)
+    assert back.inputs["task"] == task.to_dict() and back.task == task
 
 
 def test_result_json_encodes_infinity(tmp_path, converged_result):

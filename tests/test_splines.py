@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy.interpolate import BSpline
 
 from fatigue_posture.params import load_parameters
-from fatigue_posture.fatigue import ThreeCompartmentParams, activation_drive, joint_target_load, simulate_constant_load
+from fatigue_posture.fatigue.exact import simulate_constant_load
+from fatigue_posture.fatigue.three_compartment import ThreeCompartmentParams, activation_drive, joint_target_load
 from fatigue_posture.fatigue.splines import (
     basis_matrix,
     clamped_uniform_knots,
@@ -42,18 +42,85 @@ def test_paper_knots_and_grid(params):
         clamped_uniform_knots(3, 3)
 
 
+def _reference_knots(m, degree):
+    """Clamped uniform knots from the definition: p + 1 zeros, interior k/(m - p), p + 1 ones."""
+    n_int = m - degree
+    return np.array([0.0] * (degree + 1) + [k / n_int for k in range(1, n_int)] + [1.0] * (degree + 1))
+
+
+def _cox_de_boor(x, knots, degree):
+    """All ``len(knots) - degree - 1`` basis functions of ``degree`` at ``x`` (Cox–de Boor, written here).
+
+    ``N_{i,0} = 1`` on ``[t_i, t_{i+1})``, the last non-empty interval closed at the right;
+    ``N_{i,q} = (x - t_i)/(t_{i+q} - t_i) N_{i,q-1} + (t_{i+q+1} - x)/(t_{i+q+1} - t_{i+1}) N_{i+1,q-1}``, 0/0 = 0.
+    """
+    x = np.asarray(x, dtype=float)
+    t = [float(v) for v in knots]
+    n0 = len(t) - 1
+    last = max(i for i in range(n0) if t[i + 1] > t[i])
+    N = np.zeros((x.size, n0))
+    for i in range(n0):
+        if t[i + 1] > t[i]:
+            inside = (x >= t[i]) & ((x <= t[i + 1]) if i == last else (x < t[i + 1]))
+            N[inside, i] = 1.0
+    for q in range(1, degree + 1):
+        M = np.zeros((x.size, n0 - q))
+        for i in range(n0 - q):
+            left, right = t[i + q] - t[i], t[i + q + 1] - t[i + 1]
+            if left != 0.0:
+                M[:, i] += (x - t[i]) / left * N[:, i]
+            if right != 0.0:
+                M[:, i] += (t[i + q + 1] - x) / right * N[:, i + 1]
+        N = M
+    return N
+
+
+def _reference_spline(x, c, m, degree, r):
+    """``d^r/dx^r Σ c_j N_{j,p}(x)`` by the coefficient-difference rule:
+    ``d/dx Σ c_j N_{j,p} = Σ p (c_{j+1} - c_j)/(t_{j+p+1} - t_{j+1}) N_{j,p-1}`` on the knots without their end entries."""
+    t, p, c = _reference_knots(m, degree), degree, np.asarray(c, dtype=float)
+    if r > degree:
+        return np.zeros(np.size(x))
+    for _ in range(r):
+        den = t[p + 1 : p + c.size] - t[1 : c.size]
+        c = np.where(den != 0.0, p * np.diff(c) / np.where(den != 0.0, den, 1.0), 0.0)
+        t, p = t[1:-1], p - 1
+    return _cox_de_boor(x, t, p) @ c
+
+
+def test_reference_cox_de_boor_is_right():
+    """The test's own oracle on cases known by hand: linear hats, the cubic Bernstein basis (m = p + 1)."""
+    x = np.linspace(0.0, 1.0, 41)
+    # degree 1, m = 3: hats with peaks at 0, 1/2, 1
+    np.testing.assert_allclose(
+        _cox_de_boor(x, _reference_knots(3, 1), 1),
+        np.column_stack([np.clip(1 - 2 * x, 0, None), 1 - np.abs(2 * x - 1), np.clip(2 * x - 1, 0, None)]),
+        atol=1e-15,
+    )
+    # one interval: the Bernstein polynomials, and their derivatives
+    bern = np.column_stack([(1 - x) ** 3, 3 * x * (1 - x) ** 2, 3 * x**2 * (1 - x), x**3])
+    np.testing.assert_allclose(_cox_de_boor(x, _reference_knots(4, 3), 3), bern, atol=1e-15)
+    dbern = np.column_stack([-3 * (1 - x) ** 2, 3 * (1 - x) * (1 - 3 * x), 3 * x * (2 - 3 * x), 3 * x**2])
+    for j in range(4):
+        np.testing.assert_allclose(_reference_spline(x, np.eye(4)[j], 4, 3, 1), dbern[:, j], atol=1e-13)
+
+
 @pytest.mark.parametrize("m", [4, 5, 7, 13, 21])
 @pytest.mark.parametrize("degree", [1, 2, 3])
-def test_basis_vs_scipy(m, degree):
+def test_basis_vs_cox_de_boor(m, degree):
+    """basis_matrix (scipy.interpolate.BSpline inside) vs the Cox–de Boor recursion written in this file."""
     rng = np.random.default_rng(100 * m + degree)
-    kn = clamped_uniform_knots(m, degree)
-    x = np.concatenate([rng.uniform(0.0, 1.0, 200), np.unique(kn)])
-    for _ in range(3):
-        c = rng.normal(size=m)
-        spl = BSpline(kn, c, degree)
-        for r in range(degree + 1):
-            ref = spl(x, nu=r)
-            got = basis_matrix(x, m, degree, r) @ c
+    np.testing.assert_array_equal(clamped_uniform_knots(m, degree), _reference_knots(m, degree))
+    x = np.concatenate([rng.uniform(0.0, 1.0, 200), np.unique(_reference_knots(m, degree))])
+    for r in range(degree + 1):
+        B = basis_matrix(x, m, degree, r)
+        assert B.shape == (x.size, m)
+        ref_B = np.column_stack([_reference_spline(x, np.eye(m)[j], m, degree, r) for j in range(m)])
+        np.testing.assert_allclose(B, ref_B, rtol=1e-10, atol=1e-9 * max(1.0, np.max(np.abs(ref_B))))
+        for _ in range(3):
+            c = rng.normal(size=m)
+            ref = _reference_spline(x, c, m, degree, r)
+            got = B @ c
             np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-9 * max(1.0, np.max(np.abs(ref))))
     assert np.all(basis_matrix(x, m, degree, degree + 1) == 0.0)
 

@@ -1,10 +1,13 @@
-"""Study plots: every plot writes a PNG (synthetic rows, no solver), dispatch by sweep axes."""
+"""Study plots: every plot returns a figure and writes a PNG (synthetic rows, no solver), dispatch by sweep axes."""
 
 import math
 from types import SimpleNamespace
 
 import pytest
+from matplotlib.figure import Figure
 
+from fatigue_posture.errors import InputError
+from fatigue_posture.io import check_output_file
 from fatigue_posture.views import study_plots as sp
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -19,15 +22,34 @@ def row(success=True, T=10.0, joint="elbow", **values):
     return {"success": success, "resimulated_endurance_s": T, "failing_joint": joint, **values}
 
 
+def written(fig, path) -> bool:
+    """The plot function returned its figure and wrote the PNG."""
+    return isinstance(fig, Figure) and is_png(path)
+
+
+def legend_labels(fig) -> list[str]:
+    return [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+
+
+def cell_texts(fig) -> list[str]:
+    return [t.get_text() for t in fig.axes[0].texts]
+
+
 def test_endurance_vs_mass(tmp_path):
     rows = [row(T=math.inf, joint="spine", **{"task.box_mass_kg": 1.0})]
     rows += [row(T=300.0 / m, joint="ankle" if m < 25 else "elbow", **{"task.box_mass_kg": float(m)}) for m in range(5, 40, 5)]
     rows[3]["co_failing_joints"] = "ankle;elbow"  # a group failing together, as in the CSV
     rows[4]["co_failing_joints"] = ["elbow", "knee", "spine"]
     rows += [row(success=False, T=0.01, **{"task.box_mass_kg": 42.0})]
-    assert is_png(sp.plot_endurance_vs_mass(rows, tmp_path / "m.png"))
-    with pytest.raises(ValueError, match="no column"):
+    fig = sp.plot_endurance_vs_mass(rows, tmp_path / "m.png")
+    assert written(fig, tmp_path / "m.png")
+    labels = legend_labels(fig)
+    for label in ("held forever", "ankle fails", "ankle + elbow fail together", "elbow + knee + spine fail together"):
+        assert label in labels, (label, labels)
+    assert any(lb.startswith("no answer") for lb in labels)
+    with pytest.raises(InputError, match="no column"):
         sp.plot_endurance_vs_parameter(rows, tmp_path / "x.png", "task.wrist_z_m")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.png"]
 
 
 def test_endurance_map(tmp_path):
@@ -39,18 +61,46 @@ def test_endurance_map(tmp_path):
     rows[0]["resimulated_endurance_s"] = math.inf
     rows[1]["co_failing_joints"] = "knee;elbow"
     rows[2]["co_failing_joints"] = "knee;elbow;spine;ankle"
-    assert is_png(sp.plot_endurance_map(rows, tmp_path / "map.png"))
+    fig = sp.plot_endurance_map(rows, tmp_path / "map.png")
+    assert written(fig, tmp_path / "map.png")
+    texts = cell_texts(fig)
+    assert texts.count("∞") == 1 and texts.count("×") == 1  # held forever; no answer
+    assert "el\nkn" in texts and "an\nel\nkn\nsp" in texts and "kn" in texts
+    assert "wrist positions" in fig.axes[0].get_title()
+
+
+def test_map_title_names_its_axes(tmp_path):
+    rows = [
+        row(**{"subject.stature_m": h, "subject.body_mass_kg": m}, T=10 * h + m)
+        for h in (1.6, 1.8)
+        for m in (60.0, 80.0)
+    ]
+    fig = sp.plot_endurance_map(rows, tmp_path / "sm.png", "subject.stature_m", "subject.body_mass_kg")
+    assert written(fig, tmp_path / "sm.png")
+    title = fig.axes[0].get_title()
+    assert "stature (m) × body mass (kg)" in title and "wrist" not in title
 
 
 def test_co_failing_marks():
-    assert sp._co_failing({"co_failing_joints": "elbow;knee", "failing_joint": "elbow"}) == ["elbow", "knee"]
-    assert sp._co_failing({"co_failing_joints": "", "failing_joint": "elbow"}) == ["elbow"]
-    assert sp._co_failing({"failing_joint": "ankle"}) == ["ankle"]
-    groups = {}
-    assert sp._group_style(["elbow"], groups)[2] == "elbow fails"
-    color, marker, label = sp._group_style(["knee", "elbow"], groups)
-    assert marker == "*" and label == "elbow + knee fail together"
-    assert sp._initials(["knee", "elbow"]) == "el\nkn" and sp._initials(["a", "b", "c", "d", "e"]) == "5\njoints"
+    """The co-failing set of a row (text or list), else its failing joint: one legend entry, a star for a group."""
+    rows = [
+        row(**{"task.box_mass_kg": 1.0, "co_failing_joints": "elbow;knee"}, joint="elbow"),
+        row(**{"task.box_mass_kg": 2.0, "co_failing_joints": ["knee", "elbow"]}, joint="knee"),  # the same group
+        row(**{"task.box_mass_kg": 3.0, "co_failing_joints": ""}, joint="elbow"),
+        row(**{"task.box_mass_kg": 4.0}, joint="ankle"),
+    ]
+    fig = sp.plot_endurance_vs_parameter(rows)
+    ax = fig.axes[0]
+    assert legend_labels(fig) == ["elbow + knee fail together", "elbow fails", "ankle fails"]
+    marker = {line.get_label(): line.get_marker() for line in ax.get_lines()}
+    assert marker["elbow + knee fail together"] == "*" and marker["elbow fails"] == "o" and marker["ankle fails"] == "v"
+    cells = [
+        row(**{"task.wrist_z_m": 0.3, "task.wrist_y_m": 1.0, "co_failing_joints": "knee;elbow"}),
+        row(**{"task.wrist_z_m": 0.4, "task.wrist_y_m": 1.0, "co_failing_joints": "spine;shoulder;elbow;knee;ankle"}),
+        row(**{"task.wrist_z_m": 0.3, "task.wrist_y_m": 1.1}, joint="ankle"),
+        row(**{"task.wrist_z_m": 0.4, "task.wrist_y_m": 1.1, "co_failing_joints": ""}, joint="elbow"),
+    ]
+    assert sorted(cell_texts(sp.plot_endurance_map(cells))) == sorted(["el\nkn", "5\njoints", "an", "el"])
 
 
 def test_max_load_curve(tmp_path):
@@ -59,9 +109,13 @@ def test_max_load_curve(tmp_path):
         for t in (5.0, 30.0, 120.0)
     ]
     res.append(SimpleNamespace(success=False, required_endurance_s=1e6, mass_kg=0.0, limiting="none", limiting_joints=[], failing_joint="spine", wrist_z_m=0.4, wrist_y_m=1.05))
-    assert is_png(sp.plot_max_load_curve(res, tmp_path / "ml.png"))
-    with pytest.raises(ValueError):
+    fig = sp.plot_max_load_curve(res, tmp_path / "ml.png")
+    assert written(fig, tmp_path / "ml.png")
+    labels = legend_labels(fig)
+    assert "fatigue: elbow" in labels and any(lb.startswith("no answer") for lb in labels), labels
+    with pytest.raises(InputError):
         sp.plot_max_load_curve(res[-1:], tmp_path / "none.png")
+    assert not (tmp_path / "none.png").exists()
 
 
 def test_endurance_histogram(tmp_path):
@@ -69,10 +123,11 @@ def test_endurance_histogram(tmp_path):
         endurance_s=[40.0 + i % 17 for i in range(100)] + [math.inf],
         summary={"samples": 101, "percentiles_s": {"5": 41.0, "50": 48.0, "95": 56.0}, "nominal_endurance_s": 48.5, "co_failing_fraction": {"elbow": 0.9, "ankle": 0.6}},
     )
-    assert is_png(sp.plot_endurance_histogram(mc, tmp_path / "h.png"))
-    assert is_png(sp.plot_endurance_histogram([1.0, 2.0, 2.5, 3.0], tmp_path / "h2.png"))
-    with pytest.raises(ValueError):
+    assert written(sp.plot_endurance_histogram(mc, tmp_path / "h.png"), tmp_path / "h.png")
+    assert written(sp.plot_endurance_histogram([1.0, 2.0, 2.5, 3.0], tmp_path / "h2.png"), tmp_path / "h2.png")
+    with pytest.raises(InputError):
         sp.plot_endurance_histogram([math.inf], tmp_path / "h3.png")
+    assert not (tmp_path / "h3.png").exists()
 
 
 def test_plot_sweep_dispatch(tmp_path):
@@ -83,31 +138,43 @@ def test_plot_sweep_dispatch(tmp_path):
     files = sp.plot_sweep(two, {"axes": {"task.wrist_y_m": [1.0, 1.1], "task.wrist_z_m": [0.3, 0.4]}}, tmp_path)
     assert files["sweep_plot"].name == "sweep_map.png" and is_png(files["sweep_plot"])
     three = [row(**{"a": 1.0, "b": 2.0, "c": 3.0})]
-    with pytest.raises(ValueError, match="no standard plot"):
+    with pytest.raises(InputError, match="no standard plot"):
         sp.plot_sweep(three, {"axes": {"a": [1.0], "b": [2.0], "c": [3.0]}}, tmp_path)
 
 
 def test_plots_from_a_real_sweep(tmp_path):
-    from fatigue_posture import experiments as ex
-    from fatigue_posture import sweep as sw
+    from fatigue_posture.studies.load import experiment_from_dict
+    from fatigue_posture.studies.sweep import run_sweep
+    from fatigue_posture.studies.table import read_table
 
-    exp = ex.experiment_from_dict({"sweep": {"axes": {"task.box_mass_kg": [10.0, 30.0, 45.0]}}})
-    res = sw.run_sweep(exp, tmp_path, workers=1, progress=False)
-    files = sp.plot_sweep(res.table, exp.sweep, tmp_path)  # from the CSV path
+    exp = experiment_from_dict({"sweep": {"axes": {"task.box_mass_kg": [10.0, 30.0, 45.0]}}})
+    res = run_sweep(exp, tmp_path, workers=1, progress=False)
+    files = sp.plot_sweep(read_table(res.table), exp.sweep, tmp_path)  # from the rows of the CSV
     assert is_png(files["sweep_plot"])
+    # plots take rows, never a path (a path is refused with a one-line pointer to read_table)
+    with pytest.raises(InputError, match="not a file path"):
+        sp.plot_sweep(res.table, exp.sweep, tmp_path)
+    with pytest.raises(InputError, match="not a file path"):
+        sp.plot_endurance_vs_mass(str(res.table))
 
 
 def test_plots_never_create_directories_and_leave_nothing_on_failure(tmp_path, monkeypatch):
     rows = [row(**{"task.box_mass_kg": m}) for m in (5.0, 10.0)]
     missing = tmp_path / "no" / "such"
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(InputError, match="does not exist"):
         sp.plot_endurance_vs_mass(rows, missing / "m.png")
     assert not (tmp_path / "no").exists()
-    with pytest.raises(ValueError, match="unknown image type"):
+    with pytest.raises(InputError, match="unknown image type"):
         sp.plot_endurance_vs_mass(rows, tmp_path / "m.nope")
-    with pytest.raises(ValueError, match="is a directory"):
-        sp.check_output_path(tmp_path, "--plot", plot=True)
-    assert sp.check_output_path(tmp_path / "x.json", "--json") == tmp_path / "x.json"
+    with pytest.raises(InputError, match="is a directory"):
+        check_output_file(tmp_path, "--plot", image=True)
+    assert check_output_file(tmp_path / "x.json", "--json") == tmp_path / "x.json"
+    for suffix in (".png", ".svg", ".pdf"):
+        assert check_output_file(tmp_path / f"x{suffix}", "--plot", image=True) == tmp_path / f"x{suffix}"
+    for suffix in (".jpg", ".json", ""):
+        with pytest.raises(InputError, match="unknown image type"):
+            check_output_file(tmp_path / f"x{suffix}", "--plot", image=True)
+    assert list(tmp_path.iterdir()) == []
 
     from matplotlib.figure import Figure
 

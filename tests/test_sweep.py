@@ -1,7 +1,10 @@
 """Sweeps: declaration, stable case ids, the results table, resume after a real kill, serial = processes = Dask."""
 
+import math
 import os
+import re
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -9,8 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from fatigue_posture import experiments as ex
-from fatigue_posture import sweep as sw
+from fatigue_posture.io import file_mode
+from fatigue_posture.studies import sweep as sw
+from fatigue_posture.studies.engine import connect_scheduler, progress_bar
+from fatigue_posture.studies.load import experiment_from_dict, load_experiment
+from fatigue_posture.studies.table import ResultsTable, read_table
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -18,7 +24,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 def small_experiment(n=6, **extra):
     raw = {"name": "small", "sweep": {"axes": {"task": {"box_mass_kg": {"start": 10.0, "stop": 42.0, "num": n}}}}}
     raw.update(extra)
-    return ex.experiment_from_dict(raw)
+    return experiment_from_dict(raw)
 
 
 def by_id(rows):
@@ -38,17 +44,17 @@ def assert_same_table(a, b, rel=1e-9):
 
 # --------------------------------------------------------------------------- declaration
 def test_axes_ranges_and_arrays():
-    exp = ex.experiment_from_dict({"sweep": {"axes": {"task": {"box_mass_kg": {"start": 5.0, "stop": 40.0, "step": 2.5}}}}})
+    exp = experiment_from_dict({"sweep": {"axes": {"task": {"box_mass_kg": {"start": 5.0, "stop": 40.0, "step": 2.5}}}}})
     values = exp.sweep["axes"]["task.box_mass_kg"]
     assert values[0] == 5.0 and values[-1] == 40.0 and len(values) == 15 and values[1] == 7.5
-    exp = ex.experiment_from_dict({"sweep": {"axes": {"task.wrist_z_m": {"start": 0.1, "stop": 0.3, "step": 0.1}}}})
+    exp = experiment_from_dict({"sweep": {"axes": {"task.wrist_z_m": {"start": 0.1, "stop": 0.3, "step": 0.1}}}})
     assert exp.sweep["axes"]["task.wrist_z_m"] == [0.1, 0.2, 0.3]  # no 0.30000000000000004
-    exp = ex.experiment_from_dict({"sweep": {"axes": {"subject": {"stature_m": {"start": 1.6, "stop": 1.9, "num": 4}}}}})
+    exp = experiment_from_dict({"sweep": {"axes": {"subject": {"stature_m": {"start": 1.6, "stop": 1.9, "num": 4}}}}})
     assert exp.sweep["axes"]["subject.stature_m"] == [1.6, 1.7, 1.8, 1.9]
 
 
 def test_grid_is_a_cartesian_product_in_declaration_order():
-    exp = ex.experiment_from_dict(
+    exp = experiment_from_dict(
         {"sweep": {"mode": "grid", "axes": {"task": {"wrist_z_m": [0.3, 0.4], "wrist_y_m": [1.0, 1.1, 1.2]}}, "cases": [{"task": {"box_mass_kg": 5.0}}]}}
     )
     cases = sw.plan_cases(exp)
@@ -59,7 +65,7 @@ def test_grid_is_a_cartesian_product_in_declaration_order():
 
 
 def test_list_mode_zips_axes():
-    exp = ex.experiment_from_dict(
+    exp = experiment_from_dict(
         {"sweep": {"mode": "list", "axes": {"subject.stature_m": [1.6, 1.8], "subject.body_mass_kg": [60.0, 80.0]}}}
     )
     cases = sw.plan_cases(exp)
@@ -76,7 +82,7 @@ def test_case_ids_are_stable_and_depend_on_every_input():
     assert len({c["id"] for c in a}) == len(a)
     other = sw.plan_cases(small_experiment(task={"wrist_z_m": 0.35}))
     assert not {c["id"] for c in a} & {c["id"] for c in other}
-    dup = ex.experiment_from_dict({"sweep": {"axes": {"task.box_mass_kg": [5.0, 5.0, 6.0]}}})
+    dup = experiment_from_dict({"sweep": {"axes": {"task.box_mass_kg": [5.0, 5.0, 6.0]}}})
     assert len(sw.plan_cases(dup)) == 2  # the same case once
 
 
@@ -86,31 +92,34 @@ def test_table_columns():
     assert cols[:3] == ["case_id", "case_index", "task.box_mass_kg"]
     for c in ("success", "message", "endurance_s", "resimulated_endurance_s", "failing_joint", "TL_elbow", "T_elbow", "q_spine", "wall_time_s", "inputs"):
         assert c in cols
+    # angles in rad (q_<joint>) with a degree column beside each revolute joint; translations (m) have none
+    assert cols[cols.index("q_spine") + 1] == "q_spine_deg"
+    assert "q_global_forward" in cols and "q_global_forward_deg" not in cols
 
 
 # --------------------------------------------------------------------------- the table
 def test_results_table_drops_a_partial_last_line_and_checks_the_header(tmp_path):
     path = tmp_path / "t.csv"
-    with sw.ResultsTable(path, ["case_id", "x"]) as t:
+    with ResultsTable(path, ["case_id", "x"]) as t:
         t.append({"case_id": "a", "x": 1.0})
         t.append({"case_id": "b", "x": "two, with comma"})
     with open(path, "ab") as fh:
         fh.write(b"c,3.0")  # a killed writer: no newline
-    with sw.ResultsTable(path, ["case_id", "x"]) as t:
+    with ResultsTable(path, ["case_id", "x"]) as t:
         assert t.dropped_partial and set(t.done) == {"a", "b"}
         t.append({"case_id": "c", "x": 3.5})
-    rows = sw.read_table(path)
+    rows = read_table(path)
     assert [r["case_id"] for r in rows] == ["a", "b", "c"] and rows[1]["x"] == "two, with comma" and rows[2]["x"] == 3.5
     with pytest.raises(ValueError, match="another sweep"):
-        sw.ResultsTable(path, ["case_id", "y"]).open()
+        ResultsTable(path, ["case_id", "y"]).open()
 
 
 def test_results_table_is_locked_while_open(tmp_path):
     path = tmp_path / "t.csv"
-    with sw.ResultsTable(path, ["case_id"]):
+    with ResultsTable(path, ["case_id"]):
         with pytest.raises(ValueError, match="locked"):
-            sw.ResultsTable(path, ["case_id"]).open()
-    with sw.ResultsTable(path, ["case_id"]):  # released on close
+            ResultsTable(path, ["case_id"]).open()
+    with ResultsTable(path, ["case_id"]):  # released on close
         pass
 
 
@@ -134,6 +143,9 @@ def test_serial_sweep_records_infeasible_cases_and_goes_on(serial_run):
     T = [r["resimulated_endurance_s"] for r in ok]
     assert all(b <= a * (1 + 1e-9) for a, b in zip(T, T[1:]))
     assert all(0 < r["TL_elbow"] <= 1 for r in ok) and all(r["wall_time_s"] > 0 for r in rows)
+    for r in ok:
+        for j in ("spine", "shoulder", "elbow", "knee", "ankle"):
+            assert r[f"q_{j}_deg"] == pytest.approx(math.degrees(r[f"q_{j}"]), rel=1e-12, abs=1e-12)
 
 
 def test_resume_computes_nothing_twice(serial_run, tmp_path):
@@ -151,6 +163,8 @@ def test_parquet_matches_csv(serial_run):
     assert [r["case_id"] for r in table] == [r["case_id"] for r in res.rows]
     assert [r["endurance_s"] for r in table] == [r["endurance_s"] for r in res.rows]
     assert table[-1]["success"] is False
+    # ordinary permissions (0666 minus the umask), as for any file the package writes
+    assert stat.S_IMODE(res.parquet.stat().st_mode) == file_mode() == stat.S_IMODE(res.table.stat().st_mode)
 
 
 def test_local_processes_give_the_same_table(serial_run, tmp_path):
@@ -181,7 +195,7 @@ def test_dask_scheduler_without_workers_is_refused(tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
         with pytest.raises(ValueError, match="has no workers"):
-            sw.connect_scheduler(cluster.scheduler_address, timeout_s=1.0)
+            connect_scheduler(cluster.scheduler_address, timeout_s=1.0)
 
 
 def _raise_in_worker(case, save_dir=None):
@@ -195,23 +209,29 @@ def test_a_failing_dask_task_stops_the_run_with_a_runtime_error(tmp_path, monkey
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         with pytest.raises(RuntimeError, match="Dask cluster failed.*MemoryError.*run again to resume"):
             sw.run_sweep(exp, tmp_path, scheduler=cluster.scheduler_address, progress=False)
-    assert sw.read_table(tmp_path / "sweep.csv") == []  # nothing recorded as done
+    assert read_table(tmp_path / "sweep.csv") == []  # nothing recorded as done
 
 
 def test_invalid_case_is_recorded_and_the_sweep_goes_on(tmp_path):
-    exp = ex.experiment_from_dict({"sweep": {"axes": {"task.lower_body_reference_deg.knee": [4.183, -60.0]}}})
+    exp = experiment_from_dict({"sweep": {"axes": {"task.lower_body_reference_deg.knee": [4.183, -60.0]}}})
     res = sw.run_sweep(exp, tmp_path, workers=1, progress=False)
     good, bad = res.rows
     assert good["success"]
-    assert not bad["success"] and bad["message"].startswith("invalid case: ValueError") and "knee" in bad["message"]
+    # the package's bad-input error (fatigue_posture.errors.InputError, a ValueError) is named in the message
+    assert not bad["success"] and bad["message"].startswith("invalid case: InputError") and "knee" in bad["message"]
 
 
 def test_progress_line(capsys):
-    p = sw.Progress(4, skipped=1, label="sweep", min_interval_s=0.0)
+    p = progress_bar(4, skipped=1, label="sweep")
     for k in (2, 3, 4):
         p(k, 4, {"success": k != 3})
-    err = capsys.readouterr().err
-    assert "resuming, 1 of 4" in err and "4/4 (1 failed)" in err and "cases/s" in err and "ETA" in err
+    p.close()
+    out = capsys.readouterr()
+    err = out.err
+    assert out.out == ""  # progress is never on stdout
+    # resumed count, done/total, failed count, rate and the [elapsed<remaining] ETA of the tqdm bar
+    assert "sweep (resumed: 1 done)" in err and "4/4" in err and "failed=1" in err and "case/s" in err, err
+    assert re.search(r"\[\d\d:\d\d<\d\d:\d\d", err), err
 
 
 # --------------------------------------------------------------------------- a real kill
@@ -246,7 +266,7 @@ def test_killed_sweep_resumes_without_losing_or_repeating_cases(tmp_path, worker
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
         proc.stderr.close()
-    before = sw.read_table(table)
+    before = read_table(table)
     assert 12 <= len(before) < 50
     done_before = {r["case_id"] for r in before}
 
@@ -254,10 +274,10 @@ def test_killed_sweep_resumes_without_losing_or_repeating_cases(tmp_path, worker
     stdout, stderr = again.communicate(timeout=600)
     assert again.returncode == 0, stderr
     assert f"sweep: 50 cases ({50 - len(before)} computed, {len(before)} already done)" in stdout, stdout
-    exp = ex.load_experiment(example)
+    exp = load_experiment(example)
     lines = table.read_text().splitlines()
     assert len(lines) == 51  # header + one line per case: nothing lost, nothing twice
-    rows = sw.read_table(table)
+    rows = read_table(table)
     ids = [r["case_id"] for r in rows]
     assert len(ids) == len(set(ids)) == 50
     assert set(ids) == {c["id"] for c in sw.plan_cases(exp)}

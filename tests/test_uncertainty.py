@@ -5,12 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from fatigue_posture import experiments as ex
-from fatigue_posture.studies import uncertainty as unc
 from fatigue_posture.optimize.endurance import build_problem
+from fatigue_posture.optimize.solve import DEFAULT_STARTS
+from fatigue_posture.studies import uncertainty as unc
+from fatigue_posture.studies.load import experiment_from_dict
 from fatigue_posture.task import Task
 
-NOMINAL = {"elbow": (0.00912, 0.00094), "knee": (0.015, 0.00149)}
+NOMINAL = {"elbow": {"F": 0.00912, "R": 0.00094}, "knee": {"F": 0.015, "R": 0.00149}}
 
 
 def test_sampling_is_seeded_and_prefix_stable():
@@ -23,43 +24,43 @@ def test_sampling_is_seeded_and_prefix_stable():
 
 def test_lognormal_default_has_the_stated_median_and_cv():
     s = unc.sample_fatigue(NOMINAL, samples=40000, seed=0)
-    for j, (F, R) in NOMINAL.items():
-        for k, nominal in ((0, F), (1, R)):
+    for j, fr in NOMINAL.items():
+        for k, nominal in fr.items():
             x = np.array([d[j][k] for d in s])
             assert np.median(x) == pytest.approx(nominal, rel=0.01)
             assert x.std() / x.mean() == pytest.approx(0.3, abs=0.01)
-    fx = np.array([d["elbow"][0] for d in s])
-    kx = np.array([d["knee"][0] for d in s])
+    fx = np.array([d["elbow"]["F"] for d in s])
+    kx = np.array([d["knee"]["F"] for d in s])
     assert abs(np.corrcoef(np.log(fx), np.log(kx))[0, 1]) < 0.03  # independent joints
 
 
 def test_uniform_fixed_shared_and_per_joint():
     cfg = {**unc.DEFAULTS, "distribution": "uniform", "cv_F": 0.2, "cv_R": 0.0}
     s = unc.sample_fatigue(NOMINAL, cfg, samples=20000, seed=1)
-    F = np.array([d["elbow"][0] for d in s])
+    F = np.array([d["elbow"]["F"] for d in s])
     assert F.mean() == pytest.approx(0.00912, rel=0.01) and F.std() / F.mean() == pytest.approx(0.2, abs=0.01)
-    assert F.min() >= 0.00912 * (1 - 0.2 * math.sqrt(3)) and all(d["elbow"][1] == 0.00094 for d in s)
+    assert F.min() >= 0.00912 * (1 - 0.2 * math.sqrt(3)) and all(d["elbow"]["R"] == 0.00094 for d in s)
     fixed = unc.sample_fatigue(NOMINAL, {**unc.DEFAULTS, "distribution": "fixed"}, samples=3)
     assert all(d == NOMINAL for d in fixed)
     shared = unc.sample_fatigue(NOMINAL, {**unc.DEFAULTS, "shared_across_joints": True}, samples=10)
     for d in shared:
-        assert d["elbow"][0] / 0.00912 == pytest.approx(d["knee"][0] / 0.015, rel=1e-12)
+        assert d["elbow"]["F"] / 0.00912 == pytest.approx(d["knee"]["F"] / 0.015, rel=1e-12)
     per = unc.sample_fatigue(NOMINAL, {**unc.DEFAULTS, "joints": {"knee": {"distribution": "fixed"}}}, samples=5)
-    assert all(d["knee"] == NOMINAL["knee"] for d in per) and len({d["elbow"] for d in per}) == 5
+    assert all(d["knee"] == NOMINAL["knee"] for d in per) and len({(d["elbow"]["F"], d["elbow"]["R"]) for d in per}) == 5
 
 
 def test_normalization_errors():
     with pytest.raises(ValueError, match=r"uncertainty.cv_F: must be a number >= 0"):
-        ex.experiment_from_dict({"uncertainty": {"cv_F": -0.1}})
+        experiment_from_dict({"uncertainty": {"cv_F": -0.1}})
     with pytest.raises(ValueError, match="uniform distribution with cv = 0.7"):
-        ex.experiment_from_dict({"uncertainty": {"distribution": "uniform", "cv_R": 0.7}})
+        experiment_from_dict({"uncertainty": {"distribution": "uniform", "cv_R": 0.7}})
     with pytest.raises(ValueError, match=r"uncertainty.joints.hip: unknown key; valid keys in \[uncertainty.joints"):
-        ex.experiment_from_dict({"uncertainty": {"joints": {"hip": {"cv_F": 0.1}}}})
+        experiment_from_dict({"uncertainty": {"joints": {"hip": {"cv_F": 0.1}}}})
     with pytest.raises(ValueError, match=r"uncertainty.joints.elbow.sigma: unknown key"):
-        ex.experiment_from_dict({"uncertainty": {"joints": {"elbow": {"sigma": 0.1}}}})
+        experiment_from_dict({"uncertainty": {"joints": {"elbow": {"sigma": 0.1}}}})
     with pytest.raises(ValueError, match=r"uncertainty.percentiles\[0\]: must be a number >= 0 and <= 100"):
-        ex.experiment_from_dict({"uncertainty": {"percentiles": [101]}})
-    cfg = ex.experiment_from_dict({"uncertainty": {}}).uncertainty
+        experiment_from_dict({"uncertainty": {"percentiles": [101]}})
+    cfg = experiment_from_dict({"uncertainty": {}}).uncertainty
     assert cfg["samples"] == 200 and cfg["distribution"] == "lognormal" and cfg["cv_F"] == cfg["cv_R"] == 0.3
 
 
@@ -103,7 +104,7 @@ def test_in_process_monte_carlo(in_process):
     r = in_process
     assert len(r.samples) == N_MC and all(r.success) and len(r.endurance_s) == N_MC
     s = r.summary
-    assert s["starts"] == ex.DEFAULT_STARTS == 4
+    assert s["starts"] == DEFAULT_STARTS == 4
     p = [s["percentiles_s"][k] for k in ("5", "25", "50", "75", "95")]
     assert p == sorted(p) and s["min_s"] <= p[0] and p[-1] <= s["max_s"]
     assert s["nominal_endurance_s"] == pytest.approx(52.2965, rel=1e-4)
@@ -125,7 +126,7 @@ def test_default_starts_avoid_the_local_optima_of_one_start(in_process, one_star
 
 
 def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, one_start, tmp_path):
-    exp = ex.experiment_from_dict({"uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
+    exp = experiment_from_dict({"uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
     assert exp.base["solver"]["starts"] == 4
     r = unc.run_uncertainty(exp, tmp_path, progress=False)
     assert r.summary["starts"] == 4
@@ -138,13 +139,13 @@ def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, o
     assert again.summary["computed"] == 0 and again.summary["skipped"] == N_MC
     assert again.summary["percentiles_s"] == r.summary["percentiles_s"]
     # [solver] starts = 1 is followed too (and reproduces the single-start local optima)
-    exp1 = ex.experiment_from_dict({"solver": {"starts": 1}, "uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
+    exp1 = experiment_from_dict({"solver": {"starts": 1}, "uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
     r1 = unc.run_uncertainty(exp1, tmp_path / "one", progress=False)
     assert r1.summary["starts"] == 1
     assert r1.endurance_s == pytest.approx(one_start.endurance_s, rel=1e-9)
 
 
 def test_fixed_samples_are_all_run(tmp_path):
-    exp = ex.experiment_from_dict({"task": {"box_mass_kg": 30.0}, "uncertainty": {"samples": 3, "distribution": "fixed", "workers": 1}})
+    exp = experiment_from_dict({"task": {"box_mass_kg": 30.0}, "uncertainty": {"samples": 3, "distribution": "fixed", "workers": 1}})
     r = unc.run_uncertainty(exp, tmp_path, progress=False)
     assert r.summary["samples"] == 3 and len(set(r.endurance_s)) == 1

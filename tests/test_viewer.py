@@ -2,8 +2,13 @@
 
 import base64
 import dataclasses
+import io
 import re
+import socket
+import stat
+import subprocess
 import sys
+import urllib.parse
 import urllib.request
 
 import numpy as np
@@ -11,14 +16,12 @@ import pytest
 import umsgpack
 
 import browser
-from fatigue_posture import viewer
-from fatigue_posture.viewer import (
-    fatigue_fraction_color,
-    joint_marker_positions,
-    serve,
-    static_html,
-    write_static_html,
-)
+from fatigue_posture.errors import InputError
+from fatigue_posture.io import file_mode
+from fatigue_posture.views import server
+from fatigue_posture.views.offline_page import static_html, write_static_html
+from fatigue_posture.views.server import LOOPBACK_HOSTS, serve
+from fatigue_posture.views.viewer import ROOT, fatigue_fraction_color, joint_marker_positions
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +60,7 @@ def _commands(html):
 
 # ------------------------------------------------------------------ offline page, no browser
 def test_static_html_needs_no_network(page):
+    assert stat.S_IMODE(page.stat().st_mode) == file_mode()  # ordinary permissions, not a temporary file's 0600
     html = page.read_text(encoding="utf-8")
     assert "MeshCat.Viewer" in html and len(html) > 500_000  # meshcat's viewer script is inlined
     assert not re.search(r"<script[^>]*\bsrc\s*=", html, re.I)
@@ -70,7 +74,7 @@ def test_static_html_needs_no_network(page):
 def test_static_html_scene_content(page, result):
     cmds = _commands(page.read_text(encoding="utf-8"))
     paths = {c["path"] for c in cmds if c["type"] == "set_object"}
-    root = f"/meshcat/{viewer.ROOT}"
+    root = f"/meshcat/{ROOT}"
     for name in ("ground", "support", "zmp", "com", "grf/shaft", "grf/head"):
         assert f"{root}/{name}" in paths
     for joint in result.target_load:
@@ -92,6 +96,38 @@ def test_static_html_scene_content(page, result):
             assert last["value"][1] > 0.5  # still greenish (spine)
 
 
+def _png_of(cmd) -> bytes:
+    """The PNG texture of a set_object command (a label card)."""
+    (image,) = cmd["object"]["images"]
+    prefix = "data:image/png;base64,"
+    assert image["url"].startswith(prefix)
+    return base64.b64decode(image["url"][len(prefix) :])
+
+
+def test_static_html_labels_and_colour_scale(page, result):
+    """Joint-name cards beside the spheres and a colour-scale card: PNG textures, so the live page shows them too."""
+    cmds = {c["path"]: c for c in _commands(page.read_text(encoding="utf-8")) if c["type"] == "set_object"}
+    root = f"/meshcat/{ROOT}"
+    for name in [*result.target_load, "colour_scale"]:
+        png = _png_of(cmds[f"{root}/labels/{name}"])
+        img = browser.load_rgb(io.BytesIO(png))
+        dark = (img.max(axis=-1) < 120).mean()
+        assert png.startswith(b"\x89PNG\r\n\x1a\n") and 0.005 < dark < 0.5, (name, dark)  # text on a light card
+    scale = browser.load_rgb(io.BytesIO(_png_of(cmds[f"{root}/labels/colour_scale"])))
+    r, g, b = (scale[..., k].astype(int) for k in range(3))
+    assert ((g > 120) & (r < 110) & (b < 110)).any() and ((r > 150) & (g < 60) & (b < 60)).any()  # green … red
+
+
+def test_static_html_has_a_legend_of_the_joints(page, result):
+    html = page.read_text(encoding="utf-8")
+    (table,) = re.findall(r'<table id="fp-legend">.*?</table>', html, re.S)
+    rows = re.findall(r"<tr>(.*?)</tr>", table, re.S)[1:]  # after the header
+    assert len(rows) == len(result.target_load)
+    for row, (joint, tl) in zip(rows, result.target_load.items()):
+        assert joint in row and f"{tl:.2f}" in row and "fp-dot" in row
+        assert (f"<b>{joint}</b>" in row) == (joint in result.co_failing_joints)
+
+
 def test_fatigue_colours_run_green_to_red():
     g, y, r = (np.array(fatigue_fraction_color(f)) for f in (0.0, 0.5, 1.0))
     assert g[1] > g[0] and r[0] > 0.8 > r[1] and y[0] > 0.9 and y[1] > 0.7
@@ -106,17 +142,17 @@ def test_joint_markers_are_at_the_joints(result):
         np.testing.assert_allclose([p[0], p[1], p[2]], [0.0, f["y"], f["z"]], atol=1e-9)
 
 
-def test_missing_meshcat_is_a_runtime_error_naming_the_install(result, monkeypatch):
+def test_missing_meshcat_is_an_error_naming_the_install(result, monkeypatch):
     monkeypatch.setitem(sys.modules, "meshcat", None)
-    with pytest.raises(RuntimeError, match="pip install meshcat"):
-        static_html(result)
-    with pytest.raises(RuntimeError, match="pip install meshcat"):
-        serve(result)
+    for call in (lambda: static_html(result), lambda: serve(result)):
+        with pytest.raises(InputError, match="pip install meshcat") as exc:
+            call()
+        assert "\n" not in str(exc.value)
 
 
 def test_missing_urdf_is_reported(result):
     moved = dataclasses.replace(result, inputs={**result.inputs, "urdf": "/nowhere/other_model.urdf"})
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(InputError, match="does not exist"):
         static_html(moved)
     bundled = dataclasses.replace(result, inputs={**result.inputs, "urdf": "/elsewhere/human2d_10dof.urdf"})
     assert "MeshCat.Viewer" in static_html(bundled, animate=False)
@@ -185,8 +221,62 @@ def test_live_viewer_serves_the_figure(result, leaning, shots, tmp_path):
         _local.open(url, timeout=2)
 
 
+def _non_loopback_ipv4() -> str | None:
+    """An IPv4 address of this machine other than loopback (``hostname -I``, else the default route's)."""
+    candidates = []
+    try:
+        out = subprocess.run(["hostname", "-I"], capture_output=True, text=True, timeout=5).stdout
+        candidates += out.split()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.connect(("192.0.2.1", 9))  # no packet is sent: only picks the outgoing interface
+            candidates.append(s.getsockname()[0])
+    except OSError:
+        pass
+    for a in candidates:
+        try:
+            socket.inet_aton(a)
+        except OSError:
+            continue
+        if a.count(".") == 3 and not a.startswith("127.") and a != "0.0.0.0":
+            return a
+    return None
+
+
+def _accepts(host: str, port: int) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=2):
+            return True
+    except OSError:
+        return False
+
+
+def test_live_server_is_not_reachable_from_the_network(result):
+    """Default host: the page (and the ZeroMQ socket) listen on loopback only, not on this machine's other address."""
+    ip = _non_loopback_ipv4()
+    if ip is None:
+        pytest.skip("this machine has no non-loopback IPv4 address")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as control:  # the address is reachable from here at all
+        control.bind(("0.0.0.0", 0))
+        control.listen(1)
+        if not _accepts(ip, control.getsockname()[1]):
+            pytest.skip(f"{ip} does not accept connections even to a socket bound to every interface")
+    assert "127.0.0.1" in LOOPBACK_HOSTS
+    live, url = serve(result, animate=False)
+    try:
+        web_port = urllib.parse.urlsplit(url).port
+        zmq_port = urllib.parse.urlsplit(live.visualizer.window.zmq_url).port
+        assert _accepts("127.0.0.1", web_port) and _accepts("127.0.0.1", zmq_port)
+        assert not _accepts(ip, web_port), f"the viewer page is served on {ip}:{web_port}"
+        assert not _accepts(ip, zmq_port), f"the ZeroMQ socket listens on {ip}:{zmq_port}"
+    finally:
+        live.close()
+
+
 def test_server_that_exits_is_reported(result, monkeypatch):
-    monkeypatch.setattr(viewer, "_server_command", lambda: [sys.executable, "-c", "import sys; sys.exit('port trouble')"])
+    monkeypatch.setattr(server, "_server_command", lambda *a: [sys.executable, "-c", "import sys; sys.exit('port trouble')"])
     with pytest.raises(RuntimeError, match="exited with code 1: port trouble"):
         serve(result)
 
@@ -194,18 +284,18 @@ def test_server_that_exits_is_reported(result, monkeypatch):
 def test_server_that_hangs_is_stopped(result, monkeypatch):
     started = []
 
-    def command():
+    def command(*args):
         return [sys.executable, "-c", "import time; time.sleep(60)"]
 
-    real_popen = viewer.subprocess.Popen
+    real_popen = server.subprocess.Popen
 
     def popen(*args, **kwargs):
         proc = real_popen(*args, **kwargs)
         started.append(proc)
         return proc
 
-    monkeypatch.setattr(viewer, "_server_command", command)
-    monkeypatch.setattr(viewer.subprocess, "Popen", popen)
+    monkeypatch.setattr(server, "_server_command", command)
+    monkeypatch.setattr(server.subprocess, "Popen", popen)
     with pytest.raises(RuntimeError, match="did not report its URLs within 1 s"):
         serve(result, timeout_s=1.0)
     assert started and started[0].poll() is not None

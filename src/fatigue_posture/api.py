@@ -199,8 +199,8 @@ def show(result: SolveResult, *, serve: bool = False, height_px: int = 520, **kw
 
     page = static_html(result, **kwargs)
     frame = (
-        f'<iframe srcdoc="{html.escape(page, quote=True)}" style="width:100%;height:{int(height_px)}px;border:0"'
-        ' sandbox="allow-scripts"></iframe>'
+        f'<div class="fatigue-posture-viewer"><iframe srcdoc="{html.escape(page, quote=True)}"'
+        f' style="width:100%;height:{int(height_px)}px;border:0" sandbox="allow-scripts"></iframe></div>'
     )
     try:
         from IPython.display import HTML

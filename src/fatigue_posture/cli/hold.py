@@ -209,8 +209,7 @@ def cmd_solve(args) -> int:
             return EXIT_NO_ANSWER
         con.log("--allow-failure: the numbers below are the solver's last iterate, NOT an optimum")
     paper = session.params.paper_results if (args.urdf is None and task.is_paper_case(session.params)) else None
-    if not con.quiet:
-        _print_tables(con, result, paper)
+    _print_tables(con, result, paper)
     if args.out:
         _write_outputs(con, args, result)
     if args.json:

@@ -71,6 +71,10 @@ def initial_guess(problem: EnduranceProblem, model: HumanModel, task: Task, star
         P[:, n : 2 * n] = disc.initial_guess_MA
         P[:, 2 * n :] = disc.initial_guess_MF
         if start > 0:
+            if statics is None:
+                from ..body.statics import build_statics
+
+                statics = build_statics(model)
             P = _fitted_control_points(problem, model, statics, task, values["q"], T, P)
         values["P"] = P.ravel(order="F")
     return problem.x.pack(values)

@@ -33,15 +33,19 @@ __all__ = ["SweepOutcome", "run_cases", "connect_scheduler", "default_workers", 
 
 
 def progress_bar(total: int, skipped: int = 0, label: str = "cases"):
-    """A ``tqdm`` progress callback ``(done, total, row)``: rate, ETA and failed count; ``.close()`` ends it."""
+    """A ``tqdm`` progress callback ``(done, total, row)``: rate, ETA and failed count; ``.close()`` ends it.
+
+    ``row`` is a table row (a dict with ``success``) or a result with a ``success`` attribute.
+    """
     from tqdm.auto import tqdm
 
     bar = tqdm(total=total, initial=skipped, desc=label + (f" (resumed: {skipped} done)" if skipped else ""),
                unit="case", dynamic_ncols=True, mininterval=0.5)
     failed = [0]
 
-    def update(done: int, total_: int, row: Mapping | None) -> None:
-        if row is not None and not row.get("success"):
+    def update(done: int, total_: int, row) -> None:
+        ok = row.get("success") if isinstance(row, Mapping) else getattr(row, "success", True)
+        if row is not None and not ok:
             failed[0] += 1
             bar.set_postfix(failed=failed[0], refresh=False)
         bar.update(done - bar.n)

@@ -12,6 +12,7 @@ meshcat's does (``zmq_url=…``, ``web_url=…``) — the protocol the parent re
 from __future__ import annotations
 
 import argparse
+import socket
 import sys
 import warnings
 
@@ -27,7 +28,8 @@ def _bridge_class():
         def __init__(self, web_host: str, port: int | None):
             self.web_host = web_host
             super().__init__(host="127.0.0.1", port=port)
-            self.web_url = f"http://{web_host}:{self.fileserver_port}/static/"
+            shown = socket.gethostname() if web_host in ("0.0.0.0", "::", "") else web_host  # an address one can open
+            self.web_url = f"http://{shown}:{self.fileserver_port}/static/"
 
         def make_app(self):
             app = super().make_app()

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io import check_output_file
 from ..params import load_parameters
 from ..results import SolveResult, fatigue_histories
 from ..task import CO_FAILING_REL, Task
@@ -86,6 +87,12 @@ def _curves(ax, tr, tl: float) -> np.ndarray:
     return t
 
 
+def _check_path(path) -> None:
+    """Refuse a bad figure path before any drawing."""
+    if path is not None:
+        check_output_file(path, "figure", image=True)
+
+
 def _finish(fig, path):
     """Return the figure, written to ``path`` when one is given."""
     if path is not None:
@@ -122,6 +129,7 @@ def _fatigue_panel(ax, result: SolveResult, joint: str, tr, tl: float, legend: b
 
 def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
     """Five-panel figure of M_R, M_A, M_F, RC and TL over [0, T] (paper Figs. 4–8)."""
+    _check_path(path)
     check_plottable(result, allow_failure)
     hist = _histories(result, n)
     joints = joint_order(result)
@@ -156,6 +164,7 @@ def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int 
 
 def plot_fatigue_joint(result: SolveResult, joint: str, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
     """M_R, M_A, M_F, RC and TL of one fatigue joint over [0, T] (one of the paper's Figs. 4–8)."""
+    _check_path(path)
     check_plottable(result, allow_failure)
     if joint not in result.target_load:
         raise InputError(f"{joint!r} is not a fatigue joint of this result; valid: {', '.join(result.target_load)}")
@@ -174,6 +183,7 @@ def plot_compartments(trajectory, target_load: float, endurance_time_s: float, j
     For a single constant-load simulation (``fatigue-posture simulate --plot``):
     the endurance time (RC falls to TL) is marked if it lies in the sampled window.
     """
+    _check_path(path)
     t = np.asarray(trajectory.t, float)
     if t.size < 2 or not np.all(np.isfinite(t)):
         raise InputError("the trajectory needs at least two finite sample times")
@@ -204,6 +214,7 @@ def _paper_reference(result: SolveResult) -> dict | None:
 
 def plot_summary(result: SolveResult, path: str | Path | None = None, *, allow_failure: bool = False):
     """Endurance, failing joint(s), solver status, and RC(T) − TL per joint (Table 7 analogue)."""
+    _check_path(path)
     check_plottable(result, allow_failure)
     fig = new_figure("summary")
     left, right = fig.subfigures(1, 2, width_ratios=[0.36, 0.64])
@@ -297,19 +308,22 @@ def write_plots(result: SolveResult, out_dir: str | Path, *, allow_failure: bool
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError(f"cannot write plots into {out}: it is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
     kw = {"allow_failure": allow_failure}
-    with tempfile.TemporaryDirectory(prefix=".plots.", dir=out) as tmp:
-        t = Path(tmp)
-        fatigue = plot_fatigue(result, None, n=n, **kw)
-        names = [("fatigue.png", fatigue), ("fatigue.svg", fatigue)]
-        names += [(f"fatigue_{j}.png", plot_fatigue_joint(result, j, None, n=n, **kw)) for j in joint_order(result)]
-        posture = posture_figure(result, **kw)
-        names += [("posture.png", posture), ("posture.svg", posture), ("summary.png", plot_summary(result, None, **kw))]
-        for name, fig in names:
-            save_figure(fig, t / name)
-        paths = []
-        for name, _ in names:
-            shutil.move(str(t / name), str(out / name))
-            paths.append(out / name)
-    return paths
+    fatigue = plot_fatigue(result, None, n=n, **kw)  # drawn first: a failure leaves no directory behind
+    figures = [("fatigue.png", fatigue), ("fatigue.svg", fatigue)]
+    figures += [(f"fatigue_{j}.png", plot_fatigue_joint(result, j, None, n=n, **kw)) for j in joint_order(result)]
+    posture = posture_figure(result, **kw)
+    figures += [("posture.png", posture), ("posture.svg", posture), ("summary.png", plot_summary(result, None, **kw))]
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        with tempfile.TemporaryDirectory(prefix=".plots.", dir=out) as tmp:
+            for name, fig in figures:
+                save_figure(fig, Path(tmp) / name)
+            for name, _ in figures:
+                shutil.move(str(Path(tmp) / name), str(out / name))
+    except BaseException:
+        if created and not any(out.iterdir()):
+            out.rmdir()
+        raise
+    return [out / name for name, _ in figures]

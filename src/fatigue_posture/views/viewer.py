@@ -97,7 +97,7 @@ _RED = np.array([0.85, 0.05, 0.05])
 
 
 def require_meshcat():
-    """Import meshcat and its transport; RuntimeError naming the install step if missing."""
+    """Import meshcat and its transport; InputError naming the install step if missing."""
     import warnings
 
     try:

@@ -1,0 +1,26 @@
+"""The paper's case in a few lines: solve, read the answer, draw it, save it.
+
+Run: python examples/solve_paper_case.py [OUT_DIR]   (default OUT_DIR: results/example)
+"""
+
+import sys
+from pathlib import Path
+
+import fatigue_posture as fp
+
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/example")
+out.mkdir(parents=True, exist_ok=True)
+
+r = fp.solve()  # the paper's task: 25.5 kg box, wrist at (0.4, 1.05) m; converged formulation, 4 starts
+print(r)  # one-line summary: endurance, re-simulated endurance, failing joints
+if not r.success:
+    raise SystemExit(r.message)
+
+table = r.to_dataframe()  # one row per joint: angle (rad, deg), torque (N·m), TL, endurance (s)
+print(table[["q_deg", "torque", "target_load", "endurance_s"]].dropna().round(3))
+
+fp.plot_fatigue(r, out / "fatigue.png")  # the paper's Figs. 4–8 from the exact 3CC solution
+fp.plot_posture(r, out / "posture.png")  # the paper's Fig. 3
+r.save(out / "result.json")
+again = fp.load_result(out / "result.json")
+print(f"saved and reloaded: T = {again.endurance_time_s:.3f} s")

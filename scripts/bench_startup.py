@@ -1,0 +1,53 @@
+"""Benchmark: whole-process start-up of the command line (median of repeated runs).
+
+Times, as a user sees them, ``fatigue-posture --help``, ``import fatigue_posture``
+and ``fatigue-posture solve --json FILE`` (the paper's case: imports, model,
+statics, NLP build, the held-forever check, 4 starts, the exact re-check,
+the JSON). Usage: python scripts/bench_startup.py [--repeats N]
+"""
+
+import argparse
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import machine  # noqa: E402
+
+
+def _median_run(cmd: list[str], repeats: int) -> float:
+    subprocess.run(cmd, check=True, capture_output=True)  # warm the file cache
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=15, help="runs per command (default 15)")
+    args = parser.parse_args(argv)
+    exe = shutil.which("fatigue-posture", path=str(Path(sys.executable).parent)) or "fatigue-posture"
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = [
+            ("python -c pass (the interpreter alone)", [sys.executable, "-c", "pass"]),
+            ("fatigue-posture --help", [exe, "--help"]),
+            ("python -c 'import fatigue_posture'", [sys.executable, "-c", "import fatigue_posture"]),
+            ("fatigue-posture solve --json FILE --quiet", [exe, "solve", "--json", str(Path(tmp) / "r.json"), "--quiet"]),
+        ]
+        print(f"Machine: {machine()}; median of {args.repeats} runs")
+        print("| command | median wall time |")
+        print("|---|---|")
+        for label, cmd in rows:
+            print(f"| `{label}` | {_median_run(cmd, args.repeats):.3f} s |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,185 @@
+"""The house rules, read from the source with ast: layers, no cycles, no private imports, only the CLI prints."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+PKG = "fatigue_posture"
+
+#: floor of every top-level module or sub-package: a module imports only from lower floors,
+#: or from its own package; same-floor imports across packages are allowed only where listed.
+FLOORS = {
+    "errors": 0,
+    "params": 1,
+    "io": 1,
+    "body": 2,
+    "fatigue": 2,
+    "subject": 2,
+    "reference": 2,
+    "task": 3,
+    "results": 3,
+    "optimize": 4,
+    "views": 5,
+    "studies": 5,
+    "api": 6,
+    "cli": 6,
+}
+SAME_FLOOR_ALLOWED = {("results", "task"), ("studies", "views"), ("cli", "api")}
+#: modules allowed to print: the command line, and the meshcat bridge subprocess (its URLs on stdout are its protocol)
+MAY_PRINT = ("fatigue_posture.cli", "fatigue_posture.views.meshcat_bridge")
+MAX_LINES = 500
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for p in (SRC / PKG).rglob("*.py"):
+        name = ".".join(p.relative_to(SRC).with_suffix("").parts)
+        out[name.removesuffix(".__init__")] = p
+    return out
+
+
+def imports(name: str, path: Path):
+    """(imported module, imported names, lineno) of every import in ``path``, relative ones resolved."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            yield base, [a.name for a in node.names], node.lineno
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name, [], node.lineno
+
+
+def top(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if parts[0] == PKG and len(parts) > 1 else None
+
+
+MODS = modules()
+
+
+def resolve(base: str, names: list[str]) -> set[str]:
+    """The package modules an import statement depends on."""
+    out = set()
+    for n in names or [""]:
+        cand = f"{base}.{n}" if n else base
+        if cand in MODS:
+            out.add(cand)
+        elif base in MODS:
+            out.add(base)
+    return out
+
+
+def graph() -> dict[str, set[str]]:
+    g = {}
+    for name, path in MODS.items():
+        deps = set()
+        for base, names, _ in imports(name, path):
+            if base.startswith(PKG):
+                deps |= resolve(base, names)
+        g[name] = {d for d in deps if d != name and not name.startswith(d + ".") and d != PKG}
+    return g
+
+
+def test_every_module_has_a_floor():
+    missing = {top(m) for m in MODS if top(m) and top(m) not in FLOORS}
+    assert not missing, f"add these to FLOORS: {missing}"
+
+
+def test_layers_are_respected():
+    bad = []
+    for name, deps in graph().items():
+        a = top(name)
+        if a is None:
+            continue  # the package facade (lazy API) sits above everything
+        for d in deps:
+            b = top(d)
+            if b is None or a == b:
+                continue
+            if FLOORS[b] > FLOORS[a] or (FLOORS[b] == FLOORS[a] and (a, b) not in SAME_FLOOR_ALLOWED):
+                bad.append(f"{name} imports {d} ({a}: floor {FLOORS[a]}, {b}: floor {FLOORS[b]})")
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_views_never_import_the_optimizer_or_the_studies():
+    bad = [(n, d) for n, deps in graph().items() if top(n) == "views" for d in deps if top(d) in ("optimize", "studies")]
+    assert not bad
+
+
+def test_no_import_cycles():
+    g = graph()
+    state, stack, cycles = {}, [], []
+
+    def visit(n):
+        state[n] = 1
+        stack.append(n)
+        for d in g.get(n, ()):
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d):] + [d])
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(g):
+        if n not in state:
+            visit(n)
+    assert not cycles, cycles[:3]
+
+
+def test_no_private_name_is_imported_across_modules():
+    bad = []
+    for name, path in MODS.items():
+        aliases = {}
+        for base, names, line in imports(name, path):
+            if not base.startswith(PKG):
+                continue
+            for n in names:
+                if n.startswith("_") and n != "__version__" and not n.startswith("__all__"):
+                    bad.append(f"{name}:{line} imports {base}.{n}")
+                if f"{base}.{n}" in MODS:
+                    aliases[n] = f"{base}.{n}"
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+                if node.attr.startswith("_"):
+                    bad.append(f"{name}:{node.lineno} uses {aliases[node.value.id]}.{node.attr}")
+    assert not bad, "\n".join(bad)
+
+
+def test_only_the_cli_prints():
+    bad = []
+    for name, path in MODS.items():
+        if name.startswith(MAY_PRINT):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "print":
+                bad.append(f"{name}:{node.lineno}")
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("name", sorted(MODS))
+def test_modules_are_small(name):
+    n = len(MODS[name].read_text(encoding="utf-8").splitlines())
+    assert n <= MAX_LINES, f"{name} has {n} lines"
+
+
+def test_the_public_api_is_small_and_lazy():
+    import subprocess
+    import sys
+
+    import fatigue_posture as fp
+
+    assert 12 <= len(fp.__all__) <= 22
+    for name in fp.__all__:
+        assert getattr(fp, name) is not None
+    # importing the package does not import the heavy stack (numpy, casadi, pinocchio)
+    code = "import sys, fatigue_posture; print(sorted(m for m in ('numpy', 'casadi', 'pinocchio', 'matplotlib') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "[]"
