@@ -56,3 +56,27 @@ def ur5_urdf_path() -> Path:
         if (Path(base) / rel).is_file():
             return Path(base) / rel
     pytest.fail("example-robot-data is not installed: pip install example-robot-data")
+
+
+def _is_end_to_end(item) -> bool:
+    return Path(str(item.fspath)).name == "test_end_to_end.py"
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The end-to-end test last: its command runs in the background meanwhile."""
+    items.sort(key=_is_end_to_end)
+
+
+def pytest_collection_finish(session):
+    """Start the README's quick-start command in the background when test_end_to_end will run."""
+    if any(_is_end_to_end(item) for item in session.items):
+        import quickstart_job
+
+        quickstart_job.start()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    import sys
+
+    if "quickstart_job" in sys.modules:
+        sys.modules["quickstart_job"].cleanup()
