@@ -7,6 +7,7 @@ the JSON). Usage: python scripts/bench_startup.py [--repeats N]
 """
 
 import argparse
+import os
 import shutil
 import statistics
 import subprocess
@@ -19,12 +20,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import machine  # noqa: E402
 
 
-def _median_run(cmd: list[str], repeats: int) -> float:
-    subprocess.run(cmd, check=True, capture_output=True)  # warm the file cache
+def _median_run(cmd: list[str], repeats: int, env: dict) -> float:
+    subprocess.run(cmd, check=True, capture_output=True, env=env)  # warm the file cache, write the bytecode
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
+        subprocess.run(cmd, check=True, capture_output=True, env=env)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
@@ -33,6 +34,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15, help="runs per command (default 15)")
     args = parser.parse_args(argv)
+    # Python's default: compiled modules are cached (some environments set PYTHONDONTWRITEBYTECODE=1,
+    # which recompiles the package on every start; a user's install caches it)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     exe = shutil.which("fatigue-posture", path=str(Path(sys.executable).parent)) or "fatigue-posture"
     with tempfile.TemporaryDirectory() as tmp:
         rows = [
@@ -45,7 +49,7 @@ def main(argv=None) -> int:
         print("| command | median wall time |")
         print("|---|---|")
         for label, cmd in rows:
-            print(f"| `{label}` | {_median_run(cmd, args.repeats):.3f} s |")
+            print(f"| `{label}` | {_median_run(cmd, args.repeats, env):.3f} s |")
     return 0
 
 

@@ -30,7 +30,9 @@ def start() -> None:
             dst.write_bytes(src.read_bytes())
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST", "VIRTUAL_ENV"))}
     out, err = open(base / "stdout", "w+"), open(base / "stderr", "w+")
-    proc = subprocess.Popen(["bash", "-c", quick_start_commands()[0]], cwd=work, stdout=out, stderr=err, env=env)
+    # lowest CPU priority: it uses the core the (mostly single-threaded) tests leave idle
+    proc = subprocess.Popen(["bash", "-c", quick_start_commands()[0]], cwd=work, stdout=out, stderr=err, env=env,
+                            preexec_fn=lambda: os.nice(19))
     _JOB.update(base=base, work=work, proc=proc, out=out, err=err)
 
 

@@ -2,6 +2,7 @@
 
 import casadi as ca
 import numpy as np
+from scipy.interpolate import BSpline
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -107,14 +108,16 @@ def test_reference_cox_de_boor_is_right():
 
 @pytest.mark.parametrize("m", [4, 5, 7, 13, 21])
 @pytest.mark.parametrize("degree", [1, 2, 3])
-def test_basis_vs_cox_de_boor(m, degree):
-    """basis_matrix (scipy.interpolate.BSpline inside) vs the Cox–de Boor recursion written in this file."""
+def test_basis_vs_scipy_and_an_independent_recursion(m, degree):
+    """basis_matrix (our Cox–de Boor) vs scipy.interpolate.BSpline and vs the recursion written in this file."""
     rng = np.random.default_rng(100 * m + degree)
     np.testing.assert_array_equal(clamped_uniform_knots(m, degree), _reference_knots(m, degree))
     x = np.concatenate([rng.uniform(0.0, 1.0, 200), np.unique(_reference_knots(m, degree))])
     for r in range(degree + 1):
         B = basis_matrix(x, m, degree, r)
         assert B.shape == (x.size, m)
+        scipy_B = BSpline(clamped_uniform_knots(m, degree), np.eye(m), degree)(x, nu=r)
+        np.testing.assert_allclose(B, scipy_B, rtol=1e-12, atol=1e-10 * max(1.0, np.max(np.abs(scipy_B))))
         ref_B = np.column_stack([_reference_spline(x, np.eye(m)[j], m, degree, r) for j in range(m)])
         np.testing.assert_allclose(B, ref_B, rtol=1e-10, atol=1e-9 * max(1.0, np.max(np.abs(ref_B))))
         for _ in range(3):

@@ -11,7 +11,6 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
@@ -205,7 +204,7 @@ def _angle(value: float, revolute: bool) -> float:
 
 def _read(path: Path | None) -> tuple[dict, str]:
     if path is None:
-        ref = resources.files("fatigue_posture") / "data" / DEFAULT_PARAMETER_FILE
+        ref = Path(__file__).resolve().parent / "data" / DEFAULT_PARAMETER_FILE  # package data (not zip-safe)
         return tomllib.loads(ref.read_text(encoding="utf-8")), str(ref)
     return tomllib.loads(Path(path).read_text(encoding="utf-8")), str(path)
 

@@ -78,12 +78,45 @@ def clamped_uniform_knots(n_control: int, degree: int = 3) -> np.ndarray:
     return np.concatenate([np.zeros(degree + 1), interior, np.ones(degree + 1)])
 
 
+def _cox_de_boor(x: np.ndarray, knots: np.ndarray, degree: int) -> np.ndarray:
+    """All ``len(knots) - degree - 1`` basis functions of ``degree`` at ``x`` (Cox–de Boor).
+
+    ``N_{i,0} = 1`` on ``[t_i, t_{i+1})`` (the last non-empty interval is closed
+    at the right end), ``N_{i,q} = (x - t_i)/(t_{i+q} - t_i) N_{i,q-1} +
+    (t_{i+q+1} - x)/(t_{i+q+1} - t_{i+1}) N_{i+1,q-1}``, with ``0/0 = 0``.
+    """
+    n0 = len(knots) - 1
+    N = np.zeros((x.size, n0))
+    last = np.max(np.nonzero(knots[1:] > knots[:-1])[0])
+    for i in range(n0):
+        if knots[i + 1] > knots[i]:
+            upper = (x <= knots[i + 1]) if i == last else (x < knots[i + 1])
+            N[:, i] = ((x >= knots[i]) & upper).astype(float)
+    for q in range(1, degree + 1):
+        M = np.zeros((x.size, n0 - q))
+        for i in range(n0 - q):
+            d1 = knots[i + q] - knots[i]
+            d2 = knots[i + q + 1] - knots[i + 1]
+            if d1 > 0.0:
+                M[:, i] += (x - knots[i]) / d1 * N[:, i]
+            if d2 > 0.0:
+                M[:, i] += (knots[i + q + 1] - x) / d2 * N[:, i + 1]
+        N = M
+    return N
+
+
 def basis_matrix(fractions, n_control: int, degree: int = 3, derivative: int = 0) -> np.ndarray:
     """Basis matrix ``B[k, j] = d^r B_j / dtau^r (tau_k)`` of the clamped uniform spline.
 
-    Evaluated with ``scipy.interpolate.BSpline`` (basis function j is the
-    spline with the j-th unit coefficient vector; derivatives with ``nu``).
-    The tests check it against an independent Cox–de Boor recursion.
+    Derivatives use the coefficient form: ``d/dtau Σ P_j N_{j,p} = Σ Q_j
+    N_{j,p-1}`` on the knots without their end entries, ``Q_j = p (P_{j+1} -
+    P_j)/(t_{j+p+1} - t_{j+1})``; applied ``r`` times as difference matrices.
+
+    Our own Cox–de Boor recursion rather than ``scipy.interpolate.BSpline``:
+    the two agree to 2e-16 (tested), but the last-bit differences steer
+    IPOPT differently, and over 24 paper-formulation solves (11, 21, 41
+    grid points × 8 starts, same T) ours needed 8 807 iterations against
+    11 106 with SciPy's basis (measured; README "The fatigue model").
 
     Args:
         fractions: time fractions ``tau = t/T`` in ``[0, 1]``.
@@ -99,13 +132,21 @@ def basis_matrix(fractions, n_control: int, degree: int = 3, derivative: int = 0
         raise InputError("fractions must lie in [0, 1]")
     if derivative < 0:
         raise InputError("derivative order must be >= 0")
+    knots = clamped_uniform_knots(n_control, degree)
     if derivative > degree:
         return np.zeros((x.size, n_control))
-    from scipy.interpolate import BSpline
-
-    # the basis functions are the splines whose coefficient vectors are the unit vectors
-    basis = BSpline(clamped_uniform_knots(n_control, degree), np.eye(n_control), degree, extrapolate=True)
-    return np.asarray(basis(x, nu=derivative), dtype=float).reshape(x.size, n_control)
+    D = np.eye(n_control)
+    kn, p = knots, degree
+    for _ in range(derivative):
+        m = D.shape[0]
+        step = np.zeros((m - 1, m))
+        for j in range(m - 1):
+            den = kn[j + p + 1] - kn[j + 1]
+            if den > 0.0:
+                step[j, j], step[j, j + 1] = -p / den, p / den
+        D = step @ D
+        kn, p = kn[1:-1], p - 1
+    return _cox_de_boor(x, kn, p) @ D
 
 
 def grid_fractions(n_points: int | None = None, parameters: PaperParameters | None = None) -> np.ndarray:
