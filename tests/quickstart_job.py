@@ -11,6 +11,8 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
+import time
 from pathlib import Path
 
 from test_readme import ROOT, quick_start_commands
@@ -33,7 +35,13 @@ def start() -> None:
     # lowest CPU priority: it uses the core the (mostly single-threaded) tests leave idle
     proc = subprocess.Popen(["bash", "-c", quick_start_commands()[0]], cwd=work, stdout=out, stderr=err, env=env,
                             preexec_fn=lambda: os.nice(19))
-    _JOB.update(base=base, work=work, proc=proc, out=out, err=err)
+    _JOB.update(base=base, work=work, proc=proc, out=out, err=err, t0=time.monotonic())
+
+    def watch():  # when it ended, for the test report
+        proc.wait()
+        _JOB["duration_s"] = time.monotonic() - _JOB["t0"]
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def wait(timeout_s: float = 900.0) -> tuple[int, str, str, Path]:
@@ -47,6 +55,11 @@ def wait(timeout_s: float = 900.0) -> tuple[int, str, str, Path]:
         fh.seek(0)
         texts.append(fh.read())
     return code, texts[0], texts[1], _JOB["work"]
+
+
+def duration_s() -> float | None:
+    """How long the command ran (None while it runs)."""
+    return _JOB.get("duration_s")
 
 
 def cleanup() -> None:

@@ -23,3 +23,23 @@ def test_quick_start_has_two_commands():
 def test_ci_runs_the_readme_test_command():
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     assert quick_start_commands()[1] in ci
+
+
+def test_repository_files_users_expect():
+    """LICENSE (the pyproject's MIT), CITATION.cff, results/ ignored, example-robot-data only for the tests."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert project["license"]["text"] == "MIT" and "MIT License" in (ROOT / "LICENSE").read_text(encoding="utf-8")
+    cff = (ROOT / "CITATION.cff").read_text(encoding="utf-8")
+    assert cff.startswith("cff-version:") and "Joint fatigue-based optimal posture prediction" in cff
+    assert "/results/" in (ROOT / ".gitignore").read_text(encoding="utf-8").split()
+    assert not any(d.startswith("example-robot-data") for d in project["dependencies"])
+    assert any(d.startswith("example-robot-data") for d in project["optional-dependencies"]["test"])
+
+
+def test_ci_installs_the_browser_through_the_readme_command():
+    command = quick_start_commands()[1]
+    assert command.startswith("./scripts/install_browser.sh && ")
+    script = (ROOT / "scripts" / "install_browser.sh").read_text(encoding="utf-8")
+    assert "apt-get install" in script and "command -v chromium" in script
