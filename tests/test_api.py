@@ -92,3 +92,16 @@ def test_saved_results_load_back(paper, tmp_path):
     path = paper.save(tmp_path / "r.json")
     again = fp.load_result(path)
     assert again.endurance_time_s == paper.endurance_time_s and again.task == paper.task
+
+
+def test_results_of_the_previous_release_still_load(paper, tmp_path):
+    """0.1 stored the task's fatigue as (F, R) pairs and had no fatigue_model: such files still load and plot."""
+    data = paper.to_json_dict()
+    task = data["inputs"]["task"]
+    task["fatigue"] = {j: [v["F"], v["R"]] for j, v in task["fatigue"].items()}
+    del task["fatigue_model"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    old = fp.load_result(path)
+    assert old.task == paper.task
+    assert type(fp.plot_fatigue(old)).__name__ == "Figure"

@@ -27,18 +27,12 @@ __all__ = [
     "PostureCheck",
     "recheck_posture",
     "resimulate",
-    "default_fatigue_joints",
     "CO_FAILING_REL",
 ]
 
 #: joints failing within this relative margin of the first are reported as failing together
 CO_FAILING_REL = 1e-4
 _TL_MIN = 1e-12  # smallest target load passed to the exact simulator (an unloaded joint holds forever)
-
-
-def default_fatigue_joints(params: PaperParameters) -> tuple[str, ...]:
-    """The joints with published 3CC parameters in the parameter file (Table 3), in its order."""
-    return tuple(params.fatigue.joints)
 
 
 @dataclass(frozen=True)
@@ -97,7 +91,8 @@ class Task:
     def from_dict(cls, data: Mapping) -> "Task":
         """Inverse of :meth:`to_dict` (as stored in a result's ``inputs["task"]``)."""
         d = dict(data)
-        d["fatigue"] = {k: dict(v) for k, v in d["fatigue"].items()}
+        # results written before the named parameters stored (F, R) pairs
+        d["fatigue"] = {k: ({"F": v[0], "R": v[1]} if isinstance(v, (list, tuple)) else dict(v)) for k, v in d["fatigue"].items()}
         d["initial_state"] = tuple(d["initial_state"])
         d["support"] = tuple(d["support"])
         d["lower_body_reference"] = dict(d["lower_body_reference"])

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["backend_of", "is_casadi", "NUMPY"]
+__all__ = ["backend_of", "is_casadi"]
 
 
 def is_casadi(x) -> bool:

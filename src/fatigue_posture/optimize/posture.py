@@ -24,10 +24,7 @@ import numpy as np
 from ..body.model import GLOBAL_JOINTS, HumanModel
 from ..errors import InputError
 
-__all__ = ["posture_bounds", "posture_constraints", "regularization", "POSTURE_GROUPS"]
-
-#: the posture constraint groups, in the order of :func:`posture_constraints`
-POSTURE_GROUPS = ("torque_limits", "feet", "zmp", "wrist")
+__all__ = ["posture_bounds", "posture_constraints", "regularization"]
 
 
 def posture_bounds(model: HumanModel, task) -> tuple[np.ndarray, np.ndarray]:
