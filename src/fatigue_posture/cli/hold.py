@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError
 from .output import Console, bad_input, check_json_target, finite, fmt_deg
@@ -159,26 +158,23 @@ def _print_tables(con: Console, result, paper) -> None:
     con.result(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time")
 
 
-def _task_from_args(args, params):
-    from ..task import Task
+def _task_from_args(args):
+    """The paper's task with --box-mass and --wrist (checked here so the message names the option)."""
+    from ..api import paper_task
 
-    overrides = {}
     if args.box_mass is not None:
         finite("--box-mass", [args.box_mass])
         if args.box_mass < 0:
             raise bad_input(f"--box-mass must be >= 0 kg, got {args.box_mass}")
-        overrides["box_mass"] = args.box_mass
     if args.wrist is not None:
         finite("--wrist", args.wrist)
-        overrides["wrist_z"], overrides["wrist_y"] = args.wrist
-    task = Task.from_params(params, **overrides)
-    task.validate()
-    return task
+    return paper_task(args.box_mass, args.wrist, urdf=args.urdf)
 
 
 def cmd_solve(args) -> int:
+    from ..api import solve
     from ..optimize.session import session_for
-    from ..optimize.solve import MAX_STARTS, solve
+    from ..optimize.solve import MAX_STARTS
 
     con = Console(args)
     if not 1 <= args.starts <= MAX_STARTS:
@@ -193,8 +189,9 @@ def cmd_solve(args) -> int:
         raise bad_input("--grid-points and --control-points apply to --formulation paper only")
     check_json_target(args.json)
     _check_dir(args.out)
+    task = _task_from_args(args)
     session = session_for(args.urdf)
-    task = _task_from_args(args, session.params)
+    # built (and checked) here, reused from the session's cache by solve()
     problem = session.endurance_problem(args.formulation, task.fatigue_joints, task.fatigue_model, args.grid_points, args.control_points)
     con.log(f"solving the {args.formulation} formulation ({problem.nx} variables) from {args.starts} start(s)")
 
@@ -202,7 +199,8 @@ def cmd_solve(args) -> int:
         con.log(f"  start {k + 1}/{n}: {summary['status']}, T = {summary['T']:.3f} s, {summary['iterations']} iterations",
                 level=1 if n > 1 else 2)
 
-    result = solve(problem, session.model, session.statics, task, starts=args.starts, seed=args.seed, progress=progress)
+    result = solve(task=task, formulation=args.formulation, starts=args.starts, seed=args.seed, urdf=args.urdf,
+                   grid_points=args.grid_points, control_points=args.control_points, progress=progress)
     if not result.success:
         con.no_answer(result.message)
         if not args.allow_failure:

@@ -59,12 +59,10 @@ def cmd_max_load(args) -> int:
     its ``success`` flag and the plot the answers found). Exit code: 0 every
     answer found; 1 some required time has no answer; 2 bad input.
     """
+    from ..api import max_load
     from ..io import check_output_file
-    from ..optimize.maxload import max_load_curve
-    from ..optimize.session import session_for
     from ..optimize.solve import MAX_STARTS
     from ..studies.engine import progress_bar
-    from ..task import Task
 
     con = Console(args)
     values = list(args.endurance)
@@ -79,14 +77,9 @@ def cmd_max_load(args) -> int:
     check_json_target(args.json)
     if args.plot:
         check_output_file(args.plot, "--plot", image=True)
-    session = session_for(args.urdf)
-    task = Task.from_params(session.params)
     bar = progress_bar(len(values), label="max load") if con.progress() and len(values) > 1 else None
-    results = max_load_curve(
-        session.model, session.statics, values, wrist=tuple(args.wrist) if args.wrist else None, task=task,
-        problem=session.max_load_problem(task.fatigue_joints, task.fatigue_model), starts=args.starts,
-        bisection_check=args.check, progress=bar,
-    )
+    results = max_load(values, tuple(args.wrist) if args.wrist else None, starts=args.starts, check=args.check,
+                       urdf=args.urdf, progress=bar)
     for r in results:
         where = f"T = {r.required_endurance_s:g} s, wrist ({r.wrist_z_m:g}, {r.wrist_y_m:g}) m"
         if not r.success:

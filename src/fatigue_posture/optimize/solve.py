@@ -26,7 +26,6 @@ from ..task import Task, recheck_posture, resimulate
 from .endurance import EnduranceProblem, build_forever_problem
 from .feasibility import build_feasibility_stages, diagnose
 from .nlp import FEASIBILITY_TOL, NLPRun
-from .posture import posture_bounds
 
 __all__ = ["solve", "initial_guess", "DEFAULT_STARTS", "MAX_STARTS"]
 
@@ -174,7 +173,7 @@ def _held_forever(problem, model, statics, task, p, lbx, ubx, lbg, ubg) -> Solve
     if problem.forever is None:
         problem.forever = build_forever_problem(model, statics, problem.fatigue_joints, problem.fatigue_model)
     fp = problem.forever
-    q_lo, q_hi = posture_bounds(model, task)
+    q_lo, q_hi = lbx[problem.x.slice("q")], ubx[problem.x.slice("q")]  # the task's posture bounds
     flbg, fubg = fp.constraint_bounds(task)
     flbx, fubx = fp.lbx.copy(), fp.ubx.copy()
     qs = fp.x.slice("q")

@@ -48,7 +48,7 @@ joints: a moment does no work on a prismatic joint.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -486,5 +486,3 @@ def center_of_mass(table: DHTable, q, base=None) -> np.ndarray:
 # --------------------------------------------------------------------------
 # Dynamics, Eq. (2)-(7)
 # --------------------------------------------------------------------------
-ForceSpec = tuple  # (frame, point_in_frame, world_force)
-MomentSpec = tuple  # (frame, world_moment)

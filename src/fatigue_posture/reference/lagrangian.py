@@ -6,12 +6,17 @@ Plain numpy; it knows nothing about Pinocchio or CasADi (the tests' oracle).
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import numpy as np
 
 from .dh import DHTable, as_direction, as_point, forward_kinematics
 
 #: z0 of Eq. 2 for a revolute joint (a prismatic joint has z0 = 0: a moment does no work on it)
 _Z0_REVOLUTE = np.array([0.0, 0.0, 1.0, 0.0])
+
+ForceSpec = tuple  # (frame, point_in_frame, world_force)
+MomentSpec = tuple  # (frame, world_moment)
 
 __all__ = ["torques", "gravity_torques", "mass_matrix", "kinetic_energy", "potential_energy"]
 

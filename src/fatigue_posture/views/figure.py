@@ -21,6 +21,7 @@ __all__ = [
     "RED",
     "new_figure",
     "save_figure",
+    "check_figure_path",
     "check_plottable",
     "status_title",
     "task_of",
@@ -54,6 +55,12 @@ def new_figure(kind: str):
 
     w, h = FIGURE_SIZES_PX[kind]
     return Figure(figsize=(w / DPI, h / DPI), dpi=DPI, layout="constrained")
+
+
+def check_figure_path(path) -> None:
+    """Refuse a bad figure path (suffix, directory) before any drawing; ``None`` means "do not save"."""
+    if path is not None:
+        check_output_file(path, "figure", image=True)
 
 
 def save_figure(fig, path: str | Path, dpi: int = DPI) -> Path:

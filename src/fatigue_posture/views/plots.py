@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import check_output_file
 from ..params import load_parameters
 from ..results import SolveResult, fatigue_histories
-from ..task import CO_FAILING_REL, Task
+from ..task import CO_FAILING_REL
 from .figure import (
+    check_figure_path,
     RED,
     STYLE,
     check_plottable,
@@ -87,12 +87,6 @@ def _curves(ax, tr, tl: float) -> np.ndarray:
     return t
 
 
-def _check_path(path) -> None:
-    """Refuse a bad figure path before any drawing."""
-    if path is not None:
-        check_output_file(path, "figure", image=True)
-
-
 def _finish(fig, path):
     """Return the figure, written to ``path`` when one is given."""
     if path is not None:
@@ -129,7 +123,7 @@ def _fatigue_panel(ax, result: SolveResult, joint: str, tr, tl: float, legend: b
 
 def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
     """Five-panel figure of M_R, M_A, M_F, RC and TL over [0, T] (paper Figs. 4–8)."""
-    _check_path(path)
+    check_figure_path(path)
     check_plottable(result, allow_failure)
     hist = _histories(result, n)
     joints = joint_order(result)
@@ -164,7 +158,7 @@ def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int 
 
 def plot_fatigue_joint(result: SolveResult, joint: str, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
     """M_R, M_A, M_F, RC and TL of one fatigue joint over [0, T] (one of the paper's Figs. 4–8)."""
-    _check_path(path)
+    check_figure_path(path)
     check_plottable(result, allow_failure)
     if joint not in result.target_load:
         raise InputError(f"{joint!r} is not a fatigue joint of this result; valid: {', '.join(result.target_load)}")
@@ -183,7 +177,7 @@ def plot_compartments(trajectory, target_load: float, endurance_time_s: float, j
     For a single constant-load simulation (``fatigue-posture simulate --plot``):
     the endurance time (RC falls to TL) is marked if it lies in the sampled window.
     """
-    _check_path(path)
+    check_figure_path(path)
     t = np.asarray(trajectory.t, float)
     if t.size < 2 or not np.all(np.isfinite(t)):
         raise InputError("the trajectory needs at least two finite sample times")
@@ -214,7 +208,7 @@ def _paper_reference(result: SolveResult) -> dict | None:
 
 def plot_summary(result: SolveResult, path: str | Path | None = None, *, allow_failure: bool = False):
     """Endurance, failing joint(s), solver status, and RC(T) − TL per joint (Table 7 analogue)."""
-    _check_path(path)
+    check_figure_path(path)
     check_plottable(result, allow_failure)
     fig = new_figure("summary")
     left, right = fig.subfigures(1, 2, width_ratios=[0.36, 0.64])

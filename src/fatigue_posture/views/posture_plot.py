@@ -14,9 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import check_output_file
 from ..results import SolveResult
-from .figure import RED, check_plottable, fmt_seconds, new_figure, result_line, save_figure, status_title
+from .figure import RED, check_figure_path, check_plottable, fmt_seconds, new_figure, result_line, save_figure, status_title
 from .scene import scene_of
 
 __all__ = ["posture_figure", "plot_posture"]
@@ -104,8 +103,7 @@ def posture_figure(result: SolveResult, *, allow_failure: bool = False):
 
 def plot_posture(result: SolveResult, path: str | Path | None = None, *, allow_failure: bool = False):
     """The stick figure; written to ``path`` (PNG, SVG, PDF) when given. Returns the ``Figure``."""
-    if path is not None:
-        check_output_file(path, "figure", image=True)
+    check_figure_path(path)
     fig = posture_figure(result, allow_failure=allow_failure)
     if path is not None:
         save_figure(fig, path)

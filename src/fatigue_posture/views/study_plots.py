@@ -36,8 +36,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..errors import InputError
-from ..io import check_output_file
-from .figure import save_figure
+from .figure import check_figure_path, save_figure
 
 __all__ = [
     "plot_endurance_vs_parameter",
@@ -73,12 +72,6 @@ def _label(path: str) -> str:
 
 def _style(joint: str):
     return JOINT_STYLE.get(joint, ("0.4", "o"))
-
-
-def _check_path(path) -> None:
-    """Refuse a bad figure path before any drawing."""
-    if path is not None:
-        check_output_file(path, "plot", image=True)
 
 
 def _finish(fig: Figure, path):
@@ -148,7 +141,7 @@ def plot_endurance_vs_parameter(rows, path=None, column: str = "task.box_mass_kg
         path: image to write (optional).
         column: the swept column on the x axis.
     """
-    _check_path(path)
+    check_figure_path(path)
     rows = _rows(rows)
     if not rows or column not in rows[0]:
         raise InputError(f"no column {column!r} in the results table")
@@ -196,7 +189,7 @@ def plot_endurance_vs_mass(rows, path=None, column: str = "task.box_mass_kg"):
 
 def plot_endurance_map(rows, path=None, x: str = "task.wrist_z_m", y: str = "task.wrist_y_m", title: str | None = None):
     """Endurance over a grid of two swept parameters (default: wrist z, y); log colour scale."""
-    _check_path(path)
+    check_figure_path(path)
     from matplotlib.colors import LogNorm
 
     rows = _rows(rows)
@@ -248,7 +241,7 @@ def plot_endurance_map(rows, path=None, x: str = "task.wrist_z_m", y: str = "tas
 
 def plot_max_load_curve(results: Sequence, path=None):
     """Maximum box mass against required endurance (``MaxLoadResult`` list)."""
-    _check_path(path)
+    check_figure_path(path)
     ok = sorted((r for r in results if r.success), key=lambda r: r.required_endurance_s)
     if not ok:
         raise InputError("no successful maximum-load result to plot")
@@ -285,7 +278,7 @@ def plot_endurance_histogram(mc, path=None, bins: int | None = None):
             sequence of endurance times (s).
         path: PNG to write.
     """
-    _check_path(path)
+    check_figure_path(path)
     if hasattr(mc, "endurance_s"):
         values, summary = list(mc.endurance_s), mc.summary
     else:
