@@ -31,7 +31,7 @@ def test_solve_with_keyword_arguments_changes_the_task():
 
 
 def test_bad_input_is_a_one_line_input_error():
-    with pytest.raises(InputError, match="box mass must be >= 0 kg"):
+    with pytest.raises(InputError, match=r"box mass must be in \[0, 1000\] kg"):
         fp.solve(box_mass_kg=-1)
     with pytest.raises(ValueError, match="wrist must be"):  # InputError is a ValueError
         fp.solve(wrist=(0.4,))

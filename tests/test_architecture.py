@@ -14,6 +14,8 @@ FLOORS = {
     "errors": 0,
     "params": 1,
     "io": 1,
+    "limits": 0,
+    "interrupts": 0,
     "body": 2,
     "fatigue": 2,
     "subject": 2,

@@ -55,7 +55,7 @@ def test_torques_writes_the_documented_json(tmp_path, capsys):
         (["torques", "--q", "0", "1", "2"], "takes 10 values"),
         (["torques", "--q", *Q_OK[:-1], "nan"], "finite number"),
         (["torques", "--q", *Q_OK[:-1], "abc"], "invalid float value"),
-        (["torques", "--q", *Q_OK, "--box-mass", "-3"], "must be >= 0 kg"),
+        (["torques", "--q", *Q_OK, "--box-mass", "-3"], "must be in [0, 1000] kg"),
         (["torques", "--q", *Q_OK, "--box-mass", "inf"], "finite number"),
         (["frobnicate"], "invalid choice"),
     ],
@@ -206,7 +206,7 @@ def test_allow_failure_writes_an_unsuccessful_result(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv, fragment",
     [
-        (["solve", "--box-mass", "-1"], "must be >= 0 kg"),
+        (["solve", "--box-mass", "-1"], "must be in [0, 1000] kg"),
         (["solve", "--wrist", "0.4"], "expected 2 arguments"),
         (["solve", "--starts", "0"], "--starts must be >= 1"),
         (["solve", "--formulation", "fast"], "invalid choice"),
@@ -468,7 +468,7 @@ def test_solve_out_creates_missing_parents(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(fatigue_posture.views.offline_page, "write_static_html", page)
     out = tmp_path / "new" / "deeper" / "run"
     assert main(["solve", "--starts", "1", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["fatigue.png", "result.json", "viewer.html"]
+    assert sorted(p.name for p in out.iterdir()) == [".fatigue-posture.json", "fatigue.png", "result.json", "viewer.html"]
     assert json.loads((out / "result.json").read_text())["success"] is True
     assert f"wrote 3 files to {out}/" in capsys.readouterr().err
 
@@ -511,4 +511,6 @@ def test_corrupt_result_file_is_one_line(tmp_path, saved_result, capsys):
     data["q"] = "oops"
     bad.write_text(json.dumps(data))
     assert main(["plot", str(bad), "--out", str(tmp_path / "o")]) == 2
-    assert "not a valid fatigue-posture result" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{bad}: q must be an object of joint → number" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()

@@ -88,7 +88,7 @@ def test_unknown_keys_are_named_with_the_valid_ones(tmp_path, text, names):
 @pytest.mark.parametrize(
     "text, names",
     [
-        ("[task]\nbox_mass_kg = 'heavy'", ["task.box_mass_kg", "a number >= 0 (kg)", "string 'heavy'"]),
+        ("[task]\nbox_mass_kg = 'heavy'", ["task.box_mass_kg", "a number >= 0 and <= 1000 (kg)", "string 'heavy'"]),
         ("[task]\nbox_mass_kg = -1.0", ["task.box_mass_kg", ">= 0", "-1.0"]),
         ("[task]\nwrist_z_m = true", ["task.wrist_z_m", "a number (m)", "boolean"]),
         ("[solver]\nstarts = 1.5", ["solver.starts", "an integer >= 1"]),
@@ -334,7 +334,7 @@ def test_run_checks_the_files_scheduler_before_solving(tmp_path, capsys, monkeyp
 def test_run_on_a_dask_scheduler_address(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0]\n[uncertainty]\nsamples = 2\n")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp://", dashboard_address=None) as cluster:
         assert run_cli(path, tmp_path / "out", "--quiet", "--no-plots", "--scheduler", cluster.scheduler_address) == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["sweep"]["executor"] == "dask" and summary["sweep"]["succeeded"] == 2

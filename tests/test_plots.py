@@ -191,7 +191,7 @@ def test_bad_arguments_are_reported(result, tmp_path):
 
 
 def test_write_plots_is_all_or_nothing(result, tmp_path, monkeypatch):
-    """A figure that fails to write: no new figure in the directory, the old ones untouched, no temporary files."""
+    """A figure that fails to encode: no new figure in the directory, the old ones untouched, no temporary files."""
     from matplotlib.figure import Figure
 
     out = tmp_path / "figs"
@@ -199,15 +199,85 @@ def test_write_plots_is_all_or_nothing(result, tmp_path, monkeypatch):
     (out / "fatigue.png").write_bytes(b"old figure")
     real = Figure.savefig
 
-    def failing_second_file(self, fname, *a, **k):  # fatigue.png is written (to the temporary dir), fatigue.svg fails
-        if str(fname).endswith(".svg"):
+    def failing_svg(self, fname, *a, **k):  # fatigue.png is encoded, fatigue.svg fails
+        if k.get("format") == "svg" or str(fname).endswith(".svg"):
             raise OSError("disk full")
         return real(self, fname, *a, **k)
 
-    monkeypatch.setattr(Figure, "savefig", failing_second_file)
+    monkeypatch.setattr(Figure, "savefig", failing_svg)
     with pytest.raises(OSError, match="disk full"):
         write_plots(result, out)
     assert [p.name for p in out.iterdir()] == ["fatigue.png"] and (out / "fatigue.png").read_bytes() == b"old figure"
+
+
+def test_a_plot_failing_mid_set_writes_nothing(result, tmp_path, monkeypatch):
+    """The summary (the last figure) fails to draw: the directory is not even created."""
+    from fatigue_posture.views import plots
+
+    def broken(*a, **k):
+        raise RuntimeError("matplotlib broke")
+
+    monkeypatch.setattr(plots, "plot_summary", broken)
+    with pytest.raises(RuntimeError, match="matplotlib broke"):
+        write_plots(result, tmp_path / "figs")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("fail_at", [1, 5, 10])
+def test_a_rename_failing_mid_set_rolls_back(result, tmp_path, monkeypatch, fail_at):
+    """The disk fails while the files are moved into place (after 0, 4 or 9 of 10): the directory is as before."""
+    import errno
+    import os
+    from pathlib import Path
+
+    out = tmp_path / "figs"
+    out.mkdir()
+    before = {"fatigue.png": b"old fatigue", "summary.png": b"old summary", "notes.txt": b"mine"}
+    for name, data in before.items():
+        (out / name).write_bytes(data)
+    real, calls = os.replace, []
+
+    def replace(src, dst, *a, **k):
+        into_place = Path(dst).parent == out and not Path(dst).name.startswith(".")
+        if into_place:
+            calls.append(dst)
+            if len(calls) == fail_at:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real(src, dst, *a, **k)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(OSError, match="No space left") as exc:
+        write_plots(result, out)
+    monkeypatch.undo()
+    assert type(exc.value).__name__ == "OutputError" and "figs" in str(exc.value)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no new file, no temporary, old contents back
+
+
+def test_cli_plot_is_whole_or_nothing(result, tmp_path, monkeypatch, capsys):
+    """``fatigue-posture plot``: a failure mid-set exits with one line and leaves no file."""
+    from fatigue_posture.cli import main
+    from fatigue_posture.views import plots
+
+    path = result.save(tmp_path / "result.json")
+    out = tmp_path / "figs"
+    real = plots.plot_fatigue_joint
+    drawn = []
+
+    def third_fails(res, joint, *a, **k):
+        drawn.append(joint)
+        if len(drawn) == 3:
+            raise OSError(28, "No space left on device")
+        return real(res, joint, *a, **k)
+
+    monkeypatch.setattr(plots, "plot_fatigue_joint", third_fails)
+    assert main(["plot", str(path), "--out", str(out)]) == 3
+    errors = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("fatigue-posture:")]
+    assert len(errors) == 1 and "No space left on device" in errors[0]
+    assert not out.exists()
+    monkeypatch.undo()
+    assert main(["plot", str(path), "--out", str(out), "--quiet"]) == 0
+    assert len([p for p in out.iterdir() if not p.name.startswith(".")]) == 5 + len(result.target_load)
+    assert (out / ".fatigue-posture.json").is_file()
 
 
 def test_posture_geometry_follows_the_urdf_visuals(result):

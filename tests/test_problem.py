@@ -64,6 +64,7 @@ def test_task_defaults_are_the_paper_case(params):
         ({"initial_state": (0.5, 0.6, 0.0)}, "sum to 1"),
         ({"fatigue": {"elbow": {"F": 0.0, "R": 0.001}}}, "fatigue parameter F of elbow"),
         ({"fatigue": {"elbow": {"F": 0.01}}}, "fatigue parameters of elbow.*needs R"),
+        ({"box_size_m": (0.3, -0.25)}, "box size"),
     ],
 )
 def test_task_validation_names_the_field(params, override, fragment):
@@ -102,9 +103,10 @@ def test_task_round_trips_and_fills_the_named_nlp_parameters(model, statics, par
     assert Task.from_params(params).is_paper_case(params) and not task.is_paper_case(params)
     problem = build_problem(model, statics, "converged")
     assert problem.x.names == ("q", "log_T") and problem.log_T
-    assert set(problem.p.names) == {"box_mass", "wrist", "L_D", "L_R", "initial_state", "F", "R"}
+    assert set(problem.p.names) == {"box_mass", "wrist", "box_size", "L_D", "L_R", "initial_state", "F", "R"}
     v = problem.p.unpack(problem.parameters(task))
     assert v["box_mass"][0] == 12.0 and tuple(v["wrist"]) == (task.wrist_z, task.wrist_y)
+    assert tuple(v["box_size"]) == task.box_size_m == params.task.box_size
     assert list(v["F"]) == [task.fatigue[j]["F"] for j in problem.fatigue_joints]
     assert list(v["R"]) == [task.fatigue[j]["R"] for j in problem.fatigue_joints]
     assert tuple(v["initial_state"]) == task.initial_state and (v["L_D"][0], v["L_R"][0]) == (task.L_D, task.L_R)
@@ -123,3 +125,50 @@ def test_unknown_joints_are_input_errors(model, statics, params):
         model.index("neck")
     with pytest.raises(InputError, match="neck"):
         build_problem(model, statics, "converged", fatigue_joints=("elbow", "neck"))
+
+
+def test_every_posture_problem_has_the_body_box_clearance(model, statics, params):
+    """Converged, paper, held-forever, max-load and the feasibility stages after reach all carry the clearance group."""
+    from fatigue_posture.optimize.endurance import build_forever_problem
+    from fatigue_posture.optimize.feasibility import build_feasibility_stages
+    from fatigue_posture.optimize.maxload import build_max_load_problem
+    from fatigue_posture.optimize.posture import CLEARANCE_DESCRIPTION
+
+    joints = tuple(params.fatigue.joints)
+    problems = [build_problem(model, statics, "converged"), build_problem(model, statics, "paper"),
+                build_forever_problem(model, statics, joints), build_max_load_problem(model, statics, joints)]
+    stages = build_feasibility_stages(model, statics)
+    assert [s.name for s in stages] == ["wrist", "clearance", "zmp", "torque_limits"]
+    for nlp in problems + stages[1:]:
+        grp = nlp.groups["clearance"]
+        assert grp.description == CLEARANCE_DESCRIPTION
+        assert grp.rows.stop - grp.rows.start == len(statics.clearance_entries) > 0
+        assert "box_size" in nlp.p.names
+    assert "clearance" not in stages[0].groups
+    assert all("clearance" not in s.without_clearance.groups for s in stages[2:])
+
+
+def test_clearance_rows_are_exact_at_zero_and_constant_far_from_the_box():
+    from fatigue_posture.optimize.posture import CLEARANCE_RANGE_M, clearance_of_row, clearance_rows
+
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [clearance_rows(x), ca.gradient(clearance_rows(x), x)])
+    for v in (-0.05, -1e-4, 0.0, 1e-4, 0.5 * CLEARANCE_RANGE_M):
+        row, grad = (float(a) for a in f(v))
+        assert np.sign(row) == np.sign(v) and grad > 0
+        assert clearance_of_row(row) == pytest.approx(v, abs=1e-12)
+    for v in (CLEARANCE_RANGE_M, 0.3):
+        row, grad = (float(a) for a in f(v))
+        assert row == pytest.approx(CLEARANCE_RANGE_M) and grad == 0.0
+
+
+def test_the_clearance_is_inactive_at_the_papers_case(model, statics, params):
+    """The paper's posture (25.5 kg, wrist (0.4, 1.05) m) keeps every body segment > 5 cm from the box."""
+    from fatigue_posture.optimize.solve import solve
+
+    task = Task.from_params(params)
+    for formulation in ("converged", "paper"):
+        r = solve(build_problem(model, statics, formulation), model, statics, task)
+        q = [r.q[n] for n in model.joint_names]
+        clear = statics.box_clearance(q, (task.wrist_z, task.wrist_y), task.box_size_m)
+        assert min(clear.values()) > 0.05, (formulation, clear)

@@ -182,3 +182,25 @@ def test_pinocchio_casadi_backend_agrees(model, statics):
 def test_bad_backend_is_rejected(model):
     with pytest.raises(ValueError, match="backend must be"):
         build_statics(model, backend="fast")
+
+
+def test_body_capsules_come_from_the_urdf_geometry(model, statics, params):
+    """Every non-arm link is a capsule with its URDF radius; the arm and the box are excluded."""
+    caps = {c.name: c for c in statics.capsules}
+    assert set(caps) == {"trunk", "head", "thigh", "shank", "hind_foot", "fore_foot"}
+    assert {c.source for c in caps.values()} == {"visual"}  # the bundled URDF has no collision geometry
+    assert caps["trunk"].radius == 0.12 and caps["head"].radius == 0.11 and caps["thigh"].radius == 0.075
+    assert caps["trunk"].length == pytest.approx(params.segments["spine"].length)
+    assert caps["head"].length == 0.0 and len(caps["head"].fractions()) == 1
+    assert len(statics.clearance_entries) == statics.body_points.size_out(0)[1] == len(statics.clearance_radii)
+
+
+def test_body_points_lie_on_the_segments(model, statics):
+    """The trunk's first and last sample points are the pelvis and shoulder points (both CasADi functions)."""
+    q = np.linspace(-0.2, 0.3, model.nq)
+    pts = np.asarray(statics.body_points(q))
+    frames = np.asarray(statics.frames(q))
+    col = {n: k for k, n in enumerate(statics.frame_names)}
+    rows = [k for k, e in enumerate(statics.clearance_entries) if e.startswith("trunk at")]
+    np.testing.assert_allclose(pts[:, rows[0]], frames[:, col["pelvis"]], atol=1e-12)
+    np.testing.assert_allclose(pts[:, rows[-1]], frames[:, col["shoulder"]], atol=1e-12)

@@ -179,8 +179,11 @@ def test_plots_never_create_directories_and_leave_nothing_on_failure(tmp_path, m
     from matplotlib.figure import Figure
 
     def broken_savefig(self, fname, **kw):
-        with open(fname, "wb") as fh:
-            fh.write(b"partial")
+        if hasattr(fname, "write"):  # drawn in memory first (views.figure.figure_bytes)
+            fname.write(b"partial")
+        else:
+            with open(fname, "wb") as fh:
+                fh.write(b"partial")
         raise OSError("disk full")
 
     monkeypatch.setattr(Figure, "savefig", broken_savefig)

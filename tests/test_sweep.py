@@ -89,7 +89,7 @@ def test_case_ids_are_stable_and_depend_on_every_input():
 def test_table_columns():
     exp = small_experiment()
     cols = sw.table_columns(sw.plan_cases(exp), exp)
-    assert cols[:3] == ["case_id", "case_index", "task.box_mass_kg"]
+    assert cols[:4] == ["case_id", "case_index", "experiment_id", "task.box_mass_kg"]
     for c in ("success", "message", "endurance_s", "resimulated_endurance_s", "failing_joint", "TL_elbow", "T_elbow", "q_spine", "wall_time_s", "inputs"):
         assert c in cols
     # angles in rad (q_<joint>) with a degree column beside each revolute joint; translations (m) have none
@@ -193,7 +193,7 @@ def test_dask_worker_processes_give_the_same_table(serial_run, tmp_path):
 
 def test_dask_scheduler_without_workers_is_refused(tmp_path):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://", dashboard_address=None) as cluster:
         with pytest.raises(ValueError, match="has no workers"):
             connect_scheduler(cluster.scheduler_address, timeout_s=1.0)
 
@@ -206,7 +206,7 @@ def test_a_failing_dask_task_stops_the_run_with_a_runtime_error(tmp_path, monkey
     distributed = pytest.importorskip("distributed")
     exp = small_experiment(n=2)
     monkeypatch.setattr(sw, "execute_case", _raise_in_worker)  # threads: the patched function runs
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp://", dashboard_address=None) as cluster:
         with pytest.raises(RuntimeError, match="Dask cluster failed.*MemoryError.*run again to resume"):
             sw.run_sweep(exp, tmp_path, scheduler=cluster.scheduler_address, progress=False)
     assert read_table(tmp_path / "sweep.csv") == []  # nothing recorded as done

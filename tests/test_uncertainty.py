@@ -82,7 +82,7 @@ def test_summary_percentiles_and_fractions():
     assert unc.summarize([], [], [], 3)["co_failing_fraction"] == {}
 
 
-N_MC = 15  # seed 0: with one start, samples 9 and 14 stop at a local optimum (4.9 % and 12 % low)
+N_MC = 15
 
 
 @pytest.fixture(scope="module")
@@ -118,11 +118,15 @@ def test_in_process_monte_carlo(in_process):
 
 
 def test_default_starts_avoid_the_local_optima_of_one_start(in_process, one_start):
-    """Multi-start never loses and, on samples 9 and 14 of seed 0, finds a clearly better optimum."""
+    """Multi-start never loses against its own first start.
+
+    (Before the body–box clearance rows, one start stopped at a local optimum
+    on samples 9 and 14 of seed 0, 4.9 % and 12 % low; with them, one start
+    reaches the best of four on all of the first 40 samples — measured.)
+    """
     assert one_start.summary["starts"] == 1 and one_start.samples == in_process.samples
     four, one = in_process.endurance_s, one_start.endurance_s
     assert all(a >= b * (1 - 1e-9) for a, b in zip(four, one))
-    assert four[9] > 1.04 * one[9] and four[14] > 1.1 * one[14]
 
 
 def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, one_start, tmp_path):

@@ -307,3 +307,135 @@ def test_missing_chromium_fails_naming_the_install(monkeypatch):
     monkeypatch.setattr(browser, "CANDIDATES", ("/nonexistent/chromium", "no-such-chromium-binary"))
     with pytest.raises(pytest.fail.Exception, match="apt-get install chromium"):
         browser.chromium()
+
+
+# ------------------------------------------------------------------ meshes: only the model's own
+_TRIANGLE_STL = """solid t
+facet normal 0 0 1
+outer loop
+vertex 0 0 0
+vertex 0.05 0 0
+vertex 0 0.05 0
+endloop
+endfacet
+endsolid t
+"""
+
+
+def _urdf_with_mesh(tmp_path, filename: str):
+    """The bundled URDF copied into tmp_path/model/, with a mesh visual ``filename`` added to the trunk."""
+    from fatigue_posture.body.model import default_urdf_path
+
+    model = tmp_path / "model"
+    (model / "meshes").mkdir(parents=True, exist_ok=True)
+    (model / "meshes" / "tri.stl").write_text(_TRIANGLE_STL)
+    (tmp_path / "secret.stl").write_text(_TRIANGLE_STL.replace("solid t", "solid secret"))
+    visual = f'<visual name="extra"><geometry><mesh filename="{filename}"/></geometry></visual>'
+    urdf = model / "human.urdf"
+    urdf.write_text(default_urdf_path().read_text().replace('<link name="trunk">', '<link name="trunk">' + visual, 1))
+    return urdf
+
+
+@pytest.mark.parametrize("filename", ["meshes/tri.stl", "package://meshes/tri.stl", "{model}/meshes/tri.stl"])
+def test_the_models_own_meshes_are_embedded(result, tmp_path, filename):
+    urdf = _urdf_with_mesh(tmp_path, filename.format(model=tmp_path / "model"))
+    html = static_html(result, urdf=urdf, animate=False)
+    (mesh,) = [c["object"]["geometries"][0] for c in _commands(html)
+               if c["type"] == "set_object" and c["path"].endswith("/visuals/trunk_0")]  # the added visual comes first
+    assert mesh["type"] == "_meshfile" and mesh["format"] == "stl" and b"solid t" in mesh["data"].data
+
+
+@pytest.mark.parametrize("filename", ["{tmp}/secret.stl", "file://{tmp}/secret.stl", "../secret.stl", "meshes/../../secret.stl",
+                                      "/dev/zero", "http://example.com/x.stl", "meshes/missing.stl", "meshes/link.stl"])
+def test_a_mesh_outside_the_model_is_refused(result, tmp_path, filename):
+    urdf = _urdf_with_mesh(tmp_path, filename.format(tmp=tmp_path))
+    (tmp_path / "model" / "meshes" / "link.stl").symlink_to(tmp_path / "secret.stl")  # inside by name, outside in fact
+    for call in (lambda: static_html(result, urdf=urdf, animate=False), lambda: serve(result, urdf=urdf, animate=False)):
+        with pytest.raises(InputError) as exc:
+            call()
+        text = str(exc.value)
+        assert "\n" not in text and str(urdf) in text and "link trunk" in text and "only the model's own mesh files" in text, text
+
+
+# ------------------------------------------------------------------ the server dies with `show`
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _children(pid: int) -> list[int]:
+    import glob
+
+    out = []
+    for f in glob.glob(f"/proc/{pid}/task/*/children"):
+        with open(f) as fh:
+            out += [int(p) for p in fh.read().split()]
+    return out
+
+
+def _alive(pid: int) -> bool:
+    """Running (a zombie, exited but not yet reaped, is not alive)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.fixture(scope="module")
+def result_file(result, tmp_path_factory):
+    return result.save(tmp_path_factory.mktemp("show") / "result.json")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGHUP", 129), ("SIGINT", 0), ("SIGKILL", -9)])
+def test_show_stops_its_server_when_it_is_stopped(result_file, sig, code):
+    """``fatigue-posture show`` killed by a signal (even kill -9): its meshcat server is gone, by PID and by port."""
+    import os
+    import signal
+    import time
+
+    port = _free_port()
+    cli = subprocess.Popen([sys.executable, "-m", "fatigue_posture.cli", "show", str(result_file), "--port", str(port)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    bridge = []
+    try:
+        deadline = time.monotonic() + 90
+        line = ""
+        while "Meshcat viewer:" not in line and time.monotonic() < deadline and cli.poll() is None:
+            line = cli.stdout.readline()
+        assert f":{port}/static/" in line, (line, cli.poll())
+        bridge = _children(cli.pid)
+        assert len(bridge) == 1 and _alive(bridge[0]) and _accepts("127.0.0.1", port)
+        os.kill(cli.pid, getattr(signal, sig))
+        assert cli.wait(timeout=15) == code
+        deadline = time.monotonic() + 5
+        while _alive(bridge[0]) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(bridge[0]), f"the meshcat server {bridge[0]} outlived `show` ({sig})"
+        assert not _accepts("127.0.0.1", port)
+        if sig != "SIGKILL":
+            err = [ln for ln in cli.stderr.read().splitlines() if ln.startswith("fatigue-posture:")]
+            assert len(err) <= 1, err
+    finally:
+        for pid in [cli.pid, *bridge]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        cli.wait(timeout=10)
+
+
+def test_the_bridge_exits_when_its_parent_pipe_closes(tmp_path):
+    """meshcat_bridge --watch-stdin: end-of-file on stdin (the parent gone) ends it at once."""
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "fatigue_posture.views.meshcat_bridge", "--watch-stdin", "--port", str(port)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert proc.stdout.readline().startswith("zmq_url=") and _accepts("127.0.0.1", port)
+        proc.stdin.close()
+        assert proc.wait(timeout=5) == 0
+        assert not _accepts("127.0.0.1", port)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)

@@ -44,7 +44,7 @@ _LAZY = {
     "load_experiment": ("fatigue_posture.api", "load_experiment"),
     "show": ("fatigue_posture.api", "show"),
     "paper_task": ("fatigue_posture.api", "paper_task"),
-    "load_result": ("fatigue_posture.results", "load_result"),
+    "load_result": ("fatigue_posture.api", "load_result"),
     "SolveResult": ("fatigue_posture.results", "SolveResult"),
     "MaxLoadResult": ("fatigue_posture.results", "MaxLoadResult"),
     "Task": ("fatigue_posture.task", "Task"),

@@ -31,7 +31,7 @@ from .optimize.solve import DEFAULT_STARTS
 from .results import MaxLoadResult, SolveResult
 from .task import Task
 
-__all__ = ["paper_task", "solve", "max_load", "simulate", "run_experiment", "load_experiment", "show"]
+__all__ = ["paper_task", "solve", "max_load", "simulate", "run_experiment", "load_experiment", "load_result", "show"]
 
 
 def _finite(name: str, value) -> float:
@@ -144,6 +144,18 @@ def simulate(joint: str, target_load: float, *, initial="active", task: Task | N
     tl = validate_target_load(target_load)
     state = initial_state(initial, session_for().params)
     return task.model.simulate_constant_load(tl, task.joint_params(joint), state)
+
+
+def load_result(path: str | Path):
+    """A result file written by ``save`` / ``solve --json``, checked on load (types, ranges, consistency).
+
+    Raises:
+        InputError: one line naming the file and the key that is wrong.
+    """
+    from .optimize.endurance import FORMULATIONS
+    from .results import load_result as _load
+
+    return _load(path, formulations=FORMULATIONS)
 
 
 def load_experiment(path: str | Path):

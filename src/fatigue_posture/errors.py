@@ -16,6 +16,11 @@ the command line uses for it:
   exit code 1. It is also a ``RuntimeError``.
 * :class:`OutputError` — a file could not be written (disk full, permission):
   exit code 3; the message names the file. It is also an ``OSError``.
+
+Interruptions are not errors: Ctrl-C is ``KeyboardInterrupt`` (exit code 130)
+and the command line turns SIGTERM and SIGHUP into :class:`Terminated`, a
+``KeyboardInterrupt`` carrying the signal number (exit code 128 + signal), so
+every ``finally`` runs and nothing half-done is written as a result.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ __all__ = [
     "NoAnswerError",
     "InfrastructureError",
     "OutputError",
+    "Terminated",
     "EXIT_OK",
     "EXIT_NO_ANSWER",
     "EXIT_BAD_INPUT",
@@ -76,3 +82,27 @@ class OutputError(FatiguePostureError, OSError):
     """A file could not be written; the message names it (exit code 3)."""
 
     exit_code = EXIT_OUTPUT
+
+
+class Terminated(KeyboardInterrupt):
+    """The process was asked to stop by a signal (SIGTERM, SIGHUP): exit code 128 + signal number.
+
+    A ``KeyboardInterrupt``, so code that stops cleanly on Ctrl-C stops
+    cleanly on it too.
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    def __str__(self) -> str:
+        import signal
+
+        try:
+            return f"terminated by {signal.Signals(self.signum).name}"
+        except ValueError:
+            return f"terminated by signal {self.signum}"

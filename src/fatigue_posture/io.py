@@ -11,6 +11,14 @@
   :func:`prepare_output_dir` check (and, for directories, create) output locations before any work is done, with
   one-line :class:`~fatigue_posture.errors.InputError` messages naming the
   option.
+* :func:`claim_output_dir` (and :func:`check_output_claim`, the same checks
+  without writing) keeps one kind of run per output directory: a marker file
+  ``DIR/.fatigue-posture.json`` holds ``{"format": 1, "kind": …, "identity":
+  …}``; a directory marked for another kind of run, for another identity
+  (unless ``restart``), or holding our output files without a marker is
+  refused with one line.
+
+Writing through a symlink writes the link's target (the link stays).
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
+from .interrupts import raise_pending
 from .errors import InputError, OutputError
 
 __all__ = [
@@ -36,6 +45,12 @@ __all__ = [
     "check_output_dir",
     "prepare_output_dir",
     "file_mode",
+    "MARKER_NAME",
+    "RUN_KINDS",
+    "KNOWN_OUTPUT_FILES",
+    "check_output_claim",
+    "claim_output_dir",
+    "read_marker",
 ]
 
 #: Image formats the plots write (matplotlib's Agg and SVG backends).
@@ -91,25 +106,35 @@ def file_mode() -> int:
     return 0o666 & ~_umask()
 
 
+def _write_target(path: Path) -> Path:
+    """The file a write to ``path`` must replace: the final target when ``path`` is a symlink."""
+    if path.is_symlink():
+        return Path(os.path.realpath(path))
+    return path
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """Write a file through a temporary file in the same directory, then rename it to ``path``.
 
     ``write(tmp)`` produces the content at ``tmp`` (same suffix as ``path``).
     A reader never sees a half-written file, and a failed write leaves
     nothing behind (the temporary file is removed). The file gets ordinary
-    permissions (:func:`file_mode`).
+    permissions (:func:`file_mode`). When ``path`` is a symlink, its target
+    is written and the link stays a link.
 
     Raises:
         InputError: ``path`` is a directory or its directory does not exist.
-        OutputError: the write failed (disk full, permissions); names the file.
+        OutputError: the write failed (disk full, file too large, permissions); names the file.
     """
+    raise_pending()  # an interrupt CasADi swallowed stops the run before anything more is written
     path = Path(path)
-    if path.is_dir():
+    target = _write_target(path)
+    if target.is_dir():
         raise InputError(f"cannot write {path}: it is a directory")
-    if not path.parent.is_dir():
-        raise InputError(f"cannot write {path}: directory {path.parent} does not exist")
+    if not target.parent.is_dir():
+        raise InputError(f"cannot write {path}: directory {target.parent} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     os.close(fd)
@@ -117,11 +142,14 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
         try:
             write(Path(tmp))
             os.chmod(tmp, file_mode())
-            Path(tmp).replace(path)
+            Path(tmp).replace(target)
         except OSError as exc:
             raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
-        Path(tmp).unlink(missing_ok=True)  # gone after the replace; left only by a failed write
+        try:
+            Path(tmp).unlink(missing_ok=True)  # gone after the replace; left only by a failed write
+        except OSError:
+            pass
     return path
 
 
@@ -201,4 +229,132 @@ def prepare_output_dir(path: str | Path, option: str = "--out") -> Path:
         raise InputError(f"{option} {path}: cannot create the directory ({exc.strerror or exc})") from None
     if not os.access(path, os.W_OK | os.X_OK):
         raise InputError(f"{option} {path}: the directory is not writable")
+    return path
+
+
+# --------------------------------------------------------------------------- one kind of run per directory
+#: marker file of an output directory
+MARKER_NAME = ".fatigue-posture.json"
+#: kinds of runs that own an output directory
+RUN_KINDS = ("experiment", "solve", "plot")
+#: files our commands write into an output directory (``fatigue_<joint>.png`` and ``*_endurance.png``/``*_map.png`` too)
+KNOWN_OUTPUT_FILES = (
+    "result.json", "summary.json", "experiment.json", "subject.urdf", "subject_parameters.json",
+    "sweep.csv", "sweep.parquet", "uncertainty.csv", "uncertainty.parquet", "uncertainty_summary.json",
+    "uncertainty_histogram.png", "max_load.json", "max_load.png", "viewer.html",
+    "fatigue.png", "fatigue.svg", "posture.png", "posture.svg", "summary.png",
+)
+
+
+def _known_files(path: Path) -> list[str]:
+    try:
+        names = sorted(p.name for p in path.iterdir())
+    except OSError:
+        return []
+    return [n for n in names if n in KNOWN_OUTPUT_FILES or (n.startswith("fatigue_") and n.endswith(".png")) or n == "sweep_cases"]
+
+
+def read_marker(path: str | Path) -> dict | None:
+    """The marker of the output directory ``path`` ({"kind", "identity", ...}), or None when it has none.
+
+    Raises:
+        InputError: the marker exists but is not one of ours.
+    """
+    marker = Path(path) / MARKER_NAME
+    try:
+        text = marker.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read the output-directory marker {marker}: {getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        data = json.loads(text)
+    except ValueError:
+        data = None
+    if not isinstance(data, dict) or data.get("kind") not in RUN_KINDS:
+        raise InputError(f"{marker} is not a fatigue-posture marker (a JSON object with kind one of {', '.join(RUN_KINDS)}); remove it or use another output directory")
+    return data
+
+
+def check_output_claim(
+    path: str | Path,
+    kind: str,
+    identity: str | None = None,
+    *,
+    restart: bool = False,
+    compatible: tuple[str, ...] = (),
+    option: str = "--out",
+) -> dict | None:
+    """Check, without writing anything, that the output directory ``path`` may take a run of ``kind``.
+
+    Args:
+        path: the output directory (need not exist).
+        kind: one of :data:`RUN_KINDS`.
+        identity: what the run is (an experiment's fingerprint); None: any
+            run of ``kind`` may reuse the directory.
+        restart: a directory of the same kind but another identity is accepted
+            (the caller starts it afresh). Another kind is refused even then.
+        compatible: other kinds whose directory this run may also write into
+            (e.g. ``plot`` into a ``solve`` directory); the marker is kept.
+        option: the option named in messages.
+
+    Returns:
+        The existing marker (a dict) or None.
+
+    Raises:
+        InputError: one line: ``path`` is not a directory (or cannot be
+            created), holds another kind of run, another identity (without
+            ``restart``), or our output files without a marker (an older version
+            or unknown origin). An empty directory or one with other files is fine.
+    """
+    if kind not in RUN_KINDS:
+        raise InputError(f"unknown kind of run {kind!r}; valid: {', '.join(RUN_KINDS)}")
+    path = check_output_dir(path, option)
+    if not path.is_dir():
+        return None
+    marker = read_marker(path)
+    if marker is None:
+        found = _known_files(path)
+        if found:
+            shown = ", ".join(found[:3]) + (", ..." if len(found) > 3 else "")
+            raise InputError(
+                f"{option} {path} holds fatigue-posture output files without a {MARKER_NAME} marker ({shown}; an older"
+                " version or unknown origin); use another output directory or move them away"
+            )
+        return None
+    if marker["kind"] != kind and marker["kind"] not in compatible:
+        raise InputError(f"{option} {path} holds the output of a {marker['kind']} run, not of a {kind} run; use another output directory")
+    if marker["kind"] == kind and identity is not None and marker.get("identity") is not None and marker["identity"] != identity and not restart:
+        raise InputError(
+            f"{option} {path} holds the output of another {kind} (identity {marker['identity']}, this one {identity});"
+            " use another output directory, or --restart to replace it"
+        )
+    return marker
+
+
+def claim_output_dir(
+    path: str | Path,
+    kind: str,
+    identity: str | None = None,
+    *,
+    restart: bool = False,
+    compatible: tuple[str, ...] = (),
+    option: str = "--out",
+) -> Path:
+    """:func:`check_output_claim`, then create the directory and write its marker (the run's first write).
+
+    The marker is written when missing or when it names another identity
+    (``restart``); a directory of a ``compatible`` kind keeps its marker.
+
+    Returns:
+        The directory.
+
+    Raises:
+        InputError: as :func:`check_output_claim`, or the directory cannot be created.
+        OutputError: the marker cannot be written (names it).
+    """
+    marker = check_output_claim(path, kind, identity, restart=restart, compatible=compatible, option=option)
+    path = prepare_output_dir(path, option)
+    if marker is None or (marker["kind"] == kind and marker.get("identity") != identity):
+        atomic_write_text(path / MARKER_NAME, json.dumps({"format": 1, "kind": kind, "identity": identity}, indent=2) + "\n")
     return path

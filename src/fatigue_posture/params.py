@@ -16,6 +16,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from .errors import InputError
+from .limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS
 
 __all__ = [
     "JointParams",
@@ -130,7 +131,13 @@ class FatigueParams:
 
 @dataclass(frozen=True)
 class TaskParams:
-    """The paper's box-carrying task (Sections 4.3.5–4.3.11, 5)."""
+    """The paper's box-carrying task (Sections 4.3.5–4.3.11, 5).
+
+    The box size is not the paper's (it gives none): ``box_depth`` (forward,
+    z) and ``box_height`` (y) are the level rectangle of the body–box
+    clearance constraint, centred at the wrist; ``box_width`` (lateral, x) is
+    drawn only. All in m; 0 makes the box a point.
+    """
 
     box_mass: float
     wrist_z: float
@@ -141,6 +148,14 @@ class TaskParams:
     initial_MA: float
     initial_MR: float
     initial_MF: float
+    box_depth: float  # m
+    box_height: float  # m
+    box_width: float  # m
+
+    @property
+    def box_size(self) -> tuple[float, float]:
+        """(depth forward, height) of the box, m: the rectangle of the clearance constraint."""
+        return (self.box_depth, self.box_height)
 
 
 @dataclass(frozen=True)
@@ -207,6 +222,19 @@ def _read(path: Path | None) -> tuple[dict, str]:
         ref = Path(__file__).resolve().parent / "data" / DEFAULT_PARAMETER_FILE  # package data (not zip-safe)
         return tomllib.loads(ref.read_text(encoding="utf-8")), str(ref)
     return tomllib.loads(Path(path).read_text(encoding="utf-8")), str(path)
+
+
+def _box_size(t: Mapping, source: str) -> dict:
+    """The box size of ``[task]`` (m, each finite and >= 0); a file without it is refused with one line."""
+    out = {}
+    for key, name in (("box_depth_m", "box_depth"), ("box_height_m", "box_height"), ("box_width_m", "box_width")):
+        if key not in t:
+            raise InputError(f"parameter file {source}: [task] has no {key} (the box size, m; the paper's file has it)")
+        v = t[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+            raise InputError(f"parameter file {source}: [task] {key} must be a finite number >= 0 (m), got {v!r}")
+        out[name] = float(v)
+    return out
 
 
 def _parse(raw: dict, source: str) -> PaperParameters:
@@ -277,6 +305,7 @@ def _parse(raw: dict, source: str) -> PaperParameters:
         initial_MA=float(t["initial_MA"]),
         initial_MR=float(t["initial_MR"]),
         initial_MF=float(t["initial_MF"]),
+        **_box_size(t, source),
     )
     d = raw["discretization"]
     disc = DiscretizationParams(
@@ -288,6 +317,9 @@ def _parse(raw: dict, source: str) -> PaperParameters:
         initial_guess_MF=float(d["initial_guess_MF"]),
         initial_guess_T=float(d["initial_guess_T_s"]),
     )
+    for key, value, hi in (("grid_points", disc.grid_points, MAX_GRID_POINTS), ("control_points", disc.control_points, MAX_CONTROL_POINTS)):
+        if not 2 <= value <= hi:
+            raise InputError(f"{source}: discretization.{key} must be in [2, {hi}], got {value}")
     return PaperParameters(
         gravity=gravity,
         stature=float(raw["subject"]["stature_m"]),

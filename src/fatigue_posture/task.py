@@ -1,7 +1,7 @@
 """A box-carrying task, and the exact re-check of a posture for it.
 
-:class:`Task` holds everything a solve needs besides the body: the box mass
-and wrist position, the fatigue model and its parameters per joint, the
+:class:`Task` holds everything a solve needs besides the body: the box mass,
+size and wrist position, the fatigue model and its parameters per joint, the
 initial fatigue state, the lower-body ranges of Eq. 36–38 and the foot
 support. Its defaults are the paper's (Sections 4.3.3–4.3.11), read from the
 parameter file.
@@ -9,7 +9,9 @@ parameter file.
 :func:`recheck_posture` is the one re-check shared by every answer (solve,
 max-load): the posture's statics are re-evaluated, each fatigue joint's
 target load (Eq. 14) is formed and the joint is re-simulated with the exact
-3CC simulator, independently of the optimizer's expressions.
+3CC simulator, independently of the optimizer's expressions; the body–box
+clearance is measured exactly (segment to rectangle) with numeric Pinocchio
+kinematics.
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Mapping, Sequence
 
 from .errors import InputError
+from .limits import MAX_MASS_KG
 from .fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
-from .params import PaperParameters
+from .params import PaperParameters, load_parameters
 
 __all__ = [
     "Task",
@@ -28,10 +31,14 @@ __all__ = [
     "recheck_posture",
     "resimulate",
     "CO_FAILING_REL",
+    "CLEARANCE_TOL_M",
 ]
 
 #: joints failing within this relative margin of the first are reported as failing together
 CO_FAILING_REL = 1e-4
+#: penetration of the box accepted by the re-check, m: the clearance constraint's sampling error
+#: (0.5 mm, :data:`fatigue_posture.body.clearance.SAMPLING_ERROR_M`) plus the solver tolerance
+CLEARANCE_TOL_M = 5e-4 + 1e-6
 _TL_MIN = 1e-12  # smallest target load passed to the exact simulator (an unloaded joint holds forever)
 
 
@@ -53,6 +60,11 @@ class Task:
         support: (heel z, toe z) of the support segment, m.
         coupled_failure_tolerance: ε of Eq. 39.
         fatigue_model: name in :data:`fatigue_posture.fatigue.FATIGUE_MODELS`.
+        box_size_m: (depth forward, height) of the box, m: a level rectangle
+            centred at the wrist that every body segment but the arm must stay
+            out of (0, 0: a point). Default: the parameter file's (the paper
+            gives no box size). Results written before this field load with
+            the default.
     """
 
     box_mass: float
@@ -67,6 +79,7 @@ class Task:
     support: tuple[float, float]
     coupled_failure_tolerance: float
     fatigue_model: str = DEFAULT_FATIGUE_MODEL
+    box_size_m: tuple[float, float] = field(default_factory=lambda: load_parameters().task.box_size)
 
     @classmethod
     def from_params(cls, params: PaperParameters, **overrides) -> "Task":
@@ -84,6 +97,7 @@ class Task:
             lower_body_half_range=t.lower_body_half_range,
             support=(params.foot.heel_z, params.foot.toe_z),
             coupled_failure_tolerance=t.coupled_failure_tolerance,
+            box_size_m=t.box_size,
         )
         return replace(base, **overrides) if overrides else base
 
@@ -96,6 +110,8 @@ class Task:
         d["initial_state"] = tuple(d["initial_state"])
         d["support"] = tuple(d["support"])
         d["lower_body_reference"] = dict(d["lower_body_reference"])
+        if "box_size_m" in d:  # results written before the box size load with the default
+            d["box_size_m"] = tuple(d["box_size_m"]) if isinstance(d["box_size_m"], (list, tuple)) else d["box_size_m"]
         try:
             return cls(**d)
         except TypeError as exc:
@@ -108,6 +124,7 @@ class Task:
         d["lower_body_reference"] = dict(self.lower_body_reference)
         d["initial_state"] = list(self.initial_state)
         d["support"] = list(self.support)
+        d["box_size_m"] = list(self.box_size_m)
         return d
 
     @property
@@ -130,8 +147,8 @@ class Task:
         for name, value in (("box mass", self.box_mass), ("wrist z", self.wrist_z), ("wrist y", self.wrist_y)):
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
                 raise InputError(f"{name} must be a finite number, got {value}")
-        if self.box_mass < 0:
-            raise InputError(f"box mass must be >= 0 kg, got {self.box_mass}")
+        if not 0 <= self.box_mass <= MAX_MASS_KG:
+            raise InputError(f"box mass must be in [0, {MAX_MASS_KG:g}] kg, got {self.box_mass}")
         mr, ma, mf = self.initial_state
         if min(self.initial_state) < 0 or max(self.initial_state) > 1 or abs(mr + ma + mf - 1) > 1e-9:
             raise InputError(f"initial state (M_R, M_A, M_F) must be in [0, 1] and sum to 1, got {tuple(self.initial_state)}")
@@ -146,6 +163,13 @@ class Task:
                     raise InputError(f"fatigue parameter {k} of {name} must be a positive finite rate (1/s), got {v}")
         if not (self.L_D > 0 and self.L_R > 0):
             raise InputError(f"L_D and L_R must be > 0 1/s, got {self.L_D}, {self.L_R}")
+        size = self.box_size_m
+        if not (
+            isinstance(size, (list, tuple))
+            and len(size) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in size)
+        ):
+            raise InputError(f"box size must be (depth, height) in m, two finite numbers >= 0, got {size!r}")
         if not self.support[0] < self.support[1]:
             raise InputError(f"support segment must have heel z < toe z, got {tuple(self.support)}")
 
@@ -157,6 +181,7 @@ class Task:
         values = {
             "box_mass": self.box_mass,
             "wrist": (self.wrist_z, self.wrist_y),
+            "box_size": tuple(self.box_size_m),
             "L_D": self.L_D,
             "L_R": self.L_R,
             "initial_state": tuple(self.initial_state),
@@ -193,6 +218,8 @@ class PostureCheck:
         endurance_s: min over the fatigue joints, s.
         failing_joint: the first to fail ("" when every joint holds forever).
         co_failing_joints: every joint within :data:`CO_FAILING_REL` of the first, first first.
+        clearance_m: body capsule → exact clearance from the box centred at the
+            posture's wrist, m (negative: the box is inside the body there).
     """
 
     statics: object
@@ -202,10 +229,28 @@ class PostureCheck:
     endurance_s: float = math.inf
     failing_joint: str = ""
     co_failing_joints: list = field(default_factory=list)
+    clearance_m: dict = field(default_factory=dict)
+
+    @property
+    def min_clearance_m(self) -> float:
+        """Smallest clearance of any body capsule from the box, m (inf without capsules)."""
+        return min(self.clearance_m.values(), default=math.inf)
+
+    @property
+    def clears_box(self) -> bool:
+        """True when no body capsule enters the box by more than :data:`CLEARANCE_TOL_M`."""
+        return self.min_clearance_m >= -CLEARANCE_TOL_M
+
+    def clearance_message(self) -> str:
+        """One phrase naming the body part the box overlaps and by how much ("" when clear)."""
+        if self.clears_box:
+            return ""
+        part = min(self.clearance_m, key=self.clearance_m.get)
+        return f"the box overlaps the {part} by {-self.clearance_m[part] * 1000:.1f} mm (box–body clearance)"
 
 
 def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None, joints: Sequence[str] | None = None, T: float | None = None) -> PostureCheck:
-    """Re-evaluate posture ``q`` for ``task``: statics, Eq. 14, exact simulation of every fatigue joint.
+    """Re-evaluate posture ``q`` for ``task``: statics, Eq. 14, exact simulation of every fatigue joint, box clearance.
 
     Args:
         model, statics: the :class:`~fatigue_posture.body.model.HumanModel` and its statics.
@@ -231,4 +276,9 @@ def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None
     first = min(jt.values())
     failing = min(jt, key=jt.get) if math.isfinite(first) else ""
     co = sorted((j for j, t in jt.items() if t <= first * (1 + CO_FAILING_REL)), key=jt.get) if math.isfinite(first) else []
-    return PostureCheck(statics=st, target_load=tl, joint_endurance_s=jt, failure_condition=fc, endurance_s=first, failing_joint=failing, co_failing_joints=co)
+    wrist = st.frames[model.wrist_frame]
+    clearance = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m)
+    return PostureCheck(
+        statics=st, target_load=tl, joint_endurance_s=jt, failure_condition=fc, endurance_s=first, failing_joint=failing,
+        co_failing_joints=co, clearance_m=clearance,
+    )

@@ -12,14 +12,26 @@ the same point, the pelvis, so ``(q3, q4, q7) → (q3 − δ, q4 + δ, q7 + δ)`
 leaves every body point unchanged. Compare postures by their absolute
 segment angles (:meth:`fatigue_posture.body.statics.Statics.segment_angles`), not
 by q.
+
+Loading a URDF is one line of error or nothing: :func:`read_urdf` parses the
+XML first (no DTD, no entities, a size limit, ``<robot>`` at the root) and
+:func:`build_pinocchio_model` runs Pinocchio's parser with the process's
+stderr (fd 2) redirected to a temporary file, so urdfdom's C++ messages never
+reach the terminal; its first error becomes the
+:class:`~fatigue_posture.errors.InputError` line, naming the file.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Mapping, Sequence
+from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -30,6 +42,10 @@ from ..params import PaperParameters, load_parameters
 __all__ = [
     "HumanModel",
     "load_model",
+    "read_urdf",
+    "build_pinocchio_model",
+    "captured_native_stderr",
+    "MAX_URDF_BYTES",
     "default_urdf_path",
     "POINT_FRAMES",
     "SEGMENT_LINKS",
@@ -70,6 +86,10 @@ SEGMENT_LINKS: Mapping[str, str] = MappingProxyType(
         "foot": "hind_foot",
     }
 )
+
+#: largest URDF file read, bytes (the bundled model is 9 kB; a robot's URDF a few hundred kB)
+MAX_URDF_BYTES = 32 * 1024 * 1024
+_STDERR_LOCK = threading.Lock()
 
 _REPO_URDF = Path(__file__).resolve().parents[3] / "models" / "urdf" / "human2d_10dof.urdf"
 
@@ -178,6 +198,94 @@ def _frame_id(model: pin.Model, name: str, kind: str) -> int:
     return model.getFrameId(name, ftype)
 
 
+def read_urdf(path: str | Path):
+    """The parsed XML of a URDF file (an ``lxml`` element, ``<robot>``), checked before any C++ parser sees it.
+
+    Refused, with one InputError line naming the file: a missing or
+    unreadable file, more than :data:`MAX_URDF_BYTES`, a DTD or entity
+    declaration (a URDF needs none: this rules out entity expansion attacks
+    and external entities), malformed XML (the parser's message and line), a
+    root other than ``<robot>``. The parser fetches nothing from the network.
+    """
+    from lxml import etree
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"URDF file not found: {path}")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_URDF_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"cannot read the URDF {path}: {exc.strerror or exc}") from None
+    if len(data) > MAX_URDF_BYTES:
+        raise InputError(f"URDF {path} is larger than {MAX_URDF_BYTES // 2**20} MB; is it a URDF?")
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+        raise InputError(f"URDF {path} declares a DOCTYPE or entities; a URDF needs none (refused for safety)")
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
+    try:
+        root = etree.fromstring(data, parser, base_url=str(path))
+    except etree.XMLSyntaxError as exc:
+        raise InputError(f"URDF {path} is not well-formed XML: {exc.msg}") from None
+    if root is None or root.tag != "robot":
+        raise InputError(f"URDF {path}: the root element is <{getattr(root, 'tag', '?')}>, a URDF's is <robot>")
+    return root
+
+
+@contextmanager
+def captured_native_stderr() -> Iterator[list[str]]:
+    """Redirect the process's fd 2 to a temporary file while native code runs; yields a list filled with its lines.
+
+    C++ libraries (urdfdom, Pinocchio, assimp) print to fd 2, beneath Python's
+    ``sys.stderr``. The redirection is process-wide, so it is held by one
+    thread at a time and kept short (one parse).
+    """
+    lines: list[str] = []
+    with _STDERR_LOCK, tempfile.TemporaryFile() as tmp:
+        try:
+            sys.stderr.flush()
+        except (AttributeError, ValueError, OSError):
+            pass
+        saved = os.dup(2)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(ln.strip() for ln in tmp.read().decode("utf-8", "replace").splitlines() if ln.strip())
+
+
+def _native_problem(lines: list[str], exc: BaseException | None) -> str | None:
+    """The first error of urdfdom's output (``Error:   …``), else the exception's first line."""
+    for ln in lines:
+        if ln.startswith("Error:"):
+            return ln.split(":", 1)[1].strip()
+    if exc is not None:
+        return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+    return None
+
+
+def build_pinocchio_model(path: str | Path) -> "pin.Model":
+    """Pinocchio's model of the URDF ``path`` (:func:`read_urdf` first); its C++ messages never reach stderr.
+
+    Raises:
+        InputError: one line naming the file and the first problem found.
+    """
+    path = Path(path)
+    read_urdf(path)
+    error = None
+    with captured_native_stderr() as lines:
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except (ValueError, RuntimeError, OSError) as exc:
+            error = exc
+    problem = _native_problem(lines, error)
+    if problem is not None:
+        raise InputError(f"URDF {path} cannot be loaded: {problem}")
+    return model
+
+
 def load_model(urdf_path: str | Path | None = None, params: PaperParameters | None = None) -> HumanModel:
     """Load a URDF into a :class:`HumanModel`.
 
@@ -188,14 +296,13 @@ def load_model(urdf_path: str | Path | None = None, params: PaperParameters | No
             revolute or prismatic joint.
 
     Raises:
-        ValueError: the URDF lacks a joint or frame, or has a joint that is
-            not 1-DOF.
+        InputError: the URDF is not a readable, well-formed URDF
+            (:func:`build_pinocchio_model`), lacks a joint or frame, or has a
+            joint that is not 1-DOF.
     """
     params = params or load_parameters()
     path = Path(urdf_path) if urdf_path is not None else default_urdf_path()
-    if not path.is_file():
-        raise InputError(f"URDF file not found: {path}")
-    model = pin.buildModelFromUrdf(str(path))
+    model = build_pinocchio_model(path)
     model.gravity.linear = np.array(params.gravity)
     names = params.joint_names
     idx_q = []

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InputError
+from .clearance import Capsule, body_capsules, capsule_clearance, rectangle_signed_distance
 from .model import GLOBAL_JOINTS, LATERAL_AXIS, PLANE_AXES, SEGMENT_LINKS, HumanModel
 
 __all__ = ["Statics", "StaticsResult", "build_statics", "feet_on_ground_posture", "pinocchio_casadi_available"]
@@ -164,6 +165,12 @@ class Statics:
     * ``frames(q) → p``: 2 × n matrix of point positions ``[z; y]`` (m), columns
       in :attr:`frame_names` order.
     * ``segment_angles(q) → theta``: absolute segment angles (rad).
+    * ``body_points(q) → p``: 2 × N sample points ``[z; y]`` (m) on the axes
+      of the body capsules (:mod:`fatigue_posture.body.clearance`), labelled
+      by :attr:`clearance_entries`, with radii :attr:`clearance_radii`.
+    * ``clearance(q, box_center, box_size) → c``: per sample point, its signed
+      distance to the level box rectangle (centre ``[z, y]``, size
+      ``[depth, height]``, m) minus its capsule's radius; ≥ 0 means clear.
 
     Built once; evaluate, differentiate (``.jacobian()``) or embed them in an
     NLP. First and second derivatives are exact (CasADi AD).
@@ -238,6 +245,31 @@ class Statics:
             r, _ = frame_pose(model.segment_frame_ids[s])
             angles.append(ca.atan2(r[2, 1], r[1, 1]))
 
+        capsules = body_capsules(model)
+        cols, radii, entries = [], [], []
+        for cap in capsules:
+            fractions = cap.fractions()
+            for t in fractions:
+                local = (1.0 - t) * np.asarray(cap.start) + t * np.asarray(cap.end)
+                p = pos[cap.joint] + rot[cap.joint] @ ca.SX(local)
+                cols.append(ca.vertcat(p[z_ax], p[y_ax]))
+                radii.append(cap.radius)
+                entries.append(cap.name if len(fractions) == 1 else f"{cap.name} at {t:.0%} of its axis")
+        body_pts = ca.horzcat(*cols) if cols else ca.SX(2, 0)
+        box_c, box_s = ca.SX.sym("box_center", 2), ca.SX.sym("box_size", 2)
+        clear = ca.SX(0, 1)
+        if cols:
+            clear = rectangle_signed_distance(
+                body_pts[0, :].T - box_c[0], body_pts[1, :].T - box_c[1], 0.5 * box_s[0], 0.5 * box_s[1]
+            ) - ca.SX(np.array(radii))
+
+        self.capsules: tuple[Capsule, ...] = capsules
+        self.clearance_entries = tuple(entries)
+        self.clearance_radii = np.array(radii)
+        self.body_points = ca.Function("body_points", [q], [body_pts], ["q"], ["p"])
+        self.clearance = ca.Function(
+            "clearance", [q, box_c, box_s], [clear], ["q", "box_center", "box_size"], ["clearance"]
+        )
         self.frame_names = frame_names
         self.segment_names = seg_names
         self.body_mass = float(body_mass)
@@ -271,6 +303,12 @@ class Statics:
             ground_reaction={"fz": float(grf[0]), "fy": float(grf[1]), "moment": float(grf[2])},
             segment_angles_rad={n: float(v) for n, v in zip(self.segment_names, theta)},
         )
+
+
+    def box_clearance(self, q: Sequence[float], box_center: Sequence[float], box_size: Sequence[float]) -> dict[str, float]:
+        """Capsule → exact clearance from the box (m, negative: overlap), by numeric Pinocchio (the re-check)."""
+        q = np.asarray(q, dtype=float).reshape(-1)
+        return capsule_clearance(self.model, self.capsules, q, box_center, box_size)
 
 
 def build_statics(model: HumanModel, backend: str = "auto") -> Statics:

@@ -53,7 +53,8 @@ _GLOBAL_LINKS = {
     "global_up": "up_slider",
     "global_rotation": "pelvis",
 }
-#: Visual radius (m) by segment; visual only, no physical meaning.
+#: Visual radius (m) by segment. Drawn, and the radius of the segment's capsule in the
+#: body–box clearance constraint (:mod:`fatigue_posture.body.clearance`).
 _VISUAL_RADIUS = {
     "spine": 0.12,
     "humerus": 0.045,
@@ -63,8 +64,7 @@ _VISUAL_RADIUS = {
     "metatarsals": 0.035,
     "phalanges": 0.03,
 }
-_HEAD_RADIUS_M = 0.11  # visual only
-_BOX_SIZE_M = (0.30, 0.25, 0.30)  # visual only (x, y, z); the box mass is a task input
+_HEAD_RADIUS_M = 0.11  # drawn, and a sphere of the clearance constraint
 _DIGITS = 12  # rounding of exported numbers (removes float noise like 0.38699999999999996)
 
 
@@ -225,11 +225,13 @@ def build_urdf(params: PaperParameters | None = None) -> yourdfpy.URDF:
     point("ankle", "ankle", (0.0, 0.0, 0.0))
     point("ball", "ankle", tip_of("ankle"))
     point("heel", "ankle", (0.0, 0.0, foot.heel_z - foot.ankle_z))
+    # the box size of the parameter file's task (x lateral, y up, z forward); the mass is a task input
+    box_size = (params.task.box_width, params.task.box_height, params.task.box_depth)
     wrist.visuals.append(
         yourdfpy.Visual(
             name="box_visual",
             origin=_origin(),
-            geometry=yourdfpy.Geometry(box=yourdfpy.Box(size=np.array(_BOX_SIZE_M))),
+            geometry=yourdfpy.Geometry(box=yourdfpy.Box(size=_round(box_size))),
             material=yourdfpy.Material(name="box_material", color=yourdfpy.Color(rgba=np.array((0.6, 0.4, 0.2, 1.0)))),
         )
     )

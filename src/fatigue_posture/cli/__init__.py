@@ -3,7 +3,9 @@
 Exit codes (:mod:`fatigue_posture.errors`): 0 success; 1 the computation ran
 but gave no valid answer (the reason is one line on stderr); 2 bad input
 (one line on stderr saying what is wrong and what is valid); 3 a file could
-not be written; 130 interrupted. Results go to stdout, progress and logs to
+not be written; 130 interrupted (Ctrl-C); 128 + N stopped by signal N
+(SIGTERM 143, SIGHUP 129: turned into :class:`~fatigue_posture.errors.Terminated`
+so that every clean-up runs). Results go to stdout, progress and logs to
 stderr. This module imports only the standard library and the parameter file
 at start-up, so ``--help`` is fast; each subcommand imports what it needs.
 """
@@ -16,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from ..errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, FatiguePostureError, InputError
+from ..errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, FatiguePostureError, InputError, Terminated
 
 __all__ = ["main", "build_parser"]
 
@@ -50,6 +52,7 @@ def _json_option(p, what: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of every subcommand (defaults shown in ``--help`` come from the parameter file)."""
     from .. import __version__
+    from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_STARTS
     from ..params import load_parameters
 
     P = load_parameters()
@@ -68,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Statics of a held posture: joint torques with the foot–ground balance, frames, ZMP.")
     joints = " ".join(j.name for j in P.joints)
     t.add_argument("--q", type=float, nargs="+", required=True, metavar="Q",
-                   help=f"{len(P.joints)} joint values in the order {joints}: global_forward, global_up in (m), the others in rad")
+                   help=f"{len(P.joints)} joint values in the order {joints}: global_forward, global_up in (m), the others in rad;"
+                   " each within its joint limits (Table 4)")
     t.add_argument("--box-mass", type=float, default=0.0, metavar="KG", help="box mass held at the wrist, kg (default: 0)")
     _json_option(t, "the statics")
     t.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)
@@ -88,15 +92,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("solve", parents=[common], help="optimal posture and endurance time of a box-carrying task (default: the paper's case)",
                        description="Maximize the endurance time of holding a box (paper Section 4); prints the Table 6/7 analogues.")
-    s.add_argument("--box-mass", type=float, metavar="KG", help=f"box mass, kg (default: the paper's {P.task.box_mass:g})")
+    s.add_argument("--box-mass", type=float, metavar="KG", help=f"box mass, kg, 0 … {MAX_MASS_KG:g} (default: the paper's {P.task.box_mass:g})")
     s.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
+    box = f"{P.task.box_depth:g} {P.task.box_height:g}"
+    box_help = (f"box depth (forward) and height, m, kept clear of the body; the hands hold it by its sides at"
+                f" mid-height; 0 0 = a point (default: {box})")
+    s.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=box_help)
     s.add_argument("--formulation", choices=("paper", "converged"), default="converged",
                    help="paper: B-spline collocation as in the paper; converged: exact 3CC reduction (default)")
-    s.add_argument("--starts", type=int, default=4, metavar="N", help="deterministic starting points, the first is the paper's guess (default: 4)")
+    s.add_argument("--starts", type=int, default=4, metavar="N", help=f"deterministic starting points, the first is the paper's guess, 1 … {MAX_STARTS} (default: 4)")
     s.add_argument("--seed", type=int, default=0, help="seed of the extra starting points, >= 0 (default: 0)")
-    s.add_argument("--grid-points", type=int, metavar="N", help=f"paper formulation: collocation points (default: {P.discretization.grid_points})")
+    s.add_argument("--grid-points", type=int, metavar="N", help=f"paper formulation: collocation points, 4 … {MAX_GRID_POINTS} (default: {P.discretization.grid_points})")
     s.add_argument("--control-points", type=int, metavar="N",
-                   help=f"paper formulation: B-spline control points, >= grid points + 2 (default: {P.discretization.control_points})")
+                   help=f"paper formulation: B-spline control points, grid points + 2 … {MAX_CONTROL_POINTS} (default: {P.discretization.control_points})")
     _json_option(s, "the result")
     s.add_argument("--out", type=Path, metavar="DIR", help="write result.json, the plots (PNG, SVG) and viewer.html into DIR (created)")
     s.add_argument("--allow-failure", action="store_true", help="exit 0 and write files even if the solve did not converge")
@@ -131,6 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (default: local processes)")
     r.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the number of cores)")
     r.add_argument("--no-plots", action="store_true", help="do not write the study plots")
+    r.add_argument("--restart", action="store_true",
+                   help="start the tables afresh (replacing those of an edited or another experiment in --out) instead of resuming them")
     r.set_defaults(func="studies:cmd_run")
 
     m = sub.add_parser("max-load", parents=[common], help="largest box mass (kg) that can be held for a required time, and the posture",
@@ -138,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "3CC failure margins at the required endurance time.")
     m.add_argument("--endurance", type=float, nargs="+", required=True, metavar="S", help="required endurance time(s), s")
     m.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
+    m.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=box_help)
     m.add_argument("--starts", type=int, default=1, metavar="N", help="starting points per required time (default: 1)")
     m.add_argument("--check", action="store_true", help="cross-check by bisection on the box mass (kg) with the endurance solver")
     _json_option(m, "the answers (kg, rad, s)")
@@ -152,14 +163,40 @@ def _error(text: str) -> None:
     print(f"fatigue-posture: error: {text}", file=sys.stderr, flush=True)
 
 
+def _raise_terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def _stop_signals():
+    """SIGTERM and SIGHUP raise :class:`Terminated` (main thread only); returns the handlers to restore."""
+    import signal
+    import threading
+
+    saved = {}
+    if threading.current_thread() is threading.main_thread():
+        for name in ("SIGTERM", "SIGHUP"):
+            sig = getattr(signal, name, None)
+            if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL, None):
+                saved[sig] = signal.signal(sig, _raise_terminated)
+    return saved
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     import importlib
+    import signal
 
+    saved = _stop_signals()
     try:
-        args = build_parser().parse_args(argv)
-        module, func = args.func.split(":")
-        return getattr(importlib.import_module(f"{__name__}.{module}"), func)(args)
+        from ..interrupts import signals_kept
+
+        with signals_kept():  # a Ctrl-C that CasADi swallows is raised again at the next checkpoint
+            args = build_parser().parse_args(argv)
+            module, func = args.func.split(":")
+            return getattr(importlib.import_module(f"{__name__}.{module}"), func)(args)
+    except Terminated as exc:
+        print(f"fatigue-posture: {exc}", file=sys.stderr, flush=True)
+        return exc.exit_code
     except FatiguePostureError as exc:
         _error(str(exc))
         return exc.exit_code
@@ -174,3 +211,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = str(exc).strip().splitlines()
         _error(text[0] if text else type(exc).__name__)
         return EXIT_BAD_INPUT
+    finally:
+        for sig, old in saved.items():
+            signal.signal(sig, old)

@@ -8,7 +8,7 @@ import time
 from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError
 from .output import Console, bad_input, check_json_target, finite, fmt_deg
 
-__all__ = ["cmd_torques", "cmd_simulate", "cmd_solve", "cmd_plot", "cmd_show"]
+__all__ = ["cmd_torques", "cmd_simulate", "cmd_solve", "cmd_plot", "cmd_show", "box_size_override"]
 
 
 def _check_dir(path, option: str = "--out") -> None:
@@ -26,7 +26,21 @@ def _check_file(path, option: str, image: bool = False) -> None:
 
 
 # ---------------------------------------------------------------- torques
+#: ``torques --q``: a value may lie this far outside its joint limit (rad or m), so limits typed to 4 decimals pass
+Q_LIMIT_SLACK = 1e-4
+
+
+def _check_posture_values(model, q) -> None:
+    """``--q`` within the model's joint limits (Table 4, the URDF's ``<limit>``): revolute in rad, translations in m."""
+    lo, hi = model.limits()
+    for name, v, a, b in zip(model.joint_names, q, lo, hi):
+        if not a - Q_LIMIT_SLACK <= v <= b + Q_LIMIT_SLACK:
+            unit = "rad" if model.params.joint(name).revolute else "m"
+            raise bad_input(f"--q {name} = {v:g} {unit} is outside its joint limits [{a:.4f}, {b:.4f}] {unit} (Table 4)")
+
+
 def cmd_torques(args) -> int:
+    from ..limits import MAX_MASS_KG
     from ..optimize.session import session_for
 
     con = Console(args)
@@ -36,9 +50,10 @@ def cmd_torques(args) -> int:
     if len(args.q) != model.nq:
         raise bad_input(f"--q takes {model.nq} values in the order {' '.join(model.joint_names)} (m, rad); got {len(args.q)}")
     finite("--q", args.q)
+    _check_posture_values(model, args.q)
     finite("--box-mass", [args.box_mass])
-    if args.box_mass < 0:
-        raise bad_input(f"--box-mass must be >= 0 kg, got {args.box_mass}")
+    if not 0 <= args.box_mass <= MAX_MASS_KG:
+        raise bad_input(f"--box-mass must be in [0, {MAX_MASS_KG:g}] kg (the max-load bound), got {args.box_mass:g}")
     result = session.statics.evaluate(args.q, args.box_mass)
     lo, hi = model.torque_limits()
     con.result(f"{'joint':<16} {'q':>10}     {'torque':>11}  {'Table 5 range':>18}")
@@ -162,33 +177,50 @@ def _task_from_args(args):
     """The paper's task with --box-mass and --wrist (checked here so the message names the option)."""
     from ..api import paper_task
 
+    from ..limits import MAX_MASS_KG
+
     if args.box_mass is not None:
         finite("--box-mass", [args.box_mass])
-        if args.box_mass < 0:
-            raise bad_input(f"--box-mass must be >= 0 kg, got {args.box_mass}")
+        if not 0 <= args.box_mass <= MAX_MASS_KG:
+            raise bad_input(f"--box-mass must be in [0, {MAX_MASS_KG:g}] kg, got {args.box_mass:g}")
     if args.wrist is not None:
         finite("--wrist", args.wrist)
-    return paper_task(args.box_mass, args.wrist, urdf=args.urdf)
+    return paper_task(args.box_mass, args.wrist, urdf=args.urdf, **box_size_override(args))
+
+
+def box_size_override(args) -> dict:
+    """``--box-size DEPTH HEIGHT`` (m, >= 0) as a :class:`~fatigue_posture.task.Task` override."""
+    size = getattr(args, "box_size", None)
+    if size is None:
+        return {}
+    finite("--box-size", size)
+    if min(size) < 0 or max(size) > 10:
+        raise bad_input(f"--box-size takes depth and height in m, each in [0, 10], got {size[0]:g} {size[1]:g}")
+    return {"box_size_m": (float(size[0]), float(size[1]))}
 
 
 def cmd_solve(args) -> int:
     from ..api import solve
     from ..optimize.session import session_for
-    from ..optimize.solve import MAX_STARTS
+    from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_STARTS
 
     con = Console(args)
     if not 1 <= args.starts <= MAX_STARTS:
         raise bad_input(f"--starts must be >= 1 and <= {MAX_STARTS}, got {args.starts}")
     if args.seed < 0:
         raise bad_input(f"--seed must be >= 0, got {args.seed}")
-    for opt in ("grid_points", "control_points"):
+    for opt, hi in (("grid_points", MAX_GRID_POINTS), ("control_points", MAX_CONTROL_POINTS)):
         v = getattr(args, opt)
-        if v is not None and not 4 <= v <= 2000:
-            raise bad_input(f"--{opt.replace('_', '-')} must be >= 4 and <= 2000, got {v}")
+        if v is not None and not 4 <= v <= hi:
+            raise bad_input(f"--{opt.replace('_', '-')} must be >= 4 and <= {hi}, got {v}")
     if args.formulation == "converged" and (args.grid_points is not None or args.control_points is not None):
         raise bad_input("--grid-points and --control-points apply to --formulation paper only")
     check_json_target(args.json)
     _check_dir(args.out)
+    if args.out is not None:
+        from ..io import check_output_claim
+
+        check_output_claim(args.out, "solve")  # an experiment's or another kind of run's folder is refused up front
     task = _task_from_args(args)
     session = session_for(args.urdf)
     # built (and checked) here, reused from the session's cache by solve()
@@ -217,11 +249,11 @@ def cmd_solve(args) -> int:
 
 def _write_outputs(con: Console, args, result) -> None:
     """``--out DIR``: result.json, the plots and the offline viewer page (DIR created with its parents)."""
-    from ..io import prepare_output_dir
+    from ..io import claim_output_dir
     from ..views.plots import write_plots
     from ..views.offline_page import write_static_html
 
-    out = prepare_output_dir(args.out)
+    out = claim_output_dir(args.out, "solve")
     con.log(f"writing result.json, the plots and viewer.html to {out}/ ...")
     paths = [result.save(out / "result.json")]
     paths += write_plots(result, out, allow_failure=args.allow_failure)
@@ -233,27 +265,51 @@ def _write_outputs(con: Console, args, result) -> None:
 
 # ---------------------------------------------------------------- plot / show
 def _load_solve_result(path):
+    """A checked solve result (:func:`fatigue_posture.results.load_result`, formulations from the solver's list)."""
+    from ..optimize.endurance import FORMULATIONS
     from ..results import SolveResult, load_result
 
-    result = load_result(path)
+    result = load_result(path, formulations=FORMULATIONS)
     if not isinstance(result, SolveResult):
         raise InputError(f"{path} is a max-load result; plot and show take a result of 'solve'")
     return result
 
 
 def cmd_plot(args) -> int:
+    import shutil
+    from pathlib import Path
+
+    from ..io import MARKER_NAME, check_output_claim, claim_output_dir
     from ..views.plots import write_plots
 
     con = Console(args)
     _check_dir(args.out)
+    check_output_claim(args.out, "plot", compatible=("solve",))
     result = _load_solve_result(args.result)
     con.log(f"drawing the figures of {args.result} ...")
-    for p in write_plots(result, args.out, allow_failure=args.allow_failure):
+    out = Path(args.out)
+    created = not out.exists()
+    marker = out / MARKER_NAME
+    had_marker = marker.exists()
+    claim_output_dir(out, "plot", compatible=("solve",))
+    try:
+        # all or nothing: drawn in memory, then moved into place together (views.plots.write_plots)
+        paths = write_plots(result, out, allow_failure=args.allow_failure)
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        elif not had_marker:
+            marker.unlink(missing_ok=True)
+        raise
+    for p in paths:
         con.log(f"wrote {p}")
     return EXIT_OK
 
 
 def cmd_show(args) -> int:
+    """Serve the viewer until Ctrl-C (exit 0), a signal (:class:`~fatigue_posture.errors.Terminated`,
+    re-raised: exit 128 + N) or the server's end (exit 1); the server is stopped in ``finally``, whatever ends the wait."""
+    from ..errors import Terminated
     from ..views.figure import check_plottable
     from ..views.server import LOOPBACK_HOSTS, serve
     from ..views.offline_page import write_static_html
@@ -279,15 +335,22 @@ def cmd_show(args) -> int:
             return EXIT_OK
     if args.host not in LOOPBACK_HOSTS:
         con.warn(f"--host {args.host}: the viewer page is reachable from other machines on the network")
-    viewer, url = serve(result, open_browser=args.open, urdf=args.urdf, host=args.host, port=args.port)
-    con.result(f"Meshcat viewer: {url}  (Ctrl-C to stop)")
+    viewer = None
     try:
+        viewer, url = serve(result, open_browser=args.open, urdf=args.urdf, host=args.host, port=args.port)
+        con.result(f"Meshcat viewer: {url}  (Ctrl-C to stop)")
         while viewer.running:
-            time.sleep(0.5)
+            time.sleep(0.2)
         con.no_answer("the meshcat server stopped")
         return EXIT_NO_ANSWER
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, Terminated):
+            raise  # SIGTERM/SIGHUP: the server is stopped below, the CLI exits 128 + N
+        from ..interrupts import acknowledge
+
+        acknowledge()  # Ctrl-C is how this command ends: not an interruption to report
         con.log("stopped")
         return EXIT_OK
     finally:
-        viewer.close()
+        if viewer is not None:
+            viewer.close()

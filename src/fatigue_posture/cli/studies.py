@@ -12,19 +12,21 @@ __all__ = ["cmd_run", "cmd_max_load"]
 
 
 def cmd_run(args) -> int:
-    """``run EXPERIMENT.toml``: exit 0 done; 1 some study has no valid answer, or the workers failed mid-run."""
+    """``run EXPERIMENT.toml``: exit 0 done; 1 some study has no valid answer, or the workers (or a case's environment) failed mid-run; 2 bad input (nothing written); 3 a file could not be written; 130 interrupted."""
     from ..io import check_output_dir
+    from ..studies.engine import MAX_WORKERS
     from ..studies.load import load_experiment
     from ..studies.run import default_out_dir, run_experiment
 
     con = Console(args)
     exp = load_experiment(args.experiment)
-    if args.workers is not None and args.workers < 1:
-        raise bad_input(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise bad_input(f"--workers must be >= 1 and <= {MAX_WORKERS}, got {args.workers}")
     out = Path(args.out) if args.out is not None else default_out_dir(args.experiment)
     check_output_dir(out)
     t0 = time.perf_counter()
-    outcome = run_experiment(exp, out, scheduler=args.scheduler, workers=args.workers, progress=con.progress(), plots=not args.no_plots)
+    outcome = run_experiment(exp, out, scheduler=args.scheduler, workers=args.workers, progress=con.progress(),
+                             plots=not args.no_plots, restart=getattr(args, "restart", False))
     s = outcome.summary
     con.result(f"experiment {exp.name}: base case: {s['base_case']['message']}")
     if "sweep" in s:
@@ -59,9 +61,10 @@ def cmd_max_load(args) -> int:
     its ``success`` flag and the plot the answers found). Exit code: 0 every
     answer found; 1 some required time has no answer; 2 bad input.
     """
-    from ..api import max_load
+    from ..api import max_load, paper_task
+    from .hold import box_size_override
     from ..io import check_output_file
-    from ..optimize.solve import MAX_STARTS
+    from ..limits import MAX_STARTS
     from ..studies.engine import progress_bar
 
     con = Console(args)
@@ -77,9 +80,15 @@ def cmd_max_load(args) -> int:
     check_json_target(args.json)
     if args.plot:
         check_output_file(args.plot, "--plot", image=True)
-    bar = progress_bar(len(values), label="max load") if con.progress() and len(values) > 1 else None
-    results = max_load(values, tuple(args.wrist) if args.wrist else None, starts=args.starts, check=args.check,
-                       urdf=args.urdf, progress=bar)
+    task = paper_task(urdf=args.urdf, **box_size_override(args))
+    bar = None
+    try:
+        bar = progress_bar(len(values), label="max load") if con.progress() and len(values) > 1 else None
+        results = max_load(values, tuple(args.wrist) if args.wrist else None, task=task, starts=args.starts, check=args.check,
+                           urdf=args.urdf, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
     for r in results:
         where = f"T = {r.required_endurance_s:g} s, wrist ({r.wrist_z_m:g}, {r.wrist_y_m:g}) m"
         if not r.success:

@@ -1,6 +1,7 @@
 """Building the endurance NLPs (Section 4 of the paper), separate from solving.
 
-Two formulations share the posture part (Eq. 26–30, 36–38, :mod:`.posture`):
+Two formulations share the posture part (Eq. 26–30, 36–38 and the body–box
+clearance, :mod:`.posture`):
 
 * ``"paper"`` — the paper's design vector (Eq. 25): q, the B-spline control
   points of M_R, M_A, M_F for each fatigue joint, and T. The 3CC equations are
@@ -25,7 +26,7 @@ carries it to every t), Eq. 31 and 32 at the grid points (Eq. 33 follows
 from them and unity), and the initial conditions of M_A and M_R (M_F(0)
 follows).
 
-Task data that change between cases (box mass, wrist target, fatigue
+Task data that change between cases (box mass, wrist target, box size, fatigue
 parameters, initial state) are named NLP parameters (:meth:`Task.nlp_values`),
 so a built problem is reused across cases without rebuilding; bounds
 (lower-body ranges, support) are set at solve time.
@@ -42,16 +43,27 @@ import numpy as np
 
 from ..body.model import HumanModel
 from ..errors import InputError
+from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS
 from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
 from ..fatigue.three_compartment import target_load
 from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
-from .posture import posture_bounds, posture_constraints, regularization
+from .posture import TASK_BLOCKS, posture_bounds, posture_constraints, regularization
 
-__all__ = ["EnduranceProblem", "build_problem", "build_forever_problem", "FORMULATIONS", "T_BOUNDS_S", "joint_fatigue_symbols"]
+__all__ = [
+    "EnduranceProblem",
+    "build_problem",
+    "build_forever_problem",
+    "FORMULATIONS",
+    "T_BOUNDS_S",
+    "MAX_GRID_POINTS",
+    "MAX_CONTROL_POINTS",
+    "joint_fatigue_symbols",
+]
 
 FORMULATIONS = ("paper", "converged")
 #: range of the endurance time T, s (a light box is held forever: the upper bound then binds)
 T_BOUNDS_S = (1e-2, 1e5)
+
 
 
 @dataclass
@@ -156,7 +168,7 @@ def build_problem(
         model.index(j)
     n = len(joints)
     nq = model.nq
-    p_layout = task_parameter_layout(fm, n)
+    p_layout = task_parameter_layout(fm, n, first=TASK_BLOCKS)
     par, P = p_layout.symbols("p")
     m, wz, wy = P["box_mass"], P["wrist"][0], P["wrist"][1]
     jp = joint_fatigue_symbols(fm, P, joints)
@@ -164,7 +176,7 @@ def build_problem(
     lo_t, hi_t = model.torque_limits()
 
     q = ca.SX.sym("q", nq)
-    tau, groups = posture_constraints(model, statics, q, m, wz, wy)
+    tau, groups = posture_constraints(model, statics, q, m, wz, wy, P["box_size"])
     TL = [target_load(tau[model.index(j)], lo_t[model.index(j)], hi_t[model.index(j)]) for j in joints]
     spline_info: dict = {}
     log_T = formulation == "converged"
@@ -184,8 +196,11 @@ def build_problem(
         from ..fatigue import splines
 
         disc = model.params.discretization
-        mcp = control_points or disc.control_points
-        ngrid = grid_points or disc.grid_points
+        mcp = disc.control_points if control_points is None else control_points
+        ngrid = disc.grid_points if grid_points is None else grid_points
+        for what, v, hi in (("grid points", ngrid, MAX_GRID_POINTS), ("control points", mcp, MAX_CONTROL_POINTS)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= hi:
+                raise InputError(f"{what} must be an integer in [1, {hi}] (paper formulation), got {v!r}")
         if ngrid < 2 or mcp < disc.spline_degree + 1:
             raise InputError(
                 f"the paper formulation needs >= 2 grid points and >= {disc.spline_degree + 1} control points"
@@ -267,11 +282,11 @@ def build_forever_problem(model: HumanModel, statics, fatigue_joints: Sequence[s
     """
     fm = get_fatigue_model(fatigue_model)
     joints = tuple(fatigue_joints)
-    p_layout = task_parameter_layout(fm, len(joints))
+    p_layout = task_parameter_layout(fm, len(joints), first=TASK_BLOCKS)
     par, P = p_layout.symbols("p")
     q = ca.SX.sym("q", model.nq)
     delta = ca.SX.sym("delta")
-    tau, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1])
+    tau, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1], P["box_size"])
     lo_t, hi_t = model.torque_limits()
     rows = []
     for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):

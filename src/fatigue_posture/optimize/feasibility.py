@@ -1,10 +1,11 @@
 """Why a task has no answer: three nested posture problems name the first constraint no start could meet.
 
 When no start of an endurance or max-load solve reaches a feasible optimum,
-:func:`diagnose` solves the posture constraints alone, in three nested
-stages — reach (feet + wrist), + balance (ZMP), + strength (torque limits) —
-from two starting points each; the first stage without a feasible point
-names the reason. If all three can be met, the fatigue side is examined (an
+:func:`diagnose` solves the posture constraints alone, in nested stages —
+reach (feet + wrist), then reach with the box clear of the body (+ body–box
+clearance: the hand cannot be put there without the box hitting the body),
++ balance (ZMP), + strength (torque limits) — from two starting points each;
+the first stage without a feasible point names the reason. If all three can be met, the fatigue side is examined (an
 initial fatigue state below the target load) or the run is reported as not
 converged. All solvers here are local: "no feasible posture found" means
 none was found, not a proof that none exists.
@@ -21,41 +22,54 @@ from ..body.model import HumanModel
 from ..body.statics import feet_on_ground_posture
 from ..fatigue.three_compartment import target_load
 from .nlp import FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups
-from .posture import posture_bounds, posture_constraints, regularization
+from .posture import TASK_BLOCKS, posture_bounds, posture_constraints, regularization
 
-__all__ = ["FeasibilityStage", "build_feasibility_stages", "diagnose", "describe_violation"]
+__all__ = ["FeasibilityStage", "build_feasibility_stages", "diagnose", "describe_violation", "posture_infeasibility"]
 
 _PLAN = (
     (("feet", "wrist"), "wrist", "the wrist target is out of reach with the feet in place"),
-    (("feet", "wrist", "zmp"), "zmp", "the posture cannot keep the ZMP inside the foot support"),
-    (("feet", "wrist", "zmp", "torque_limits"), "torque_limits", "the box is too heavy for the joint strengths"),
+    (("feet", "wrist", "clearance"), "clearance", "the box cannot be held there without entering the body (box–body clearance)"),
+    (("feet", "wrist", "clearance", "zmp"), "zmp", "the posture cannot keep the ZMP inside the foot support"),
+    (("feet", "wrist", "clearance", "zmp", "torque_limits"), "torque_limits", "the box is too heavy for the joint strengths"),
 )
+#: the later stages without the clearance: when one of these can be met, the clearance is what blocks
+_TWINS = {"zmp": ("feet", "wrist", "zmp"), "torque_limits": ("feet", "wrist", "zmp", "torque_limits")}
 
 
 @dataclass
 class FeasibilityStage(BuiltNLP):
-    """A posture-only NLP with a subset of the constraints; ``reason`` is what its infeasibility means."""
+    """A posture-only NLP with a subset of the constraints; ``reason`` is what its infeasibility means.
+
+    ``without_clearance``: the same stage without the body–box clearance
+    (for the stages after it), to tell whether the clearance is what blocks.
+    """
 
     reason: str = ""
+    without_clearance: "FeasibilityStage | None" = None
 
 
 def build_feasibility_stages(model: HumanModel, statics) -> list[FeasibilityStage]:
-    """The three nested posture problems over q with parameters (box mass, wrist)."""
-    p_layout = Layout.of(("box_mass", 1), ("wrist", 2))
+    """The nested posture problems over q with parameters (box mass, wrist, box size)."""
+    p_layout = Layout.of(*TASK_BLOCKS)
     par, P = p_layout.symbols("p")
     q = ca.SX.sym("q", model.nq)
-    _, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1])
+    _, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1], P["box_size"])
     by_name = {g[0]: g for g in groups}
     q_lo, q_hi = model.limits()
+    opts = ipopt_options(max_iter=500, tol=None, constr_viol_tol=None, acceptable_iter=None, linear_solver=None)
+
+    def stage(names, added, reason, suffix=""):
+        g, lbg, ubg, index = stack_groups([by_name[n] for n in names])
+        solver = ca.nlpsol(f"feasibility_{added}{suffix}", "ipopt", {"x": q, "p": par, "f": regularization(model, q, 1e-3), "g": g}, opts)
+        return FeasibilityStage(name=added, solver=solver, x=Layout.of(("q", model.nq)), p=p_layout, lbx=q_lo, ubx=q_hi,
+                                lbg=lbg, ubg=ubg, groups=index, reason=reason)
+
     stages = []
     for names, added, reason in _PLAN:
-        g, lbg, ubg, index = stack_groups([by_name[n] for n in names])
-        opts = ipopt_options(max_iter=500, tol=None, constr_viol_tol=None, acceptable_iter=None, linear_solver=None)
-        solver = ca.nlpsol(f"feasibility_{added}", "ipopt", {"x": q, "p": par, "f": regularization(model, q, 1e-3), "g": g}, opts)
-        stages.append(
-            FeasibilityStage(name=added, solver=solver, x=Layout.of(("q", model.nq)), p=p_layout, lbx=q_lo, ubx=q_hi,
-                             lbg=lbg, ubg=ubg, groups=index, reason=reason)
-        )
+        st = stage(names, added, reason)
+        if added in _TWINS:
+            st.without_clearance = stage(_TWINS[added], added, reason, "_without_clearance")
+        stages.append(st)
     return stages
 
 
@@ -67,7 +81,15 @@ def describe_violation(nlp: BuiltNLP, name: str, k: int, value: float) -> str:
         detail = f" at the {grp.entry(k)} joint"
     elif name == "wrist":
         detail = f" ({grp.entry(k)} off by {value:.3g} m)"
+    elif name == "clearance":
+        detail = f" (the {grp.entry(k)} is {value * 1000:.1f} mm too close to or inside the box)"
     return f"cannot meet {grp.description}{detail}; violation {value:.3g}"
+
+
+def _best_run(stage: FeasibilityStage, guesses, p, lbx, ubx, task):
+    lbg, ubg = stage.constraint_bounds(task)
+    runs = [stage.run(x0, p, lbx, ubx, lbg, ubg) for x0 in guesses]
+    return min(runs, key=lambda r: r.max_violation)
 
 
 def diagnose(problem: BuiltNLP, stages: list[FeasibilityStage], model: HumanModel, statics, task, best_x, violations: dict, n_starts: int, status: str) -> str:
@@ -82,22 +104,39 @@ def diagnose(problem: BuiltNLP, stages: list[FeasibilityStage], model: HumanMode
         n_starts: how many starts were tried.
         status: IPOPT's status of that start.
     """
+    why = posture_infeasibility(model, task, stages)
+    if why:
+        return why
+    # the posture constraints alone can be met: look at the fatigue side at the solver's best point
+    return _fatigue_side(problem, model, statics, task, best_x, violations, n_starts, status)
+
+
+def posture_infeasibility(model: HumanModel, task, stages: list[FeasibilityStage]) -> str:
+    """The stages of :func:`diagnose` alone: "no feasible posture found: …" naming the first stage no start meets, or ""."""
     lbx, ubx = posture_bounds(model, task)
-    p = stages[0].p.pack({"box_mass": task.box_mass, "wrist": (task.wrist_z, task.wrist_y)})
+    p = stages[0].p.pack(task.nlp_values(()))
     guesses = [feet_on_ground_posture(model, {}), np.clip(np.zeros(model.nq), lbx, ubx)]
+    reach = guesses
     for stage in stages:
-        lbg, ubg = stage.constraint_bounds(task)
-        best = None
-        for x0 in guesses:
-            run = stage.run(x0, p, lbx, ubx, lbg, ubg)
-            if best is None or run.max_violation < best.max_violation:
-                best = run
+        best = _best_run(stage, guesses, p, lbx, ubx, task)
         if best.max_violation > FEASIBILITY_TOL:
             name, (value, k) = max(best.violations.items(), key=lambda kv: kv[1][0])
             detail = describe_violation(stage, name, k, value)
-            return f"no feasible posture found: {stage.reason}; the closest point found misses: {detail}"
+            reason = stage.reason
+            free = stage.without_clearance
+            if free is not None and _best_run(free, reach, p, lbx, ubx, task).max_violation <= FEASIBILITY_TOL:
+                reason = (
+                    f"{reason} with the box clear of the body (box–body clearance: only postures with the box"
+                    " inside the body meet the other constraints)"
+                )
+            return f"no feasible posture found: {reason}; the closest point found misses: {detail}"
         guesses = [best.x]
-    # the posture constraints alone can be met: look at the fatigue side at the solver's best point
+        if stage.name == "wrist":
+            reach = guesses
+    return ""
+
+
+def _fatigue_side(problem, model, statics, task, best_x, violations, n_starts, status) -> str:
     q = problem.x.unpack(best_x)["q"]
     rc0 = task.initial_state[0] + task.initial_state[1]
     if rc0 < 1.0:

@@ -21,6 +21,19 @@ Every answer is re-checked with :func:`fatigue_posture.task.recheck_posture`
 (statics and the exact simulator at the answer's mass): ``success`` needs the
 re-simulated endurance to be at least T_req (relative tolerance 1e-6) and the
 constraints to hold.
+
+The NLP constrains the failure margin at T_req only, and IPOPT meets it to
+~1e-10. Two cases make that answer miss T_req in the exact simulation: near
+the infinite-endurance limit (T_req ≳ 1e4 s) the margin is so flat in T that
+1e-10 of margin is seconds of endurance, and there the fatigued compartment
+overshoots its steady state, so the residual capacity can dip below the load
+before T_req although it is above it at T_req (the paper's case: endurance
+jumps from ≈ 1.4e4 s to "held forever" within 0.02 kg, so for T_req above
+that the answer is the largest mass held forever); and for T_req ≲ 0.01 s
+1e-6 relative is below the margin's resolution. Then the mass is lowered at
+the same posture by bisection (:func:`polish_mass`) until the exact
+simulation holds for T_req and every constraint of the NLP still holds — a
+verified answer, stated as such in the message.
 """
 
 from __future__ import annotations
@@ -33,20 +46,20 @@ import casadi as ca
 import numpy as np
 
 from ..body.model import GLOBAL_JOINTS, HumanModel
-from ..body.statics import feet_on_ground_posture
 from ..errors import InputError
+from ..limits import MAX_MASS_KG
 from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
 from ..fatigue.three_compartment import target_load
 from ..results import MaxLoadResult
 from ..task import Task, recheck_posture
 from .endurance import joint_fatigue_symbols
-from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
+from .feasibility import build_feasibility_stages, posture_infeasibility
+from .solve import clear_random_posture
+from .nlp import FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
 from .posture import posture_bounds, posture_constraints, regularization
 
-__all__ = ["build_max_load_problem", "max_load", "max_load_curve", "max_load_bisection", "MAX_MASS_KG"]
+__all__ = ["build_max_load_problem", "max_load", "max_load_curve", "max_load_bisection", "polish_mass", "MAX_MASS_KG"]
 
-#: upper bound of the box mass, kg
-MAX_MASS_KG = 1000.0
 _M_SCALE = 10.0
 _RESIM_REL_TOL = 1e-6
 _ACTIVE_TOL = 1e-6
@@ -67,13 +80,13 @@ def build_max_load_problem(
     """
     fm = get_fatigue_model(fatigue_model)
     joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(model.params.fatigue.joints)
-    p_layout = task_parameter_layout(fm, len(joints), first=(("required_endurance", 1), ("wrist", 2)))
+    p_layout = task_parameter_layout(fm, len(joints), first=(("required_endurance", 1), ("wrist", 2), ("box_size", 2)))
     par, P = p_layout.symbols("p")
     T = P["required_endurance"]
     initial = (P["initial_state"][0], P["initial_state"][1], P["initial_state"][2])
     q = ca.SX.sym("q", model.nq)
     m = ca.SX.sym("m")
-    tau, groups = posture_constraints(model, statics, q, m, P["wrist"][0], P["wrist"][1])
+    tau, groups = posture_constraints(model, statics, q, m, P["wrist"][0], P["wrist"][1], P["box_size"])
     lo_t, hi_t = model.torque_limits()
     margins = []
     for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):
@@ -88,6 +101,7 @@ def build_max_load_problem(
     return BuiltNLP(
         name="max_load",
         solver=solver,
+        g_function=ca.Function("g", [ca.vertcat(q, m), par], [g], ["x", "p"], ["g"]),
         x=Layout.of(("q", model.nq), ("box_mass", 1)),
         p=p_layout,
         lbx=np.append(q_lo, 0.0),
@@ -109,14 +123,14 @@ def _task_for(model: HumanModel, task: Task | None, wrist) -> Task:
     return task
 
 
-def _starts(model: HumanModel, problem: BuiltNLP, lbx, ubx, starts: int, seed: int, warm: np.ndarray | None):
+def _starts(model: HumanModel, statics, task: Task, problem: BuiltNLP, lbx, ubx, starts: int, seed: int, warm: np.ndarray | None):
     out = []
     if warm is not None:
         out.append(np.clip(warm, lbx, ubx))
     out.append(problem.x.pack({"q": np.zeros(model.nq), "box_mass": 10.0}))
     for k in range(1, starts):
         rng = np.random.default_rng(seed + k)
-        q = feet_on_ground_posture(model, model.q_dict(rng.uniform(lbx[: model.nq], ubx[: model.nq])))
+        q = clear_random_posture(model, statics, task, rng, lbx[: model.nq], ubx[: model.nq])
         out.append(problem.x.pack({"q": q, "box_mass": rng.uniform(1.0, 40.0)}))
     return out
 
@@ -167,7 +181,7 @@ def max_load(
     lbx[problem.x.slice("q")], ubx[problem.x.slice("q")] = q_lo, q_hi
     lbg, ubg = problem.constraint_bounds(task)
     best, wall = None, 0.0
-    for x0 in _starts(model, problem, lbx, ubx, starts, seed, warm_start):
+    for x0 in _starts(model, statics, task, problem, lbx, ubx, starts, seed, warm_start):
         run = problem.run(x0, p, lbx, ubx, lbg, ubg)
         wall += run.wall_time_s
         ok = run.feasible_optimum
@@ -175,16 +189,57 @@ def max_load(
         key = (ok, mass if ok else -run.max_violation)
         if best is None or key > best[0]:
             best = (key, run)
-    res = _result(model, statics, problem, task, T_req, best[1], lbg, ubg, wall)
+    res = _result(model, statics, problem, task, T_req, best[1], lbg, ubg, wall, p)
     if bisection_check:
         res.bisection_mass_kg = max_load_bisection(model, statics, T_req, task=task)
     return res
 
 
-def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, lbg, ubg, wall: float) -> MaxLoadResult:
+def _fmt_s(t: float) -> str:
+    return "held forever" if not math.isfinite(t) else f"{t:.7g} s"
+
+
+def polish_mass(model, statics, problem: BuiltNLP, task: Task, T_req: float, q, m_hi: float, p, lbg, ubg, tol_kg: float = 1e-9):
+    """The largest mass ≤ ``m_hi`` that holds ``T_req`` at the fixed posture ``q`` (bisection; module docstring).
+
+    A mass counts when the exact re-simulation holds for ``T_req`` (relative
+    1e-6) and every constraint of ``problem`` holds within
+    :data:`~fatigue_posture.optimize.nlp.FEASIBILITY_TOL` at ``(q, m)``.
+    Returns ``(mass, check)`` or ``None`` when even an empty hand fails there.
+    """
+
+    def verified(m: float):
+        x = problem.x.pack({"q": q, "box_mass": m})
+        g = np.asarray(problem.g_function(x, p)).ravel()
+        if max((v for v, _ in problem.violations(g, lbg, ubg).values()), default=0.0) > FEASIBILITY_TOL:
+            return None
+        check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
+        return check if check.endurance_s >= T_req * (1 - _RESIM_REL_TOL) else None
+
+    lo, best = 0.0, verified(0.0)
+    if best is None:
+        return None
+    hi = float(m_hi)
+    while hi - lo > tol_kg:
+        mid = 0.5 * (lo + hi)
+        check = verified(mid)
+        if check is None:
+            hi = mid
+        else:
+            lo, best = mid, check
+    return lo, best
+
+
+def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, lbg, ubg, wall: float, p=None) -> MaxLoadResult:
     xs = problem.x.unpack(run.x)
     q, m = xs["q"], float(xs["box_mass"][0])
     check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
+    polished = ""
+    if run.feasible_optimum and check.endurance_s < T_req * (1 - _RESIM_REL_TOL) and p is not None:
+        found = polish_mass(model, statics, problem, task, T_req, q, m, p, lbg, ubg)
+        if found is not None and found[0] > 0:
+            polished = f"; the NLP's {m:.10g} kg fails at {_fmt_s(check.endurance_s)} when re-simulated, lowered at the same posture"
+            m, check = found
     jt = check.joint_endurance_s
     resim = check.endurance_s
     failing = min(jt, key=jt.get)
@@ -200,23 +255,32 @@ def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, lb
         limiting, limiting_joints = "strength", active_strength
     else:
         limiting, limiting_joints = "none", []
+    if polished:
+        limiting, limiting_joints = "fatigue", [failing] if math.isfinite(resim) else []
     ok = run.feasible_optimum
     holds = resim >= T_req * (1 - _RESIM_REL_TOL)
-    success = bool(ok and holds and m > 0)
+    success = bool(ok and holds and m > 0 and check.clears_box)
     if success:
         what = (
-            f"fatigue of {', '.join(limiting_joints)}" if limiting == "fatigue" else
+            f"fatigue of {', '.join(limiting_joints)}" if limiting == "fatigue" and limiting_joints else
+            "fatigue (every heavier box fails before the required time)" if limiting == "fatigue" else
             f"the strength of {', '.join(limiting_joints)}" if limiting == "strength" else "no active constraint"
         )
-        resim_s = "held forever" if not math.isfinite(resim) else f"re-simulated {resim:.3f} s"
-        message = f"max load {m:.3f} kg for {T_req:g} s ({resim_s}); limited by {what}"
+        resim_s = "held forever" if not math.isfinite(resim) else f"re-simulated {resim:.7g} s"
+        message = f"max load {m:.6g} kg for {T_req:.7g} s ({resim_s}); limited by {what}{polished}"
+    elif ok and not check.clears_box:
+        message = f"not an answer: {check.clearance_message()}"
     elif ok and not holds:
-        message = f"solver answer {m:.3f} kg does not hold for {T_req:g} s when re-simulated ({resim:.3f} s)"
+        message = f"solver answer {m:.7g} kg does not hold for {T_req:.7g} s when re-simulated ({_fmt_s(resim)}), not even lighter at that posture"
     elif ok:
-        message = f"no box can be held for {T_req:g} s at this wrist position (the best is an empty hand)"
+        message = f"no box can be held for {T_req:.7g} s at this wrist position (the best is an empty hand)"
     else:
         name = max(run.violations, key=lambda n: run.violations[n][0])
-        message = f"no feasible posture found for {T_req:g} s: cannot meet {problem.groups[name].description} (IPOPT: {run.status})"
+        message = f"no feasible posture found for {T_req:.7g} s: cannot meet {problem.groups[name].description} (IPOPT: {run.status})"
+        stages = problem.extras.get("feasibility_stages") or problem.extras.setdefault("feasibility_stages", build_feasibility_stages(model, statics))
+        why = posture_infeasibility(model, replace(task, box_mass=0.0), stages)  # the posture constraints with an empty hand
+        if why:
+            message = f"{why} (even with an empty hand; required {T_req:.7g} s)"
     st = check.statics
     return MaxLoadResult(
         required_endurance_s=T_req,

@@ -11,6 +11,10 @@
   calls IPOPT once and returns an :class:`NLPRun` (numbers only).
 * :func:`ipopt_options` is the one IPOPT options dict (exact derivatives,
   MUMPS, no early "acceptable" stop), with per-problem overrides.
+* Every IPOPT call runs inside :func:`fatigue_posture.interrupts.signals_kept`:
+  CasADi turns a Ctrl-C during the solve into an ordinary failed return
+  (``NonIpopt_Exception_Thrown``), which a multi-start loop would take for one
+  bad start and go on; the guard raises the interrupt again after the call.
 
 The parameter blocks of a task (box, wrist, fatigue model parameters,
 initial state) come from :meth:`fatigue_posture.task.Task.nlp_values`;
@@ -27,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..interrupts import signals_kept
 
 __all__ = [
     "Layout",
@@ -234,13 +239,18 @@ class BuiltNLP:
         return lbg, ubg
 
     def run(self, x0, p, lbx=None, ubx=None, lbg=None, ubg=None) -> NLPRun:
-        """One IPOPT solve from ``x0`` with parameters ``p`` (bounds default to the built ones)."""
+        """One IPOPT solve from ``x0`` with parameters ``p`` (bounds default to the built ones).
+
+        Raises:
+            KeyboardInterrupt: Ctrl-C (or the CLI's ``Terminated``) arrived during the solve.
+        """
         lbx = self.lbx if lbx is None else lbx
         ubx = self.ubx if ubx is None else ubx
         lbg = self.lbg if lbg is None else lbg
         ubg = self.ubg if ubg is None else ubg
         t0 = time.perf_counter()
-        sol = self.solver(x0=np.clip(x0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        with signals_kept():
+            sol = self.solver(x0=np.clip(x0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         wall = time.perf_counter() - t0
         stats = self.solver.stats()
         g = np.asarray(sol["g"]).ravel()

@@ -3,8 +3,10 @@
 * :func:`posture_bounds` — Table 4 joint limits intersected with the
   lower-body ranges of Eq. 36–38 (rad, m);
 * :func:`posture_constraints` — normalized torque limits (Eq. 27, Table 5),
-  feet on the ground (Eq. 28), ZMP inside the support (Eq. 29) and the wrist
-  at the box (Eq. 30), as named constraint groups, plus the torques;
+  feet on the ground (Eq. 28), ZMP inside the support (Eq. 29), the wrist
+  at the box (Eq. 30) and the body–box clearance (ours: every body capsule
+  outside the box, :mod:`fatigue_posture.body.clearance`), as named
+  constraint groups, plus the torques;
 * :func:`regularization` — the tiny secondary objective that picks one
   posture out of the q3/q4/q7 redundancy.
 
@@ -12,6 +14,21 @@ Consistent statement of the feet (Eq. 28): the ankle point (z, y) and the
 ball height y are imposed; the ball's forward position then follows from the
 fixed foot length, and imposing it too would make the equalities linearly
 dependent.
+
+The clearance group's box is the level rectangle of the task's box size
+centred at the wrist *target* (the wrist equals it at every feasible point),
+so the box stays put while IPOPT moves the body. Its rows are the signed
+clearances x (m) of the statics' ``clearance`` function passed through a
+saturation, ``row = C·(1 − (1 − min(x/C, 1))³)`` with C =
+:data:`CLEARANCE_RANGE_M`: strictly increasing below C, so ``row ≥ 0`` exactly
+when ``x ≥ 0``; twice continuously differentiable; and constant (zero
+gradient) once a point is C clear of the box. An interior-point solver keeps
+a barrier term on every inequality, which pushes the iterates away from
+every constraint, active or not; 112 clearance rows with nonzero gradients
+moved IPOPT's path on the paper's case to another local optimum (50.77 s
+instead of 52.30 s, although the box never comes near the body there).
+Saturated rows exert no force until a body point comes within C of the box,
+so an inactive clearance leaves the solution as it was.
 """
 
 from __future__ import annotations
@@ -24,7 +41,15 @@ import numpy as np
 from ..body.model import GLOBAL_JOINTS, HumanModel
 from ..errors import InputError
 
-__all__ = ["posture_bounds", "posture_constraints", "regularization"]
+__all__ = ["posture_bounds", "posture_constraints", "regularization", "CLEARANCE_DESCRIPTION", "CLEARANCE_RANGE_M", "TASK_BLOCKS",
+           "clearance_rows", "clearance_of_row"]
+
+#: the task's parameter blocks of the posture constraints (see :meth:`Task.nlp_values`)
+TASK_BLOCKS = (("box_mass", 1), ("wrist", 2), ("box_size", 2))
+#: clearance (m) above which a clearance row is constant (see the module docstring)
+CLEARANCE_RANGE_M = 0.02
+#: what the clearance group means (the paper has no such constraint)
+CLEARANCE_DESCRIPTION = "box–body clearance (every body segment outside the box held at the wrist)"
 
 
 def posture_bounds(model: HumanModel, task) -> tuple[np.ndarray, np.ndarray]:
@@ -47,12 +72,14 @@ def posture_bounds(model: HumanModel, task) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y):
-    """Torque (Eq. 27), feet (Eq. 28), ZMP (Eq. 29) and wrist (Eq. 30) constraint groups, and the torques.
+def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y, box_size=None):
+    """Torque (Eq. 27), feet (Eq. 28), ZMP (Eq. 29), wrist (Eq. 30) and clearance constraint groups, and the torques.
 
     Args:
         model, statics: the human model and its statics functions.
         q: CasADi configuration; m: box mass (kg); wrist_z, wrist_y: target (m) — symbols or numbers.
+        box_size: (depth, height) of the box, m — a 2-vector symbol or numbers
+            (default: the parameter file's box).
 
     Returns:
         ``(tau, groups)``: the joint torques with the ground reaction and the
@@ -69,13 +96,29 @@ def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y):
     ankle, ball, wrist = p[:, col[model.contact_frame]], p[:, col["ball"]], p[:, col[model.wrist_frame]]
     feet = ca.vertcat(ankle[0] - foot.ankle_z, ankle[1] - foot.ground_y, ball[1] - foot.ground_y)
     wrist_res = ca.vertcat(wrist[0] - wrist_z, wrist[1] - wrist_y)
+    if box_size is None:
+        box_size = model.params.task.box_size
+    size = box_size if isinstance(box_size, (ca.SX, ca.MX)) else ca.DM(np.asarray(box_size, float).reshape(2))
+    clearance = clearance_rows(statics.clearance(q, ca.vertcat(wrist_z, wrist_y), size))
     groups = [
         ("torque_limits", tau_norm, 0.0, 1.0, "normalized torque limits (Eq. 27, Table 5)", model.joint_names),
         ("feet", feet, 0.0, 0.0, "feet flat on the ground at the given place (Eq. 28)", ("ankle z", "ankle y", "ball y")),
         ("zmp", zmp, 0.0, 0.0, "ZMP inside the foot support segment (Eq. 29)", ("ZMP z",)),
         ("wrist", wrist_res, 0.0, 0.0, "wrist at the box position (Eq. 30)", ("z", "y")),
+        ("clearance", clearance, 0.0, np.inf, CLEARANCE_DESCRIPTION, statics.clearance_entries),
     ]
     return tau, groups
+
+
+def clearance_rows(clearance):
+    """The NLP rows of signed clearances ``x`` (m): ``C·(1 − (1 − min(x/C, 1))³)`` (module docstring)."""
+    u = ca.fmin(clearance / CLEARANCE_RANGE_M, 1.0)
+    return CLEARANCE_RANGE_M * (1.0 - (1.0 - u) ** 3)
+
+
+def clearance_of_row(row: float) -> float:
+    """Inverse of :func:`clearance_rows` (m) for a row value below C."""
+    return CLEARANCE_RANGE_M * (1.0 - (1.0 - min(float(row), CLEARANCE_RANGE_M) / CLEARANCE_RANGE_M) ** (1.0 / 3.0))
 
 
 def regularization(model: HumanModel, q, weight: float):

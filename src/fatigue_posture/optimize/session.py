@@ -17,6 +17,7 @@ from typing import Sequence
 
 from ..body.model import HumanModel, load_model
 from ..body.statics import build_statics
+from ..interrupts import signals_kept
 from ..params import PaperParameters
 from .endurance import EnduranceProblem, build_problem
 from .maxload import build_max_load_problem
@@ -40,7 +41,7 @@ class Session:
 
     def __init__(self, model: HumanModel):
         self.model = model
-        with BUILD_LOCK:
+        with BUILD_LOCK, signals_kept():
             self.statics = build_statics(model)
         self._problems: dict = {}
 
@@ -60,7 +61,7 @@ class Session:
         joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(self.params.fatigue.joints)
         key = ("endurance", formulation, fatigue_model, joints, grid_points, control_points)
         if key not in self._problems:
-            with BUILD_LOCK:
+            with BUILD_LOCK, signals_kept():
                 self._problems[key] = build_problem(
                     self.model, self.statics, formulation, fatigue_joints=joints, grid_points=grid_points,
                     control_points=control_points, fatigue_model=fatigue_model,
@@ -72,7 +73,7 @@ class Session:
         joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(self.params.fatigue.joints)
         key = ("max_load", fatigue_model, joints)
         if key not in self._problems:
-            with BUILD_LOCK:
+            with BUILD_LOCK, signals_kept():
                 self._problems[key] = build_max_load_problem(self.model, self.statics, joints, fatigue_model=fatigue_model)
         return self._problems[key]
 
@@ -93,7 +94,7 @@ def session_for(urdf: str | Path | None = None, params: PaperParameters | None =
         key = repr((str(urdf) if urdf else None, params.source_file if params else None))
     session = cache.get(key)
     if session is None:
-        with BUILD_LOCK:
+        with BUILD_LOCK, signals_kept():
             model = load_model(urdf, params)
         session = cache[key] = Session(model)
         while len(cache) > _MAX_SESSIONS:

@@ -20,20 +20,40 @@ import numpy as np
 
 from ..body.model import HumanModel
 from ..body.statics import feet_on_ground_posture
+from ..limits import MAX_STARTS
 from ..errors import InputError
-from ..results import SolveResult
+from ..results import RESIM_REL_TOL, SolveResult
 from ..task import Task, recheck_posture, resimulate
 from .endurance import EnduranceProblem, build_forever_problem
 from .feasibility import build_feasibility_stages, diagnose
 from .nlp import FEASIBILITY_TOL, NLPRun
 
-__all__ = ["solve", "initial_guess", "DEFAULT_STARTS", "MAX_STARTS"]
+__all__ = ["solve", "initial_guess", "clear_random_posture", "DEFAULT_STARTS", "MAX_STARTS"]
 
 #: default number of deterministic starts (``solve --starts``, ``[solver] starts``)
 DEFAULT_STARTS = 4
 #: largest number of starts accepted
-MAX_STARTS = 10_000
-_RESIM_REL_TOL = 0.01  # converged formulation: optimizer T and exact re-simulation must agree
+
+
+_CLEAR_DRAWS = 100
+
+
+def clear_random_posture(model: HumanModel, statics, task: Task, rng, lo, hi) -> np.ndarray:
+    """A random posture (feet on the ground) whose body is clear of the box, when one is found in 100 draws.
+
+    A start with the trunk through the box tends to end infeasible (IPOPT
+    cannot pull the body out through the clearance rows); the draws come
+    from ``rng``, so the starts stay deterministic.
+    """
+    q = feet_on_ground_posture(model, model.q_dict(rng.uniform(lo, hi)))
+    if statics is None or not hasattr(statics, "clearance"):
+        return q
+    center, size = (task.wrist_z, task.wrist_y), task.box_size_m
+    for _ in range(_CLEAR_DRAWS):
+        if float(np.min(np.asarray(statics.clearance(q, center, size)))) >= 0.0:
+            return q
+        q = feet_on_ground_posture(model, model.q_dict(rng.uniform(lo, hi)))
+    return q
 
 
 def initial_guess(problem: EnduranceProblem, model: HumanModel, task: Task, start: int, seed: int = 0, statics=None) -> np.ndarray:
@@ -42,7 +62,8 @@ def initial_guess(problem: EnduranceProblem, model: HumanModel, task: Task, star
     Start 0: q = 0, M_A = 0.6, M_R = 0.4, M_F = 0 on every control point,
     T = 10 s (all from the parameter file). Start k ≥ 1: joint angles drawn
     uniformly inside the bounds from ``numpy.random.default_rng(seed + k)``,
-    the global translations then set so the ankle is on its ground point, and
+    the global translations then set so the ankle is on its ground point
+    (redrawn, up to 100 times, while the body overlaps the box), and
     T drawn in [5, 60] s; for the paper formulation the control points are
     then a least-squares fit of the exact 3CC solution at that posture (so
     the start is consistent with the compartment equations).
@@ -55,8 +76,7 @@ def initial_guess(problem: EnduranceProblem, model: HumanModel, task: Task, star
         T = disc.initial_guess_T
     else:
         rng = np.random.default_rng(seed + start)
-        q = rng.uniform(lbx[qs], ubx[qs])
-        q = feet_on_ground_posture(model, model.q_dict(q))
+        q = clear_random_posture(model, statics, task, rng, lbx[qs], ubx[qs])
         T = rng.uniform(5.0, 60.0)
     values = {"q": np.clip(q, lbx[qs], ubx[qs])}
     if problem.log_T:
@@ -238,12 +258,15 @@ def _result(problem: EnduranceProblem, model, statics, task, summary, x, viol, s
         if not problem.feasibility_stages:
             problem.feasibility_stages.extend(build_feasibility_stages(model, statics))
         message = diagnose(problem, problem.feasibility_stages, model, statics, task, x, viol, len(starts), summary["status"])
+    if success and not check.clears_box:  # the exact capsule–rectangle check vetoes the sampled constraint
+        success = False
+        message = f"not an answer: {check.clearance_message()}"
     if success and problem.formulation == "converged" and math.isfinite(T):
-        if abs(T - resim_T) > _RESIM_REL_TOL * resim_T:
+        if abs(T - resim_T) > RESIM_REL_TOL * resim_T:
             success = False
             message = (
                 f"not an answer: the exact re-simulation ({resim_T:.4g} s) disagrees with the optimizer's"
-                f" T = {T:.4g} s by more than {_RESIM_REL_TOL:.0%}"
+                f" T = {T:.4g} s by more than {RESIM_REL_TOL:.0%}"
             )
     elif success and problem.formulation == "paper" and abs(T - resim_T) > 0.05 * resim_T:
         message += (

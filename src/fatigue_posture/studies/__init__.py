@@ -4,5 +4,6 @@
 * :mod:`.load` — reading experiment files; :mod:`.run` — running all their studies;
 * :mod:`.sweep` — grids and lists of cases; :mod:`.uncertainty` — Monte Carlo over F and R;
   :mod:`.maxload_study` — the maximum-load curve;
-* :mod:`.engine` — serial, local-process and Dask executors; :mod:`.table` — the results table.
+* :mod:`.engine` — serial and local-process executors; :mod:`.cluster` — Dask (bounded connection, quiet logs);
+  :mod:`.table` — the results table (whole rows, fingerprints, resume).
 """

@@ -9,10 +9,24 @@ runs and must be a picklable module-level function. Executors:
 * ``workers=N`` — a ``ProcessPoolExecutor`` (spawn) whose workers run the
   ``initializer`` once (building the model and NLP) and reuse it;
 * ``scheduler=ADDRESS`` (or a ``distributed.Client``) — a Dask cluster,
-  connected to and checked (:func:`connect_scheduler`) before anything runs.
+  connected to and checked (:func:`~.cluster.connect_scheduler`) before anything runs.
 
 Results do not depend on where a case ran. Progress is a ``tqdm`` bar (a
 widget in notebooks, a line on stderr in terminals) or a callback.
+
+Errors and interruptions. The work function returns a row for every case
+that has an answer or no answer (infeasible, not converged, an invalid
+case); an environment error raises
+:class:`~fatigue_posture.errors.InfrastructureError` and stops the run (the
+finished rows stay; a resume retries the case). ``KeyboardInterrupt`` stops
+the run wherever it arrives and is never written as a row.
+
+Worker processes ignore SIGINT (the parent handles Ctrl-C: it terminates
+them and re-raises), are created with SIGINT blocked so a Ctrl-C during
+their start-up cannot print a traceback, and die with the parent, even when
+it is killed with SIGKILL: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux,
+and everywhere a daemon thread that ends the worker when its parent process
+changes.
 """
 
 from __future__ import annotations
@@ -20,16 +34,31 @@ from __future__ import annotations
 import itertools
 import math
 import os
-import socket
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from ..errors import InfrastructureError, InputError
-from .table import ResultsTable, read_table, write_parquet
+from ..errors import InfrastructureError, InputError, OutputError
+from .cluster import connect_scheduler, run_dask, worker_probe
+from .table import ResultsTable, check_table_file, read_table, write_parquet
 
-__all__ = ["SweepOutcome", "run_cases", "connect_scheduler", "default_workers", "progress_bar", "worker_probe"]
+__all__ = [
+    "SweepOutcome",
+    "TablePlan",
+    "run_cases",
+    "connect_scheduler",
+    "default_workers",
+    "progress_bar",
+    "worker_probe",
+    "worker_start",
+    "MAX_WORKERS",
+]
+
+#: most local worker processes (each holds a model and its NLPs, ~160 MB)
+MAX_WORKERS = 256
 
 
 def progress_bar(total: int, skipped: int = 0, label: str = "cases"):
@@ -114,6 +143,76 @@ def _run_serial(pending, execute, save_dir, emit):
         emit(execute(c, save_dir))
 
 
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker process when ``parent_pid`` is no longer its parent (Linux prctl, and a polling thread)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the thread below does it
+        pass
+    if os.getppid() != parent_pid:  # the parent died before prctl
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="fatigue-posture-parent-watch", daemon=True).start()
+
+
+def worker_start(parent_pid: int, initializer: Callable | None, initargs: tuple) -> None:
+    """Process-pool initializer: ignore SIGINT, die with the parent, then run ``initializer(*initargs)``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by the parent while spawning
+    _die_with_parent(parent_pid)
+    if initializer is not None:
+        initializer(*initargs)
+
+
+class _SigintBlocked:
+    """Block SIGINT in this thread while worker processes are spawned (they inherit the mask); a pending Ctrl-C arrives after."""
+
+    def __enter__(self):
+        self.on = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+        if self.on:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        return self
+
+    def __exit__(self, *exc):
+        if self.on:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _stop_pool(pool, running) -> None:
+    """Cancel what is queued and end the worker processes now (terminate, then kill)."""
+    for f in running:
+        f.cancel()
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.terminate()
+        except (OSError, ValueError, AttributeError):
+            pass
+    deadline = time.monotonic() + 5.0
+    for p in procs:
+        try:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(1.0)
+        except (OSError, ValueError, AttributeError, AssertionError):
+            pass
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _run_processes(pending, workers, execute, save_dir, emit, initializer, initargs, start_method="spawn"):
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -127,154 +226,52 @@ def _run_processes(pending, workers, execute, save_dir, emit, initializer, inita
         ' under `if __name__ == "__main__":` - workers are spawned); finished cases are in the table, run again to resume,'
         " or run serially with workers=1"
     )
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=initializer, initargs=initargs) as pool:
-        running = set()
-        try:
-            try:
-                for c in itertools.islice(it, window):
-                    running.add(pool.submit(execute, c, save_dir))
-                while running:
-                    finished, running = wait(running, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        try:
-                            row = f.result()
-                        except BrokenProcessPool:
-                            raise
-                        except Exception as exc:  # noqa: BLE001 - execute never raises for a case: infrastructure
-                            text = str(exc).splitlines()[0] if str(exc) else ""
-                            raise InfrastructureError(
-                                f"a sweep worker failed ({type(exc).__name__}: {text}); finished cases are in the table,"
-                                " run again to resume"
-                            ) from exc
-                        emit(row)
-                        nxt = next(it, None)
-                        if nxt is not None:
-                            running.add(pool.submit(execute, nxt, save_dir))
-            except BrokenProcessPool:
-                raise broken from None
-        except BaseException:
-            for f in running:
-                f.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-
-
-_SCHEMES = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
-
-
-def worker_probe() -> str:
-    """Runs on every Dask worker at connection time: unpickling it needs fatigue_posture there."""
-    return f"{socket.gethostname()}:{os.getpid()}"
-
-
-def _probe_address(address: str, timeout_s: float) -> None:
-    """Parse a scheduler address and, for tcp/tls, open a plain TCP connection (fails in ms when refused)."""
-    from distributed.comm.addressing import parse_address, parse_host_port
-
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=worker_start,
+                               initargs=(os.getpid(), initializer, tuple(initargs)))
+    running: set = set()
     try:
-        scheme, location = parse_address(address)
-    except Exception as exc:  # noqa: BLE001 - any parse error is a bad address
-        raise InputError(f"not a Dask scheduler address: {address!r} ({exc})") from None
-    if scheme not in _SCHEMES:
-        raise InputError(f"not a Dask scheduler address: {address!r} (unknown protocol {scheme!r}; e.g. tcp://HOST:8786)")
-    if scheme in ("tcp", "tls"):
-        try:
-            host, port = parse_host_port(location)
-        except Exception as exc:  # noqa: BLE001
-            raise InputError(f"not a Dask scheduler address: {address!r} ({exc}; e.g. tcp://HOST:8786)") from None
-        try:
-            with socket.create_connection((host, int(port)), timeout=timeout_s):
-                pass
-        except OSError as exc:
-            reason = exc.strerror or str(exc) or type(exc).__name__
-            raise InputError(f"cannot connect to the Dask scheduler {address}: {reason}") from None
-
-
-def connect_scheduler(scheduler, timeout_s: float = 20.0):
-    """Connect to a Dask scheduler and check it can run cases, before anything is computed.
-
-    Args:
-        scheduler: an address (``tcp://HOST:PORT``) or a ``distributed.Client``.
-        timeout_s: for the connection and for waiting for a first worker.
-
-    Returns:
-        ``(client, owned)``; close the client when ``owned``.
-
-    Raises:
-        ValueError: one line: dask.distributed missing, a malformed or
-            unreachable address, no worker within ``timeout_s``, or workers
-            that cannot import fatigue_posture.
-    """
-    try:
-        from distributed import Client
-    except ImportError:
-        raise InputError('a Dask scheduler needs dask.distributed: pip install "fatigue-posture[dask]"') from None
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    if not isinstance(scheduler, str) or not scheduler.strip():
-        raise InputError(f"a Dask scheduler address must be a string like tcp://HOST:8786, got {scheduler!r}")
-    address = scheduler.strip()
-    _probe_address(address, min(timeout_s, 5.0))
-    try:
-        client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
-    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, AssertionError (protocol), ...
-        raise InputError(f"cannot connect to the Dask scheduler {address}: {str(exc) or type(exc).__name__}") from None
-    try:
-        if not client.nthreads():
-            try:
-                client.wait_for_workers(1, timeout=timeout_s)
-            except Exception:  # noqa: BLE001 - TimeoutError
-                raise InputError(f"the Dask scheduler {address} has no workers (waited {timeout_s:g} s)") from None
-        try:
-            client.run(worker_probe)
-        except Exception as exc:  # noqa: BLE001
-            raise InputError(
-                f"the Dask workers of {address} cannot run fatigue-posture ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''});"
-                " install it on every worker"
-            ) from None
-    except BaseException:
-        client.close()
-        raise
-    return client, True
-
-
-def _infrastructure_error(exc: BaseException) -> InfrastructureError:
-    text = str(exc).splitlines()[0] if str(exc) else ""
-    return InfrastructureError(
-        f"the Dask cluster failed while running cases ({type(exc).__name__}: {text}); finished cases are in the table,"
-        " run again to resume"
-    )
-
-
-def _run_dask(pending, scheduler, execute, save_dir, emit):
-    client, own = connect_scheduler(scheduler)
-    from distributed import as_completed
-
-    try:
-        try:
-            nthreads = sum(client.nthreads().values()) or 1
-            window = max(4 * nthreads, 8)
-            it = iter(pending)
-            first = [client.submit(execute, c, save_dir, pure=False) for c in itertools.islice(it, window)]
-            queue = as_completed(first, loop=client.loop)
-        except Exception as exc:  # noqa: BLE001 - lost scheduler etc.
-            raise _infrastructure_error(exc) from exc
-        for fut in queue:
-            try:
-                row = fut.result()
-            except Exception as exc:  # noqa: BLE001 - infrastructure, not a case result: stop, do not record it as done
-                raise _infrastructure_error(exc) from exc
-            emit(row)
-            fut.release()
-            nxt = next(it, None)
-            if nxt is not None:
+        with _SigintBlocked():  # the workers are spawned by the first submits
+            for c in itertools.islice(it, window):
+                running.add(pool.submit(execute, c, save_dir))
+        while running:
+            finished, running = wait(running, return_when=FIRST_COMPLETED)
+            for f in finished:
                 try:
-                    queue.add(client.submit(execute, nxt, save_dir, pure=False))
-                except Exception as exc:  # noqa: BLE001
-                    raise _infrastructure_error(exc) from exc
-    finally:
-        if own:
-            client.close()
+                    row = f.result()
+                except BrokenProcessPool:
+                    raise broken from None
+                except InfrastructureError:
+                    raise  # an environment error of a case, named by the worker
+                except Exception as exc:  # noqa: BLE001 - execute never raises for a case: infrastructure
+                    text = str(exc).splitlines()[0] if str(exc) else ""
+                    raise InfrastructureError(
+                        f"a sweep worker failed ({type(exc).__name__}: {text}); finished cases are in the table,"
+                        " run again to resume"
+                    ) from None
+                emit(row)
+                nxt = next(it, None)
+                if nxt is not None:
+                    running.add(pool.submit(execute, nxt, save_dir))
+    except BaseException:
+        _stop_pool(pool, running)
+        raise
+    pool.shutdown(wait=True)
+
+
+class TablePlan:
+    """The cases, columns, table path and fingerprint of one study, planned before anything is written.
+
+    :meth:`check` is the read-only check of the table (lock, columns,
+    fingerprint) that :func:`fatigue_posture.studies.run.run_experiment` runs
+    for every study before its first write.
+    """
+
+    def __init__(self, cases: list, columns: list, table: Path, fingerprint: str | None):
+        self.cases, self.columns, self.table, self.fingerprint = cases, columns, Path(table), fingerprint
+
+    def check(self, restart: bool = False) -> int:
+        """Raise InputError if the table cannot take this study's rows; returns its complete rows."""
+        return check_table_file(self.table, self.columns, self.fingerprint, restart=restart)
 
 
 def run_cases(
@@ -291,6 +288,8 @@ def run_cases(
     save_dir: str | Path | None = None,
     parquet: bool = True,
     label: str = "sweep",
+    fingerprint: str | None = None,
+    restart: bool = False,
 ) -> SweepOutcome:
     """Run the cases not yet in ``table_path``, appending each row as it finishes.
 
@@ -298,7 +297,9 @@ def run_cases(
         cases: dicts with ``id`` and ``index`` (:func:`fatigue_posture.studies.sweep.plan_cases`).
         table_path: CSV results table (created, or resumed).
         columns: the table's columns (must match an existing table).
-        execute: ``execute(case, save_dir) -> row``, never raising for a case.
+        execute: ``execute(case, save_dir) -> row``; a row for every answer or
+            no-answer; raises InfrastructureError for an environment error (the
+            run stops, the case gets no row and a resume retries it).
         initializer, initargs: run once in each local worker process.
         workers: local processes (default: all cores; 1 = serial in this process).
         scheduler: Dask scheduler address or ``distributed.Client`` (overrides workers).
@@ -306,24 +307,41 @@ def run_cases(
         save_dir: also save every case's full result JSON there.
         parquet: write ``<table>.parquet`` at the end when pyarrow is installed.
         label: name in the progress line.
+        fingerprint: the experiment's fingerprint, written into every row as
+            ``experiment_id``; an existing table whose rows carry another is refused.
+        restart: start the table afresh (emptied under its lock, the old
+            Parquet file removed) instead of resuming it.
 
     Returns:
-        A :class:`SweepOutcome`. KeyboardInterrupt stops the run; every row
-        written until then stays in the table.
+        A :class:`SweepOutcome`. KeyboardInterrupt stops the run (worker
+        processes are ended); every row written until then stays in the table.
 
     Raises:
-        InputError: bad input: another sweep's table, a locked table, an
-            unreachable or unusable Dask scheduler (checked before any case runs).
+        InputError: bad input: another sweep's or experiment's table, a locked
+            table, too many workers, an unreachable or unusable Dask scheduler
+            (checked before any case runs).
         InfrastructureError: the infrastructure failed mid-run (a worker process
-            died, the Dask cluster was lost); finished rows stay in the table.
+            died, the Dask cluster was lost, a case met an environment error);
+            finished rows stay in the table.
+        OutputError: the table could not be written (disk full); it keeps its whole rows.
     """
     table_path = Path(table_path)
-    if save_dir is not None:
-        Path(save_dir).mkdir(parents=True, exist_ok=True)
-        save_dir = str(save_dir)
+    if workers is not None and not 1 <= int(workers) <= MAX_WORKERS:
+        raise InputError(f"workers must be an integer in [1, {MAX_WORKERS}], got {workers!r}")
     t0 = time.perf_counter()
     total = len(cases)
-    with ResultsTable(table_path, columns) as table:
+    with ResultsTable(table_path, columns, fingerprint, restart=restart) as table:
+        if restart:
+            try:
+                table_path.with_suffix(".parquet").unlink(missing_ok=True)
+            except OSError as exc:
+                raise OutputError(f"cannot remove {table_path.with_suffix('.parquet')}: {exc.strerror or exc}") from None
+        if save_dir is not None:
+            try:
+                Path(save_dir).mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise OutputError(f"cannot create {save_dir}: {exc.strerror or exc}") from None
+            save_dir = str(save_dir)
         ids = {c["id"] for c in cases}
         skipped = sum(1 for i in table.done if i in ids)
         pending = [c for c in cases if c["id"] not in table.done]
@@ -350,7 +368,7 @@ def run_cases(
         if pending:
             try:
                 if executor == "dask":
-                    _run_dask(pending, scheduler, execute, save_dir, emit)
+                    run_dask(pending, scheduler, execute, save_dir, emit)
                 elif executor == "processes":
                     _run_processes(pending, n, execute, save_dir, emit, initializer, initargs)
                 else:
@@ -363,10 +381,10 @@ def run_cases(
         dropped = table.dropped_partial
     wall = time.perf_counter() - t0
     files = {"table": table_path}
-    pq_path = write_parquet(table_path, table_path.with_suffix(".parquet")) if parquet else None
+    order = {c["id"]: c["index"] for c in cases}
+    pq_path = write_parquet(table_path, table_path.with_suffix(".parquet"), ids=order) if parquet else None
     if pq_path:
         files["parquet"] = pq_path
-    order = {c["id"]: c["index"] for c in cases}
     rows = [r for r in read_table(table_path) if r["case_id"] in order]
     rows.sort(key=lambda r: order[r["case_id"]])
     ok = sum(1 for r in rows if r["success"])

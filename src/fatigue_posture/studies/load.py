@@ -7,7 +7,7 @@ Layout (every table and key is optional; the defaults are the paper's case;
     description = "..."
     [model]        urdf, parameters                (paths relative to the file)
     [subject]      stature_m, body_mass_kg, strength_scaling
-    [task]         box_mass_kg, wrist_z_m, wrist_y_m, support_heel_z_m, support_toe_z_m,
+    [task]         box_mass_kg, wrist_z_m, wrist_y_m, box_depth_m, box_height_m, support_heel_z_m, support_toe_z_m,
                    lower_body_reference_deg, lower_body_half_range_deg, coupled_failure_tolerance
     [fatigue]      L_D_per_s, L_R_per_s, initial_state, modelled, [fatigue.joints.NAME] F_per_s, R_per_s
     [solver]       formulation, starts, seed

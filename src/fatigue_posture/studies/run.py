@@ -11,6 +11,15 @@
 
 Sweeps and Monte Carlo studies resume: cases already in their table are not
 recomputed.
+
+Everything is checked before anything is written: the scheduler, the output
+directory's marker (``.fatigue-posture.json``: a directory holds one kind
+of run — an experiment, a ``solve --out`` or a ``plot --out`` — and one
+experiment, identified by :func:`experiment_identity`), the tables (lock,
+columns, fingerprint: :meth:`~fatigue_posture.studies.engine.TablePlan.check`)
+and every output path. ``restart=True`` accepts a directory of another
+experiment and starts its tables afresh (emptied only once every check has
+passed).
 """
 
 from __future__ import annotations
@@ -20,17 +29,26 @@ from pathlib import Path
 from typing import Callable
 
 from ..errors import InputError
-from ..io import write_json
+from ..io import KNOWN_OUTPUT_FILES, check_output_claim, check_output_dir, check_output_file, claim_output_dir, write_json
 from ..optimize.solve import solve
 from ..params import load_parameters
 from ..subject import scale_factors
+from .cluster import quiet_dask_logs
 from .engine import connect_scheduler, progress_bar
 from .maxload_study import run_max_load_study
-from .spec import Experiment, is_scaled, parameters_for, session_for_spec, task_from_spec
-from .sweep import run_sweep
-from .uncertainty import run_uncertainty
+from .spec import Experiment, experiment_fingerprint, is_scaled, parameters_for, session_for_spec, task_from_spec
+from .sweep import run_sweep, sweep_plan
+from .uncertainty import run_uncertainty, uncertainty_plan
 
-__all__ = ["ExperimentOutcome", "run_experiment", "default_out_dir"]
+__all__ = ["ExperimentOutcome", "run_experiment", "default_out_dir", "experiment_identity"]
+
+#: the kind of run in an output directory's marker
+RUN_KIND = "experiment"
+
+
+def experiment_identity(exp: Experiment) -> str:
+    """The identity of an experiment in its output directory's marker: the fingerprint of its base case."""
+    return experiment_fingerprint(exp.base, RUN_KIND)
 
 
 @dataclass
@@ -63,6 +81,7 @@ def run_experiment(
     workers: int | None = None,
     progress: bool | Callable | None = True,
     plots: bool = True,
+    restart: bool = False,
 ) -> ExperimentOutcome:
     """Run every study of an experiment and write its outputs into ``out_dir`` (module docstring).
 
@@ -78,6 +97,8 @@ def run_experiment(
         progress: True for progress bars (tqdm, on stderr or as a notebook
             widget), a callable ``progress(done, total, row)``, or False/None.
         plots: write the PNG plots.
+        restart: accept an output directory of another experiment and start
+            the tables afresh (removed only after every check passed).
 
     Returns:
         An :class:`ExperimentOutcome`; ``ok`` is False when the base case
@@ -85,13 +106,20 @@ def run_experiment(
         when the maximum-load study gave no answer.
 
     Raises:
-        InputError: bad input, e.g. an unreachable scheduler (nothing written then).
-        InfrastructureError: a sweep's workers or cluster failed mid-run
-            (finished cases stay in their table; run again to resume).
+        InputError: bad input (nothing written then): an unreachable
+            scheduler, an output directory of another kind of run or another
+            experiment, a table of another experiment or locked by another run.
+        InfrastructureError: a sweep's workers or cluster failed mid-run, or a
+            case met an environment error (finished cases stay in their table;
+            run again to resume and retry).
+        OutputError: a file could not be written (names it).
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError(f"output directory {out} exists and is not a directory")
+    check_output_dir(out)
+    identity = experiment_identity(exp)
+    plans = _check_everything(exp, out, identity, restart)  # the tables, the marker, every output path
     opened: dict = {}  # address → the client connected here (closed at the end)
 
     def connected(s):
@@ -108,10 +136,34 @@ def run_experiment(
         sweep_scheduler = scheduler
         if exp.sweep is not None and sweep_scheduler is None:
             sweep_scheduler = connected(exp.sweep["scheduler"])
-        return _run_studies(exp, out, sweep_scheduler, scheduler, workers, progress, plots)
+        claim_output_dir(out, RUN_KIND, identity, restart=restart)  # the first write
+        return _run_studies(exp, out, sweep_scheduler, scheduler, workers, progress, plots, plans, restart)
     finally:
-        for client in opened.values():
-            client.close()
+        with quiet_dask_logs():
+            for client in opened.values():
+                try:
+                    client.close()
+                except Exception:  # noqa: BLE001 - a lost scheduler: nothing left to close
+                    pass
+
+
+def _check_everything(exp: Experiment, out: Path, identity: str, restart: bool) -> dict:
+    """Plan the studies and check their tables, the directory's marker and every output path; nothing is written."""
+    plans: dict = {}
+    if exp.sweep is not None:
+        plans["sweep"] = sweep_plan(exp, out)
+        plans["sweep"].check(restart)
+    if exp.uncertainty is not None:
+        plans["uncertainty"] = uncertainty_plan(exp, out)
+        plans["uncertainty"][0].check(restart)
+    check_output_claim(out, RUN_KIND, identity, restart=restart)
+    if out.is_dir():
+        for name in KNOWN_OUTPUT_FILES:
+            if (out / name).is_dir():
+                check_output_file(out / name, "output file")
+        if exp.sweep is not None and exp.sweep["save_results"] and (out / "sweep_cases").exists() and not (out / "sweep_cases").is_dir():
+            raise InputError(f"{out / 'sweep_cases'} exists and is not a directory (sweep.save_results writes there)")
+    return plans
 
 
 def _subject_files(spec, out: Path, outcome: ExperimentOutcome) -> None:
@@ -137,8 +189,7 @@ def _subject_files(spec, out: Path, outcome: ExperimentOutcome) -> None:
     )
 
 
-def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, plots) -> ExperimentOutcome:
-    out.mkdir(parents=True, exist_ok=True)
+def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, plots, plans, restart) -> ExperimentOutcome:
     outcome = ExperimentOutcome(out_dir=out)
     outcome.files["experiment"] = write_json(out / "experiment.json", exp.to_dict())
     spec = exp.base
@@ -162,7 +213,7 @@ def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, 
     ok = True
     if exp.sweep is not None:
         studies += 1
-        res = run_sweep(exp, out, scheduler=sweep_scheduler, workers=workers, progress=progress)
+        res = run_sweep(exp, out, scheduler=sweep_scheduler, workers=workers, progress=progress, restart=restart, plan=plans["sweep"])
         outcome.files.update({f"sweep_{k}": v for k, v in res.files.items()})
         summary["sweep"] = res.summary()
         if plots:
@@ -183,6 +234,8 @@ def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, 
             workers=workers,
             progress=progress,
             nominal_endurance_s=result.resimulated_endurance_time_s if result.success else None,
+            restart=restart,
+            plan=plans["uncertainty"],
         )
         outcome.files.update(mc.files)
         summary["uncertainty"] = mc.summary

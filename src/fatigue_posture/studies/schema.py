@@ -18,6 +18,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from ..errors import InputError
 from ..optimize.endurance import FORMULATIONS
+from ..limits import MAX_MASS_KG, MAX_STARTS
 from ..subject import STRENGTH_SCALINGS
 
 __all__ = [
@@ -57,6 +58,11 @@ def type_name(v) -> str:
     return type(v).__name__
 
 
+def _bound(x: float) -> str:
+    """A limit as text: whole numbers in full (100000, not 1e+05)."""
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e16 else f"{x:g}"
+
+
 @dataclass(frozen=True)
 class Num:
     unit: str = ""
@@ -69,11 +75,11 @@ class Num:
         kind = "an integer" if self.integer else "a number"
         parts = []
         if self.gt is not None:
-            parts.append(f"> {self.gt:g}")
+            parts.append(f"> {_bound(self.gt)}")
         if self.ge is not None:
-            parts.append(f">= {self.ge:g}")
+            parts.append(f">= {_bound(self.ge)}")
         if self.le is not None:
-            parts.append(f"<= {self.le:g}")
+            parts.append(f"<= {_bound(self.le)}")
         rng = f" {' and '.join(parts)}" if parts else ""
         unit = f" ({self.unit})" if self.unit else ""
         return f"{kind}{rng}{unit}"
@@ -139,7 +145,9 @@ SWEEPABLE: Mapping[str, object] = MappingProxyType(
         "subject.stature_m": Num("m", gt=0.0),
         "subject.body_mass_kg": Num("kg", gt=0.0),
         "subject.strength_scaling": Choice(STRENGTH_SCALINGS),
-        "task.box_mass_kg": Num("kg", ge=0.0),
+        "task.box_mass_kg": Num("kg", ge=0.0, le=MAX_MASS_KG),
+        "task.box_depth_m": Num("m", ge=0.0, le=10.0),
+        "task.box_height_m": Num("m", ge=0.0, le=10.0),
         "task.wrist_z_m": LENGTH,
         "task.wrist_y_m": LENGTH,
         "task.support_heel_z_m": LENGTH,
@@ -155,7 +163,7 @@ SWEEPABLE: Mapping[str, object] = MappingProxyType(
         "fatigue.joints.*.F_per_s": RATE,
         "fatigue.joints.*.R_per_s": RATE,
         "solver.formulation": Choice(FORMULATIONS),
-        "solver.starts": Num("", ge=1, integer=True),
+        "solver.starts": Num("", ge=1, le=MAX_STARTS, integer=True),
         "solver.seed": Num("", ge=0, integer=True),
     }
 )

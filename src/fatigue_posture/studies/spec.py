@@ -11,7 +11,10 @@ some leaves replaced (:meth:`Experiment.case_spec`, type-checked against
 * :func:`session_for_spec` — its model, statics and built NLPs (cached per
   thread, keyed by :func:`model_key`);
 * :func:`task_from_spec` — its :class:`~fatigue_posture.task.Task`;
-* :func:`case_id` — a stable hash of its resolved inputs (files by content).
+* :func:`case_id` — a stable hash of its resolved inputs (files by content);
+* :func:`experiment_fingerprint` — a hash of what makes a study's results
+  (the base case, files by content, minus the leaves every case overrides),
+  stored in every row of a results table as ``experiment_id``.
 
 Every case is solved from ``[solver] starts`` deterministic starting points
 (default :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS` = 4) and keeps
@@ -54,6 +57,7 @@ __all__ = [
     "session_for_spec",
     "task_from_spec",
     "case_id",
+    "experiment_fingerprint",
     "TOP_KEYS",
 ]
 
@@ -147,17 +151,54 @@ def task_from_spec(spec: Mapping, params: PaperParameters | None = None) -> Task
         lower_body_half_range=math.radians(t["lower_body_half_range_deg"]),
         support=(float(heel), float(toe)),
         coupled_failure_tolerance=float(t["coupled_failure_tolerance"]),
+        box_size_m=(float(t["box_depth_m"]), float(t["box_height_m"])),
     )
 
 
-def case_id(spec: Mapping) -> str:
-    """Stable id of a case: a hash of its resolved inputs (files by content, not by path)."""
+def _content_addressed(spec: Mapping) -> dict:
+    """A deep copy of a spec with its model files named by content (``sha256:…``), not by path."""
     payload = copy.deepcopy(dict(spec))
     for key in ("urdf", "parameters"):
         p = payload["model"][key]
         payload["model"][key] = f"sha256:{_file_sha256(p)}" if p else None
+    return payload
+
+
+def _digest(payload) -> str:
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()[:_ID_LENGTH]
+
+
+def case_id(spec: Mapping) -> str:
+    """Stable id of a case: a hash of its resolved inputs (files by content, not by path)."""
+    return _digest(_content_addressed(spec))
+
+
+def experiment_fingerprint(base: Mapping, kind: str = "experiment", exclude=(), extra: Mapping | None = None) -> str:
+    """A fingerprint of what makes the results of a study of ``base``: stored as ``experiment_id``.
+
+    Args:
+        base: the experiment's normalized base case (model files count by content).
+        kind: ``"experiment"`` (the output directory), ``"sweep"`` or ``"uncertainty"``.
+        exclude: dotted paths left out (the leaves every case of a sweep
+            overrides: the base value there changes no row).
+        extra: study settings that change the rows and are not in the case
+            ids' positions (the Monte Carlo distribution and seed).
+
+    Names, descriptions, the file's path, the swept values, the number of
+    cases or samples, workers, the scheduler and ``save_results`` are not in
+    it: they change no row, so the table of an extended sweep resumes.
+    """
+    payload = _content_addressed(base)
+    for path in exclude:
+        parent, _, key = path.rpartition(".")
+        try:
+            node = get_path(payload, parent) if parent else payload
+        except (KeyError, TypeError):
+            continue
+        if isinstance(node, dict):
+            node.pop(key, None)
+    return _digest({"format": 1, "kind": kind, "base": payload, "extra": extra})
 
 
 def _defaults(params: PaperParameters) -> dict:
@@ -174,6 +215,8 @@ def _defaults(params: PaperParameters) -> dict:
             "box_mass_kg": t.box_mass,
             "wrist_z_m": t.wrist_z,
             "wrist_y_m": t.wrist_y,
+            "box_depth_m": t.box_depth,
+            "box_height_m": t.box_height,
             "support_heel_z_m": None,
             "support_toe_z_m": None,
             "lower_body_reference_deg": {k: round(math.degrees(v), 12) for k, v in t.lower_body_reference.items()},
@@ -223,8 +266,10 @@ def normalize_case(raw: Mapping, base_dir: Path) -> dict:
     for k, v in task.items():
         where = f"task.{k}"
         if k == "lower_body_reference_deg":
-            check_table(where, v, joint_names)
-            spec["task"][k] = {j: Num("deg").check(f"{where}.{j}", x) for j, x in v.items()}
+            # a partial table merges with the paper's: missing joints keep their reference
+            defaults = spec["task"][k]
+            check_table(where, v, tuple(defaults), name=f"{where} (the lower-body joints)")
+            spec["task"][k] = {**defaults, **{j: Num("deg").check(f"{where}.{j}", x) for j, x in v.items()}}
         else:
             spec["task"][k] = leaf_spec(where).check(where, v)
 

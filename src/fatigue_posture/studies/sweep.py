@@ -37,8 +37,25 @@ hash of its fully resolved inputs. Its result is appended to the results
 table (CSV, one flushed line per case) as soon as it finishes, by the one
 process that writes the table; an interrupted sweep re-reads the table,
 drops a partial last line, and computes only the cases whose id is not in it
-(failed and infeasible cases are results too and are not recomputed). At the
-end the table is also written as Parquet when pyarrow is installed.
+(failed and infeasible cases are results too and are not recomputed). Every
+row carries the sweep's ``experiment_id``
+(:func:`fatigue_posture.studies.spec.experiment_fingerprint` of the base case
+without the leaves every case overrides); a table of another experiment is
+refused (``restart=True`` starts it afresh). At the end the table is also
+written as Parquet when pyarrow is installed (the current cases only).
+
+Answers, no answers and errors (:func:`execute_case`): a case that was
+solved (converged or not, feasible or not) or that is invalid (an
+:class:`~fatigue_posture.errors.InputError`, e.g. a lower-body reference
+outside the joint limits) is a row. An environment error (``OSError``,
+``MemoryError``, any unexpected exception) is not a result: it raises
+:class:`~fatigue_posture.errors.InfrastructureError` naming the case and
+the error, the run stops (finished rows stay), and a resume retries the
+case. ``KeyboardInterrupt`` is never caught.
+
+Limits: at most :data:`fatigue_posture.limits.MAX_CASES` cases (about 3 kB of memory each while
+planned), :data:`~fatigue_posture.studies.engine.MAX_WORKERS` workers and
+:data:`~fatigue_posture.optimize.solve.MAX_STARTS` solver starts.
 
 Execution (:mod:`.engine`): ``workers=1`` runs in this process; otherwise
 local processes whose workers build the model, statics and NLP once and
@@ -60,18 +77,29 @@ import time
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from ..errors import InputError
+from ..errors import InfrastructureError, InputError, NoAnswerError
+from ..limits import MAX_CASES
 from ..optimize.solve import solve
-from .engine import SweepOutcome, run_cases
+from .engine import MAX_WORKERS, SweepOutcome, TablePlan, run_cases
 from .schema import SWEEPABLE, Bool, Choice, Num, Str, check_table, fail, flatten, get_path, leaf_spec, type_name
-from .spec import Experiment, case_id, parameters_for, session_for_spec, task_from_spec
+from .spec import Experiment, case_id, experiment_fingerprint, parameters_for, session_for_spec, task_from_spec
+from .table import FINGERPRINT_COLUMN
 
-__all__ = ["normalize_sweep", "plan_cases", "table_columns", "execute_case", "init_worker", "run_sweep", "MAX_CASES"]
+__all__ = [
+    "normalize_sweep",
+    "plan_cases",
+    "table_columns",
+    "execute_case",
+    "init_worker",
+    "sweep_plan",
+    "run_sweep",
+    "always_overridden",
+    "MAX_CASES",
+]
 
 _SWEEP_KEYS = ("mode", "axes", "cases", "workers", "save_results", "scheduler")
 _RANGE_KEYS = ("start", "stop", "step", "num")
-#: most cases in one sweep
-MAX_CASES = 1_000_000
+# MAX_CASES (fatigue_posture.limits): most cases in one sweep; ~3 kB of memory and ~0.1 ms each while planned
 _STATUS_COLUMNS = (
     "success",
     "message",
@@ -84,7 +112,8 @@ _TAIL_COLUMNS = ("solver_status", "iterations", "wall_time_s", "worker", "inputs
 
 
 def _is_range(v) -> bool:
-    return isinstance(v, dict) and bool(v) and set(v) <= set(_RANGE_KEYS)
+    """A table with any range key is a range (its other keys are then reported as typos)."""
+    return isinstance(v, dict) and bool(set(v) & set(_RANGE_KEYS))
 
 
 def _expand_axis(where: str, v) -> list:
@@ -92,6 +121,8 @@ def _expand_axis(where: str, v) -> list:
     if isinstance(v, list):
         if not v:
             fail(where, "must not be an empty array")
+        if len(v) > MAX_CASES:
+            fail(where, f"{len(v)} values is too many (at most {MAX_CASES})")
         return list(v)
     if isinstance(v, dict):
         keys = set(v)
@@ -103,7 +134,7 @@ def _expand_axis(where: str, v) -> list:
         num = Num()
         start, stop = num.check(f"{where}.start", v["start"]), num.check(f"{where}.stop", v["stop"])
         if "num" in v:
-            n = Num(ge=1, integer=True).check(f"{where}.num", v["num"])
+            n = Num(ge=1, le=MAX_CASES, integer=True).check(f"{where}.num", v["num"])
             if n == 1:
                 return [start]
             return [float(f"{start + (stop - start) * i / (n - 1):.12g}") for i in range(n)]
@@ -128,6 +159,9 @@ def normalize_sweep(raw, exp: Experiment) -> dict:
     for path, v in flatten(axes_raw, is_leaf=_is_range).items():
         where = f"sweep.axes.{path}"
         if leaf_spec(path) is None:
+            parent, _, key = path.rpartition(".")
+            if parent and leaf_spec(parent) is not None:  # a range table with a typo ({start, stop, stpe})
+                fail(where, f"unknown key {key!r} in the range of {parent}; a range has keys {', '.join(_RANGE_KEYS)} (step or num)")
             fail(where, f"not a parameter that can be swept; valid: {', '.join(SWEEPABLE)} (* = joint name)")
         values = _expand_axis(where, v)
         for i, x in enumerate(values):
@@ -137,6 +171,8 @@ def normalize_sweep(raw, exp: Experiment) -> dict:
     cases_raw = raw.get("cases", [])
     if not isinstance(cases_raw, list) or not all(isinstance(c, dict) for c in cases_raw):
         fail("sweep.cases", "must be an array of tables ([[sweep.cases]]) of parameter = value")
+    if len(cases_raw) > MAX_CASES:
+        fail("sweep.cases", f"{len(cases_raw)} cases is too many (at most {MAX_CASES})")
     for i, c in enumerate(cases_raw):
         flat = flatten(c)
         exp.case_spec(flat, where=f"sweep.cases[{i}]")
@@ -152,7 +188,7 @@ def normalize_sweep(raw, exp: Experiment) -> dict:
         fail("sweep", f"{n + len(cases)} cases is too many (at most {MAX_CASES})")
     workers = raw.get("workers")
     if workers is not None:
-        workers = Num(ge=1, integer=True).check("sweep.workers", workers)
+        workers = Num(ge=1, le=MAX_WORKERS, integer=True).check("sweep.workers", workers)
     scheduler = raw.get("scheduler")
     if scheduler is not None:
         scheduler = Str("a Dask scheduler address (string)").check("sweep.scheduler", scheduler)
@@ -224,7 +260,7 @@ def table_columns(cases: Sequence[Mapping], exp: Experiment) -> list[str]:
     for j in params.joints:
         q_cols += [f"q_{j.name}", f"q_{j.name}_deg"] if j.revolute else [f"q_{j.name}"]
     return (
-        ["case_id", "case_index"]
+        ["case_id", "case_index", FINGERPRINT_COLUMN]
         + varied
         + list(_STATUS_COLUMNS)
         + [f"TL_{j}" for j in joints]
@@ -245,11 +281,30 @@ def init_worker(spec: Mapping | None) -> None:
             pass
 
 
+def _case_label(case: Mapping) -> str:
+    values = ", ".join(f"{p}={v!r}" for p, v in case["values"].items())
+    return f"case {case['id']} (#{case['index']}{', ' + values if values else ''})"
+
+
+def _environment_error(case: Mapping, exc: BaseException) -> InfrastructureError:
+    text = str(exc).strip().splitlines()
+    return InfrastructureError(
+        f"{_case_label(case)} stopped the run: {type(exc).__name__}: {text[0] if text else ''} (an environment error, not a"
+        " result: it is not in the table); finished cases are in the table, run again to retry it"
+    )
+
+
 def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
     """Solve one case (in whatever process runs it) → the table row as a dict of values.
 
-    Never raises for a bad case: an exception becomes a failed row whose
-    message names it.
+    A solved case (an answer or no answer: infeasible, not converged) and an
+    invalid case (:class:`~fatigue_posture.errors.InputError`) are rows.
+
+    Raises:
+        InfrastructureError: any other exception (``OSError``, ``MemoryError``,
+            an unexpected error): not a result, so not a row; the message names
+            the case and the error, and a resume retries it.
+        KeyboardInterrupt: never caught.
     """
     t0 = time.perf_counter()
     spec = case["spec"]
@@ -263,11 +318,12 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
         problem = session.endurance_problem(spec["solver"]["formulation"], tuple(spec["fatigue"]["joints"]))
         task = task_from_spec(spec, session.params)
         res = solve(problem, session.model, session.statics, task, starts=spec["solver"]["starts"], seed=spec["solver"]["seed"])
-    except Exception as exc:  # noqa: BLE001 - a case must never stop the sweep
+    except (InputError, NoAnswerError) as exc:  # the case itself has no answer: a result
         msg = str(exc).splitlines()[0] if str(exc) else ""
+        kind = "invalid case" if isinstance(exc, InputError) else "no answer"
         row.update(
             success=False,
-            message=f"invalid case: {type(exc).__name__}: {msg}",
+            message=f"{kind}: {type(exc).__name__}: {msg}",
             endurance_s=math.nan,
             resimulated_endurance_s=math.nan,
             failing_joint="",
@@ -277,6 +333,10 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
             wall_time_s=time.perf_counter() - t0,
         )
         return row
+    except InfrastructureError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - an environment error: not a result
+        raise _environment_error(case, exc) from None
     row.update(
         success=bool(res.success),
         message=res.message,
@@ -297,9 +357,31 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
         if n in revolute:
             row[f"q_{n}_deg"] = math.degrees(float(v))
     if save_dir:
-        res.save(Path(save_dir) / f"{case['id']}.json")
+        try:
+            res.save(Path(save_dir) / f"{case['id']}.json")
+        except Exception as exc:  # noqa: BLE001 - a full disk, a removed directory: not a result
+            raise _environment_error(case, exc) from None
     row["wall_time_s"] = time.perf_counter() - t0
     return row
+
+
+def always_overridden(cases: Sequence[Mapping]) -> list[str]:
+    """The dotted paths that every case overrides (their base value changes no row)."""
+    if not cases:
+        return []
+    common = set(cases[0]["values"])
+    for c in cases[1:]:
+        common &= set(c["values"])
+    return sorted(common)
+
+
+def sweep_plan(exp: Experiment, out_dir: str | Path) -> TablePlan:
+    """The cases, columns, table path and fingerprint of an experiment's ``[sweep]`` (nothing written)."""
+    if exp.sweep is None:
+        raise InputError(f"experiment {exp.name} has no [sweep] table")
+    cases = plan_cases(exp)
+    fp = experiment_fingerprint(exp.base, "sweep", exclude=always_overridden(cases))
+    return TablePlan(cases, table_columns(cases, exp), Path(out_dir) / "sweep.csv", fp)
 
 
 def run_sweep(
@@ -310,22 +392,24 @@ def run_sweep(
     workers: int | None = None,
     progress: bool | Callable | None = True,
     parquet: bool = True,
+    restart: bool = False,
+    plan: TablePlan | None = None,
 ) -> SweepOutcome:
     """Run the ``[sweep]`` of an experiment into ``out_dir/sweep.csv`` (resumes).
 
     ``scheduler`` and ``workers`` override the file's ``sweep.scheduler`` /
-    ``sweep.workers``.
+    ``sweep.workers``. ``restart``: start the table afresh (an existing table
+    of another experiment is refused otherwise). ``plan``: from
+    :func:`sweep_plan` (made here by default).
     """
-    if exp.sweep is None:
-        raise InputError(f"experiment {exp.name} has no [sweep] table")
+    plan = plan or sweep_plan(exp, out_dir)
     out = Path(out_dir)
-    cases = plan_cases(exp)
-    columns = table_columns(cases, exp)
+    cases = plan.cases
     save_dir = out / "sweep_cases" if exp.sweep["save_results"] else None
     return run_cases(
         cases,
-        out / "sweep.csv",
-        columns,
+        plan.table,
+        plan.columns,
         execute_case,
         initializer=init_worker,
         initargs=(cases[0]["spec"] if cases else None,),
@@ -334,4 +418,6 @@ def run_sweep(
         progress=progress,
         save_dir=save_dir,
         parquet=parquet,
+        fingerprint=plan.fingerprint,
+        restart=restart,
     )

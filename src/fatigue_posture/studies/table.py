@@ -1,31 +1,53 @@
 """The results table of a sweep or a Monte Carlo study: append-only CSV with resume, and Parquet.
 
-One row per case, written whole and flushed as soon as the case finishes, by
-the one process that writes the table (an advisory ``fcntl.flock`` lock
-stops a second writer). Re-opening an existing table checks its header,
+One row per case, written whole (one ``write`` on the file descriptor) as
+soon as the case finishes, by the one process that writes the table (an
+advisory ``fcntl.flock`` lock stops a second writer). A failed write (disk
+full, file too large, I/O error) truncates the file back to its last whole
+row and raises :class:`~fatigue_posture.errors.OutputError` naming the file.
+
+Every row carries the table's ``experiment_id`` (a fingerprint of the
+experiment, :func:`fatigue_posture.studies.spec.experiment_fingerprint`).
+Re-opening an existing table checks its header and that every row has this
+fingerprint (a table of another experiment is refused, never appended to),
 truncates a partial last line (a killed writer) and reads the case ids done,
-so an interrupted run resumes without recomputing them. At the end the table
-can be written as Parquet (typed columns) when pyarrow is installed.
+so an interrupted run resumes without recomputing them. ``restart=True``
+empties the table (under the lock) instead. At the end the table can be
+written as Parquet (typed columns) when pyarrow is installed.
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import math
 import os
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from ..errors import InputError
+from ..errors import InputError, OutputError
+from ..interrupts import raise_pending
 from ..io import atomic_write
 
-__all__ = ["ResultsTable", "read_table", "write_parquet", "parquet_available", "format_value", "FLOAT_COLUMNS", "TEXT_COLUMNS"]
+__all__ = [
+    "ResultsTable",
+    "check_table_file",
+    "read_table",
+    "write_parquet",
+    "parquet_available",
+    "format_value",
+    "FLOAT_COLUMNS",
+    "TEXT_COLUMNS",
+    "FINGERPRINT_COLUMN",
+]
 
 #: columns parsed as floats (besides the TL_, T_ and q_ columns)
 FLOAT_COLUMNS = ("endurance_s", "resimulated_endurance_s", "wall_time_s")
+#: column holding the experiment's fingerprint in every row
+FINGERPRINT_COLUMN = "experiment_id"
 #: columns kept as text
-TEXT_COLUMNS = ("case_id", "message", "failing_joint", "co_failing_joints", "solver_status", "worker", "inputs")
+TEXT_COLUMNS = ("case_id", FINGERPRINT_COLUMN, "message", "failing_joint", "co_failing_joints", "solver_status", "worker", "inputs")
 
 
 def format_value(v) -> str:
@@ -48,21 +70,110 @@ def parquet_available() -> bool:
     return True
 
 
-class ResultsTable:
-    """An append-only CSV results table with resume.
+def _line(values: Iterable[str]) -> bytes:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(list(values))
+    return buf.getvalue().encode("utf-8")
 
-    Opening an existing table checks its header, truncates a partial last
-    line (a killed writer), and reads the ids already done. Rows are written
-    whole and flushed one by one. An advisory lock (``fcntl.flock``, released
-    when the process dies) stops two sweeps writing the same table.
+
+def _refuse(path: Path, what: str) -> InputError:
+    return InputError(f"{path} holds {what}; use another --out, or --restart to start the table afresh")
+
+
+def _whole_lines(data: bytes) -> bytes:
+    return data[: data.rfind(b"\n") + 1] if data and not data.endswith(b"\n") else data
+
+
+def _check_content(path: Path, data: bytes, columns: Sequence[str], fingerprint: str | None) -> dict[str, dict]:
+    """Rows (id → row) of a table's complete lines, checked against ``columns`` and ``fingerprint``."""
+    data = _whole_lines(data)
+    if not data:
+        return {}
+    try:
+        text = data.decode("utf-8")
+        reader = csv.reader(io.StringIO(text))
+        header = next(reader)
+    except (UnicodeDecodeError, csv.Error, StopIteration):
+        raise _refuse(path, "no results table of ours (not a UTF-8 CSV)") from None
+    if header != list(columns):
+        raise _refuse(path, "another sweep's results (its columns differ)")
+    done: dict[str, dict] = {}
+    k = header.index(FINGERPRINT_COLUMN) if fingerprint is not None and FINGERPRINT_COLUMN in header else None
+    try:
+        for values in reader:
+            if len(values) != len(header):
+                continue
+            if k is not None and values[k] != fingerprint:
+                raise _refuse(path, f"the results of another experiment (experiment_id {values[k] or '(none)'}, this one {fingerprint})")
+            done.setdefault(values[0], dict(zip(header, values)))
+    except csv.Error:
+        raise _refuse(path, "no results table of ours (malformed CSV)") from None
+    return done
+
+
+def _lock(fd: int, path: Path) -> None:
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        raise InputError(f"{path} is being written by another sweep (locked); wait for it or use another output directory") from None
+
+
+def check_table_file(path: str | Path, columns: Sequence[str], fingerprint: str | None = None, *, restart: bool = False) -> int:
+    """Check, without changing anything, that a results table can be opened: not locked, same columns and fingerprint.
+
+    Returns:
+        The number of complete rows (0 when the file does not exist or ``restart``).
+
+    Raises:
+        InputError: the table is locked by another writer, or (unless
+            ``restart``) holds another table's columns or another experiment's rows.
+        OutputError: the table cannot be read.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path} is a directory, not a results table")
+    if not path.exists():
+        return 0
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError as exc:
+        raise OutputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        _lock(fd, path)
+        if restart:
+            return 0
+        with os.fdopen(os.dup(fd), "rb") as fh:
+            data = fh.read()
+        return len(_check_content(path, data, columns, fingerprint))
+    finally:
+        os.close(fd)
+
+
+class ResultsTable:
+    """An append-only CSV results table with resume (module docstring).
+
+    Args:
+        path: the CSV file (created with its directory).
+        columns: the header.
+        fingerprint: the experiment's fingerprint; when given, every row of an
+            existing table must carry it in ``experiment_id`` (else refused) and
+            :meth:`append` writes it into every row.
+        restart: empty an existing table (under the lock) instead of resuming it.
     """
 
-    def __init__(self, path: str | Path, columns: Sequence[str]):
+    def __init__(self, path: str | Path, columns: Sequence[str], fingerprint: str | None = None, *, restart: bool = False):
         self.path = Path(path)
         self.columns = list(columns)
+        self.fingerprint = fingerprint
+        self.restart = restart
         self.done: dict[str, dict] = {}
         self.dropped_partial = False
-        self._fh = None
+        self._fd: int | None = None
+        self._size = 0
 
     def __enter__(self) -> "ResultsTable":
         self.open()
@@ -72,66 +183,70 @@ class ResultsTable:
         self.close()
 
     def open(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fh = open(self.path, "a+b")
         try:
-            import fcntl
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise OutputError(f"cannot open {self.path}: {exc.strerror or exc}") from None
+        try:
+            _lock(fd, self.path)
+            with os.fdopen(os.dup(fd), "rb") as fh:
+                data = fh.read()
+            if not self.restart:
+                self.done = _check_content(self.path, data, self.columns, self.fingerprint)
+            whole = b"" if self.restart else _whole_lines(data)
+            self.dropped_partial = not self.restart and len(whole) != len(data)
+            if len(whole) != len(data):
+                self._truncate(fd, len(whole))
+            self._size = len(whole)
+            self._fd = fd
+            if not whole:
+                self._write(_line(self.columns))
+        except BaseException:
+            os.close(fd)
+            self._fd = None
+            raise
 
+    def _truncate(self, fd: int, size: int) -> None:
+        try:
+            os.ftruncate(fd, size)
+        except OSError as exc:
+            raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+
+    def _write(self, data: bytes) -> None:
+        """Append ``data`` with one ``write``; on any failure cut the file back to its previous size."""
+        fd, size = self._fd, self._size
+        try:
+            n = os.pwrite(fd, data, size)
+            if n != len(data):
+                raise OSError(errno.ENOSPC, f"short write ({n} of {len(data)} bytes)")
+        except OSError as exc:
             try:
-                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                fh.close()
-                raise InputError(f"{self.path} is being written by another sweep (locked); wait for it or use another output directory") from None
-        except ImportError:  # not POSIX: no lock
-            pass
-        fh.seek(0)
-        data = fh.read()
-        if data and not data.endswith(b"\n"):
-            cut = data.rfind(b"\n") + 1
-            fh.truncate(cut)
-            data = data[:cut]
-            self.dropped_partial = True
-        if not data:
-            fh.truncate(0)
-            fh.write(self._line(self.columns))
-            fh.flush()
-        else:
-            text = data.decode("utf-8")
-            reader = csv.reader(io.StringIO(text))
-            header = next(reader)
-            if header != self.columns:
-                fh.close()
-                raise InputError(
-                    f"{self.path} holds another sweep's results (its columns differ); use another output directory or remove it"
-                )
-            for values in reader:
-                if len(values) != len(header):
-                    continue
-                row = dict(zip(header, values))
-                self.done.setdefault(row["case_id"], row)
-        self._fh = fh
-
-    @staticmethod
-    def _line(values: Iterable[str]) -> bytes:
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow(list(values))
-        return buf.getvalue().encode("utf-8")
-
-    def append(self, row: Mapping) -> None:
-        """Write one row (missing columns empty) and flush it to the OS."""
-        line = self._line(format_value(row.get(c)) for c in self.columns)
-        self._fh.write(line)
-        self._fh.flush()
-        self.done[str(row["case_id"])] = {c: format_value(row.get(c)) for c in self.columns}
-
-    def close(self) -> None:
-        if self._fh is not None:
-            try:
-                os.fsync(self._fh.fileno())
+                os.ftruncate(fd, size)
             except OSError:
                 pass
-            self._fh.close()
-            self._fh = None
+            raise OutputError(
+                f"cannot write {self.path}: {exc.strerror or exc}; the table keeps its whole rows (run again to resume)"
+            ) from None
+        self._size = size + n
+
+    def append(self, row: Mapping) -> None:
+        """Write one row (missing columns empty; ``experiment_id`` the table's) whole, or not at all."""
+        raise_pending()  # an interrupt CasADi swallowed: the case was not finished, write nothing
+        if self.fingerprint is not None and FINGERPRINT_COLUMN in self.columns:
+            row = {**row, FINGERPRINT_COLUMN: self.fingerprint}
+        values = [format_value(row.get(c)) for c in self.columns]
+        self._write(_line(values))
+        self.done[str(row["case_id"])] = dict(zip(self.columns, values))
+
+    def close(self) -> None:
+        if self._fd is not None:
+            try:
+                os.fsync(self._fd)
+            except OSError:
+                pass
+            os.close(self._fd)
+            self._fd = None
 
 
 def _parse_value(column: str, text: str):
@@ -169,15 +284,26 @@ def read_table(path: str | Path) -> list[dict]:
     return rows
 
 
-def write_parquet(csv_path: str | Path, parquet_path: str | Path) -> Path | None:
-    """The CSV table as Parquet (typed columns, sorted by case index); None without pyarrow."""
+def write_parquet(csv_path: str | Path, parquet_path: str | Path, ids: Iterable[str] | None = None) -> Path | None:
+    """The CSV table as Parquet (typed columns, sorted by case index); None without pyarrow.
+
+    ``ids``: keep only these cases (the current study's; the CSV may also hold
+    cases of the same experiment that are no longer in it). With no row to
+    write, an older Parquet file is removed (it would be stale).
+    """
     if not parquet_available():
         return None
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    rows = sorted(read_table(csv_path), key=lambda r: (r.get("case_index") is None, r.get("case_index")))
+    keep = None if ids is None else set(ids)
+    rows = [r for r in read_table(csv_path) if keep is None or r["case_id"] in keep]
+    rows.sort(key=lambda r: (r.get("case_index") is None, r.get("case_index")))
     if not rows:
+        try:
+            Path(parquet_path).unlink(missing_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot remove the stale {parquet_path}: {exc.strerror or exc}") from None
         return None
     columns = {}
     for c in rows[0]:

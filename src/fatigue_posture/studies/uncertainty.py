@@ -37,6 +37,18 @@ independently for every joint. Change it in the experiment file::
     [uncertainty.joints.elbow]     # per-joint overrides of distribution, cv_F, cv_R
     cv_F = 0.5
 
+Limits: ``samples`` ≤ :data:`fatigue_posture.limits.MAX_SAMPLES`
+(each sample is a case of the results table), ``percentiles`` at most
+:data:`MAX_PERCENTILES` values, ``workers`` ≤
+:data:`fatigue_posture.studies.engine.MAX_WORKERS`.
+
+The results table ``uncertainty.csv`` carries the study's ``experiment_id``:
+a fingerprint of the base case (nominal F and R included) and of the
+distribution settings (seed, distribution, cv_F, cv_R,
+shared_across_joints, joints), not of ``samples``, ``percentiles`` or
+``workers`` — so more samples extend the table, and another distribution is
+refused (or started afresh with ``restart``).
+
 Sample i uses ``numpy.random.default_rng(seed)`` draws i (a standard normal
 and a uniform pair per joint and parameter, always both), so the first N
 samples of a larger study are the N samples of a smaller one.
@@ -69,9 +81,10 @@ import numpy as np
 from ..errors import InputError
 from ..io import write_json
 from ..optimize.solve import DEFAULT_STARTS, solve
-from .engine import run_cases
+from .engine import MAX_WORKERS, TablePlan, run_cases
 from .schema import Bool, Choice, Num, check_table, fail
-from .spec import task_from_spec
+from .spec import experiment_fingerprint, task_from_spec
+from ..limits import MAX_SAMPLES
 from .sweep import execute_case, init_worker, plan_cases, table_columns
 
 __all__ = [
@@ -81,8 +94,15 @@ __all__ = [
     "sample_fatigue",
     "endurance_distribution",
     "run_uncertainty",
+    "uncertainty_plan",
     "summarize",
+    "MAX_PERCENTILES",
 ]
+
+#: most percentiles in one summary
+MAX_PERCENTILES = 101
+#: the settings that make the draws (in the table's fingerprint)
+_DRAW_KEYS = ("seed", "distribution", "cv_F", "cv_R", "shared_across_joints", "joints")
 
 DISTRIBUTIONS = ("lognormal", "uniform", "fixed")
 #: Defaults of the ``[uncertainty]`` table (an assumption, see the module docstring).
@@ -114,7 +134,7 @@ def normalize_uncertainty(raw, exp) -> dict:
     for k, v in raw.items():
         where = f"uncertainty.{k}"
         if k == "samples":
-            cfg[k] = Num(ge=1, integer=True).check(where, v)
+            cfg[k] = Num(ge=1, le=MAX_SAMPLES, integer=True).check(where, v)
         elif k == "seed":
             cfg[k] = Num(ge=0, integer=True).check(where, v)
         elif k == "distribution":
@@ -124,10 +144,12 @@ def normalize_uncertainty(raw, exp) -> dict:
         elif k == "shared_across_joints":
             cfg[k] = Bool().check(where, v)
         elif k == "workers":
-            cfg[k] = Num(ge=1, integer=True).check(where, v)
+            cfg[k] = Num(ge=1, le=MAX_WORKERS, integer=True).check(where, v)
         elif k == "percentiles":
             if not isinstance(v, list) or not v:
                 fail(where, "must be a non-empty array of numbers in [0, 100]")
+            if len(v) > MAX_PERCENTILES:
+                fail(where, f"{len(v)} percentiles is too many (at most {MAX_PERCENTILES})")
             cfg[k] = [Num("%", ge=0.0, le=100.0).check(f"{where}[{i}]", x) for i, x in enumerate(v)]
         elif k == "joints":
             modelled = list(exp.base["fatigue"]["joints"])
@@ -316,6 +338,21 @@ def endurance_distribution(
     return UncertaintyResult(endurance_s=T, failing_joint=fj, co_failing=co, samples=draws, success=ok, messages=msg, summary=summary)
 
 
+def uncertainty_plan(exp, out_dir: str | Path) -> tuple[TablePlan, list]:
+    """The samples' cases, columns, table path and fingerprint of an ``[uncertainty]`` study, and the draws (nothing written)."""
+    cfg = exp.uncertainty
+    if cfg is None:
+        raise InputError(f"experiment {exp.name} has no [uncertainty] table")
+    task = task_from_spec(exp.base)
+    draws = sample_fatigue(task.fatigue, cfg)
+    override_sets = [
+        {f"fatigue.joints.{j}.{k}": v for j, fr in d.items() for k, v in (("F_per_s", fr["F"]), ("R_per_s", fr["R"]))} for d in draws
+    ]
+    cases = plan_cases(exp, override_sets, tag="uncertainty.sample", id_salt="uncertainty-sample")
+    fp = experiment_fingerprint(exp.base, "uncertainty", extra={k: cfg[k] for k in _DRAW_KEYS})
+    return TablePlan(cases, table_columns(cases, exp), Path(out_dir) / "uncertainty.csv", fp), draws
+
+
 def run_uncertainty(
     exp,
     out_dir: str | Path,
@@ -324,6 +361,8 @@ def run_uncertainty(
     workers: int | None = None,
     progress: bool | Callable | None = True,
     nominal_endurance_s: float | None = None,
+    restart: bool = False,
+    plan: tuple[TablePlan, list] | None = None,
 ) -> UncertaintyResult:
     """The ``[uncertainty]`` study of an experiment, through the sweep engine (parallel, resumable).
 
@@ -333,23 +372,19 @@ def run_uncertainty(
     summary). Sample i has the case id of its inputs
     salted with i, so repeated identical samples (``"fixed"``) are all run.
     ``nominal_endurance_s`` (the unperturbed case) is copied into the summary.
+    ``restart``: start the table afresh (a table of another study is refused
+    otherwise). ``plan``: from :func:`uncertainty_plan` (made here by default).
     """
     cfg = exp.uncertainty
     if cfg is None:
         raise InputError(f"experiment {exp.name} has no [uncertainty] table")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    task = task_from_spec(exp.base)
-    draws = sample_fatigue(task.fatigue, cfg)
-    override_sets = [
-        {f"fatigue.joints.{j}.{k}": v for j, fr in d.items() for k, v in (("F_per_s", fr["F"]), ("R_per_s", fr["R"]))} for d in draws
-    ]
-    cases = plan_cases(exp, override_sets, tag="uncertainty.sample", id_salt="uncertainty-sample")
-    columns = table_columns(cases, exp)
+    table_plan, draws = plan or uncertainty_plan(exp, out)
+    cases = table_plan.cases
     outcome = run_cases(
         cases,
-        out / "uncertainty.csv",
-        columns,
+        table_plan.table,
+        table_plan.columns,
         execute_case,
         initializer=init_worker,
         initargs=(cases[0]["spec"] if cases else None,),
@@ -357,6 +392,8 @@ def run_uncertainty(
         scheduler=scheduler,
         progress=progress,
         label="uncertainty",
+        fingerprint=table_plan.fingerprint,
+        restart=restart,
     )
     rows = outcome.rows
     good = [r for r in rows if r["success"]]

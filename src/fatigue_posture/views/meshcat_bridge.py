@@ -7,13 +7,24 @@ entry point runs the same bridge with the web server bound to ``--host``
 nothing but this machine can push scenes. It is started as a subprocess by
 :func:`fatigue_posture.views.server.serve`, and reports its URLs on stdout as
 meshcat's does (``zmq_url=…``, ``web_url=…``) — the protocol the parent reads.
+
+It dies with its parent: with ``--watch-stdin`` (as :func:`~.server.serve`
+starts it) its stdin is a pipe whose write end only the parent holds; when
+the parent exits — normally, by a signal, or by ``kill -9`` — the kernel
+closes that end, the read in a watcher thread sees end-of-file and the
+bridge exits at once (``os._exit``: it has nothing to flush). This needs no
+signal and no ``prctl`` (``PR_SET_PDEATHSIG`` follows the parent *thread*,
+so a viewer started from a worker thread would die with that thread), and
+it works on every POSIX system.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import socket
 import sys
+import threading
 import warnings
 
 
@@ -40,11 +51,31 @@ def _bridge_class():
     return HostBridge
 
 
+def exit_with_parent(stream=None) -> threading.Thread:
+    """Exit the process when ``stream`` (default: stdin, a pipe the parent holds) reaches end-of-file."""
+    stream = sys.stdin.buffer if stream is None else stream
+
+    def watch():
+        try:
+            while stream.read(4096):
+                pass  # the parent never writes; anything written is ignored
+        except (OSError, ValueError):
+            pass
+        os._exit(0)
+
+    thread = threading.Thread(target=watch, name="exit-with-parent", daemon=True)
+    thread.start()
+    return thread
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="fatigue_posture.views.meshcat_bridge")
     parser.add_argument("--host", default="127.0.0.1", help="address the web page is served on (default: 127.0.0.1)")
     parser.add_argument("--port", type=int, default=None, help="web port (default: the first free from 7000)")
+    parser.add_argument("--watch-stdin", action="store_true", help="exit when stdin reaches end-of-file (the parent died)")
     args = parser.parse_args(argv)
+    if args.watch_stdin:
+        exit_with_parent()  # first: a parent that dies while the bridge starts is noticed too
     bridge = _bridge_class()(args.host, args.port)
     sys.stdout.write(f"zmq_url={bridge.zmq_url}\nweb_url={bridge.web_url}\n")
     sys.stdout.flush()

@@ -27,8 +27,6 @@ An unsuccessful result (``success`` False) is refused unless
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 import textwrap
 from pathlib import Path
 
@@ -43,12 +41,14 @@ from .figure import (
     RED,
     STYLE,
     check_plottable,
+    figure_bytes,
     fmt_failure_condition,
     fmt_seconds,
     new_figure,
     result_line,
     save_figure,
     status_title,
+    write_files_together,
 )
 from .posture_plot import posture_figure
 
@@ -292,8 +292,10 @@ def plot_summary(result: SolveResult, path: str | Path | None = None, *, allow_f
 def write_plots(result: SolveResult, out_dir: str | Path, *, allow_failure: bool = False, n: int = 600) -> list[Path]:
     """Write fatigue.png/.svg, fatigue_<joint>.png, posture.png/.svg and summary.png into ``out_dir``.
 
-    All or nothing: the figures are drawn into a temporary directory beside
-    ``out_dir`` and moved in only when every one succeeded. ``out_dir`` is
+    All or nothing: every figure is drawn and encoded in memory first, then
+    the set is put in place by :func:`~.figure.write_files_together` (staged,
+    renamed in together, rolled back on failure): a failure at any point
+    leaves no new file and the previous files as they were. ``out_dir`` is
     created if missing (with its parents). Returns the written paths in that
     order. Raises InputError for an unsuccessful result unless
     ``allow_failure`` (the figures are then titled NOT CONVERGED).
@@ -303,21 +305,10 @@ def write_plots(result: SolveResult, out_dir: str | Path, *, allow_failure: bool
     if out.exists() and not out.is_dir():
         raise InputError(f"cannot write plots into {out}: it is not a directory")
     kw = {"allow_failure": allow_failure}
-    fatigue = plot_fatigue(result, None, n=n, **kw)  # drawn first: a failure leaves no directory behind
+    fatigue = plot_fatigue(result, None, n=n, **kw)
     figures = [("fatigue.png", fatigue), ("fatigue.svg", fatigue)]
     figures += [(f"fatigue_{j}.png", plot_fatigue_joint(result, j, None, n=n, **kw)) for j in joint_order(result)]
     posture = posture_figure(result, **kw)
     figures += [("posture.png", posture), ("posture.svg", posture), ("summary.png", plot_summary(result, None, **kw))]
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        with tempfile.TemporaryDirectory(prefix=".plots.", dir=out) as tmp:
-            for name, fig in figures:
-                save_figure(fig, Path(tmp) / name)
-            for name, _ in figures:
-                shutil.move(str(Path(tmp) / name), str(out / name))
-    except BaseException:
-        if created and not any(out.iterdir()):
-            out.rmdir()
-        raise
-    return [out / name for name, _ in figures]
+    contents = {name: figure_bytes(fig, name.rsplit(".", 1)[1]) for name, fig in figures}
+    return write_files_together(out, contents)

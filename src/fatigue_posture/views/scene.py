@@ -8,10 +8,22 @@ trunk and a 0.30 m × 0.25 m box), the foot support ``[heel, toe]``, the ZMP
 with the vertical ground reaction, the combined centre of mass, the wrist
 target, and the fatigue joints with their target load and whether they fail
 (the co-failing set). Coordinates are the sagittal plane (z forward, y up), m.
+
+**Meshes: only the model's own** (:func:`check_meshes`, used by the 3D viewer). A URDF ``<mesh filename=…>`` is read and
+sent to the page (embedded in the offline one), so it must be one of the
+model's files: a path relative to the URDF's directory, ``package://`` (which
+Pinocchio resolves inside that directory) or an absolute or ``file://`` path,
+that resolves — symlinks and ``..`` followed — to a regular file under the
+URDF's directory. Anything else (``/etc/…``, ``../elsewhere``, a device) is
+refused with one InputError line naming the URDF, the link and the file,
+before any mesh is read; the meshes Pinocchio actually resolved are checked
+again before they are drawn. (Refused rather than replaced by a placeholder:
+a picture with a silently missing part would look like an answer.)
 """
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +38,8 @@ __all__ = [
     "SceneJoint",
     "scene_of",
     "result_urdf_path",
+    "check_meshes",
+    "mesh_inside_model",
     "JOINT_POINT",
     "SEGMENTS",
     "DEFAULT_HEAD",
@@ -125,6 +139,44 @@ def _urdf_visuals(path: Path | None) -> tuple[tuple[float, float], tuple[float, 
     except (OSError, ET.ParseError, TypeError, ValueError, AttributeError):
         pass
     return head, box, found
+
+
+_PRIMITIVES = ("BOX", "SPHERE", "CYLINDER", "CAPSULE", "CONE", "ELLIPSOID", "")  # Pinocchio's meshPath of a shape
+
+
+def _inside(path: str | Path, home: Path) -> bool:
+    """``path`` resolves (symlinks, ``..``) to a regular file under the directory ``home``."""
+    real = Path(os.path.realpath(path))
+    return real.is_file() and real.is_relative_to(Path(os.path.realpath(home)))
+
+
+def mesh_inside_model(mesh_path: str, urdf_path: Path) -> bool:
+    """A geometry's ``meshPath`` as Pinocchio resolved it: a primitive shape, or a file under the URDF's directory."""
+    return mesh_path in _PRIMITIVES or _inside(mesh_path, Path(urdf_path).resolve().parent)
+
+
+def check_meshes(urdf_path: Path, root=None) -> list[Path]:
+    """The mesh files of a URDF, each a regular file under its directory (module docstring); InputError otherwise."""
+    from ..body.model import read_urdf
+
+    root = read_urdf(urdf_path) if root is None else root
+    home = urdf_path.resolve().parent
+    out = []
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename") or ""
+        link = next((a.get("name") for a in mesh.iterancestors("link")), "?")
+        rest = name.split("://", 1)[1] if "://" in name else name
+        if name.startswith("package://"):
+            path = home / rest
+        elif name.startswith("file://") or "://" not in name:
+            path = Path(rest) if Path(rest).is_absolute() else home / rest
+        else:
+            raise InputError(f"URDF {urdf_path}: link {link} has a mesh {name!r} that is not a file; only the model's own mesh files are drawn")
+        if not _inside(path, home):
+            raise InputError(f"URDF {urdf_path}: link {link} has a mesh {name!r} that is not a regular file under the model's directory {home}; "
+                             "only the model's own mesh files are drawn (and embedded in the page)")
+        out.append(path)
+    return out
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -6,7 +6,10 @@ default), sends the scene of :func:`fatigue_posture.views.viewer.build_scene`
 and returns a :class:`LiveViewer` and the URL
 (``http://127.0.0.1:PORT/static/``). Call :meth:`LiveViewer.close` (or use
 it as a context manager) to stop the server; it is also stopped at
-interpreter exit.
+interpreter exit, and it never outlives this process: its stdin is a pipe
+held here, and the bridge exits when that pipe closes — whether this
+process ends normally, by a signal or by ``kill -9``
+(:func:`~.meshcat_bridge.exit_with_parent`).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ class MeshcatServerError(InfrastructureError):
 
 def _server_command(host: str, port: int | None) -> list[str]:
     """The bridge, in this interpreter (``-u``: unbuffered, so its URLs arrive at once)."""
-    cmd = [sys.executable, "-u", "-m", "fatigue_posture.views.meshcat_bridge", "--host", host]
+    cmd = [sys.executable, "-u", "-m", "fatigue_posture.views.meshcat_bridge", "--watch-stdin", "--host", host]
     return cmd + (["--port", str(int(port))] if port is not None else [])
 
 
@@ -53,9 +56,11 @@ def _start_server(timeout_s: float, host: str = "127.0.0.1", port: int | None = 
     env = dict(os.environ)
     pkg_parent = str(Path(fatigue_posture.__file__).resolve().parents[1])
     env["PYTHONPATH"] = pkg_parent + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    # stdin: a pipe only this process holds (never written); the bridge exits when it closes.
+    # A new session: a terminal's Ctrl-C reaches this process, which then stops the server.
     proc = subprocess.Popen(
         _server_command(host, port),
-        stdin=subprocess.DEVNULL,
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=env,
@@ -110,6 +115,11 @@ def _stop_live_servers() -> None:
 
 def _stop_process(proc: subprocess.Popen) -> None:
     _LIVE_SERVERS.discard(proc)
+    if proc.stdin is not None:
+        try:
+            proc.stdin.close()  # the bridge's end-of-file: it exits by itself
+        except OSError:
+            pass
     if proc.poll() is None:
         proc.terminate()
         try:

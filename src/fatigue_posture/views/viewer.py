@@ -49,6 +49,9 @@ Two ways to look at it:
   subprocess, bound to loopback by default, showing the same scene.
 
 Nothing is downloaded at run time.
+
+**Meshes: only the model's own** (:func:`~.scene.check_meshes`): a mesh
+outside the URDF's directory is refused with one line, never embedded.
 """
 
 from __future__ import annotations
@@ -132,9 +135,23 @@ def _rgb_int(rgb) -> int:
 
 def _pin_models(urdf_path: Path):
     import pinocchio as pin
+    from ..body.model import build_pinocchio_model, captured_native_stderr
+    from .scene import check_meshes, mesh_inside_model
 
-    model = pin.buildModelFromUrdf(str(urdf_path))
-    visual = pin.buildGeomFromUrdf(model, str(urdf_path), pin.GeometryType.VISUAL, package_dirs=[str(urdf_path.parent)])
+    check_meshes(urdf_path)  # before Pinocchio reads any mesh
+    model = build_pinocchio_model(urdf_path)
+    error = None
+    with captured_native_stderr() as lines:
+        try:
+            visual = pin.buildGeomFromUrdf(model, str(urdf_path), pin.GeometryType.VISUAL, package_dirs=[str(urdf_path.parent)])
+        except (ValueError, RuntimeError, OSError) as exc:
+            error = exc
+    if error is not None:
+        why = next((ln for ln in lines if ln), None) or (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise InputError(f"URDF {urdf_path}: its visual geometry cannot be loaded: {why}")
+    for obj in visual.geometryObjects:  # what Pinocchio resolved (package search paths included)
+        if not mesh_inside_model(obj.meshPath, urdf_path):
+            raise InputError(f"URDF {urdf_path}: the mesh {obj.meshPath} of {obj.name} is not a file under {urdf_path.resolve().parent}")
     return model, visual
 
 

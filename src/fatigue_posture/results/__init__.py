@@ -9,6 +9,9 @@ feasible answer whose exact re-simulation confirms it.
 In a notebook a result shows itself as a short summary (``repr``) or an HTML
 table (``_repr_html_``); :meth:`SolveResult.to_dict` gives plain data and
 :meth:`SolveResult.to_dataframe` one row per joint (pandas, optional).
+
+A result read from a file is not trusted: :func:`load_result` checks every key's type and range and
+the file's consistency (:mod:`.checks`) before anything is drawn, with one InputError line naming the file and key.
 """
 
 from __future__ import annotations
@@ -19,12 +22,13 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-from .errors import InputError
-from .io import decode_json, encode_json, write_json
-from .params import load_parameters
-from .task import Task, resimulate
+from ..errors import InputError
+from ..io import decode_json, encode_json, write_json
+from ..params import load_parameters
+from ..task import Task, resimulate
+from .checks import CONVERGED_STATUSES, RESIM_REL_TOL, check_max_load, check_solve
 
-__all__ = ["SolveResult", "MaxLoadResult", "load_result", "fatigue_histories"]
+__all__ = ["SolveResult", "MaxLoadResult", "load_result", "fatigue_histories", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
 
 
 def _seconds(t: float) -> str:
@@ -147,22 +151,17 @@ class SolveResult:
         return write_json(path, asdict(self))
 
     @classmethod
-    def from_json_dict(cls, data: dict) -> "SolveResult":
+    def from_json_dict(cls, data: dict, *, source: str = "result", formulations=None) -> "SolveResult":
+        """A result from its JSON object, checked (:func:`load_result`); ``source`` names it in messages."""
         if not isinstance(data, dict):
-            raise InputError("not a fatigue-posture result: the JSON is not an object")
-        names = {f.name for f in fields(cls)}
-        missing = names - set(data) - {"spline"}
+            raise InputError(f"{source}: not a fatigue-posture result: the JSON is not an object")
+        names = [f.name for f in fields(cls)]
+        missing = [n for n in names if n not in data and n != "spline"]
         if missing:
-            raise InputError(f"not a fatigue-posture result: missing keys {', '.join(sorted(missing))}")
-        result = cls(**{k: decode_json(v) for k, v in data.items() if k in names})
-        try:
-            float(result.endurance_time_s), float(result.resimulated_endurance_time_s)
-            {str(k): float(v) for k, v in result.q.items()}
-            {str(k): float(v) for k, v in result.target_load.items()}
-            result.inputs["task"]["box_mass"]
-        except (TypeError, ValueError, KeyError, AttributeError) as exc:
-            raise InputError(f"not a valid fatigue-posture result: bad or missing value ({exc!r})") from None
-        return result
+            raise InputError(f"{source}: not a fatigue-posture result: missing keys {', '.join(missing)}")
+        decoded = {k: decode_json(data[k]) for k in names if k in data}
+        check_solve(decoded, source, formulations)
+        return cls(**decoded)
 
     # ------------------------------------------------------------ display
     def summary(self) -> str:
@@ -244,11 +243,17 @@ class MaxLoadResult:
         return write_json(path, asdict(self))
 
     @classmethod
-    def from_json_dict(cls, data: dict) -> "MaxLoadResult":
-        names = {f.name for f in fields(cls)}
-        if not isinstance(data, dict) or not {"required_endurance_s", "mass_kg", "success"} <= set(data):
-            raise InputError("not a fatigue-posture max-load result")
-        return cls(**{k: decode_json(v) for k, v in data.items() if k in names})
+    def from_json_dict(cls, data: dict, *, source: str = "result") -> "MaxLoadResult":
+        """An answer from its JSON object, checked (:func:`load_result`); ``source`` names it in messages."""
+        names = [f.name for f in fields(cls)]
+        if not isinstance(data, dict) or "required_endurance_s" not in data:
+            raise InputError(f"{source}: not a fatigue-posture max-load result")
+        missing = [n for n in names if n not in data and n not in ("bisection_mass_kg", "inputs")]
+        if missing:
+            raise InputError(f"{source}: not a fatigue-posture max-load result: missing keys {', '.join(missing)}")
+        decoded = {k: decode_json(data[k]) for k in names if k in data}
+        check_max_load(decoded, source)
+        return cls(**decoded)
 
     def summary(self) -> str:
         where = f"T = {self.required_endurance_s:g} s, wrist ({self.wrist_z_m:g}, {self.wrist_y_m:g}) m"
@@ -261,8 +266,14 @@ class MaxLoadResult:
         return f"<p><b>fatigue-posture</b> max load: {html.escape(self.summary())}</p>"
 
 
-def load_result(path: str | Path):
-    """Read a result JSON: a :class:`SolveResult`, or the :class:`MaxLoadResult` list of ``max-load --json``."""
+def load_result(path: str | Path, *, formulations=None):
+    """Read a result JSON: a :class:`SolveResult`, or the :class:`MaxLoadResult` list of ``max-load --json``.
+
+    Nothing in the file is trusted: every key's type and range and the file's consistency are checked
+    (the rules: :mod:`fatigue_posture.results.checks`); a failed check is one InputError line naming
+    the file and the key. ``formulations``: the valid formulation names (the CLI passes the solver's
+    list); None accepts any name.
+    """
     path = Path(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -274,11 +285,15 @@ def load_result(path: str | Path):
         raise InputError(f"{path} is not a text (JSON) file") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"{path} is not JSON: {exc.msg} at line {exc.lineno}") from None
+    except RecursionError:
+        raise InputError(f"{path}: the JSON is nested too deeply to be a result") from None
+    except OSError as exc:
+        raise InputError(f"cannot read the result file {path}: {exc.strerror or exc}") from None
     if isinstance(data, list) and data and all(isinstance(d, dict) and "required_endurance_s" in d for d in data):
-        return [MaxLoadResult.from_json_dict(d) for d in data]
+        return [MaxLoadResult.from_json_dict(d, source=f"{path}[{k}]") for k, d in enumerate(data)]
     if isinstance(data, dict) and "required_endurance_s" in data:
-        return MaxLoadResult.from_json_dict(data)
-    return SolveResult.from_json_dict(data)
+        return MaxLoadResult.from_json_dict(data, source=str(path))
+    return SolveResult.from_json_dict(data, source=str(path), formulations=formulations)
 
 
 def fatigue_histories(result: SolveResult, n: int = 600, t_end: float | None = None) -> dict:

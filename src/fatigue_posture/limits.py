@@ -1,0 +1,29 @@
+"""Every size limit of the tool, in one place (checked up front, before anything is built or written).
+
+A limit exists so that a typo (``--starts 1e20``, ``samples = 1e8``) fails in
+milliseconds with one line instead of exhausting memory or time. The values
+were chosen from measurements on a 2-core machine (README "Reliability"):
+
+* :data:`MAX_STARTS` — starting points of one solve (about 13 ms each for the
+  converged formulation, so 10 000 starts ≈ 2 min).
+* :data:`MAX_GRID_POINTS`, :data:`MAX_CONTROL_POINTS` — the paper
+  formulation's collocation points and B-spline control points (401 grid
+  points build in 3.6 s and 190 MB; the build grows about quadratically).
+* :data:`MAX_MASS_KG` — box mass, kg (also the max-load NLP's upper bound).
+* :data:`MAX_CASES` — cases of one sweep (one CSV row each; planning costs about 3 kB and 90 µs per case).
+* :data:`MAX_SAMPLES` — Monte Carlo samples of one uncertainty study.
+
+This module imports nothing, so the command line can show the limits in
+``--help`` without loading the numerical stack.
+"""
+
+from __future__ import annotations
+
+__all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES"]
+
+MAX_STARTS = 10_000
+MAX_GRID_POINTS = 1000
+MAX_CONTROL_POINTS = 1200
+MAX_MASS_KG = 1000.0
+MAX_CASES = 100_000
+MAX_SAMPLES = 100_000

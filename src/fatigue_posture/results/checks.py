@@ -1,0 +1,233 @@
+"""Checks of a result read from a file: nothing in it is trusted.
+
+:func:`check_solve` and :func:`check_max_load` take the decoded JSON object
+(``inf`` as a float) and raise one :class:`~fatigue_posture.errors.InputError`
+line naming the file and the key ("R.json: endurance_time_s must be > 0 s or
+inf, got -5") at the first rule broken:
+
+* types and names: numbers are numbers (not NaN or booleans; finite unless said), every key present;
+  ``q`` and ``torques`` over exactly the model's joints (parameter file), ``frames`` over its points,
+  the fatigue joints the task's; the task valid, its fatigue model registered (``FATIGUE_MODELS``);
+  ``formulation`` among ``formulations`` when given (the CLI passes the solver's list);
+* ranges: T > 0 s or inf, endurances >= 0 s or inf, q within the joint limits (Table 4),
+  TL >= 0 (<= 1 for a successful result), masses >= 0 kg;
+* consistency: TL is Eq. 14 of the stored torque; each joint's endurance the exact re-simulation of
+  its TL (within ``task.CO_FAILING_REL``); the re-simulated endurance their minimum, the failing and
+  co-failing joints the first; RC(T) − TL exact at T; T = inf only when every joint holds forever; a
+  successful result has a converged solver status (:data:`CONVERGED_STATUSES`) and, converged
+  formulation, T within :data:`RESIM_REL_TOL` of the re-simulation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from ..errors import InputError
+from ..io import encode_json
+from ..params import load_parameters
+from ..task import CO_FAILING_REL, Task, resimulate
+
+__all__ = ["check_solve", "check_max_load", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
+
+#: converged formulation: an answer's optimizer T and its exact re-simulation agree within this relative tolerance
+RESIM_REL_TOL = 0.01
+#: IPOPT statuses of a converged run (CasADi's ``stats["success"]``); a successful result has one of them
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Feasible_Point_Found")
+_ROUNDOFF = 1e-9  # relative: a value the file repeats (TL from the torque, RC(T) − TL, the min endurance) re-derived
+_BOUND_SLACK = 1e-6  # rad, m or kg: IPOPT keeps variables inside their bounds up to its bound_relax_factor (1e-8)
+
+
+def _show(v) -> str:
+    """A value as the file has it (JSON; numbers to 10 digits, ``inf``, ``NaN``), shortened."""
+    if isinstance(v, float):
+        return "NaN" if math.isnan(v) else f"{v:.10g}"
+    text = json.dumps(encode_json(v))
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _bad(src: str, key: str, text: str) -> InputError:
+    return InputError(f"{src}: {key} {text}")  # a one-line message naming the file and the key
+
+
+def _typed(src: str, key: str, v, kind: type, what: str):
+    if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
+        raise _bad(src, key, f"must be {what}, got {_show(v)}")
+    return v
+
+
+def _number(src: str, key: str, v, *, lo=None, lo_open=False, hi=None, inf=False, unit="", slack=0.0) -> float:
+    """``v`` as a float: a number (not NaN, not a bool), finite unless ``inf`` allows +inf, within [lo, hi] (± ``slack``)."""
+    u = f" {unit}" if unit else ""
+    want = (f"in [{lo:.6g}, {hi:.6g}]{u}" if hi is not None else f"{'>' if lo_open else '>='} {lo:g}{u}") if lo is not None \
+        else f"a finite number{f' ({unit})' if unit else ''}"
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v) and (math.isfinite(v) or (inf and v > 0))
+    if ok and math.isfinite(v):
+        ok = (lo is None or v > lo - slack or (v == lo and not lo_open)) and (hi is None or v <= hi + slack)
+    if not ok:
+        raise _bad(src, key, f"must be {want}{' or inf' if inf else ''}, got {_show(v)}")
+    return float(v)
+
+
+def _names(src: str, key: str, keys, valid, what: str = "joint") -> None:
+    """The names ``keys`` are exactly ``valid`` (no unknown one, none missing)."""
+    unknown, missing = [k for k in keys if k not in valid], [n for n in valid if n not in keys]
+    if unknown:
+        raise _bad(src, key, f"has an unknown {what} {unknown[0]!r}; valid: {', '.join(valid)}")
+    if missing:
+        raise _bad(src, key, f"lacks the {what} {missing[0]!r}; it needs: {', '.join(valid)}")
+
+
+def _numbers(src: str, key: str, v, names=None, what: str = "joint", **rule) -> dict:
+    _typed(src, key, v, dict, f"an object of {what} → number")
+    if names is not None:
+        _names(src, key, list(v), list(names), what)
+    return {k: _number(src, f"{key}.{k}", x, **rule) for k, x in v.items()}
+
+
+def _agree(a: float, b: float, rel: float) -> bool:
+    """Equal within ``rel`` (relative), or both infinite."""
+    return a == b if math.isinf(a) or math.isinf(b) else abs(a - b) <= rel * max(abs(a), abs(b), 1e-300)
+
+
+def _task(src: str, key: str, data, joint_names) -> Task:
+    _typed(src, key, data, dict, "an object (the task)")
+    try:
+        task = Task.from_dict(data)
+        task.validate()
+        _number(src, f"{key}.lower_body_half_range", task.lower_body_half_range, lo=0.0, unit="rad")
+        _number(src, f"{key}.coupled_failure_tolerance", task.coupled_failure_tolerance, lo=0.0)
+        _numbers(src, f"{key}.lower_body_reference", dict(task.lower_body_reference), unit="rad")
+        for what in ("fatigue", "lower_body_reference"):
+            unknown = [j for j in getattr(task, what) if j not in joint_names]
+            if unknown:
+                raise _bad(src, f"{key}.{what}", f"has an unknown joint {unknown[0]!r}; valid: {', '.join(joint_names)}")
+    except InputError as exc:
+        raise InputError(str(exc) if str(exc).startswith(f"{src}: ") else f"{src}: {key}: {exc}") from None
+    except (TypeError, ValueError, KeyError, AttributeError) as exc:
+        why = f"missing {exc.args[0]!r}" if isinstance(exc, KeyError) else (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise _bad(src, key, f"is not a valid task ({why})") from None
+    return task
+
+
+def _posture(src: str, data: dict, params) -> None:
+    """q within the joint limits (Table 4) and the torques, both over exactly the model's joints."""
+    for j, v in _numbers(src, "q", data["q"], params.joint_names).items():
+        p = params.joint(j)
+        _number(src, f"q.{j}", v, lo=p.lower, hi=p.upper, unit="rad" if p.revolute else "m", slack=_BOUND_SLACK)
+    _numbers(src, "torques", data["torques"], params.joint_names)
+
+
+def _fatigue(src: str, data: dict, task: Task | None, params, success: bool, *, forever_blank: bool) -> tuple[dict, float]:
+    """TL and the joint endurances against Eq. 14 and the exact re-simulation; the failing joint. Returns (TL, min endurance)."""
+    from ..fatigue.three_compartment import target_load
+
+    joints = list(task.fatigue) if task is not None else list(data["target_load"])
+    tl = _numbers(src, "target_load", data["target_load"], joints, lo=0.0, hi=1.0 if success else None)
+    jt = _numbers(src, "joint_endurance_s", data["joint_endurance_s"], joints, lo=0.0, inf=True, unit="s")
+    for j, v in tl.items():
+        p, tau = params.joint(j), float(data["torques"][j])
+        expect = float(target_load(tau, p.torque_lower, p.torque_upper))
+        if abs(v - expect) > _ROUNDOFF * max(1.0, expect):
+            raise _bad(src, f"target_load.{j}", f"= {v:.6g} does not match its torque {tau:.6g} (Eq. 14 gives {expect:.6g})")
+        exact = resimulate(task, j, v).endurance_time_s if task is not None else jt[j]
+        if not _agree(jt[j], exact, CO_FAILING_REL):
+            raise _bad(src, f"joint_endurance_s.{j}", f"= {_show(jt[j])} s disagrees with the exact re-simulation of its"
+                       f" target load {v:.6g} ({_show(exact)} s)")
+    first = min(jt.values()) if jt else math.inf
+    failing = _typed(src, "failing_joint", data["failing_joint"], str, "a string (a fatigue joint)")
+    if forever_blank and math.isinf(first):
+        if failing:
+            raise _bad(src, "failing_joint", f"must be empty when every fatigue joint holds forever, got {failing!r}")
+    elif failing not in jt or not _agree(jt[failing], first, _ROUNDOFF):
+        raise _bad(src, "failing_joint", f"must be the fatigue joint that fails first ({min(jt, key=jt.get)!r}), got {failing!r}")
+    return tl, first
+
+
+def _solver(src: str, key: str, v, success: bool) -> None:
+    keys = ["status", "success", "iterations", "wall_time_s"]
+    _typed(src, key, v, dict, "an object {status, success, iterations, wall_time_s}")
+    _names(src, key, [k for k in keys if k in v], keys, "key")
+    status = _typed(src, f"{key}.status", v["status"], str, "a string (IPOPT's status)")
+    _typed(src, f"{key}.success", v["success"], bool, "true or false")
+    _number(src, f"{key}.iterations", _typed(src, f"{key}.iterations", v["iterations"], int, "an integer >= 0"), lo=0)
+    _number(src, f"{key}.wall_time_s", v["wall_time_s"], lo=0.0, unit="s")
+    if success and not (v["success"] and status in CONVERGED_STATUSES):
+        raise _bad(src, "success", f"is true but the solver did not converge ({key}.status {status!r}, {key}.success"
+                   f" {_show(v['success'])}); converged statuses: {', '.join(CONVERGED_STATUSES)}")
+
+
+def check_solve(data: dict, src: str, formulations) -> None:
+    """Every rule of the module docstring for a solve result (``data`` decoded: ``inf`` as a float)."""
+    from ..body.model import POINT_FRAMES, SEGMENT_LINKS
+
+    params = load_parameters()
+    form = _typed(src, "formulation", data["formulation"], str, "a string")
+    if formulations is not None and form not in formulations:
+        raise _bad(src, "formulation", f"must be one of {', '.join(formulations)}, got {form!r}")
+    success = _typed(src, "success", data["success"], bool, "true or false")
+    _typed(src, "message", data["message"], str, "a string")
+    inputs = _typed(src, "inputs", data["inputs"], dict, "an object with the task")
+    _typed(src, "inputs.urdf", inputs.get("urdf", ""), str, "a string (a path)")
+    task = _task(src, "inputs.task", inputs.get("task"), params.joint_names)
+    _posture(src, data, params)
+    _numbers(src, "segment_angles_rad", data["segment_angles_rad"], SEGMENT_LINKS, "segment", unit="rad")
+    T = _number(src, "endurance_time_s", data["endurance_time_s"], lo=0.0, lo_open=True, inf=True, unit="s")
+    resim = _number(src, "resimulated_endurance_time_s", data["resimulated_endurance_time_s"], lo=0.0, inf=True, unit="s")
+    tl, first = _fatigue(src, data, task, params, success, forever_blank=True)
+    if not _agree(resim, first, _ROUNDOFF):
+        raise _bad(src, "resimulated_endurance_time_s", f"= {_show(resim)} s is not the shortest joint endurance ({_show(first)} s)")
+    co, jt = _typed(src, "co_failing_joints", data["co_failing_joints"], list, "a list of fatigue joints"), data["joint_endurance_s"]
+    expect = sorted((j for j, t in jt.items() if math.isfinite(first) and t <= first * (1 + CO_FAILING_REL)), key=jt.get)
+    if sorted(map(str, co)) != sorted(expect) or (co and co[0] != data["failing_joint"]):
+        raise _bad(src, "co_failing_joints", f"must be the joints failing within {CO_FAILING_REL:.0e} of the first, first"
+                   f" first ({', '.join(expect) or 'none'}), got {_show(co)}")
+    if math.isinf(T) and math.isfinite(resim):
+        raise _bad(src, "endurance_time_s", f"is inf (held forever) but the exact re-simulation fails at {resim:.6g} s;"
+                   " inf only for a result whose every fatigue joint holds forever")
+    if success and form == "converged" and not _agree(T, resim, RESIM_REL_TOL):
+        raise _bad(src, "endurance_time_s", f"= {_show(T)} s disagrees with the exact re-simulation ({_show(resim)} s)"
+                   f" by more than {RESIM_REL_TOL:.0%}, so it is not a converged answer")
+    for key in ("failure_condition", "failure_condition_optimizer"):  # every fatigue joint when T is finite
+        _names(src, key, list(_numbers(src, key, data[key])), [j for j in tl if math.isfinite(T) or j in data[key]])
+    for j, v in (data["failure_condition"] if math.isfinite(T) else {}).items():
+        margin = float(resimulate(task, j, tl[j]).sample([T], continue_past_failure=True).RC[0]) - tl[j]
+        if abs(v - margin) > _ROUNDOFF:
+            raise _bad(src, f"failure_condition.{j}", f"= {v:.6g} is not RC(T) − TL of the exact re-simulation ({margin:.6g})")
+    _number(src, "zmp_z_m", data["zmp_z_m"], unit="m")
+    _numbers(src, "ground_reaction", data["ground_reaction"], ("fz", "fy", "moment"), "component")
+    _typed(src, "frames", data["frames"], dict, 'an object of point → {"z": m, "y": m}')
+    _names(src, "frames", list(data["frames"]), list(POINT_FRAMES), "point")
+    for name, p in data["frames"].items():
+        _numbers(src, f"frames.{name}", p, ("z", "y"), "coordinate", unit="m")
+    _numbers(src, "com", data["com"], ("z", "y"), "coordinate", unit="m")
+    _solver(src, "solver", data["solver"], success)
+    for k, start in enumerate(_typed(src, "starts", data["starts"], list, "a list of the starts' summaries")):
+        _typed(src, f"starts[{k}]", start, dict, "an object (one start's summary)")
+    _typed(src, "spline", data.get("spline", {}), dict, "an object")
+
+
+def check_max_load(data: dict, src: str) -> None:
+    """The rules of the module docstring for one max-load answer (``data`` decoded)."""
+    params = load_parameters()
+    success = _typed(src, "success", data["success"], bool, "true or false")
+    _typed(src, "message", data["message"], str, "a string")
+    _number(src, "required_endurance_s", data["required_endurance_s"], lo=0.0, lo_open=True, inf=True, unit="s")
+    for key in ("wrist_z_m", "wrist_y_m"):
+        _number(src, key, data[key], unit="m")
+    if _number(src, "mass_kg", data["mass_kg"], lo=0.0, unit="kg", slack=_BOUND_SLACK) <= 0 and success:
+        raise _bad(src, "mass_kg", f"must be > 0 kg for a successful answer, got {_show(data['mass_kg'])}")
+    inputs = _typed(src, "inputs", data.get("inputs", {}), dict, "an object (the task)")
+    task = _task(src, "inputs", inputs, params.joint_names) if inputs else None
+    _posture(src, data, params)
+    _, first = _fatigue(src, data, task, params, success, forever_blank=False)
+    if not _agree(_number(src, "resimulated_endurance_s", data["resimulated_endurance_s"], lo=0.0, inf=True, unit="s"), first, _ROUNDOFF):
+        raise _bad(src, "resimulated_endurance_s", f"= {_show(data['resimulated_endurance_s'])} s is not the shortest joint endurance")
+    if _typed(src, "limiting", data["limiting"], str, "a string") not in ("fatigue", "strength", "none"):
+        raise _bad(src, "limiting", f"must be fatigue, strength or none, got {data['limiting']!r}")
+    for k, j in enumerate(_typed(src, "limiting_joints", data["limiting_joints"], list, "a list of joints")):
+        if j not in params.joint_names:
+            raise _bad(src, f"limiting_joints[{k}]", f"is not a joint of the model: {_show(j)}; valid: {', '.join(params.joint_names)}")
+    _solver(src, "solver", data["solver"], success)
+    if data.get("bisection_mass_kg") is not None:
+        _number(src, "bisection_mass_kg", data["bisection_mass_kg"], lo=0.0, unit="kg")

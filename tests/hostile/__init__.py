@@ -1,0 +1,1 @@
+"""Hostile-user tests (issue 10): bad inputs, faults and signals."""
