@@ -410,8 +410,9 @@ def test_show_stops_its_server_when_it_is_stopped(result_file, sig, code):
         assert len(bridge) == 1 and _alive(bridge[0]) and _accepts("127.0.0.1", port)
         os.kill(cli.pid, getattr(signal, sig))
         assert cli.wait(timeout=15) == code
-        deadline = time.monotonic() + 5
-        while _alive(bridge[0]) and time.monotonic() < deadline:
+        deadline = time.monotonic() + 10
+        # a dying multi-threaded process shows its leader as a zombie before the kernel has closed every socket
+        while (_alive(bridge[0]) or _accepts("127.0.0.1", port)) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not _alive(bridge[0]), f"the meshcat server {bridge[0]} outlived `show` ({sig})"
         assert not _accepts("127.0.0.1", port)
