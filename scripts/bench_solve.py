@@ -2,7 +2,7 @@
 
 Prints the median over repeated solves (one start each, the paper's initial
 guess for the converged formulation; for the paper formulation the first
-start that converges, start 1) next to the paper's 5.04 s CPU for 64 SNOPT
+of starts 1, 2, … that converges, as ``solve`` draws them) next to the paper's 5.04 s CPU for 64 SNOPT
 major iterations. NLPs are built once; the build time is printed separately.
 Usage: python scripts/bench_solve.py [--repeats N]
 """
@@ -33,13 +33,17 @@ def main(argv=None) -> int:
     paper_cpu = model.params.paper_results["cpu_time_s"]
     print(f"machine: {machine()}; median of {args.repeats} solves; paper: {paper_cpu} s CPU (SNOPT, i9-11900H)")
     print(f"{'formulation':<12} {'build (s)':>10} {'solve median (s)':>17} {'iterations':>11} {'T (s)':>8} {'speed-up vs paper':>18}")
-    for formulation, start in (("converged", 0), ("paper", 1)):
+    for formulation, first in (("converged", 0), ("paper", 1)):
         t0 = time.perf_counter()
         problem = build_problem(model, statics, formulation)
         build = time.perf_counter() - t0
         p = problem.parameters(task)
         lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
-        x0 = initial_guess(problem, model, task, start)
+        for start in range(first, first + 8):  # the first start that converges (the same draws as solve())
+            x0 = initial_guess(problem, model, task, start, statics=statics)
+            problem.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            if problem.solver.stats()["success"]:
+                break
         times, iters, T = [], None, None
         for _ in range(args.repeats):
             t0 = time.perf_counter()
@@ -51,7 +55,7 @@ def main(argv=None) -> int:
                 return 1
             iters, T = stats["iter_count"], problem.q_and_T(sol["x"])[1]
         med = statistics.median(times)
-        print(f"{formulation:<12} {build:>10.3f} {med:>17.4f} {iters:>11d} {T:>8.2f} {paper_cpu / med:>17.0f}×")
+        print(f"{formulation:<12} {build:>10.3f} {med:>17.4f} {iters:>11d} {T:>8.2f} {paper_cpu / med:>17.0f}×  (start {start})")
     return 0
 
 

@@ -28,7 +28,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 from .interrupts import raise_pending
 from .errors import InputError, OutputError
@@ -45,6 +45,8 @@ __all__ = [
     "check_output_dir",
     "prepare_output_dir",
     "file_mode",
+    "write_target",
+    "write_files_together",
     "MARKER_NAME",
     "RUN_KINDS",
     "KNOWN_OUTPUT_FILES",
@@ -106,7 +108,7 @@ def file_mode() -> int:
     return 0o666 & ~_umask()
 
 
-def _write_target(path: Path) -> Path:
+def write_target(path: Path) -> Path:
     """The file a write to ``path`` must replace: the final target when ``path`` is a symlink."""
     if path.is_symlink():
         return Path(os.path.realpath(path))
@@ -128,7 +130,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """
     raise_pending()  # an interrupt CasADi swallowed stops the run before anything more is written
     path = Path(path)
-    target = _write_target(path)
+    target = write_target(path)
     if target.is_dir():
         raise InputError(f"cannot write {path}: it is a directory")
     if not target.parent.is_dir():
@@ -151,6 +153,67 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
         except OSError:
             pass
     return path
+
+
+def write_files_together(out_dir: str | Path, contents: Mapping[str, bytes]) -> list[Path]:
+    """Write every ``name → bytes`` of ``contents`` into ``out_dir``, all or nothing.
+
+    Each file is first staged as a temporary file beside its target; only when
+    every one is staged are they renamed into place, an existing file kept
+    aside until the end. Any failure (a full disk, an interrupt) removes the
+    staged files, puts the previous files back and removes ``out_dir`` if it
+    was created here (and is empty): no new file is left. ``out_dir`` is created
+    with its parents. Returns the paths in the order of ``contents``.
+
+    Raises:
+        InputError: a target is a directory.
+        OutputError: a file could not be written (names it).
+    """
+    raise_pending()  # as in atomic_write: nothing more is written after an interrupt
+    out = Path(out_dir)
+    targets = {name: write_target(out / name) for name in contents}
+    for name, dest in targets.items():
+        if dest.is_dir():
+            raise InputError(f"cannot write {out / name}: it is a directory")
+    created = not out.exists()
+    staged: dict[str, Path] = {}
+    kept: dict[str, Path] = {}
+    placed: list[str] = []
+    current = out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, data in contents.items():
+            current = out / name
+            fd, tmp = tempfile.mkstemp(prefix=f".{targets[name].name}.", suffix=".tmp", dir=targets[name].parent)
+            staged[name] = Path(tmp)
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.chmod(tmp, file_mode())
+        for name, tmp in staged.items():
+            current, dest = out / name, targets[name]
+            if dest.exists():
+                kept[name] = tmp.with_name(tmp.name + ".old")
+                os.replace(dest, kept[name])
+            os.replace(tmp, dest)
+            placed.append(name)
+    except BaseException as exc:
+        for name in placed:
+            targets[name].unlink(missing_ok=True)
+        for name, old in kept.items():
+            os.replace(old, targets[name])
+        for tmp in staged.values():
+            tmp.unlink(missing_ok=True)
+        if created:
+            try:
+                out.rmdir()
+            except OSError:
+                pass
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
+            raise OutputError(f"cannot write {current}: {exc.strerror or exc}") from None
+        raise
+    for old in kept.values():
+        old.unlink(missing_ok=True)
+    return [out / name for name in contents]
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

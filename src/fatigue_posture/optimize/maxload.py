@@ -189,7 +189,7 @@ def max_load(
         key = (ok, mass if ok else -run.max_violation)
         if best is None or key > best[0]:
             best = (key, run)
-    res = _result(model, statics, problem, task, T_req, best[1], lbg, ubg, wall, p)
+    res = _result(model, statics, problem, task, T_req, best[1], p, lbg, ubg, wall)
     if bisection_check:
         res.bisection_mass_kg = max_load_bisection(model, statics, T_req, task=task)
     return res
@@ -230,12 +230,12 @@ def polish_mass(model, statics, problem: BuiltNLP, task: Task, T_req: float, q, 
     return lo, best
 
 
-def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, lbg, ubg, wall: float, p=None) -> MaxLoadResult:
+def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, p, lbg, ubg, wall: float) -> MaxLoadResult:
     xs = problem.x.unpack(run.x)
     q, m = xs["q"], float(xs["box_mass"][0])
     check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
     polished = ""
-    if run.feasible_optimum and check.endurance_s < T_req * (1 - _RESIM_REL_TOL) and p is not None:
+    if run.feasible_optimum and check.endurance_s < T_req * (1 - _RESIM_REL_TOL):
         found = polish_mass(model, statics, problem, task, T_req, q, m, p, lbg, ubg)
         if found is not None and found[0] > 0:
             polished = f"; the NLP's {m:.10g} kg fails at {_fmt_s(check.endurance_s)} when re-simulated, lowered at the same posture"
@@ -277,7 +277,9 @@ def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, lb
     else:
         name = max(run.violations, key=lambda n: run.violations[n][0])
         message = f"no feasible posture found for {T_req:.7g} s: cannot meet {problem.groups[name].description} (IPOPT: {run.status})"
-        stages = problem.extras.get("feasibility_stages") or problem.extras.setdefault("feasibility_stages", build_feasibility_stages(model, statics))
+        if not problem.extras.get("feasibility_stages"):
+            problem.extras["feasibility_stages"] = build_feasibility_stages(model, statics)
+        stages = problem.extras["feasibility_stages"]
         why = posture_infeasibility(model, replace(task, box_mass=0.0), stages)  # the posture constraints with an empty hand
         if why:
             message = f"{why} (even with an empty hand; required {T_req:.7g} s)"

@@ -46,7 +46,7 @@ def clear_random_posture(model: HumanModel, statics, task: Task, rng, lo, hi) ->
     from ``rng``, so the starts stay deterministic.
     """
     q = feet_on_ground_posture(model, model.q_dict(rng.uniform(lo, hi)))
-    if statics is None or not hasattr(statics, "clearance"):
+    if statics is None:
         return q
     center, size = (task.wrist_z, task.wrist_y), task.box_size_m
     for _ in range(_CLEAR_DRAWS):

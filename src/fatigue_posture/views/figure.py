@@ -5,21 +5,19 @@ figures work headless, in worker processes and in notebooks (a returned
 ``Figure`` displays itself in Jupyter).
 
 A set of figures is written whole or not at all: :func:`figure_bytes` encodes
-each in memory and :func:`write_files_together` puts them in place together
-(staged beside their targets, renamed in, rolled back on any failure).
+each in memory and :func:`fatigue_posture.io.write_files_together` puts them
+in place together (staged beside their targets, renamed in, rolled back on
+any failure).
 """
 
 from __future__ import annotations
 
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
-from typing import Mapping
 
-from ..errors import InputError, OutputError
-from ..io import atomic_write, check_output_file, file_mode
+from ..errors import InputError
+from ..io import atomic_write, check_output_file
 from ..results import SolveResult
 
 __all__ = [
@@ -30,7 +28,6 @@ __all__ = [
     "new_figure",
     "save_figure",
     "figure_bytes",
-    "write_files_together",
     "check_figure_path",
     "check_plottable",
     "status_title",
@@ -95,71 +92,6 @@ def save_figure(fig, path: str | Path, dpi: int = DPI) -> Path:
     path = check_output_file(path, "figure", image=True)
     data = figure_bytes(fig, path.suffix.lstrip(".").lower(), dpi)
     return atomic_write(path, lambda tmp: tmp.write_bytes(data))
-
-
-def _destination(path: Path) -> Path:
-    """Where a write to ``path`` lands: a symlink's target (the link stays a link, as in :mod:`fatigue_posture.io`)."""
-    return Path(os.path.realpath(path)) if path.is_symlink() else path
-
-
-def write_files_together(out_dir: str | Path, contents: Mapping[str, bytes]) -> list[Path]:
-    """Write every ``name → bytes`` of ``contents`` into ``out_dir``, all or nothing.
-
-    Each file is first staged as a temporary file beside its target; only when
-    every one is staged are they renamed into place, an existing file kept
-    aside until the end. Any failure (a full disk, an interrupt) removes the
-    staged files, puts the previous files back and removes ``out_dir`` if it
-    was created here (and is empty): no new file is left. ``out_dir`` is created
-    with its parents. Returns the paths in the order of ``contents``.
-
-    Raises:
-        InputError: a target is a directory.
-        OutputError: a file could not be written (names it).
-    """
-    out = Path(out_dir)
-    targets = {name: _destination(out / name) for name in contents}
-    for name, dest in targets.items():
-        if dest.is_dir():
-            raise InputError(f"cannot write {out / name}: it is a directory")
-    created = not out.exists()
-    staged: dict[str, Path] = {}
-    kept: dict[str, Path] = {}
-    placed: list[str] = []
-    current = out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        for name, data in contents.items():
-            current = out / name
-            fd, tmp = tempfile.mkstemp(prefix=f".{targets[name].name}.", suffix=".tmp", dir=targets[name].parent)
-            staged[name] = Path(tmp)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.chmod(tmp, file_mode())
-        for name, tmp in staged.items():
-            current, dest = out / name, targets[name]
-            if dest.exists():
-                kept[name] = tmp.with_name(tmp.name + ".old")
-                os.replace(dest, kept[name])
-            os.replace(tmp, dest)
-            placed.append(name)
-    except BaseException as exc:
-        for name in placed:
-            targets[name].unlink(missing_ok=True)
-        for name, old in kept.items():
-            os.replace(old, targets[name])
-        for tmp in staged.values():
-            tmp.unlink(missing_ok=True)
-        if created:
-            try:
-                out.rmdir()
-            except OSError:
-                pass
-        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
-            raise OutputError(f"cannot write {current}: {exc.strerror or exc}") from None
-        raise
-    for old in kept.values():
-        old.unlink(missing_ok=True)
-    return [out / name for name in contents]
 
 
 def check_plottable(result: SolveResult, allow_failure: bool = False) -> None:

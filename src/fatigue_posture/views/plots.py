@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io import write_files_together
 from ..params import load_parameters
 from ..results import SolveResult, fatigue_histories
 from ..task import CO_FAILING_REL
@@ -48,7 +49,6 @@ from .figure import (
     result_line,
     save_figure,
     status_title,
-    write_files_together,
 )
 from .posture_plot import posture_figure
 
@@ -293,7 +293,7 @@ def write_plots(result: SolveResult, out_dir: str | Path, *, allow_failure: bool
     """Write fatigue.png/.svg, fatigue_<joint>.png, posture.png/.svg and summary.png into ``out_dir``.
 
     All or nothing: every figure is drawn and encoded in memory first, then
-    the set is put in place by :func:`~.figure.write_files_together` (staged,
+    the set is put in place by :func:`fatigue_posture.io.write_files_together` (staged,
     renamed in together, rolled back on failure): a failure at any point
     leaves no new file and the previous files as they were. ``out_dir`` is
     created if missing (with its parents). Returns the written paths in that
