@@ -19,7 +19,8 @@ def paper():
 def test_solve_defaults_are_the_cli_defaults(paper):
     assert paper.success and paper.formulation == "converged"
     assert paper.endurance_time_s == pytest.approx(PAPER_T, rel=1e-6)
-    assert paper.inputs["starts"] == 4
+    assert paper.inputs["starts"] == 0 and paper.inputs["search"]["method"] == "global"
+    assert paper.search["method"] == "family grid" and paper.search["candidates_polished"] >= 1
     assert paper.inputs["task"]["box_mass"] == 25.5
 
 

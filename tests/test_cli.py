@@ -208,7 +208,8 @@ def test_allow_failure_writes_an_unsuccessful_result(tmp_path, capsys):
     [
         (["solve", "--box-mass", "-1"], "must be in [0, 1000] kg"),
         (["solve", "--wrist", "0.4"], "expected 2 arguments"),
-        (["solve", "--starts", "0"], "--starts must be >= 1"),
+        (["solve", "--starts", "-1"], "--starts must be >= 0"),
+        (["solve", "--search", "local", "--starts", "0"], "--starts must be >= 1"),
         (["solve", "--formulation", "fast"], "invalid choice"),
         (["solve", "--wrist", "nan", "1"], "finite number"),
     ],
@@ -361,10 +362,10 @@ def test_quiet_keeps_the_results_and_drops_the_logs(tmp_path, capsys, argv, resu
 
 def test_verbose_adds_detail(capsys):
     assert main(["solve", "--starts", "1"]) == 0
-    assert "start 1/1" not in capsys.readouterr().err
+    assert "polish 1/" not in capsys.readouterr().err
     assert main(["solve", "--starts", "1", "--verbose"]) == 0
     cap = capsys.readouterr()
-    assert "start 1/1" in cap.err and "start 1/1" not in cap.out
+    assert "polish 1/" in cap.err and "polish 1/" not in cap.out
 
 
 def test_simulate_plot(tmp_path):

@@ -91,7 +91,7 @@ def test_unknown_keys_are_named_with_the_valid_ones(tmp_path, text, names):
         ("[task]\nbox_mass_kg = 'heavy'", ["task.box_mass_kg", "a number >= 0 and <= 1000 (kg)", "string 'heavy'"]),
         ("[task]\nbox_mass_kg = -1.0", ["task.box_mass_kg", ">= 0", "-1.0"]),
         ("[task]\nwrist_z_m = true", ["task.wrist_z_m", "a number (m)", "boolean"]),
-        ("[solver]\nstarts = 1.5", ["solver.starts", "an integer >= 1"]),
+        ("[solver]\nstarts = 1.5", ["solver.starts", "an integer >= 0"]),
         ("[solver]\nformulation = 'fast'", ["solver.formulation", '"converged"', '"paper"']),
         ("task = 3", ["task", "must be a table"]),
         ("[fatigue]\ninitial_state = { MR = 0.5, MA = 0.6, MF = 0.0 }", ["fatigue.initial_state", "must be 1"]),
@@ -245,9 +245,10 @@ def test_run_experiment_cli_exit_codes(tmp_path, capsys):
     assert run_cli(tmp_path / "missing.toml", tmp_path / "m", "--quiet") == 2
 
 
-def test_default_solver_starts_is_four():
+def test_default_solver_is_the_global_search_without_extra_starts():
     exp = experiment_from_dict({})
-    assert exp.base["solver"]["starts"] == DEFAULT_STARTS == 4  # as `fatigue-posture solve --starts`
+    assert exp.base["solver"]["starts"] == DEFAULT_STARTS == 0  # as `fatigue-posture solve --starts`
+    assert exp.base["solver"]["search"] == "global"
     assert experiment_from_dict({"solver": {"starts": 1}}).base["solver"]["starts"] == 1
 
 
@@ -338,7 +339,7 @@ def test_run_on_a_dask_scheduler_address(tmp_path, capsys):
         assert run_cli(path, tmp_path / "out", "--quiet", "--no-plots", "--scheduler", cluster.scheduler_address) == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["sweep"]["executor"] == "dask" and summary["sweep"]["succeeded"] == 2
-    assert summary["uncertainty"]["succeeded"] == 2 and summary["uncertainty"]["starts"] == 4
+    assert summary["uncertainty"]["succeeded"] == 2 and summary["uncertainty"]["starts"] == DEFAULT_STARTS
     assert "is among the co-failing joints" in capsys.readouterr().out
 
 

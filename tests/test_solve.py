@@ -67,15 +67,17 @@ def test_converged_solves_the_paper_case(converged_result, model, statics, task)
     assert r.joint_endurance_s[r.failing_joint] == pytest.approx(r.resimulated_endurance_time_s)
 
 
-def test_converged_is_unique_across_starts(converged_result):
-    """The starts that converge reach the same T, and the regularized posture is the same (redundancy removed).
+def test_converged_keeps_the_best_polish(converged_result):
+    """The answer is the best of every converged polish (grid candidates and the 3 extra starts), reached more than once.
 
-    Since the body–box clearance rows, random start 1 (seed 0) ends infeasible
-    (IPOPT cannot move the trunk round the box from there); the others agree.
+    Polishes from other candidates end in other local optima (the
+    alternatives, e.g. the forward lean at 50.77 s), never above the answer.
     """
     Ts = [s["T"] for s in converged_result.starts if s["success"]]
-    assert len(Ts) >= 2
-    assert max(Ts) - min(Ts) < 1e-6 * max(Ts)
+    best = max(Ts)
+    assert converged_result.endurance_time_s == pytest.approx(best, rel=1e-9)
+    assert sum(1 for t in Ts if t >= best * (1 - 1e-6)) >= 2
+    assert all(a["endurance_time_s"] < best for a in converged_result.alternatives)
 
 
 def test_converged_posture_does_not_depend_on_the_start(converged, model, statics, task, converged_result):
@@ -108,7 +110,7 @@ def test_converged_is_locally_optimal(converged_result, model, statics, task):
         p = np.asarray(statics.frames(q))
         return np.array([
             p[0, col["ankle"]] - foot.ankle_z, p[1, col["ankle"]] - foot.ground_y, p[1, col["ball"]] - foot.ground_y,
-            p[0, col["wrist"]] - task.wrist_z, p[1, col["wrist"]] - task.wrist_y,
+            p[1, col["toe"]] - foot.ground_y, p[0, col["wrist"]] - task.wrist_z, p[1, col["wrist"]] - task.wrist_y,
         ])
 
     def jac(q, h=1e-7):
@@ -131,7 +133,7 @@ def test_converged_is_locally_optimal(converged_result, model, statics, task):
     assert T_star == pytest.approx(r.resimulated_endurance_time_s, rel=1e-9)
     rng = np.random.default_rng(77)
     _, _, vt = np.linalg.svd(jac(q0))
-    null = vt[5:]  # 10 joints − 5 equalities
+    null = vt[6:]  # 10 joints − 6 equalities
     tested = 0
     for _ in range(60):
         d = rng.normal(size=null.shape[0]) @ null

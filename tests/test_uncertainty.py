@@ -97,14 +97,15 @@ def in_process(model, statics, params, problem):
 
 @pytest.fixture(scope="module")
 def one_start(model, statics, params, problem):
-    return unc.endurance_distribution(problem, model, statics, Task.from_params(params), samples=N_MC, seed=0, starts=1)
+    return unc.endurance_distribution(problem, model, statics, Task.from_params(params), samples=N_MC, seed=0, starts=1,
+                                    search="local")
 
 
 def test_in_process_monte_carlo(in_process):
     r = in_process
     assert len(r.samples) == N_MC and all(r.success) and len(r.endurance_s) == N_MC
     s = r.summary
-    assert s["starts"] == DEFAULT_STARTS == 4
+    assert s["starts"] == DEFAULT_STARTS == 0 and s["search"] == "global"
     p = [s["percentiles_s"][k] for k in ("5", "25", "50", "75", "95")]
     assert p == sorted(p) and s["min_s"] <= p[0] and p[-1] <= s["max_s"]
     assert s["nominal_endurance_s"] == pytest.approx(52.2965, rel=1e-4)
@@ -117,23 +118,18 @@ def test_in_process_monte_carlo(in_process):
     assert sum(s["co_failing_group_fraction"].values()) == pytest.approx(1.0)
 
 
-def test_default_starts_avoid_the_local_optima_of_one_start(in_process, one_start):
-    """Multi-start never loses against its own first start.
-
-    (Before the body–box clearance rows, one start stopped at a local optimum
-    on samples 9 and 14 of seed 0, 4.9 % and 12 % low; with them, one start
-    reaches the best of four on all of the first 40 samples — measured.)
-    """
-    assert one_start.summary["starts"] == 1 and one_start.samples == in_process.samples
-    four, one = in_process.endurance_s, one_start.endurance_s
-    assert all(a >= b * (1 - 1e-9) for a, b in zip(four, one))
+def test_the_global_search_never_loses_against_one_local_start(in_process, one_start):
+    """The default (global search) is never below a single local start, sample by sample."""
+    assert one_start.summary["starts"] == 1 and one_start.summary["search"] == "local" and one_start.samples == in_process.samples
+    best, one = in_process.endurance_s, one_start.endurance_s
+    assert all(a >= b * (1 - 1e-6) for a, b in zip(best, one))  # 1e-6: two IPOPT runs at tol 1e-9 reach one optimum to ~1e-8
 
 
 def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, one_start, tmp_path):
     exp = experiment_from_dict({"uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
-    assert exp.base["solver"]["starts"] == 4
+    assert exp.base["solver"]["starts"] == 0 and exp.base["solver"]["search"] == "global"
     r = unc.run_uncertainty(exp, tmp_path, progress=False)
-    assert r.summary["starts"] == 4
+    assert r.summary["starts"] == 0 and r.summary["search"] == "global"
     assert r.samples == in_process.samples
     assert r.endurance_s == pytest.approx(in_process.endurance_s, rel=1e-9)
     assert r.co_failing == in_process.co_failing
@@ -142,8 +138,8 @@ def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, o
     again = unc.run_uncertainty(exp, tmp_path, progress=False)
     assert again.summary["computed"] == 0 and again.summary["skipped"] == N_MC
     assert again.summary["percentiles_s"] == r.summary["percentiles_s"]
-    # [solver] starts = 1 is followed too (and reproduces the single-start local optima)
-    exp1 = experiment_from_dict({"solver": {"starts": 1}, "uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
+    # [solver] search = "local", starts = 1 is followed too (and reproduces the single-start local optima)
+    exp1 = experiment_from_dict({"solver": {"search": "local", "starts": 1}, "uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
     r1 = unc.run_uncertainty(exp1, tmp_path / "one", progress=False)
     assert r1.summary["starts"] == 1
     assert r1.endurance_s == pytest.approx(one_start.endurance_s, rel=1e-9)

@@ -25,7 +25,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Sequence
 
+import numpy as np
+
 from .errors import InputError
+from .limits import DEFAULT_SEARCH_POINTS
+from .optimize.polish import DEFAULT_CANDIDATES
 from .optimize.session import session_for
 from .optimize.solve import DEFAULT_STARTS
 from .results import MaxLoadResult, SolveResult
@@ -68,6 +72,10 @@ def solve(
     grid_points: int | None = None,
     control_points: int | None = None,
     progress: Callable[[int, int, dict], None] | None = None,
+    search: str = "global",
+    search_points: int = DEFAULT_SEARCH_POINTS,
+    candidates: int = DEFAULT_CANDIDATES,
+    seeds: Sequence[Sequence[float]] = (),
 ) -> SolveResult:
     """The posture that holds the box longest, and how long (``fatigue-posture solve``).
 
@@ -76,10 +84,16 @@ def solve(
         wrist: (z, y) wrist position, m (default: the paper's (0.4, 1.05)).
         task: a whole :class:`Task` instead (box_mass_kg and wrist then replace its fields).
         formulation: ``"converged"`` (exact, default) or ``"paper"`` (B-spline collocation).
-        starts: deterministic starting points (default 4); seed: their seed.
+        starts: extra deterministic starting points besides the global search
+            (default 0); with ``search="local"`` the only ones (≥ 1). seed: their seed.
         urdf: the human model (default: the bundled paper model).
         grid_points, control_points: the paper formulation's discretization.
-        progress: called after each start with (k, starts, summary).
+        progress: called after each polish with (k, polishes, summary).
+        search: ``"global"`` (grid over the held postures, then polish of the
+            distinct candidates; default) or ``"local"`` (multi-start only).
+        search_points: postures of the global grid (about; default 4000).
+        candidates: distinct grid candidates polished (default 3).
+        seeds: extra postures (configuration order) to polish.
     """
     from .optimize.solve import solve as solve_problem
 
@@ -94,7 +108,9 @@ def solve(
             overrides["wrist_z"], overrides["wrist_y"] = (_finite("wrist", v) for v in wrist)
         task = replace(task, **overrides)
     problem = session.endurance_problem(formulation, task.fatigue_joints, task.fatigue_model, grid_points, control_points)
-    return solve_problem(problem, session.model, session.statics, task, starts=starts, seed=seed, progress=progress)
+    return solve_problem(problem, session.model, session.statics, task, starts=starts, seed=seed, progress=progress,
+                         search=search, grid_points=search_points, candidates=candidates,
+                         seeds=[np.asarray(q, float) for q in seeds])
 
 
 def max_load(
@@ -102,15 +118,19 @@ def max_load(
     wrist: Sequence[float] | None = None,
     *,
     task: Task | None = None,
-    starts: int = 1,
+    starts: int = 0,
     check: bool = False,
     urdf: str | Path | None = None,
     progress: Callable | None = None,
+    search: str = "global",
 ) -> MaxLoadResult | list[MaxLoadResult]:
     """The heaviest box (kg) that can be held for ``endurance_s`` seconds (``fatigue-posture max-load``).
 
     A sequence of times gives a list (one built NLP, each answer warm-starting
-    the next); ``check`` adds the bisection cross-check with the endurance solver.
+    the next). ``search="global"`` (default) scores every posture of the
+    global grid by its largest mass and polishes the distinct best;
+    ``starts`` adds multi-start points (``search="local"``: only those, ≥ 1).
+    ``check`` adds the bisection cross-check with the global endurance solver.
     """
     from .optimize.maxload import max_load_curve
 
@@ -121,7 +141,7 @@ def max_load(
         raise InputError("endurance_s needs at least one required time (s)")
     problem = session.max_load_problem(task.fatigue_joints, task.fatigue_model)
     out = max_load_curve(session.model, session.statics, times, wrist, task=task, problem=problem, starts=starts,
-                         bisection_check=check, progress=progress)
+                         bisection_check=check, progress=progress, search=search)
     return out[0] if isinstance(endurance_s, (int, float)) else out
 
 

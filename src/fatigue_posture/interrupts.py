@@ -58,13 +58,16 @@ def _recording(old):
 
 
 class _QuietAfterSignal:
-    """``sys.stderr`` inside a guard: once a signal handler raised, CasADi's warnings about it are dropped."""
+    """``sys.stderr`` inside a guard: once a signal handler raised, CasADi's warnings about it are dropped.
+
+    Line ends still pass (a progress bar closed on the way out ends its line).
+    """
 
     def __init__(self, stream):
         self._stream = stream
 
     def write(self, text):
-        if _pending or "KeyboardInterruptException" in text:
+        if (_pending and text.strip("\r\n")) or "KeyboardInterruptException" in text:
             return len(text)
         return self._stream.write(text)
 

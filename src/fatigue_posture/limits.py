@@ -12,6 +12,8 @@ were chosen from measurements on a 2-core machine (README "Reliability"):
 * :data:`MAX_MASS_KG` — box mass, kg (also the max-load NLP's upper bound).
 * :data:`MAX_CASES` — cases of one sweep (one CSV row each; planning costs about 3 kB and 90 µs per case).
 * :data:`MAX_SAMPLES` — Monte Carlo samples of one uncertainty study.
+* :data:`MAX_SEARCH_POINTS` — postures of the global search grid (about
+  2.5 µs each in batched statics).
 
 This module imports nothing, so the command line can show the limits in
 ``--help`` without loading the numerical stack.
@@ -19,7 +21,7 @@ This module imports nothing, so the command line can show the limits in
 
 from __future__ import annotations
 
-__all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES"]
+__all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS", "DEFAULT_SEARCH_POINTS"]
 
 MAX_STARTS = 10_000
 MAX_GRID_POINTS = 1000
@@ -27,3 +29,6 @@ MAX_CONTROL_POINTS = 1200
 MAX_MASS_KG = 1000.0
 MAX_CASES = 100_000
 MAX_SAMPLES = 100_000
+MAX_SEARCH_POINTS = 2_000_000
+#: postures of the global search grid at default settings (not a limit; here so --help needs no numerics)
+DEFAULT_SEARCH_POINTS = 4000

@@ -249,7 +249,8 @@ class PostureCheck:
         return f"the box overlaps the {part} by {-self.clearance_m[part] * 1000:.1f} mm (box–body clearance)"
 
 
-def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None, joints: Sequence[str] | None = None, T: float | None = None) -> PostureCheck:
+def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None, joints: Sequence[str] | None = None, T: float | None = None,
+                    clearance: bool = True) -> PostureCheck:
     """Re-evaluate posture ``q`` for ``task``: statics, Eq. 14, exact simulation of every fatigue joint, box clearance.
 
     Args:
@@ -259,6 +260,7 @@ def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None
         box_mass: kg (default: the task's).
         joints: the fatigue joints (default: the task's).
         T: s; when given (and finite), the failure conditions RC(T) − TL are sampled there.
+        clearance: also the exact body–box clearance (False: ``clearance_m`` empty).
     """
     m = task.box_mass if box_mass is None else float(box_mass)
     st = statics.evaluate(q, m)
@@ -277,7 +279,7 @@ def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None
     failing = min(jt, key=jt.get) if math.isfinite(first) else ""
     co = sorted((j for j, t in jt.items() if t <= first * (1 + CO_FAILING_REL)), key=jt.get) if math.isfinite(first) else []
     wrist = st.frames[model.wrist_frame]
-    clearance = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m)
+    clearance = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if clearance else {}
     return PostureCheck(
         statics=st, target_load=tl, joint_endurance_s=jt, failure_condition=fc, endurance_s=first, failing_joint=failing,
         co_failing_joints=co, clearance_m=clearance,

@@ -102,12 +102,12 @@ def _run_until(argv, marker: str, sig, tmp_path, timeout_s: float = 60.0):
 def test_solve_stops_on_a_signal_during_the_starts(tmp_path, sig, code):
     out = tmp_path / "r.json"
     argv = ["solve", "--formulation", "paper", "--starts", "12", "--json", str(out), "-v"]
-    got, err = _run_until(argv, "start 1/12", sig, tmp_path)
+    got, err = _run_until(argv, "polish 1/13", sig, tmp_path)  # 12 starts and the converged optimum's seed
     lines = err.strip().splitlines()
     assert got == code, err
     assert "Traceback" not in err and "CasADi" not in err, err
     assert lines[-1] in ("fatigue-posture: interrupted", "fatigue-posture: terminated by SIGTERM")
-    assert not any("start 12/12" in ln for ln in lines), "the run went on after the signal"
+    assert not any("polish 13/13" in ln for ln in lines), "the run went on after the signal"
     assert not out.exists(), "an interrupted solve wrote a result"
 
 

@@ -52,7 +52,7 @@ def _json_option(p, what: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of every subcommand (defaults shown in ``--help`` come from the parameter file)."""
     from .. import __version__
-    from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_STARTS
+    from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS
     from ..params import load_parameters
 
     P = load_parameters()
@@ -100,7 +100,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=box_help)
     s.add_argument("--formulation", choices=("paper", "converged"), default="converged",
                    help="paper: B-spline collocation as in the paper; converged: exact 3CC reduction (default)")
-    s.add_argument("--starts", type=int, default=4, metavar="N", help=f"deterministic starting points, the first is the paper's guess, 1 … {MAX_STARTS} (default: 4)")
+    s.add_argument("--search", choices=("global", "local"), default="global",
+                   help="global: grid over the held postures, then polish of the distinct candidates (default); local: multi-start only")
+    s.add_argument("--search-points", type=int, default=DEFAULT_SEARCH_POINTS, metavar="N",
+                   help=f"postures of the global search grid, 8 … {MAX_SEARCH_POINTS} (default: {DEFAULT_SEARCH_POINTS})")
+    s.add_argument("--starts", type=int, metavar="N",
+                   help=f"extra deterministic starting points (the first is the paper's guess), 0 … {MAX_STARTS};"
+                   " with --search local 1 … (default: 0; 4 with --search local)")
     s.add_argument("--seed", type=int, default=0, help="seed of the extra starting points, >= 0 (default: 0)")
     s.add_argument("--grid-points", type=int, metavar="N", help=f"paper formulation: collocation points, 4 … {MAX_GRID_POINTS} (default: {P.discretization.grid_points})")
     s.add_argument("--control-points", type=int, metavar="N",
@@ -149,8 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--endurance", type=float, nargs="+", required=True, metavar="S", help="required endurance time(s), s")
     m.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
     m.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=box_help)
-    m.add_argument("--starts", type=int, default=1, metavar="N", help="starting points per required time (default: 1)")
-    m.add_argument("--check", action="store_true", help="cross-check by bisection on the box mass (kg) with the endurance solver")
+    m.add_argument("--search", choices=("global", "local"), default="global",
+                   help="global: grid over the held postures, then polish of the distinct candidates (default); local: multi-start only")
+    m.add_argument("--starts", type=int, metavar="N",
+                   help="extra starting points per required time, 0 … (default: 0; 1 with --search local)")
+    m.add_argument("--check", action="store_true",
+                   help="cross-check by bisection on the box mass (kg) with the global endurance solver (independent of the max-load NLP)")
     _json_option(m, "the answers (kg, rad, s)")
     m.add_argument("--plot", type=Path, metavar="PNG", help="plot maximum mass (kg) against required endurance (s)")
     m.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)

@@ -170,7 +170,35 @@ def _print_tables(con: Console, result, paper) -> None:
     first = result.failing_joint or "none (every fatigue joint holds forever)"
     con.result(f"first to fail: {first}{also}; ZMP z = {result.zmp_z_m:.4f} m")
     s = result.solver
-    con.result(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time")
+    con.result(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time (kept polish)")
+    line = certificate_line(result.search, "endurance")
+    if line:
+        con.result(line)
+    for k, alt in enumerate(result.alternatives, 1):
+        con.result(f"alternative {k}: {alt['label']}: {alt['endurance_time_s']:.3f} s"
+                   f" ({(alt['endurance_time_s'] / result.endurance_time_s - 1) * 100:+.1f} %)" if math.isfinite(result.endurance_time_s)
+                   else f"alternative {k}: {alt['label']}: {alt['endurance_time_s']:.3f} s")
+
+
+#: starting points of a multi-start without the global search (the default before the global search)
+LOCAL_DEFAULT_STARTS = 4
+
+
+def certificate_line(search: dict, what: str) -> str:
+    """One line: how the global search covered the postures (empty for a plain multi-start)."""
+    if not search:
+        return ""
+    res = search.get("grid_resolution_deg")
+    grid = f"grid {'×'.join(map(str, search.get('grid_shape', [])))} at {res:g} deg" if res else search.get("method", "")
+    if what == "endurance":
+        best = search.get("grid_best_endurance_s")
+        gap = f", best grid posture {best:.3f} s" if isinstance(best, float) and math.isfinite(best) else ""
+    else:
+        best = search.get("grid_best_mass_kg")
+        gap = f", best grid posture {best:.3f} kg" if isinstance(best, float) and math.isfinite(best) else ""
+    return (f"search: {search.get('method')}, {search.get('postures_evaluated', 0)} postures evaluated ({grid}),"
+            f" {search.get('candidates_polished', 0)} candidates polished{gap}; held-forever check"
+            f" {search.get('held_forever_check', 'n/a')}")
 
 
 def _task_from_args(args):
@@ -202,11 +230,16 @@ def box_size_override(args) -> dict:
 def cmd_solve(args) -> int:
     from ..api import solve
     from ..optimize.session import session_for
-    from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_STARTS
+    from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_SEARCH_POINTS, MAX_STARTS
 
     con = Console(args)
-    if not 1 <= args.starts <= MAX_STARTS:
-        raise bad_input(f"--starts must be >= 1 and <= {MAX_STARTS}, got {args.starts}")
+    if args.starts is None:
+        args.starts = 0 if args.search == "global" else LOCAL_DEFAULT_STARTS
+    low = 1 if args.search == "local" else 0
+    if not low <= args.starts <= MAX_STARTS:
+        raise bad_input(f"--starts must be >= {low} and <= {MAX_STARTS} with --search {args.search}, got {args.starts}")
+    if not 8 <= args.search_points <= MAX_SEARCH_POINTS:
+        raise bad_input(f"--search-points must be >= 8 and <= {MAX_SEARCH_POINTS}, got {args.search_points}")
     if args.seed < 0:
         raise bad_input(f"--seed must be >= 0, got {args.seed}")
     for opt, hi in (("grid_points", MAX_GRID_POINTS), ("control_points", MAX_CONTROL_POINTS)):
@@ -225,14 +258,17 @@ def cmd_solve(args) -> int:
     session = session_for(args.urdf)
     # built (and checked) here, reused from the session's cache by solve()
     problem = session.endurance_problem(args.formulation, task.fatigue_joints, task.fatigue_model, args.grid_points, args.control_points)
-    con.log(f"solving the {args.formulation} formulation ({problem.nx} variables) from {args.starts} start(s)")
+    how = "a global search, then polish" if args.search == "global" else f"{args.starts} start(s)"
+    extra = f" and {args.starts} extra start(s)" if args.search == "global" and args.starts else ""
+    con.log(f"solving the {args.formulation} formulation ({problem.nx} variables) by {how}{extra}")
 
     def progress(k, n, summary):
-        con.log(f"  start {k + 1}/{n}: {summary['status']}, T = {summary['T']:.3f} s, {summary['iterations']} iterations",
-                level=1 if n > 1 else 2)
+        con.log(f"  polish {k + 1}/{n} ({summary['start']}): {summary['status']}, T = {summary['T']:.3f} s,"
+                f" {summary['iterations']} iterations", level=2)
 
     result = solve(task=task, formulation=args.formulation, starts=args.starts, seed=args.seed, urdf=args.urdf,
-                   grid_points=args.grid_points, control_points=args.control_points, progress=progress)
+                   grid_points=args.grid_points, control_points=args.control_points, progress=progress,
+                   search=args.search, search_points=args.search_points)
     if not result.success:
         con.no_answer(result.message)
         if not args.allow_failure:

@@ -75,8 +75,11 @@ def cmd_max_load(args) -> int:
             raise bad_input(f"--endurance values must be positive finite seconds, got {v}")
     if args.wrist is not None:
         finite("--wrist", args.wrist)
-    if not 1 <= args.starts <= MAX_STARTS:
-        raise bad_input(f"--starts must be >= 1 and <= {MAX_STARTS}, got {args.starts}")
+    if args.starts is None:
+        args.starts = 0 if args.search == "global" else 1
+    low = 1 if args.search == "local" else 0
+    if not low <= args.starts <= MAX_STARTS:
+        raise bad_input(f"--starts must be >= {low} and <= {MAX_STARTS} with --search {args.search}, got {args.starts}")
     check_json_target(args.json)
     if args.plot:
         check_output_file(args.plot, "--plot", image=True)
@@ -85,7 +88,7 @@ def cmd_max_load(args) -> int:
     try:
         bar = progress_bar(len(values), label="max load") if con.progress() and len(values) > 1 else None
         results = max_load(values, tuple(args.wrist) if args.wrist else None, task=task, starts=args.starts, check=args.check,
-                           urdf=args.urdf, progress=bar)
+                           urdf=args.urdf, progress=bar, search=args.search)
     finally:
         if bar is not None:
             bar.close()

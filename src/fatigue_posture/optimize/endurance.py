@@ -80,6 +80,11 @@ class EnduranceProblem(BuiltNLP):
         builder_args: the arguments that built it (stored in results).
         forever: the held-forever NLP (built on first use by the solver).
         feasibility_stages: the diagnosis NLPs (built on first use).
+        companions: the solver's other NLPs, built on first use: ``"lean"``
+            (this one without the clearance rows, for polishing the global
+            search's candidates), ``"forever_lean"``, ``"converged"`` (the
+            paper formulation's seed).
+        clearance: the clearance group is part of the NLP.
     """
 
     formulation: str = "converged"
@@ -90,6 +95,8 @@ class EnduranceProblem(BuiltNLP):
     builder_args: dict = field(default_factory=dict)
     forever: BuiltNLP | None = field(default=None, repr=False)
     feasibility_stages: list = field(default_factory=list, repr=False)
+    companions: dict = field(default_factory=dict, repr=False)
+    clearance: bool = True
 
     def q_and_T(self, x) -> tuple[np.ndarray, float]:
         """The posture (project order) and T (s) of a solution vector."""
@@ -135,6 +142,7 @@ def build_problem(
     T_scale: float = 10.0,
     bounded_control_points: bool = True,
     fatigue_model: str = DEFAULT_FATIGUE_MODEL,
+    clearance: bool = True,
 ) -> EnduranceProblem:
     """Build the NLP of one formulation (see the module docstring).
 
@@ -154,6 +162,7 @@ def build_problem(
             in [0, 1] at every t). The paper does not say; False lets the
             spline leave [0, 1] between grid points.
         fatigue_model: name of the fatigue model.
+        clearance: include the body–box clearance rows (:func:`.posture.posture_constraints`).
 
     Raises:
         InputError: unknown formulation or joint, or an inconsistent discretization.
@@ -176,7 +185,7 @@ def build_problem(
     lo_t, hi_t = model.torque_limits()
 
     q = ca.SX.sym("q", nq)
-    tau, groups = posture_constraints(model, statics, q, m, wz, wy, P["box_size"])
+    tau, groups = posture_constraints(model, statics, q, m, wz, wy, P["box_size"], clearance=clearance)
     TL = [target_load(tau[model.index(j)], lo_t[model.index(j)], hi_t[model.index(j)]) for j in joints]
     spline_info: dict = {}
     log_T = formulation == "converged"
@@ -260,6 +269,7 @@ def build_problem(
         fatigue_model=fm.name,
         log_T=log_T,
         spline=spline_info,
+        clearance=clearance,
         builder_args={
             "formulation": formulation,
             "fatigue_model": fm.name,
@@ -272,7 +282,8 @@ def build_problem(
     )
 
 
-def build_forever_problem(model: HumanModel, statics, fatigue_joints: Sequence[str], fatigue_model: str = DEFAULT_FATIGUE_MODEL) -> BuiltNLP:
+def build_forever_problem(model: HumanModel, statics, fatigue_joints: Sequence[str], fatigue_model: str = DEFAULT_FATIGUE_MODEL,
+                          clearance: bool = True) -> BuiltNLP:
     """NLP over (q, δ): maximize δ s.t. the posture constraints and TL_i ≤ (1 − δ) TL_c,i for every joint.
 
     δ > 0 at the optimum means some posture keeps every fatigue joint below
@@ -286,7 +297,8 @@ def build_forever_problem(model: HumanModel, statics, fatigue_joints: Sequence[s
     par, P = p_layout.symbols("p")
     q = ca.SX.sym("q", model.nq)
     delta = ca.SX.sym("delta")
-    tau, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1], P["box_size"])
+    tau, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1], P["box_size"],
+                                      clearance=clearance)
     lo_t, hi_t = model.torque_limits()
     rows = []
     for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):

@@ -39,6 +39,7 @@ verified answer, stated as such in the message.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 from typing import Callable, Mapping, Sequence
 
@@ -54,8 +55,12 @@ from ..results import MaxLoadResult
 from ..task import Task, recheck_posture
 from .endurance import joint_fatigue_symbols
 from .feasibility import build_feasibility_stages, posture_infeasibility
-from .solve import clear_random_posture
-from .nlp import FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
+from ..interrupts import signals_kept
+from ..limits import MAX_STARTS
+from .nlp import BUILD_LOCK, FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
+from .polish import DEFAULT_CANDIDATES, TRUST_RADIUS_STEPS, Polisher
+from .search import DEFAULT_GRID_POINTS, grid_candidates, search_grid
+from .starts import clear_random_posture
 from .posture import posture_bounds, posture_constraints, regularization
 
 __all__ = ["build_max_load_problem", "max_load", "max_load_curve", "max_load_bisection", "polish_mass", "MAX_MASS_KG"]
@@ -72,6 +77,7 @@ def build_max_load_problem(
     regularization_weight: float = 1e-6,
     ipopt_options_override: Mapping[str, object] | None = None,
     fatigue_model: str = DEFAULT_FATIGUE_MODEL,
+    clearance: bool = True,
 ) -> BuiltNLP:
     """Build the NLP "maximize m s.t. posture constraints and RC_i(T_req) ≥ TL_i" (module docstring).
 
@@ -86,7 +92,7 @@ def build_max_load_problem(
     initial = (P["initial_state"][0], P["initial_state"][1], P["initial_state"][2])
     q = ca.SX.sym("q", model.nq)
     m = ca.SX.sym("m")
-    tau, groups = posture_constraints(model, statics, q, m, P["wrist"][0], P["wrist"][1], P["box_size"])
+    tau, groups = posture_constraints(model, statics, q, m, P["wrist"][0], P["wrist"][1], P["box_size"], clearance=clearance)
     lo_t, hi_t = model.torque_limits()
     margins = []
     for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):
@@ -110,7 +116,7 @@ def build_max_load_problem(
         ubg=ubg,
         groups=index,
         fatigue_joints=joints,
-        extras={"fatigue_model": fm.name},
+        extras={"fatigue_model": fm.name, "clearance": clearance},
     )
 
 
@@ -123,16 +129,24 @@ def _task_for(model: HumanModel, task: Task | None, wrist) -> Task:
     return task
 
 
-def _starts(model: HumanModel, statics, task: Task, problem: BuiltNLP, lbx, ubx, starts: int, seed: int, warm: np.ndarray | None):
-    out = []
-    if warm is not None:
-        out.append(np.clip(warm, lbx, ubx))
-    out.append(problem.x.pack({"q": np.zeros(model.nq), "box_mass": 10.0}))
+def _starts(model: HumanModel, statics, task: Task, problem: BuiltNLP, lbx, ubx, starts: int, seed: int):
+    """Multi-start points: (q = standing, m = 10 kg), then seeded random postures clear of the box."""
+    out = [problem.x.pack({"q": np.zeros(model.nq), "box_mass": 10.0})] if starts else []
     for k in range(1, starts):
         rng = np.random.default_rng(seed + k)
         q = clear_random_posture(model, statics, task, rng, lbx[: model.nq], ubx[: model.nq])
         out.append(problem.x.pack({"q": q, "box_mass": rng.uniform(1.0, 40.0)}))
     return out
+
+
+def lean_max_load_problem(problem: BuiltNLP, model, statics) -> BuiltNLP:
+    """The max-load NLP without the clearance rows (built on first use; the global search polishes with it)."""
+    lean = problem.extras.get("lean")
+    if lean is None:
+        with BUILD_LOCK, signals_kept():
+            lean = problem.extras["lean"] = build_max_load_problem(
+                model, statics, problem.fatigue_joints, fatigue_model=problem.extras["fatigue_model"], clearance=False)
+    return lean
 
 
 def _check_required_time(required_endurance_s) -> float:
@@ -151,12 +165,21 @@ def max_load(
     *,
     task: Task | None = None,
     problem: BuiltNLP | None = None,
-    starts: int = 1,
+    starts: int = 0,
     seed: int = 0,
     warm_start: np.ndarray | None = None,
     bisection_check: bool = False,
+    search: str = "global",
+    grid_points: int = DEFAULT_GRID_POINTS,
+    candidates: int = DEFAULT_CANDIDATES,
 ) -> MaxLoadResult:
     """The heaviest box that can be held for ``required_endurance_s`` and the posture to use.
+
+    With ``search="global"`` (default) every posture of the global grid
+    (:func:`~fatigue_posture.optimize.search.search_grid`) is scored by its
+    largest box mass in closed form, and the distinct best candidates are
+    polished by the max-load NLP (trust region, then free; without the
+    clearance rows unless the answer enters the box).
 
     Args:
         model, statics: the human model.
@@ -165,33 +188,75 @@ def max_load(
         task: fatigue parameters, initial state, lower-body ranges and
             support (default: the paper's task); its box mass is ignored.
         problem: a built max-load NLP (default: built here).
-        starts: starting points (0: q = 0, m = 10 kg; more: seeded random).
+        starts: extra multi-start points (0: q = 0, m = 10 kg; more: seeded
+            random); with ``search="local"`` the only ones (≥ 1).
         seed: seed of the random starts.
-        warm_start: x = (q, m) of a previous answer, tried first.
-        bisection_check: also run :func:`max_load_bisection` and store its mass.
+        warm_start: x = (q, m) of a previous answer, polished too.
+        bisection_check: also run :func:`max_load_bisection` (global) and store its mass.
+        search, grid_points, candidates: as for :func:`fatigue_posture.optimize.solve.solve`.
     """
     T_req = _check_required_time(required_endurance_s)
+    if search not in ("global", "local"):
+        raise InputError(f"search must be global or local, got {search!r}")
+    low = 0 if search == "global" else 1
+    if isinstance(starts, bool) or not isinstance(starts, int) or not low <= starts <= MAX_STARTS:
+        raise InputError(f"starts must be an integer in [{low}, {MAX_STARTS}] with the {search} search, got {starts!r}")
     task = _task_for(model, task, wrist)
     problem = problem or build_max_load_problem(model, statics, task.fatigue_joints, fatigue_model=task.fatigue_model)
+    lean = lean_max_load_problem(problem, model, statics)
     values = task.nlp_values(problem.fatigue_joints)
     values["required_endurance"] = T_req
     p = problem.p.pack(values)
     q_lo, q_hi = posture_bounds(model, task)
-    lbx, ubx = problem.lbx.copy(), problem.ubx.copy()
-    lbx[problem.x.slice("q")], ubx[problem.x.slice("q")] = q_lo, q_hi
-    lbg, ubg = problem.constraint_bounds(task)
-    best, wall = None, 0.0
-    for x0 in _starts(model, statics, task, problem, lbx, ubx, starts, seed, warm_start):
-        run = problem.run(x0, p, lbx, ubx, lbg, ubg)
-        wall += run.wall_time_s
-        ok = run.feasible_optimum
-        mass = problem.x.unpack(run.x)["box_mass"][0]
-        key = (ok, mass if ok else -run.max_violation)
-        if best is None or key > best[0]:
-            best = (key, run)
-    res = _result(model, statics, problem, task, T_req, best[1], p, lbg, ubg, wall)
+
+    def bounds(nlp):
+        lbx, ubx = nlp.lbx.copy(), nlp.ubx.copy()
+        lbx[nlp.x.slice("q")], ubx[nlp.x.slice("q")] = q_lo, q_hi
+        return (lbx, ubx, *nlp.constraint_bounds(task))
+
+    full_b = bounds(problem)
+    t0 = time.perf_counter()
+    grid = None
+    if search == "global":
+        grid = search_grid(model, statics, task, problem.fatigue_joints, q_lo, q_hi, grid_points, seed=seed,
+                           required_endurance_s=T_req)
+    t_grid = time.perf_counter() - t0
+    step = min((s for s in (grid.steps_rad if grid is not None else ()) if s > 0), default=0.0)
+    pol = Polisher(problem, lean, model, p, full_b, bounds(lean), TRUST_RADIUS_STEPS * step,
+                   lambda q, m: problem.x.pack({"q": q, "box_mass": min(max(m, 0.0), MAX_MASS_KG)}),
+                   lambda nlp, x: float(nlp.x.unpack(x)["box_mass"][0]), key="mass_kg")
+    jobs = [(f"grid {k + 1}", c.q, c.score, True) for k, c in enumerate(grid_candidates(grid, candidates))] if grid else []
+    extra = ([warm_start] if warm_start is not None else []) + _starts(model, statics, task, problem, *full_b[:2], starts, seed)
+    for k, x0 in enumerate(extra):
+        v = problem.x.unpack(np.clip(x0, *full_b[:2]))
+        jobs.append((f"start {k}", v["q"], float(v["box_mass"][0]), False))
+    if not jobs:
+        jobs.append(("standing", np.clip(np.zeros(model.nq), q_lo, q_hi), 10.0, False))
+    recs = [pol.polish(label, q, m, trust=trust and m > 0) for label, q, m, trust in jobs]
+    wall = sum(r["wall_time_s"] for r in pol.runs)
+    best = max(recs, key=lambda r: (r[0]["success"], r[0]["mass_kg"] if r[0]["success"] else -r[0]["max_violation"]))
+    res = _result(model, statics, problem, task, T_req, best[3], p, *full_b[2:], wall)
+    if grid is not None:
+        b, k = np.unravel_index(int(np.argmax(grid.score)), grid.score.shape) if np.isfinite(grid.score).any() else (0, 0)
+        res.search = {
+            "method": grid.method,
+            "postures_evaluated": int(grid.evaluated),
+            "clearance_evaluated": int(grid.clearance_evaluated),
+            "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
+            "grid_shape": list(grid.shape),
+            "candidates_polished": len(recs),
+            "grid_best_mass_kg": float(grid.score[b, k]) if np.isfinite(grid.score).any() else None,
+            "grid_time_s": t_grid,
+            "total_time_s": time.perf_counter() - t0,
+        }
     if bisection_check:
-        res.bisection_mass_kg = max_load_bisection(model, statics, T_req, task=task)
+        if problem.extras.get("endurance") is None:
+            from .endurance import build_problem
+
+            with BUILD_LOCK, signals_kept():
+                problem.extras["endurance"] = build_problem(model, statics, "converged", fatigue_joints=problem.fatigue_joints,
+                                                            fatigue_model=problem.extras["fatigue_model"])
+        res.bisection_mass_kg = max_load_bisection(model, statics, T_req, task=task, problem=problem.extras["endurance"])
     return res
 
 
@@ -214,7 +279,7 @@ def polish_mass(model, statics, problem: BuiltNLP, task: Task, T_req: float, q, 
         if max((v for v, _ in problem.violations(g, lbg, ubg).values()), default=0.0) > FEASIBILITY_TOL:
             return None
         check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
-        return check if check.endurance_s >= T_req * (1 - _RESIM_REL_TOL) else None
+        return check if check.endurance_s >= T_req else None  # no tolerance: the answer passes its own re-check
 
     lo, best = 0.0, verified(0.0)
     if best is None:
@@ -232,7 +297,7 @@ def polish_mass(model, statics, problem: BuiltNLP, task: Task, T_req: float, q, 
 
 def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, p, lbg, ubg, wall: float) -> MaxLoadResult:
     xs = problem.x.unpack(run.x)
-    q, m = xs["q"], float(xs["box_mass"][0])
+    q, m = np.clip(xs["q"], *posture_bounds(model, task)), float(xs["box_mass"][0])  # IPOPT may end 1e-8 outside a bound
     check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
     polished = ""
     if run.feasible_optimum and check.endurance_s < T_req * (1 - _RESIM_REL_TOL):
@@ -312,9 +377,10 @@ def max_load_curve(
     *,
     task: Task | None = None,
     problem: BuiltNLP | None = None,
-    starts: int = 1,
+    starts: int = 0,
     bisection_check: bool = False,
     progress: Callable[[int, int, MaxLoadResult], None] | None = None,
+    search: str = "global",
 ) -> list[MaxLoadResult]:
     """Maximum mass against required endurance (one built NLP, each answer warm-starting the next).
 
@@ -329,7 +395,8 @@ def max_load_curve(
     out: list = [None] * len(times)
     warm = None
     for done, i in enumerate(order, 1):
-        r = max_load(model, statics, times[i], task=task, problem=problem, starts=starts, warm_start=warm, bisection_check=bisection_check)
+        r = max_load(model, statics, times[i], task=task, problem=problem, starts=starts, warm_start=warm,
+                     bisection_check=bisection_check, search=search)
         if r.success:
             warm = problem.x.pack({"q": [r.q[n] for n in model.joint_names], "box_mass": r.mass_kg})
         out[i] = r
@@ -347,13 +414,16 @@ def max_load_bisection(
     task: Task | None = None,
     problem=None,
     tol_kg: float = 1e-6,
-    starts: int = 1,
+    starts: int = 0,
 ) -> float:
     """Cross-check: bisect on the box mass with :func:`~fatigue_posture.optimize.solve.solve` (max endurance at fixed m).
 
-    The endurance of a failed (infeasible) solve counts as 0. Returns the
-    largest mass (within ``tol_kg``) whose maximum endurance is ≥ T_req, or
-    0.0 when even an empty hand fails.
+    Independent of the max-load NLP: every step is a global endurance solve
+    (grid over the postures at that mass, then polish), so the bisection
+    does not follow the max-load answer's branch. The endurance of a failed
+    (infeasible) solve counts as 0. Returns the largest mass (within
+    ``tol_kg``) whose maximum endurance is ≥ T_req, or 0.0 when even an
+    empty hand fails.
     """
     from .endurance import build_problem
     from .solve import solve

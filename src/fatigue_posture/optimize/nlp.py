@@ -23,6 +23,7 @@ initial state) come from :meth:`fatigue_posture.task.Task.nlp_values`;
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
@@ -42,10 +43,13 @@ __all__ = [
     "stack_groups",
     "task_parameter_layout",
     "FEASIBILITY_TOL",
+    "BUILD_LOCK",
 ]
 
 #: constraint violation accepted as feasible (in the scaled units of each group)
 FEASIBILITY_TOL = 1e-6
+#: held while CasADi graphs are built (construction is not thread-safe; :mod:`.session` and the companion NLPs)
+BUILD_LOCK = threading.RLock()
 
 _IPOPT_BASE = {
     "ipopt.print_level": 0,

@@ -10,10 +10,13 @@
 * :func:`regularization` — the tiny secondary objective that picks one
   posture out of the q3/q4/q7 redundancy.
 
-Consistent statement of the feet (Eq. 28): the ankle point (z, y) and the
-ball height y are imposed; the ball's forward position then follows from the
-fixed foot length, and imposing it too would make the equalities linearly
-dependent.
+Consistent statement of the feet (Eq. 28): the ankle point (z, y), the
+ball height y and the toe height y are imposed; the ball's forward position
+then follows from the fixed foot length, and imposing it too would make the
+equalities linearly dependent. The toe row keeps the fore foot flat: without
+it the MTP joint is held only by the 1e-6 regularization, and the optimizer
+lifted the toe 0.3–0.9 mm off the ground for a few millinewton-metres at the
+ankle.
 
 The clearance group's box is the level rectangle of the task's box size
 centred at the wrist *target* (the wrist equals it at every feasible point),
@@ -72,7 +75,7 @@ def posture_bounds(model: HumanModel, task) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y, box_size=None):
+def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y, box_size=None, clearance: bool = True):
     """Torque (Eq. 27), feet (Eq. 28), ZMP (Eq. 29), wrist (Eq. 30) and clearance constraint groups, and the torques.
 
     Args:
@@ -80,6 +83,9 @@ def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y, box_
         q: CasADi configuration; m: box mass (kg); wrist_z, wrist_y: target (m) — symbols or numbers.
         box_size: (depth, height) of the box, m — a 2-vector symbol or numbers
             (default: the parameter file's box).
+        clearance: include the clearance group (False: the lean NLP the
+            global search polishes with; its answers are checked exactly and
+            re-polished with the group when the body comes near the box).
 
     Returns:
         ``(tau, groups)``: the joint torques with the ground reaction and the
@@ -94,19 +100,25 @@ def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y, box_
     tau_norm = (tau - lo) / (hi - lo)
     foot = model.params.foot
     ankle, ball, wrist = p[:, col[model.contact_frame]], p[:, col["ball"]], p[:, col[model.wrist_frame]]
+    toe = p[:, col["toe"]] if "toe" in col else None
     feet = ca.vertcat(ankle[0] - foot.ankle_z, ankle[1] - foot.ground_y, ball[1] - foot.ground_y)
+    feet_entries = ("ankle z", "ankle y", "ball y")
+    if toe is not None:  # the fore foot flat too (the MTP joint is otherwise free)
+        feet = ca.vertcat(feet, toe[1] - foot.ground_y)
+        feet_entries += ("toe y",)
     wrist_res = ca.vertcat(wrist[0] - wrist_z, wrist[1] - wrist_y)
     if box_size is None:
         box_size = model.params.task.box_size
     size = box_size if isinstance(box_size, (ca.SX, ca.MX)) else ca.DM(np.asarray(box_size, float).reshape(2))
-    clearance = clearance_rows(statics.clearance(q, ca.vertcat(wrist_z, wrist_y), size))
     groups = [
         ("torque_limits", tau_norm, 0.0, 1.0, "normalized torque limits (Eq. 27, Table 5)", model.joint_names),
-        ("feet", feet, 0.0, 0.0, "feet flat on the ground at the given place (Eq. 28)", ("ankle z", "ankle y", "ball y")),
+        ("feet", feet, 0.0, 0.0, "feet flat on the ground at the given place (Eq. 28)", feet_entries),
         ("zmp", zmp, 0.0, 0.0, "ZMP inside the foot support segment (Eq. 29)", ("ZMP z",)),
         ("wrist", wrist_res, 0.0, 0.0, "wrist at the box position (Eq. 30)", ("z", "y")),
-        ("clearance", clearance, 0.0, np.inf, CLEARANCE_DESCRIPTION, statics.clearance_entries),
     ]
+    if clearance:
+        rows = clearance_rows(statics.clearance(q, ca.vertcat(wrist_z, wrist_y), size))
+        groups.append(("clearance", rows, 0.0, np.inf, CLEARANCE_DESCRIPTION, statics.clearance_entries))
     return tau, groups
 
 

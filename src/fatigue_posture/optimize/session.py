@@ -21,12 +21,10 @@ from ..interrupts import signals_kept
 from ..params import PaperParameters
 from .endurance import EnduranceProblem, build_problem
 from .maxload import build_max_load_problem
-from .nlp import BuiltNLP
+from .nlp import BUILD_LOCK, BuiltNLP
 
 __all__ = ["Session", "session_for", "BUILD_LOCK"]
 
-#: held while CasADi graphs are built (construction is not thread-safe)
-BUILD_LOCK = threading.RLock()
 _LOCAL = threading.local()
 _MAX_SESSIONS = 8  # models (with their NLPs) kept per thread, e.g. a sweep over subjects
 

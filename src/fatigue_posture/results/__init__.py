@@ -77,6 +77,13 @@ class SolveResult:
         starts: per start: {"start", "status", "success", "iterations", "wall_time_s", "T"}.
         inputs: everything needed to rerun (task, formulation, discretization).
         spline: paper formulation: control points per joint and compartment.
+        alternatives: the other distinct local optima the global search found,
+            best first: ``{"endurance_time_s", "failing_joints", "label", "q",
+            "segment_angles_rad"}`` each (re-simulated exactly, converged).
+        search: how the global search covered the postures:
+            ``{"method", "postures_evaluated", "grid_resolution_deg",
+            "candidates_polished", "grid_best_endurance_s", ...}`` (empty for a
+            plain multi-start).
     """
 
     formulation: str
@@ -101,6 +108,8 @@ class SolveResult:
     starts: list
     inputs: dict
     spline: dict = field(default_factory=dict)
+    alternatives: list = field(default_factory=list)
+    search: dict = field(default_factory=dict)
 
     @property
     def relative_resimulation_error(self) -> float:
@@ -156,7 +165,7 @@ class SolveResult:
         if not isinstance(data, dict):
             raise InputError(f"{source}: not a fatigue-posture result: the JSON is not an object")
         names = [f.name for f in fields(cls)]
-        missing = [n for n in names if n not in data and n != "spline"]
+        missing = [n for n in names if n not in data and n not in ("spline", "alternatives", "search")]
         if missing:
             raise InputError(f"{source}: not a fatigue-posture result: missing keys {', '.join(missing)}")
         decoded = {k: decode_json(data[k]) for k in names if k in data}
@@ -213,6 +222,8 @@ class MaxLoadResult:
         solver: {status, success, iterations, wall_time_s}.
         bisection_mass_kg: the bisection cross-check (None unless asked).
         inputs: the task (:meth:`Task.to_dict`).
+        search: how the global search covered the postures (see :class:`SolveResult`;
+            ``grid_best_mass_kg`` instead of ``grid_best_endurance_s``).
     """
 
     required_endurance_s: float
@@ -232,6 +243,7 @@ class MaxLoadResult:
     solver: dict
     bisection_mass_kg: float | None = None
     inputs: dict = field(default_factory=dict)
+    search: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -248,7 +260,7 @@ class MaxLoadResult:
         names = [f.name for f in fields(cls)]
         if not isinstance(data, dict) or "required_endurance_s" not in data:
             raise InputError(f"{source}: not a fatigue-posture max-load result")
-        missing = [n for n in names if n not in data and n not in ("bisection_mass_kg", "inputs")]
+        missing = [n for n in names if n not in data and n not in ("bisection_mass_kg", "inputs", "search")]
         if missing:
             raise InputError(f"{source}: not a fatigue-posture max-load result: missing keys {', '.join(missing)}")
         decoded = {k: decode_json(data[k]) for k in names if k in data}

@@ -205,6 +205,19 @@ def check_solve(data: dict, src: str, formulations) -> None:
     for k, start in enumerate(_typed(src, "starts", data["starts"], list, "a list of the starts' summaries")):
         _typed(src, f"starts[{k}]", start, dict, "an object (one start's summary)")
     _typed(src, "spline", data.get("spline", {}), dict, "an object")
+    _search(src, data.get("search", {}))
+    for k, alt in enumerate(_typed(src, "alternatives", data.get("alternatives", []), list, "a list of alternative optima")):
+        _typed(src, f"alternatives[{k}]", alt, dict, "an object (one alternative optimum)")
+        _number(src, f"alternatives[{k}].endurance_time_s", alt.get("endurance_time_s"), lo=0.0, inf=True, unit="s")
+        _numbers(src, f"alternatives[{k}].q", alt.get("q"), params.joint_names, "joint")
+        _typed(src, f"alternatives[{k}].failing_joints", alt.get("failing_joints"), list, "a list of joints")
+
+
+def _search(src: str, search) -> None:
+    _typed(src, "search", search, dict, "an object (the global search's coverage)")
+    for key in ("postures_evaluated", "candidates_polished"):
+        if key in search and (isinstance(search[key], bool) or not isinstance(search[key], int) or search[key] < 0):
+            raise _bad(src, f"search.{key}", f"must be a whole number >= 0, got {_show(search[key])}")
 
 
 def check_max_load(data: dict, src: str) -> None:
@@ -229,5 +242,6 @@ def check_max_load(data: dict, src: str) -> None:
         if j not in params.joint_names:
             raise _bad(src, f"limiting_joints[{k}]", f"is not a joint of the model: {_show(j)}; valid: {', '.join(params.joint_names)}")
     _solver(src, "solver", data["solver"], success)
+    _search(src, data.get("search", {}))
     if data.get("bisection_mass_kg") is not None:
         _number(src, "bisection_mass_kg", data["bisection_mass_kg"], lo=0.0, unit="kg")

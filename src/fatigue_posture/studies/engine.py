@@ -94,6 +94,7 @@ class SweepOutcome:
         total: cases in the sweep; computed: run now; skipped: already in the table.
         succeeded, failed: over all rows of the table.
         wall_time_s: of this run; cases_per_s: computed / wall time.
+        reseeded: cases solved again with a neighbour's answer as seed (among ``computed``).
         rows: every row of the table (typed), in case order.
         files: name → path.
         dropped_partial_line: the table had a partial last line (killed writer), dropped.
@@ -112,6 +113,7 @@ class SweepOutcome:
     files: dict
     dropped_partial_line: bool = False
     executor: str = "serial"
+    reseeded: int = 0
 
     @property
     def cases_per_s(self) -> float:
@@ -129,6 +131,7 @@ class SweepOutcome:
             "wall_time_s": self.wall_time_s,
             "cases_per_s": self.cases_per_s,
             "executor": self.executor,
+            "reseeded": self.reseeded,
         }
 
 
@@ -290,6 +293,7 @@ def run_cases(
     label: str = "sweep",
     fingerprint: str | None = None,
     restart: bool = False,
+    rerun: bool = False,
 ) -> SweepOutcome:
     """Run the cases not yet in ``table_path``, appending each row as it finishes.
 
@@ -311,6 +315,9 @@ def run_cases(
             ``experiment_id``; an existing table whose rows carry another is refused.
         restart: start the table afresh (emptied under its lock, the old
             Parquet file removed) instead of resuming it.
+        rerun: run every given case even when the table has its row (the new
+            row supersedes the old: :func:`~fatigue_posture.studies.table.read_table`
+            keeps the last row per case).
 
     Returns:
         A :class:`SweepOutcome`. KeyboardInterrupt stops the run (worker
@@ -343,8 +350,8 @@ def run_cases(
                 raise OutputError(f"cannot create {save_dir}: {exc.strerror or exc}") from None
             save_dir = str(save_dir)
         ids = {c["id"] for c in cases}
-        skipped = sum(1 for i in table.done if i in ids)
-        pending = [c for c in cases if c["id"] not in table.done]
+        skipped = 0 if rerun else sum(1 for i in table.done if i in ids)
+        pending = list(cases) if rerun else [c for c in cases if c["id"] not in table.done]
         if progress is True:
             progress = progress_bar(total, skipped, label=label)
         elif progress is False:

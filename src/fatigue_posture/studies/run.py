@@ -36,7 +36,7 @@ from ..subject import scale_factors
 from .cluster import quiet_dask_logs
 from .engine import connect_scheduler, progress_bar
 from .maxload_study import run_max_load_study
-from .spec import Experiment, experiment_fingerprint, is_scaled, parameters_for, session_for_spec, task_from_spec
+from .spec import Experiment, experiment_fingerprint, is_scaled, parameters_for, session_for_spec, solver_options, task_from_spec
 from .sweep import run_sweep, sweep_plan
 from .uncertainty import run_uncertainty, uncertainty_plan
 
@@ -199,7 +199,7 @@ def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, 
     session = session_for_spec(spec)
     task = task_from_spec(spec, session.params)
     problem = session.endurance_problem(spec["solver"]["formulation"], task.fatigue_joints, task.fatigue_model)
-    result = solve(problem, session.model, session.statics, task, starts=spec["solver"]["starts"], seed=spec["solver"]["seed"])
+    result = solve(problem, session.model, session.statics, task, **solver_options(spec))
     outcome.files["result"] = result.save(out / "result.json")
     summary["base_case"] = {
         "success": result.success,

@@ -18,7 +18,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from ..errors import InputError
 from ..optimize.endurance import FORMULATIONS
-from ..limits import MAX_MASS_KG, MAX_STARTS
+from ..limits import MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS
 from ..subject import STRENGTH_SCALINGS
 
 __all__ = [
@@ -163,7 +163,9 @@ SWEEPABLE: Mapping[str, object] = MappingProxyType(
         "fatigue.joints.*.F_per_s": RATE,
         "fatigue.joints.*.R_per_s": RATE,
         "solver.formulation": Choice(FORMULATIONS),
-        "solver.starts": Num("", ge=1, le=MAX_STARTS, integer=True),
+        "solver.starts": Num("", ge=0, le=MAX_STARTS, integer=True),
+        "solver.search": Choice(("global", "local")),
+        "solver.search_points": Num("", ge=8, le=MAX_SEARCH_POINTS, integer=True),
         "solver.seed": Num("", ge=0, integer=True),
     }
 )

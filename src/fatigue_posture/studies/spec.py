@@ -39,6 +39,7 @@ from typing import Any, Mapping
 from ..errors import InputError
 from ..io import atomic_write_text
 from ..optimize.session import Session, session_for
+from ..limits import DEFAULT_SEARCH_POINTS
 from ..optimize.solve import DEFAULT_STARTS
 from ..params import PaperParameters, load_parameters
 from ..subject import DEFAULT_STRENGTH_SCALING, scale_factors, scale_parameters
@@ -58,6 +59,7 @@ __all__ = [
     "task_from_spec",
     "case_id",
     "experiment_fingerprint",
+    "solver_options",
     "TOP_KEYS",
 ]
 
@@ -229,7 +231,8 @@ def _defaults(params: PaperParameters) -> dict:
             "initial_state": {"MR": t.initial_MR, "MA": t.initial_MA, "MF": t.initial_MF},
             "joints": {j: {"F_per_s": v.F, "R_per_s": v.R} for j, v in params.fatigue.joints.items()},
         },
-        "solver": {"formulation": "converged", "starts": DEFAULT_STARTS, "seed": 0},
+        "solver": {"formulation": "converged", "search": "global", "search_points": DEFAULT_SEARCH_POINTS,
+                   "starts": DEFAULT_STARTS, "seed": 0},
     }
 
 
@@ -315,6 +318,8 @@ def normalize_case(raw: Mapping, base_dir: Path) -> dict:
     sol = check_table("solver", raw.get("solver", {}), tuple(spec["solver"]))
     for k, v in sol.items():
         spec["solver"][k] = leaf_spec(f"solver.{k}").check(f"solver.{k}", v)
+    if spec["solver"]["search"] == "local" and spec["solver"]["starts"] < 1:
+        fail("solver.starts", "must be >= 1 with search = \"local\" (the multi-start is then the only search)")
     check_case(spec, "")
     return spec
 
@@ -399,3 +404,10 @@ def apply_overrides(base: Mapping, overrides: Mapping[str, Any], where: str = ""
         node[key] = leaf.check(loc, value)
     check_case(spec, where)
     return spec
+
+
+def solver_options(spec: Mapping) -> dict:
+    """The keyword arguments of :func:`fatigue_posture.optimize.solve.solve` from a case's ``[solver]`` table."""
+    sol = spec["solver"]
+    return {"starts": sol["starts"], "seed": sol["seed"], "search": sol.get("search", "global"),
+            "grid_points": sol.get("search_points", DEFAULT_SEARCH_POINTS)}

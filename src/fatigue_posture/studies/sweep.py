@@ -7,6 +7,7 @@ A sweep is declared in the experiment file::
                          # "list": the i-th case takes the i-th value of every axis
     workers = 2          # local worker processes (default: all cores; 1 = serial)
     save_results = false # also write every case's full result JSON into sweep_cases/
+    seed_neighbours = true  # neighbouring cases seed each other after the run (default; studies.seeding)
     [sweep.axes]
     task.box_mass_kg = { start = 5.0, stop = 40.0, step = 2.5 }   # inclusive stop
     # task.wrist_z_m = [0.3, 0.4, 0.5]                            # or explicit values
@@ -18,11 +19,13 @@ A sweep is declared in the experiment file::
 Any leaf of :data:`fatigue_posture.studies.schema.SWEEPABLE` can be an axis:
 task, subject, fatigue (``fatigue.joints.elbow.F_per_s``) and solver options.
 
-Each case is solved with the experiment's ``[solver] starts`` (default 4)
-deterministic starting points and keeps the best converged one: a case's
-answer is the best of N *local* solves, not a certified global optimum, and
-a case recorded as failed ("no feasible posture found …") means that no start
-found a feasible posture, not that none exists.
+Each case is solved with the global search (:mod:`fatigue_posture.optimize.search`:
+a grid over the held postures, then the polish of the distinct candidates)
+plus the experiment's ``[solver] starts`` extra starts (default 0); then
+neighbouring cases seed each other (:mod:`fatigue_posture.studies.seeding`),
+so a map has no holes from local optima. A case recorded as failed ("no
+feasible posture found …") means that no grid posture, seed or start led to
+a feasible posture.
 
 Results-table columns include ``failing_joint`` and ``co_failing_joints``:
 the optimum usually makes several joints fail together (a max–min optimum),
@@ -74,16 +77,20 @@ import math
 import os
 import socket
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
+
+import numpy as np
 
 from ..errors import InfrastructureError, InputError, NoAnswerError
 from ..limits import MAX_CASES
 from ..optimize.solve import solve
 from .engine import MAX_WORKERS, SweepOutcome, TablePlan, run_cases
 from .schema import SWEEPABLE, Bool, Choice, Num, Str, check_table, fail, flatten, get_path, leaf_spec, type_name
-from .spec import Experiment, case_id, experiment_fingerprint, parameters_for, session_for_spec, task_from_spec
-from .table import FINGERPRINT_COLUMN
+from .spec import Experiment, case_id, experiment_fingerprint, parameters_for, session_for_spec, solver_options, task_from_spec
+from .seeding import SEED_ROUNDS, seeded_cases
+from .table import FINGERPRINT_COLUMN, write_parquet
 
 __all__ = [
     "normalize_sweep",
@@ -97,7 +104,7 @@ __all__ = [
     "MAX_CASES",
 ]
 
-_SWEEP_KEYS = ("mode", "axes", "cases", "workers", "save_results", "scheduler")
+_SWEEP_KEYS = ("mode", "axes", "cases", "workers", "save_results", "scheduler", "seed_neighbours")
 _RANGE_KEYS = ("start", "stop", "step", "num")
 # MAX_CASES (fatigue_posture.limits): most cases in one sweep; ~3 kB of memory and ~0.1 ms each while planned
 _STATUS_COLUMNS = (
@@ -198,6 +205,7 @@ def normalize_sweep(raw, exp: Experiment) -> dict:
         "cases": cases,
         "workers": workers,
         "save_results": Bool().check("sweep.save_results", raw.get("save_results", False)),
+        "seed_neighbours": Bool().check("sweep.seed_neighbours", raw.get("seed_neighbours", True)),
         "scheduler": scheduler,
     }
 
@@ -317,7 +325,8 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
         session = session_for_spec(spec)
         problem = session.endurance_problem(spec["solver"]["formulation"], tuple(spec["fatigue"]["joints"]))
         task = task_from_spec(spec, session.params)
-        res = solve(problem, session.model, session.statics, task, starts=spec["solver"]["starts"], seed=spec["solver"]["seed"])
+        seeds = [np.asarray(q, float) for q in case.get("seeds", ())]
+        res = solve(problem, session.model, session.statics, task, **solver_options(spec), seeds=seeds)
     except (InputError, NoAnswerError) as exc:  # the case itself has no answer: a result
         msg = str(exc).splitlines()[0] if str(exc) else ""
         kind = "invalid case" if isinstance(exc, InputError) else "no answer"
@@ -406,18 +415,33 @@ def run_sweep(
     out = Path(out_dir)
     cases = plan.cases
     save_dir = out / "sweep_cases" if exp.sweep["save_results"] else None
-    return run_cases(
-        cases,
-        plan.table,
-        plan.columns,
-        execute_case,
+    common = dict(
         initializer=init_worker,
         initargs=(cases[0]["spec"] if cases else None,),
         workers=workers if workers is not None else exp.sweep["workers"],
         scheduler=scheduler if scheduler is not None else exp.sweep["scheduler"],
-        progress=progress,
         save_dir=save_dir,
-        parquet=parquet,
         fingerprint=plan.fingerprint,
-        restart=restart,
     )
+    outcome = run_cases(cases, plan.table, plan.columns, execute_case, progress=progress, restart=restart, parquet=parquet,
+                        **common)
+    if not exp.sweep.get("seed_neighbours", True):
+        return outcome
+    wall, computed = outcome.wall_time_s, outcome.computed
+    for _ in range(SEED_ROUNDS):  # neighbouring cases seed each other (studies.seeding)
+        seeded = seeded_cases(cases, {r["case_id"]: r for r in outcome.rows})
+        if not seeded:
+            break
+        again = run_cases(seeded, plan.table, plan.columns, execute_case, progress=progress, rerun=True,
+                          label="neighbour seeding", parquet=False, **common)
+        order = {c["id"]: c["index"] for c in cases}
+        rows = {r["case_id"]: r for r in outcome.rows} | {r["case_id"]: r for r in again.rows}
+        rows = sorted(rows.values(), key=lambda r: order[r["case_id"]])
+        ok = sum(1 for r in rows if r["success"])
+        wall, computed = wall + again.wall_time_s, computed + again.computed
+        outcome = replace(outcome, rows=rows, succeeded=ok, failed=len(rows) - ok, wall_time_s=wall, computed=computed,
+                          reseeded=outcome.reseeded + again.computed)
+    if outcome.reseeded and parquet:
+        pq_path = write_parquet(plan.table, plan.table.with_suffix(".parquet"), ids=[c["id"] for c in cases])
+        outcome = replace(outcome, parquet=pq_path, files={**outcome.files, **({"parquet": pq_path} if pq_path else {})})
+    return outcome

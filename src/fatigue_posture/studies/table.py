@@ -265,7 +265,11 @@ def _parse_value(column: str, text: str):
 
 
 def read_table(path: str | Path) -> list[dict]:
-    """Rows of a results table with typed values (complete lines only; the first row per id)."""
+    """Rows of a results table with typed values (complete lines only; the last row per id, in first-seen order).
+
+    A later row of a case supersedes an earlier one (a sweep's neighbour
+    seeding appends the improved answer, :mod:`fatigue_posture.studies.seeding`).
+    """
     path = Path(path)
     text = path.read_text(encoding="utf-8")
     if text and not text.endswith("\n"):
@@ -275,13 +279,12 @@ def read_table(path: str | Path) -> list[dict]:
         header = next(reader)
     except StopIteration:
         return []
-    rows, seen = [], set()
+    rows: dict = {}
     for values in reader:
-        if len(values) != len(header) or values[0] in seen:
+        if len(values) != len(header):
             continue
-        seen.add(values[0])
-        rows.append({c: _parse_value(c, v) for c, v in zip(header, values)})
-    return rows
+        rows[values[0]] = {c: _parse_value(c, v) for c, v in zip(header, values)}
+    return list(rows.values())
 
 
 def write_parquet(csv_path: str | Path, parquet_path: str | Path, ids: Iterable[str] | None = None) -> Path | None:

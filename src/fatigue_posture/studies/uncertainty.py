@@ -6,12 +6,12 @@ nothing is rebuilt — and records the endurance and the failing joints. The
 result is the distribution of the endurance time (percentiles 5, 25, 50, 75,
 95 by default) and how often each joint is among the joints that fail.
 
-Each sample is solved from the experiment's ``[solver] starts`` deterministic
-starting points (default 4, as ``fatigue-posture solve``) and keeps the best
-converged one. With a single start some samples stop at a local optimum
-(with the defaults, 14 of 200 samples were up to 16 % low), which biases the
-lower percentiles; raise ``starts`` if the tails matter. Every sample is
-still the best of N local solves, not a certified global optimum.
+Each sample is solved as ``fatigue-posture solve`` does: the global search
+over the held postures, then the polish of its distinct candidates (plus the
+experiment's ``[solver] starts`` extra starts, default 0). A local
+multi-start alone stops at local optima on some samples (4 starts: 20 of 200
+samples more than 1 % low, the worst 17 %, which moved P25 by 2.6 % and the
+shoulder's co-failing share from 82.5 % to 92.5 %), which biases the tails.
 
 Defaults and their source
 -------------------------
@@ -305,6 +305,7 @@ def endurance_distribution(
     cfg: Mapping | None = None,
     starts: int | None = None,
     progress: Callable[[int, int, dict], None] | None = None,
+    search: str = "global",
 ) -> UncertaintyResult:
     """Monte Carlo in this process with one built NLP (``problem`` from ``build_problem``).
 
@@ -313,18 +314,19 @@ def endurance_distribution(
         task: the task; its F, R are the nominal values.
         samples, seed: Monte Carlo size and seed.
         cfg: distribution settings (keys of :data:`DEFAULTS`; default: DEFAULTS).
-        starts: solver starts per sample (default
-            :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS` = 4, as an
-            experiment's ``[solver] starts``); the best converged start is kept.
+        starts: extra solver starts per sample besides the global search
+            (default :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS` = 0,
+            as an experiment's ``[solver] starts``).
+        search: ``"global"`` (default) or ``"local"`` (then ``starts`` ≥ 1).
         progress: called after each sample with (done, total, row).
     """
     starts = DEFAULT_STARTS if starts is None else int(starts)
     cfg = {**DEFAULTS, **(cfg or {}), "samples": samples, "seed": seed}
     draws = sample_fatigue(task.fatigue, cfg)
-    nominal = solve(problem, model, statics, task, starts=starts)
+    nominal = solve(problem, model, statics, task, starts=starts, search=search)
     T, fj, co, ok, msg = [], [], [], [], []
     for i, fr in enumerate(draws):
-        r = solve(problem, model, statics, replace(task, fatigue=fr), starts=starts)
+        r = solve(problem, model, statics, replace(task, fatigue=fr), starts=starts, search=search)
         ok.append(r.success)
         msg.append(r.message)
         if r.success:
@@ -334,7 +336,7 @@ def endurance_distribution(
         if progress:
             progress(i + 1, len(draws), {"success": r.success})
     summary = summarize(T, fj, co, len(draws), cfg["percentiles"], nominal.resimulated_endurance_time_s if nominal.success else None)
-    summary.update(seed=seed, starts=starts, distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")})
+    summary.update(seed=seed, starts=starts, search=search, distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")})
     return UncertaintyResult(endurance_s=T, failing_joint=fj, co_failing=co, samples=draws, success=ok, messages=msg, summary=summary)
 
 
@@ -368,8 +370,8 @@ def run_uncertainty(
 
     Writes ``uncertainty.csv`` (+ ``.parquet``) with one row per sample and
     ``uncertainty_summary.json``. Every sample is solved with the
-    experiment's ``[solver] starts`` (default 4; recorded as ``starts`` in the
-    summary). Sample i has the case id of its inputs
+    experiment's ``[solver]`` search and starts (default: the global search,
+    no extra starts; recorded as ``search`` and ``starts`` in the summary). Sample i has the case id of its inputs
     salted with i, so repeated identical samples (``"fixed"``) are all run.
     ``nominal_endurance_s`` (the unperturbed case) is copied into the summary.
     ``restart``: start the table afresh (a table of another study is refused
@@ -404,6 +406,7 @@ def run_uncertainty(
     summary.update(
         seed=cfg["seed"],
         starts=exp.base["solver"]["starts"],
+        search=exp.base["solver"]["search"],
         distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")},
         table=str(outcome.table),
         computed=outcome.computed,

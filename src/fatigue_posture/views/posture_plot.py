@@ -1,7 +1,9 @@
 """The sagittal stick figure of a result (the paper's Fig. 3), drawn from its :class:`~.scene.Scene`.
 
-The segments between the named points, the head and the box of the URDF's
-visuals (the box attached to the forearm exactly as the 3D viewer shows it),
+The segments between the named points, the head, the box (the level box of
+the task's size the clearance constraint keeps out of the body; results
+without a box size: the URDF's visual, turning with the forearm), the other
+local optima of the global search as dashed stick figures,
 the ground line, the foot support segment [heel, toe], the ground reaction
 arrow pointing up to the ZMP, the ZMP, the combined centre of mass with its
 plumb line and the wrist target; the fatigue joints circled in red and
@@ -18,7 +20,10 @@ from ..results import SolveResult
 from .figure import RED, check_figure_path, check_plottable, fmt_seconds, new_figure, result_line, save_figure, status_title
 from .scene import scene_of
 
-__all__ = ["posture_figure", "plot_posture"]
+__all__ = ["posture_figure", "plot_posture", "ALT_COLORS"]
+
+#: colours of the alternatives' dashed stick figures
+ALT_COLORS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
 
 
 def _spread(values: list[float], gap: float) -> list[float]:
@@ -49,6 +54,18 @@ def posture_figure(result: SolveResult, *, allow_failure: bool = False):
     # just under the ground line, so the foot segments do not hide it
     ax.plot(sc.support, [-0.014, -0.014], color="#1f5fd0", lw=7, solid_capstyle="butt", zorder=2,
             label=f"foot support [heel, toe] = [{sc.support[0]:.2f}, {sc.support[1]:.2f}] m")
+
+    # the other local optima of the global search, thin and dashed behind the answer
+    for k, alt in enumerate(getattr(result, "alternatives", None) or []):
+        frames = alt.get("frames") if isinstance(alt, dict) else None
+        if not isinstance(frames, dict):
+            continue
+        ap = {n: (float(p["z"]), float(p["y"])) for n, p in frames.items() if isinstance(p, dict)}
+        for n_seg, (a, b) in enumerate(sc.segments):
+            if a in ap and b in ap:
+                ax.plot([ap[a][0], ap[b][0]], [ap[a][1], ap[b][1]], color=ALT_COLORS[k % len(ALT_COLORS)], lw=2, ls="--",
+                        alpha=0.8, zorder=2, label=(f"alternative {k + 1}: {fmt_seconds(alt.get('endurance_time_s', float('nan')))}"
+                                                    f" ({'/'.join(alt.get('failing_joints', []))})") if n_seg == 0 else None)
 
     # body
     ax.add_patch(Circle(sc.head_center, sc.head_radius, fc=skin, ec=bone, lw=2, zorder=3))

@@ -195,12 +195,18 @@ def scene_of(result: SolveResult) -> Scene:
     pelvis, shoulder = pts["pelvis"], pts["shoulder"]
     head_c = pelvis + head_off * _unit(shoulder - pelvis)
     wrist, elbow = pts["wrist"], pts["elbow"]
-    ey = -_unit(wrist - elbow)  # the wrist link's y axis points back up the forearm
-    ez = np.array([ey[1], -ey[0]])  # its z axis (forward at zero rotation)
-    hz, hy = 0.5 * box_d, 0.5 * box_h
-    box = np.array([wrist + sz * hz * ez + sy * hy * ey for sz, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     task = result.inputs.get("task", {}) if isinstance(result.inputs, dict) else {}
     task = task if isinstance(task, dict) else {}
+    size = task.get("box_size_m")
+    if isinstance(size, (list, tuple)) and len(size) == 2 and all(isinstance(v, (int, float)) for v in size):
+        # the box the clearance constraint keeps out of the body: level, the task's size, centred at the wrist
+        ey, ez = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+        box_d, box_h = float(size[0]), float(size[1])
+    else:  # an older result: the URDF's visual, turning with the forearm
+        ey = -_unit(wrist - elbow)  # the wrist link's y axis points back up the forearm
+        ez = np.array([ey[1], -ey[0]])  # its z axis (forward at zero rotation)
+    hz, hy = 0.5 * box_d, 0.5 * box_h
+    box = np.array([wrist + sz * hz * ez + sy * hy * ey for sz, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     support = task.get("support") or [pts["heel"][0], pts["toe"][0]]
     target = None
     if isinstance(task.get("wrist_z"), (int, float)) and isinstance(task.get("wrist_y"), (int, float)):

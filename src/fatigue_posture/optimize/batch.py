@@ -1,0 +1,156 @@
+"""Batched evaluation for the global search: held postures scored by the thousand.
+
+* :func:`batched` — chunked CasADi ``map`` of a slim statics function
+  (torques, ZMP, vertical ground force) and of the body–box clearance, built
+  once per :class:`~fatigue_posture.body.statics.Statics`; with
+  :func:`family_of`, the model's posture family (measured on first use);
+* :func:`endurance_tables` — per joint, the exact endurance at table nodes of
+  the target load (the exact simulator), interpolated for ranking
+  (:func:`endurance_of`) and inverted for max-load (:func:`required_load`).
+
+The tables only rank postures: every answer is polished by IPOPT and
+re-simulated exactly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..body.family import PostureFamily
+from ..interrupts import signals_kept
+from ..task import Task, resimulate
+
+__all__ = ["batched", "family_of", "endurance_tables", "endurance_of", "required_load", "CHUNK", "CLEAR_CHUNK"]
+
+#: postures per batched call
+CHUNK = 512
+#: postures per batched clearance call when few are asked for (the lazy clearance's first call)
+CLEAR_CHUNK = 64
+_TABLE_NODES = 64
+
+
+def endurance_tables(task: Task, joints) -> dict:
+    """Per joint: the endurance limit TL_c and the exact endurance at table nodes above and below it (cached).
+
+    Above TL_c, log T is interpolated in log(TL − TL_c) (112 nodes from
+    TL_c + 1e-7 to 1 − 1e-7, dense at both ends; on the paper's parameters the
+    worst error is 0.5 % for TL ≤ 0.9, 8 % near TL = 1); below it 1/T is interpolated (0 where held forever;
+    the 3CC model can fail below TL_c for some parameter sets).
+    """
+    key = (task.fatigue_model, tuple((j, tuple(sorted(task.fatigue[j].items()))) for j in joints), task.L_D, task.L_R,
+           tuple(task.initial_state))
+    return _tables(key, task)
+
+
+_TABLE_CACHE: dict = {}
+
+
+def _tables(key, task: Task) -> dict:
+    hit = _TABLE_CACHE.get(key)
+    if hit is not None:
+        return hit
+    out = {}
+    for j, _ in key[1]:
+        limit = float(task.model.endurance_limit(task.joint_params(j)))
+        # above the endurance limit log T is smooth in log(TL − limit); below it 1/T (0: held forever)
+        span = max(1.0 - limit, 1e-6)
+        above = np.unique(np.concatenate([
+            limit + np.geomspace(1e-7, 0.05 * span, _TABLE_NODES // 2),  # T grows like −log(TL − TL_c) near the limit
+            np.linspace(limit + 0.05 * span, 1.0 - 0.02 * span, _TABLE_NODES),
+            1.0 - np.geomspace(1e-7, 0.02 * span, _TABLE_NODES // 4),  # T falls to 0 at TL = 1
+        ]))
+        above = above[(above > limit) & (above <= 1.0)]
+        below = np.geomspace(1e-4, limit, 16)[:-1] if limit > 1e-4 else np.zeros(0)
+        T_above = np.array([resimulate(task, j, float(tl)).endurance_time_s for tl in above])
+        r_below = np.array([1.0 / max(resimulate(task, j, float(tl)).endurance_time_s, 1e-9) for tl in below])
+        out[j] = {"limit": limit, "above": above, "log_T": np.log(np.maximum(T_above, 1e-12)), "finite": np.isfinite(T_above),
+                  "below": below, "rate": r_below}
+    if len(_TABLE_CACHE) > 64:
+        _TABLE_CACHE.clear()
+    _TABLE_CACHE[key] = out
+    return out
+
+
+def endurance_of(tables: dict, joints, TL: np.ndarray) -> np.ndarray:
+    """Endurance (s) per joint (rows) from target loads ``TL`` (joints × N) by the tables (a ranking value)."""
+    T = np.empty_like(TL)
+    for i, j in enumerate(joints):
+        t = tables[j]
+        x = np.log(np.maximum(TL[i] - t["limit"], 1e-300))
+        lt = np.interp(x, np.log(t["above"] - t["limit"]), np.where(t["finite"], t["log_T"], 50.0))
+        up = np.where(lt >= 50.0, np.inf, np.exp(lt))
+        if t["below"].size:
+            r = np.interp(TL[i], t["below"], t["rate"], left=t["rate"][0], right=t["rate"][-1])
+            with np.errstate(divide="ignore"):
+                down = np.where(r > 0, 1.0 / np.maximum(r, 1e-300), np.inf)
+        else:
+            down = np.full(TL.shape[1], np.inf)
+        T[i] = np.where(TL[i] > t["limit"], up, down)
+    return T
+
+
+def required_load(tables: dict, joint: str, T_req: float) -> float:
+    """The largest constant target load of ``joint`` held for ``T_req`` s (by the table; a ranking value)."""
+    t = tables[joint]
+    lt, ok = t["log_T"], t["finite"]
+    if not ok.any() or math.log(T_req) > lt[ok][0]:
+        return t["limit"]
+    if math.log(T_req) <= lt[ok][-1]:
+        return float(t["above"][ok][-1])
+    x = np.log(t["above"][ok] - t["limit"])
+    return float(t["limit"] + math.exp(np.interp(math.log(T_req), lt[ok][::-1], x[::-1])))
+
+
+class _Batched:
+    """Chunked ``map`` of a slim statics function (torques, ZMP, vertical ground force) and of the clearance."""
+
+    def __init__(self, statics):
+        q, m = ca.SX.sym("q", statics.model.nq), ca.SX.sym("m")
+        tau, grf, zmp, _, _ = statics.statics(q, m)
+        self.tz = ca.Function("torques_zmp", [q, m], [tau, zmp, grf[1]], ["q", "m"], ["tau", "zmp_z", "fy"]).map(CHUNK)
+        self.clearance = {n: statics.clearance.map(n) for n in (CLEAR_CHUNK, CHUNK)}
+
+    @staticmethod
+    def _run(f, Q, chunk, *args):
+        n = Q.shape[1]
+        parts = []
+        for s in range(0, n, chunk):
+            block = Q[:, s : s + chunk]
+            pad = chunk - block.shape[1]
+            if pad:
+                block = np.hstack([block, np.repeat(block[:, -1:], pad, axis=1)])
+            with signals_kept():  # CasADi would swallow a Ctrl-C raised inside the call
+                res = f(block, *args)
+            res = res if isinstance(res, tuple) else (res,)
+            parts.append([r.full()[:, : chunk - pad] for r in res])
+        return [np.hstack(p) for p in zip(*parts)]
+
+    def torques_zmp(self, Q, m):
+        """Torques (nq × N, N·m), ZMP z (N, m) and vertical ground force (N, N) of postures ``Q`` (nq × N)."""
+        tau, zmp, fy = self._run(self.tz, Q, CHUNK, m)
+        return tau, zmp[0], fy[0]
+
+    def clear(self, Q, center, size):
+        """Smallest signed clearance (m) of each posture's body from the box."""
+        chunk = CLEAR_CHUNK if Q.shape[1] <= CLEAR_CHUNK else CHUNK
+        return np.min(self._run(self.clearance[chunk], Q, chunk, center, size)[0], axis=0)
+
+
+_BATCHED: dict = {}
+
+
+def batched(statics) -> _Batched:
+    """The chunked batched functions of ``statics`` (built on first use)."""
+    b = _BATCHED.get(id(statics))
+    if b is None or b[0] is not statics:
+        b = _BATCHED[id(statics)] = (statics, _Batched(statics), PostureFamily.of(statics.model, statics))
+    return b[1]
+
+
+def family_of(statics) -> PostureFamily | None:
+    """The posture family of the statics' model (None: no family; measured on first use)."""
+    batched(statics)
+    return _BATCHED[id(statics)][2]

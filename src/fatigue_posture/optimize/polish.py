@@ -1,0 +1,284 @@
+"""The converged formulation solved globally: held-forever check, grid candidates, local polish, alternatives.
+
+:func:`global_solve` runs, for one task:
+
+1. the global grid of :mod:`.search` (the paper's model: the three-angle
+   posture family; other models: sampled postures on the constraint manifold);
+2. the held-forever NLP, from the grid's posture with the smallest load
+   ratio — skipped only when the grid proves it unnecessary
+   (:func:`~.search.forever_check_needed`);
+3. the polish of each distinct grid candidate with IPOPT: first inside a
+   trust region of 1.5 grid steps around its grid point (a free polish can
+   jump to a worse basin), moved to its answer while a trust-region bound
+   binds (up to 4 times; two distinct optima can lie within one trust
+   region of each other, 0.04 % apart, so a walk is not cut short when it
+   nears an optimum found before), then free from there if one still binds
+   (the best of these runs is kept); each on the *lean* NLP (the same problem without the 112
+   clearance rows, about 2.5× faster), re-polished with the clearance rows
+   when the answer enters the box;
+4. the extra multi-start runs and seeds asked for;
+5. the best converged answer, re-checked exactly (:func:`.answer.make_result`),
+   with the other distinct optima as ``alternatives`` and the coverage as
+   ``search``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import Sequence
+
+import numpy as np
+
+from ..body.model import GLOBAL_JOINTS
+from ..body.statics import feet_on_ground_posture
+from ..interrupts import signals_kept
+from ..results import RESIM_REL_TOL, SolveResult
+from ..task import Task, recheck_posture
+from .answer import best_run, make_result
+from .endurance import EnduranceProblem, build_forever_problem, build_problem
+from .nlp import BUILD_LOCK, FEASIBILITY_TOL
+from .batch import family_of
+from .search import DEFAULT_GRID_POINTS, forever_check_needed, grid_best_endurance, grid_candidates, search_grid
+from .starts import initial_guess
+
+__all__ = ["global_solve", "companion", "posture_label", "Polisher", "DEFAULT_CANDIDATES", "TRUST_RADIUS_STEPS"]
+
+#: distinct grid candidates polished at default settings
+DEFAULT_CANDIDATES = 3
+#: trust-region half width of a grid candidate's first polish, in grid steps
+TRUST_RADIUS_STEPS = 1.5
+#: times a trust region is moved to its answer while one of its bounds binds, before a free polish
+TRUST_MOVES = 4
+
+
+def companion(problem: EnduranceProblem, model, statics, key: str):
+    """A companion NLP of ``problem`` (built on first use): ``"lean"``, ``"forever_lean"``, ``"forever"``, ``"converged"``."""
+    nlp = problem.companions.get(key)
+    if nlp is None:
+        with BUILD_LOCK, signals_kept():
+            if key in ("lean", "converged"):
+                nlp = build_problem(model, statics, "converged", fatigue_joints=problem.fatigue_joints,
+                                    fatigue_model=problem.fatigue_model, clearance=key == "converged")
+            else:
+                nlp = build_forever_problem(model, statics, problem.fatigue_joints, problem.fatigue_model,
+                                            clearance=key == "forever")
+        problem.companions[key] = nlp
+    return nlp
+
+
+class Polisher:
+    """Local polish of one task's candidates (module docstring, step 3), for any NLP over (q, one more variable).
+
+    Args:
+        full: the NLP with the clearance rows (its constraints judge every run).
+        lean: the same NLP without them.
+        model: the human model.
+        p: the NLP parameters of the task; full_bounds, lean_bounds: their ``bounds`` tuples.
+        radius_rad: trust-region half width (0: free polish only).
+        pack: ``pack(q, guess) → x0``; value: ``value(nlp, x) → `` the maximized quantity (T or mass).
+        key: its name in the run summaries (``"T"``, ``"mass_kg"``).
+    """
+
+    def __init__(self, full, lean, model, p, full_bounds, lean_bounds, radius_rad: float, pack, value, key: str = "T"):
+        self.full, self.lean, self.model, self.p = full, lean, model, p
+        self.full_bounds, self.lean_bounds = full_bounds, lean_bounds
+        self.radius, self.pack, self.value, self.key = radius_rad, pack, value, key
+        self.runs: list = []
+
+    def _record(self, label, run, nlp):
+        """(summary, x, violations, run judged on the full NLP); a lean run's success ignores the clearance rows."""
+        x = run.x
+        g = np.asarray(self.full.g_function(x, self.p)).ravel()
+        viol = self.full.violations(g, *self.full_bounds[2:])
+        worst = max(v[0] for v in viol.values())
+        judged = max(v[0] for k, v in viol.items() if k != "clearance" or nlp is self.full)
+        summary = {"start": label, "status": run.status, "success": run.ipopt_success and judged <= FEASIBILITY_TOL,
+                   "iterations": run.iterations, "wall_time_s": run.wall_time_s, self.key: self.value(nlp, x),
+                   "max_violation": worst}
+        self.runs.append(summary)
+        return summary, x, viol, replace(run, g=g, max_violation=worst, violations=viol)
+
+    def polish(self, label, q, guess: float, trust: bool = True):
+        """Polish from posture ``q``; returns the best record of its runs."""
+        lbx, ubx, _, _ = self.lean_bounds
+        qs = self.lean.x.slice("q")
+        x0 = self.pack(q, guess)
+        out = []
+        if trust and self.radius > 0:
+            r = np.full(self.model.nq, self.radius)
+            for name in GLOBAL_JOINTS[:2]:  # translations: the pelvis moves about a leg length per radian
+                r[self.model.index(name)] = 2.0 * self.radius
+            center = q
+            for move in range(TRUST_MOVES):  # a trust region moved to its own answer while one of its bounds binds
+                tl, tu = lbx.copy(), ubx.copy()
+                tl[qs], tu[qs] = np.maximum(lbx[qs], center - r), np.minimum(ubx[qs], center + r)
+                rec = self._run(f"{label} (trust region{f' {move + 1}' if move else ''})", x0, tl, tu)
+                out.append(rec)
+                if not rec[0]["success"]:
+                    break
+                qx = rec[1][qs]
+                active = np.any(((qx - tl[qs] < 1e-7) & (tl[qs] > lbx[qs])) | ((tu[qs] - qx < 1e-7) & (tu[qs] < ubx[qs])))
+                if not active:
+                    return rec
+                center, x0 = qx, rec[1]
+        out.append(self._run(label, x0, lbx, ubx))
+        good = [o for o in out if o[0]["success"]]
+        return max(good, key=lambda o: o[0][self.key]) if good else min(out, key=lambda o: o[0]["max_violation"])
+
+    def _run(self, label, x0, lbx, ubx):
+        """The lean NLP from ``x0`` within ``lbx``, ``ubx``; again with the clearance rows when its answer enters the box."""
+        rec = self._record(label, self.lean.run(x0, self.p, lbx, ubx, *self.lean_bounds[2:]), self.lean)
+        if rec[2].get("clearance", (0.0, 0))[0] <= FEASIBILITY_TOL or not rec[0]["success"]:
+            return rec
+        return self._record(f"{label} with clearance", self.full.run(x0, self.p, lbx, ubx, *self.full_bounds[2:]), self.full)
+
+
+def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, starts: int = 0, seed: int = 0, progress=None,
+                 search: str = "global", grid_points: int = DEFAULT_GRID_POINTS, candidates: int = DEFAULT_CANDIDATES,
+                 seeds: Sequence[np.ndarray] = ()) -> SolveResult:
+    """The converged formulation solved as in the module docstring (arguments as :func:`.solve.solve`)."""
+    t0 = time.perf_counter()
+    lbx, ubx, _, _ = problem.bounds_for(model, task)
+    lo, hi = lbx[problem.x.slice("q")], ubx[problem.x.slice("q")]
+    grid = search_grid(model, statics, task, problem.fatigue_joints, lo, hi, grid_points, seed=seed) if search == "global" else None
+    t_grid = time.perf_counter() - t0
+    step = grid.steps_rad and min((s for s in grid.steps_rad if s > 0), default=0.0) if grid is not None else 0.0
+    check_forever = grid is None or forever_check_needed(grid)
+    result = None
+    if check_forever:
+        result = _held_forever(problem, model, statics, task, grid.extras.get("forever_q") if grid is not None else None, lo, hi)
+    polished = []
+    if result is None:
+        lean = companion(problem, model, statics, "lean")
+        pol = Polisher(problem, lean, model, problem.parameters(task), problem.bounds_for(model, task),
+                       lean.bounds_for(model, task), TRUST_RADIUS_STEPS * (step or 0.0),
+                       lambda q, T: problem.x.pack({"q": q, "log_T": math.log(min(max(T, 0.02), 5e4))}),
+                       lambda nlp, x: nlp.q_and_T(x)[1])
+        cands = grid_candidates(grid, candidates) if grid is not None else []
+        jobs = [(f"grid {k + 1}", c.q, c.score, True) for k, c in enumerate(cands)]
+        jobs += [(f"seed {k + 1}", np.asarray(q, float), 30.0, False) for k, q in enumerate(seeds)]
+        for k in range(starts):
+            q, T = problem.q_and_T(initial_guess(problem, model, task, k, seed, statics))
+            jobs.append((k, q, T, False))
+        if not jobs:  # no grid posture reaches the target: the paper's start, whose failure is diagnosed
+            q, T = problem.q_and_T(initial_guess(problem, model, task, 0, seed, statics))
+            jobs.append((0, q, T, False))
+        for n, (label, q, T, trust) in enumerate(jobs):
+            polished.append(pol.polish(label, q, T if 0 < T < 1e8 else 30.0, trust=trust and T > 0))
+            if progress:
+                progress(n, len(jobs), polished[-1][0])
+        summary, (_, x, viol, _) = best_run([(r[0], r) for r in polished])
+        x = _canonical(problem, model, statics, x, lo, hi)
+        result = make_result(problem, model, statics, task, summary, x, viol, pol.runs)
+        if result.success:
+            result.alternatives = _alternatives(problem, model, statics, task, result, polished)
+    result.inputs["starts"] = starts
+    result.inputs["search"] = {"method": search, "grid_points": grid_points, "candidates": candidates, "seeds": len(seeds)}
+    if grid is not None:
+        result.search = {
+            "method": grid.method,
+            "postures_evaluated": int(grid.evaluated),
+            "clearance_evaluated": int(grid.clearance_evaluated),
+            "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
+            "grid_shape": list(grid.shape),
+            "candidates_polished": len(polished),
+            "grid_best_endurance_s": grid_best_endurance(grid, model, statics, task, problem.fatigue_joints),
+            "held_forever_check": "run" if check_forever else "skipped: no grid posture within its change to a grid neighbour of holding forever",
+            "grid_time_s": t_grid,
+            "total_time_s": time.perf_counter() - t0,
+        }
+    return result
+
+
+def _canonical(problem, model, statics, x, lo, hi):
+    """``x`` with its posture's q3/q4/q7 redundancy resolved as the posture family does (same statics)."""
+    family = family_of(statics)
+    if family is None:
+        return x
+    v = problem.x.unpack(x)
+    v["q"] = family.canonical(v["q"], lo, hi)
+    return problem.x.pack(v)
+
+
+def _alternatives(problem, model, statics, task, best: SolveResult, polished) -> list[dict]:
+    """The other distinct converged optima, best first (re-checked exactly)."""
+    family = family_of(statics)
+    seen = [np.array([best.q[n] for n in model.joint_names])]
+    out = []
+    for summary, x, _, _ in sorted(polished, key=lambda r: -r[0]["T"]):
+        if not summary["success"]:
+            continue
+        q, T = problem.q_and_T(_canonical(problem, model, statics, x, *_q_bounds(problem, model, task)))
+        if any(_same_posture(family, q, s) for s in seen):
+            continue
+        check = recheck_posture(model, statics, task, q, joints=problem.fatigue_joints, T=T)
+        if not check.clears_box or not math.isfinite(check.endurance_s) or abs(T - check.endurance_s) > RESIM_REL_TOL * check.endurance_s:
+            continue
+        seen.append(q)
+        out.append({
+            "endurance_time_s": check.endurance_s,
+            "failing_joints": list(check.co_failing_joints),
+            "label": posture_label(family, q, check.co_failing_joints),
+            "q": check.statics.q,
+            "segment_angles_rad": check.statics.segment_angles_rad,
+            "frames": check.statics.frames,
+        })
+    return out
+
+
+def _q_bounds(problem, model, task):
+    lbx, ubx, _, _ = problem.bounds_for(model, task)
+    return lbx[problem.x.slice("q")], ubx[problem.x.slice("q")]
+
+
+def _same_posture(family, a, b) -> bool:
+    if family is not None:
+        return float(np.max(np.abs(family.coordinates(a) - family.coordinates(b)))) < 2e-3
+    return float(np.max(np.abs(a - b))) < 2e-3
+
+
+def posture_label(family, q, failing) -> str:
+    """A short description of a posture: trunk, knee and ankle angles (deg) and the limiting joints."""
+    limited = f"{'/'.join(failing)} limited" if failing else "held forever"
+    if family is None:
+        return limited
+    knee, ankle, trunk = np.degrees(family.coordinates(q))
+    lean = "upright" if abs(trunk) < 10 else (f"trunk {trunk:.0f}° forward" if trunk > 0 else f"trunk {-trunk:.0f}° back")
+    return f"{lean}, knee {knee:.0f}°, ankle {ankle:.0f}°: {limited}"
+
+
+def _held_forever(problem, model, statics, task, q0, q_lo, q_hi) -> SolveResult | None:
+    """Can the task be held forever? (module docstring, step 2)
+
+    Solves the held-forever NLP (lean, then with the clearance rows if its
+    answer enters the box) from ``q0`` (default: standing). When some posture
+    keeps every target load below its infinite-endurance limit and the exact
+    simulator confirms every joint holds forever, that posture is the answer
+    (``endurance_time_s = inf``); otherwise None and T is maximized.
+    """
+    p = problem.parameters(task)
+    _, _, lbg, ubg = problem.bounds_for(model, task)
+    q0 = np.clip(feet_on_ground_posture(model, {}) if q0 is None else q0, q_lo, q_hi)
+    for key in ("forever_lean", "forever"):
+        fp = companion(problem, model, statics, key)
+        flbg, fubg = fp.constraint_bounds(task)
+        flbx, fubx = fp.lbx.copy(), fp.ubx.copy()
+        qs = fp.x.slice("q")
+        flbx[qs], fubx[qs] = q_lo, q_hi
+        run = fp.run(fp.x.pack({"q": q0, "delta": 0.0}), p, flbx, fubx, flbg, fubg)
+        delta = fp.x.unpack(run.x)["delta"][0]
+        if not run.ipopt_success or delta <= 1e-6 or run.max_violation > FEASIBILITY_TOL:
+            return None
+        q = fp.x.unpack(run.x)["q"]
+        x_main = problem.x.pack({"q": q, "log_T": math.log(problem.T_bounds[1])})
+        viol = problem.violations(np.asarray(problem.g_function(x_main, p)).ravel(), lbg, ubg)
+        if viol.get("clearance", (0.0, 0))[0] > FEASIBILITY_TOL:
+            q0 = q
+            continue
+        summary = {"start": "forever", "status": run.status, "success": True, "iterations": run.iterations,
+                   "wall_time_s": run.wall_time_s, "T": math.inf, "max_violation": max(v[0] for v in viol.values())}
+        result = make_result(problem, model, statics, task, summary, x_main, viol, [summary])
+        return result if math.isinf(result.endurance_time_s) else None
+    return None

@@ -1,0 +1,411 @@
+"""Global search over the held postures before any local polish: the candidates and how the search covered them.
+
+For the paper's model the held postures are a three-angle family
+(:mod:`fatigue_posture.body.family`: knee, ankle, trunk flexion; the arm by
+closed-form inverse kinematics). :func:`family_grid` lays a uniform grid over
+the family's box inside the task's posture bounds (about
+:data:`DEFAULT_GRID_POINTS` points, the same step in degrees on each axis),
+and :func:`evaluate_grid` scores every posture with batched statics (one
+CasADi ``map`` call): torque limits (Eq. 27), ZMP in the support (Eq. 29),
+joint bounds, and the endurance ``min_i T_i(TL_i)`` from per-joint tables of
+the exact simulator (:func:`endurance_tables`; interpolated in 1/T, exact at
+the table's nodes). The body–box clearance, the costliest check, is
+evaluated lazily, best postures first, until the best clear posture and every
+clear posture within :data:`ALTERNATIVE_RATIO` of it are known.
+
+:func:`grid_candidates` keeps the local maxima of the score on the grid
+(26-neighbourhood, each elbow branch separately), best first, dropping any
+within two grid steps of a better one: the distinct candidates the solver
+polishes. For the max-load problem the score of a posture is its largest
+box mass (:func:`max_mass_scores`: the torques and the ZMP are affine in the
+mass, so the feasible masses of a posture are an interval, in closed form).
+
+A model without a family falls back to :func:`sampled_candidates`: random
+postures projected onto the equality constraints (feet, wrist) by damped
+Gauss–Newton, scored the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.ndimage import maximum_filter
+
+from ..body.family import FAMILY_COORDINATES, PostureFamily
+from ..limits import DEFAULT_SEARCH_POINTS, MAX_MASS_KG
+from ..task import Task
+from .batch import CHUNK, CLEAR_CHUNK, batched, endurance_of, endurance_tables, family_of, required_load
+
+__all__ = [
+    "DEFAULT_GRID_POINTS",
+    "ALTERNATIVE_RATIO",
+    "Candidate",
+    "SearchGrid",
+    "family_grid",
+    "evaluate_grid",
+    "grid_candidates",
+    "max_mass_scores",
+    "sampled_candidates",
+    "search_grid",
+    "forever_check_needed",
+    "grid_best_endurance",
+    "FOREVER_SCORE",
+]
+
+#: grid points over the posture family at default settings
+DEFAULT_GRID_POINTS = DEFAULT_SEARCH_POINTS
+#: alternatives are searched among clear postures whose score is at least this fraction of the best
+ALTERNATIVE_RATIO = 0.8
+#: score of a held-forever posture: FOREVER_SCORE − max_i TL_i/TL_c,i (above any endurance)
+FOREVER_SCORE = 1e9
+
+
+@dataclass
+class Candidate:
+    """One distinct candidate of the global search.
+
+    Attributes:
+        q: configuration (project order), m and rad.
+        score: endurance (s, finite), or for a held-forever posture
+            ``FOREVER_SCORE − max_i TL_i/TL_c,i``; for max-load the mass (kg).
+        coordinates: family coordinates (knee, ankle, trunk), rad (empty when sampled).
+        failing: the joints limiting the score at the grid point, first first.
+    """
+
+    q: np.ndarray
+    score: float
+    coordinates: tuple = ()
+    failing: tuple = ()
+
+
+@dataclass
+class SearchGrid:
+    """An evaluated search: the postures, their scores and the coverage.
+
+    Attributes:
+        method: ``"family grid"`` or ``"sampled manifold"``.
+        Q: configurations, shape (branches, nq, points).
+        score: shape (branches, points); −inf where infeasible or not yet evaluated.
+        shape: grid shape (knee, ankle, trunk) or (points,).
+        steps_rad: grid step per family coordinate, rad.
+        evaluated: number of postures whose statics were evaluated.
+        clearance_evaluated: number whose body–box clearance was evaluated.
+        failing: per point, index of the limiting joint (−1: none).
+    """
+
+    method: str
+    Q: np.ndarray
+    score: np.ndarray
+    shape: tuple
+    steps_rad: tuple = ()
+    evaluated: int = 0
+    clearance_evaluated: int = 0
+    failing: np.ndarray | None = None
+    joints: tuple = ()
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def resolution_deg(self) -> float:
+        """Largest grid step, degrees (nan for a sampled search)."""
+        return max(math.degrees(s) for s in self.steps_rad) if self.steps_rad else math.nan
+
+    @property
+    def best_score(self) -> float:
+        return float(np.max(self.score)) if self.score.size else -math.inf
+
+
+# ------------------------------------------------------------------ the grid
+def family_grid(family: PostureFamily, lo: np.ndarray, hi: np.ndarray, points: int = DEFAULT_GRID_POINTS):
+    """A uniform grid over the family's coordinates inside ``lo``, ``hi``: (U of shape (3, N), shape, steps in rad).
+
+    The step h is the same on every axis (the largest with about ``points``
+    points); an axis of zero width gets one point.
+    """
+    ranges = family.ranges(lo, hi)
+    widths = np.array([ranges[c][1] - ranges[c][0] for c in FAMILY_COORDINATES])
+
+    def count(h):
+        return np.where(widths > 0, np.floor(widths / h + 1e-9) + 1, 1).astype(int)
+
+    lo_h, hi_h = 1e-4, max(float(widths.max()), 1e-3)
+    for _ in range(60):
+        mid = math.sqrt(lo_h * hi_h)
+        if np.prod(count(mid)) > points:
+            lo_h = mid
+        else:
+            hi_h = mid
+    n = np.maximum(count(hi_h), np.where(widths > 0, 2, 1))
+    axes = [np.linspace(ranges[c][0], ranges[c][1], k) for c, k in zip(FAMILY_COORDINATES, n)]
+    steps = tuple(float(w / (k - 1)) if k > 1 else 0.0 for w, k in zip(widths, n))
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.vstack([g.ravel() for g in mesh]), tuple(int(k) for k in n), steps
+
+
+def _strength(model, task: Task, joints, tau, zmp, tables):
+    """Feasibility (torque limits, ZMP), its violation and per-joint endurance (joints × N) of torques ``tau`` (nq × N)."""
+    lo_t, hi_t = model.torque_limits()
+    norm = (tau - lo_t[:, None]) / (hi_t - lo_t)[:, None]
+    heel, toe = task.support
+    violation = np.maximum(np.max(np.maximum(norm - 1, -norm), axis=0), np.maximum(heel - zmp, zmp - toe) / (toe - heel))
+    feasible = violation <= 0
+    TL = np.empty((len(joints), tau.shape[1]))
+    for i, j in enumerate(joints):
+        k = model.index(j)
+        TL[i] = np.where(tau[k] >= 0, tau[k] / hi_t[k], tau[k] / lo_t[k])
+    return feasible, TL, endurance_of(tables, joints, TL), violation
+
+
+def evaluate_grid(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray, joints, shape, steps, method="family grid") -> SearchGrid:
+    """Score postures ``Q`` (branches, nq, N) for the endurance problem (module docstring)."""
+    tables = endurance_tables(task, joints)
+    nb, nq, n = Q.shape
+    score = np.full((nb, n), -np.inf)
+    failing = np.full((nb, n), -1)
+    rho = np.full((nb, n), np.inf)  # max_i TL_i / TL_c,i where strength-feasible
+    viol = np.full((nb, n), np.inf)  # how far the torque limits and the ZMP are violated (0: feasible)
+    flat = np.nonzero(valid.ravel())[0]
+    Qv = Q.transpose(1, 0, 2).reshape(nq, nb * n)[:, flat]
+    evaluated = Qv.shape[1]
+    if evaluated:
+        b = batched(statics)
+        tau, zmp, _ = b.torques_zmp(Qv, task.box_mass)
+        feasible, TL, T, violation = _strength(model, task, joints, tau, zmp, tables)
+        viol.ravel()[flat] = violation
+        limits = np.array([tables[j]["limit"] for j in joints])[:, None]
+        Tmin = T.min(axis=0)
+        forever = np.isinf(Tmin)
+        ratio = np.max(TL / limits, axis=0)
+        s = np.where(forever, FOREVER_SCORE - ratio, Tmin)
+        s = np.where(feasible, s, -np.inf)
+        sc, fl = score.ravel(), failing.ravel()
+        sc[flat], fl[flat] = s, np.where(forever, -1, np.argmin(T, axis=0))
+        rho.ravel()[flat] = np.where(feasible, ratio, np.inf)
+    grid = SearchGrid(method, Q, score, shape, steps, evaluated, 0, failing, tuple(joints), {"rho": rho, "violation": viol})
+    _lazy_clearance(statics, task, grid)
+    return grid
+
+
+def _lazy_clearance(statics, task: Task, grid: SearchGrid, box_center=None) -> None:
+    """Mark postures overlapping the box as infeasible, best first, until the best clear one and its near rivals are known."""
+    nb, nq, n = grid.Q.shape
+    sc = grid.score.ravel()
+    order = np.argsort(-sc, kind="stable")
+    order = order[np.isfinite(sc[order])]
+    center = (task.wrist_z, task.wrist_y) if box_center is None else box_center
+    size = task.box_size_m
+    if not order.size or max(size) <= 0:
+        grid.clearance_evaluated = 0
+        return
+    b = batched(statics)
+    Qall = grid.Q.transpose(1, 0, 2).reshape(nq, nb * n)
+    done, best = 0, None
+    while done < order.size:
+        idx = order[done : done + (CLEAR_CHUNK if done < 4 * CLEAR_CHUNK else CHUNK)]
+        if best is not None and sc[idx[0]] < _threshold(best):
+            break
+        clear = b.clear(Qall[:, idx], center, size) >= 0.0
+        sc[idx[~clear]] = -np.inf
+        if best is None and clear.any():
+            best = float(sc[idx[np.argmax(clear)]])
+        done += idx.size
+    sc[order[done:]] = -np.inf  # not evaluated: below the alternatives' threshold
+    grid.score = sc.reshape(nb, n)
+    grid.clearance_evaluated = done
+
+
+def _threshold(best: float) -> float:
+    if best >= FOREVER_SCORE - 1.0:  # held forever: every held-forever posture
+        return FOREVER_SCORE - 1.0
+    return ALTERNATIVE_RATIO * best
+
+
+def search_grid(model, statics, task: Task, joints, lo, hi, points: int = DEFAULT_GRID_POINTS, *, seed: int = 0,
+                required_endurance_s: float | None = None) -> SearchGrid:
+    """The evaluated global search of ``task`` inside the posture bounds ``lo``, ``hi``.
+
+    The paper's model: the family grid of about ``points`` postures; other
+    models: ``min(points, 256)`` sampled postures. With ``required_endurance_s``
+    the postures are scored by their largest box mass (max-load), otherwise
+    by their endurance.
+    """
+    family = family_of(statics)
+    wrist = (task.wrist_z, task.wrist_y)
+    if family is not None:
+        U, shape, steps = family_grid(family, lo, hi, points)
+        Q, valid = family.postures(U, wrist, lo, hi)
+        method = "family grid"
+    else:
+        n = min(points, 256)
+        Q, valid = sampled_candidates(model, statics, task, lo, hi, n, seed=seed)
+        U, shape, steps, method = None, (n,), (), "sampled manifold"
+    if required_endurance_s is None:
+        grid = evaluate_grid(model, statics, task, Q, valid, joints, shape, steps, method)
+    else:
+        grid = max_mass_scores(model, statics, task, Q, valid, joints, required_endurance_s, shape, steps, method)
+    if U is not None:
+        grid.extras["U"] = U
+    rho = grid.extras.get("rho")
+    if rho is not None and np.isfinite(rho).any():
+        b, k = np.unravel_index(int(np.argmin(rho)), rho.shape)
+        grid.extras["forever_q"] = Q[b, :, k].copy()
+    return grid
+
+
+def forever_check_needed(grid: SearchGrid) -> bool:
+    """False only when no grid posture comes within its change to its grid neighbours of holding forever.
+
+    With ρ = max_i TL_i/TL_c,i (< 1: every joint below its endurance
+    limit), the check is skipped when ρ − Δ > 1 at every strength-feasible
+    grid point, Δ being the largest change of ρ to a neighbouring grid point
+    (a Lipschitz bound measured on the grid: no posture between grid points
+    reaches ρ ≤ 1 unless ρ curves sharply inside one grid cell). Sampled
+    searches always run the check.
+    """
+    rho = grid.extras.get("rho")
+    if grid.method != "family grid" or rho is None:
+        return True
+    R = rho.reshape((rho.shape[0], *grid.shape))
+    fin = np.isfinite(R)
+    if not fin.any():
+        return True
+    size = (1, 3, 3, 3)
+    hi = maximum_filter(np.where(fin, R, -np.inf), size=size, mode="nearest")
+    lo = -maximum_filter(np.where(fin, -R, -np.inf), size=size, mode="nearest")
+    with np.errstate(invalid="ignore"):
+        delta = np.maximum(hi - R, R - lo)
+        return bool(np.any((R - delta <= 1.0) & fin))
+
+
+def grid_best_endurance(grid: SearchGrid, model, statics, task: Task, joints) -> float | None:
+    """Exact endurance (s) of the grid's best posture (None when no grid posture is feasible)."""
+    if not np.isfinite(grid.score).any():
+        return None
+    from ..task import recheck_posture
+
+    b, k = np.unravel_index(int(np.argmax(grid.score)), grid.score.shape)
+    return float(recheck_posture(model, statics, task, grid.Q[b, :, k], joints=joints, clearance=False).endurance_s)
+
+
+def grid_candidates(grid: SearchGrid, max_candidates: int = 3, separation: int = 2) -> list[Candidate]:
+    """The distinct candidates of the grid, best first (module docstring).
+
+    First the local maxima of the score (26-neighbourhood, each elbow
+    branch separately), dropping any within ``separation`` grid steps of a
+    better one; then, while fewer than ``max_candidates``, the best grid
+    postures at least ``separation + 1`` steps from every kept one (an
+    optimum on a ridge of the max–min endurance is often no grid peak: one
+    case of the uncertainty study lost 0.9 % with peaks only).
+
+    When no grid posture is feasible, the distinct postures that violate the
+    torque limits and the ZMP support least (score 0): their polish either
+    finds the feasible postures between grid points or names what cannot be met.
+    """
+    nb = grid.score.shape[0]
+    S = grid.score.reshape((nb, *grid.shape))
+    least_violating = not np.isfinite(S).any() and "violation" in grid.extras
+    if least_violating:
+        S = -grid.extras["violation"].reshape((nb, *grid.shape))
+    finite = np.isfinite(S)
+    family = grid.method == "family grid"
+    peak = (S == maximum_filter(S, size=(1, 3, 3, 3), mode="constant", cval=-np.inf)) & finite if family else finite
+    kept: list = []
+
+    def near(i) -> bool:
+        return family and any(i[0] == j[0] and np.max(np.abs(i[1:] - j[1:])) <= separation for j in kept)
+
+    for mask in (peak, finite & ~peak):
+        idx = np.argwhere(mask)
+        for k in np.argsort(-S[tuple(idx.T)], kind="stable"):
+            if len(kept) >= max_candidates:
+                break
+            if not near(idx[k]):
+                kept.append(idx[k])
+    U = grid.extras.get("U")
+    out = []
+    for i in kept:
+        b, flat = int(i[0]), int(np.ravel_multi_index(tuple(i[1:]), grid.shape))
+        f = int(grid.failing[b, flat]) if grid.failing is not None else -1
+        out.append(Candidate(q=grid.Q[b, :, flat].copy(), score=0.0 if least_violating else float(S[tuple(i)]),
+                             coordinates=tuple(U[:, flat]) if U is not None else (),
+                             failing=(grid.joints[f],) if f >= 0 and grid.joints else ()))
+    return out
+
+
+# ------------------------------------------------------------------ max load
+def max_mass_scores(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray, joints, T_req: float, shape, steps,
+                    method="family grid") -> SearchGrid:
+    """Score postures by their largest box mass (kg) held for ``T_req`` s (torques and ZMP affine in the mass)."""
+    tables = endurance_tables(task, joints)
+    nb, nq, n = Q.shape
+    score = np.full((nb, n), -np.inf)
+    flat = np.nonzero(valid.ravel())[0]
+    Qv = Q.transpose(1, 0, 2).reshape(nq, nb * n)[:, flat]
+    if Qv.shape[1]:
+        b = batched(statics)
+        tau0, zmp0, fy0 = b.torques_zmp(Qv, 0.0)
+        tau1, zmp1, fy1 = b.torques_zmp(Qv, 1.0)
+        dtau = tau1 - tau0
+        lo_m, hi_m = np.zeros(Qv.shape[1]), np.full(Qv.shape[1], float(MAX_MASS_KG))
+
+        def within(a, d, lo_v, hi_v):  # lo_v <= a + m d <= hi_v
+            nonlocal lo_m, hi_m
+            with np.errstate(divide="ignore", invalid="ignore"):
+                e1, e2 = (lo_v - a) / d, (hi_v - a) / d
+            flat_ok = (a >= lo_v) & (a <= hi_v)
+            mn = np.where(d == 0, np.where(flat_ok, -np.inf, np.inf), np.minimum(e1, e2))
+            mx = np.where(d == 0, np.where(flat_ok, np.inf, -np.inf), np.maximum(e1, e2))
+            lo_m, hi_m = np.maximum(lo_m, mn), np.minimum(hi_m, mx)
+
+        lo_t, hi_t = model.torque_limits()
+        for k in range(model.nq):
+            within(tau0[k], dtau[k], lo_t[k], hi_t[k])
+        for j in joints:
+            k = model.index(j)
+            tl = required_load(tables, j, T_req)
+            within(tau0[k], dtau[k], -tl * abs(lo_t[k]), tl * hi_t[k])
+        # ZMP·fy is affine in m (fy > 0: the total weight)
+        w0, w1 = zmp0 * fy0, zmp1 * fy1 - zmp0 * fy0
+        fy1 = fy1 - fy0
+        for bound, sign in ((task.support[0], 1.0), (task.support[1], -1.0)):
+            # sign·(w − bound·fy) ≥ 0
+            a, d = sign * (w0 - bound * fy0), sign * (w1 - bound * fy1)
+            within(a, d, 0.0, np.inf)
+        s = np.where(hi_m >= lo_m, hi_m, -np.inf)
+        score.ravel()[flat] = s
+    grid = SearchGrid(method, Q, score, shape, steps, Qv.shape[1], 0, None, tuple(joints))
+    _lazy_clearance(statics, task, grid)
+    return grid
+
+
+# ------------------------------------------------------------------ generic models
+def sampled_candidates(model, statics, task: Task, lo, hi, samples: int, seed: int = 0):
+    """Random postures projected onto the feet and wrist equalities (damped Gauss–Newton): (Q (1, nq, N), valid)."""
+    from ..body.statics import feet_on_ground_posture
+
+    col = {n: k for k, n in enumerate(statics.frame_names)}
+    q = ca.SX.sym("q", model.nq)
+    p = statics.frames(q)
+    foot = model.params.foot
+    r = ca.vertcat(p[0, col[model.contact_frame]] - foot.ankle_z, p[1, col[model.contact_frame]] - foot.ground_y,
+                   p[1, col["ball"]] - foot.ground_y, *([p[1, col["toe"]] - foot.ground_y] if "toe" in col else []),
+                   p[0, col[model.wrist_frame]] - task.wrist_z,
+                   p[1, col[model.wrist_frame]] - task.wrist_y)
+    fn = ca.Function("residual", [q], [r, ca.jacobian(r, q)])
+    rng = np.random.default_rng(seed)
+    Q = np.empty((model.nq, samples))
+    valid = np.zeros(samples, bool)
+    for s in range(samples):
+        x = feet_on_ground_posture(model, model.q_dict(rng.uniform(lo, hi)))
+        for _ in range(30):
+            res, J = (np.asarray(v) for v in fn(x))
+            res = res.ravel()
+            if np.max(np.abs(res)) < 1e-10:
+                break
+            step = np.linalg.lstsq(J, -res, rcond=None)[0]
+            x = np.clip(x + step, lo, hi)
+        Q[:, s] = x
+        valid[s] = np.max(np.abs(np.asarray(fn(x)[0]).ravel())) < 1e-8
+    return Q[None], valid[None]
