@@ -11,7 +11,7 @@ import fatigue_posture as fp
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/example")
 out.mkdir(parents=True, exist_ok=True)
 
-r = fp.solve()  # the paper's task: 25.5 kg box, wrist at (0.4, 1.05) m; converged formulation, 4 starts
+r = fp.solve()  # the paper's task: 25.5 kg box, wrist at (0.4, 1.05) m; converged formulation, global search
 print(r)  # one-line summary: endurance, re-simulated endurance, failing joints
 if not r.success:
     raise SystemExit(r.message)

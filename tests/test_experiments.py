@@ -253,10 +253,11 @@ def test_default_solver_is_the_global_search_without_extra_starts():
 
 
 @pytest.mark.parametrize("examples_with_solver", ["box_mass_sweep.toml", "reach_map.toml", "uncertainty.toml", "scaled_subject_with_hip.toml", "reference.toml"])
-def test_examples_use_four_starts(examples_with_solver):
+def test_examples_use_the_global_search(examples_with_solver):
     path = next(p for p in EXAMPLES if p.name == examples_with_solver)
-    assert load_experiment(path).base["solver"]["starts"] == 4
-    assert "best of 4" in path.read_text() or "best of these local solves" in path.read_text()
+    solver = load_experiment(path).base["solver"]
+    assert solver["search"] == "global" and solver["starts"] == 0
+    assert "global" in path.read_text() and "best of 4" not in path.read_text()
 
 
 def test_write_json_leaves_nothing_when_the_write_fails(tmp_path, monkeypatch):

@@ -77,6 +77,7 @@ def test_static_html_scene_content(page, result):
     root = f"/meshcat/{ROOT}"
     for name in ("ground", "support", "zmp", "com", "grf/shaft", "grf/head"):
         assert f"{root}/{name}" in paths
+    assert result.alternatives and f"{root}/alternatives/1" in paths  # the forward-lean optimum beside the body
     for joint in result.target_load:
         assert f"{root}/markers/{joint}" in paths
     visuals = {p.rsplit("/", 1)[1] for p in paths if "/body/visuals/" in p}

@@ -31,7 +31,6 @@ from .errors import InputError
 from .limits import DEFAULT_SEARCH_POINTS
 from .optimize.polish import DEFAULT_CANDIDATES
 from .optimize.session import session_for
-from .optimize.solve import DEFAULT_STARTS
 from .results import MaxLoadResult, SolveResult
 from .task import Task
 
@@ -66,7 +65,7 @@ def solve(
     *,
     task: Task | None = None,
     formulation: str = "converged",
-    starts: int = DEFAULT_STARTS,
+    starts: int | None = None,
     seed: int = 0,
     urdf: str | Path | None = None,
     grid_points: int | None = None,
@@ -85,7 +84,7 @@ def solve(
         task: a whole :class:`Task` instead (box_mass_kg and wrist then replace its fields).
         formulation: ``"converged"`` (exact, default) or ``"paper"`` (B-spline collocation).
         starts: extra deterministic starting points besides the global search
-            (default 0); with ``search="local"`` the only ones (≥ 1). seed: their seed.
+            (default 0); with ``search="local"`` the only ones (≥ 1, default 4). seed: their seed.
         urdf: the human model (default: the bundled paper model).
         grid_points, control_points: the paper formulation's discretization.
         progress: called after each polish with (k, polishes, summary).

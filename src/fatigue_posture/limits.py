@@ -21,7 +21,7 @@ This module imports nothing, so the command line can show the limits in
 
 from __future__ import annotations
 
-__all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS", "DEFAULT_SEARCH_POINTS"]
+__all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS", "DEFAULT_SEARCH_POINTS", "LOCAL_DEFAULT_STARTS"]
 
 MAX_STARTS = 10_000
 MAX_GRID_POINTS = 1000
@@ -32,3 +32,5 @@ MAX_SAMPLES = 100_000
 MAX_SEARCH_POINTS = 2_000_000
 #: postures of the global search grid at default settings (not a limit; here so --help needs no numerics)
 DEFAULT_SEARCH_POINTS = 4000
+#: starting points of a plain multi-start (``search="local"``) when none are given (the default before the global search)
+LOCAL_DEFAULT_STARTS = 4

@@ -180,10 +180,6 @@ def _print_tables(con: Console, result, paper) -> None:
                    else f"alternative {k}: {alt['label']}: {alt['endurance_time_s']:.3f} s")
 
 
-#: starting points of a multi-start without the global search (the default before the global search)
-LOCAL_DEFAULT_STARTS = 4
-
-
 def certificate_line(search: dict, what: str) -> str:
     """One line: how the global search covered the postures (empty for a plain multi-start)."""
     if not search:
@@ -230,7 +226,7 @@ def box_size_override(args) -> dict:
 def cmd_solve(args) -> int:
     from ..api import solve
     from ..optimize.session import session_for
-    from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_SEARCH_POINTS, MAX_STARTS
+    from ..limits import LOCAL_DEFAULT_STARTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_SEARCH_POINTS, MAX_STARTS
 
     con = Console(args)
     if args.starts is None:

@@ -244,6 +244,7 @@ def max_load(
             "clearance_evaluated": int(grid.clearance_evaluated),
             "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
             "grid_shape": list(grid.shape),
+            "grid_zoomed_from_deg": grid.extras.get("zoomed_from_deg"),  # the first grid's step when few postures were feasible
             "candidates_polished": len(recs),
             "grid_best_mass_kg": float(grid.score[b, k]) if np.isfinite(grid.score).any() else None,
             "grid_time_s": t_grid,

@@ -51,6 +51,8 @@ DEFAULT_CANDIDATES = 3
 TRUST_RADIUS_STEPS = 1.5
 #: times a trust region is moved to its answer while one of its bounds binds, before a free polish
 TRUST_MOVES = 4
+#: factor on the trust region's half width at each move
+TRUST_GROWTH = 1.0
 
 
 def companion(problem: EnduranceProblem, model, statics, key: str):
@@ -86,6 +88,7 @@ class Polisher:
         self.full_bounds, self.lean_bounds = full_bounds, lean_bounds
         self.radius, self.pack, self.value, self.key = radius_rad, pack, value, key
         self.runs: list = []
+        self.box_in_play = False  # a lean answer of this candidate entered the box: its later runs keep the clearance rows
 
     def _record(self, label, run, nlp):
         """(summary, x, violations, run judged on the full NLP); a lean run's success ignores the clearance rows."""
@@ -102,6 +105,7 @@ class Polisher:
 
     def polish(self, label, q, guess: float, trust: bool = True):
         """Polish from posture ``q``; returns the best record of its runs."""
+        self.box_in_play = False
         lbx, ubx, _, _ = self.lean_bounds
         qs = self.lean.x.slice("q")
         x0 = self.pack(q, guess)
@@ -123,15 +127,23 @@ class Polisher:
                 if not active:
                     return rec
                 center, x0 = qx, rec[1]
+                r = r * TRUST_GROWTH
         out.append(self._run(label, x0, lbx, ubx))
         good = [o for o in out if o[0]["success"]]
         return max(good, key=lambda o: o[0][self.key]) if good else min(out, key=lambda o: o[0]["max_violation"])
 
     def _run(self, label, x0, lbx, ubx):
-        """The lean NLP from ``x0`` within ``lbx``, ``ubx``; again with the clearance rows when its answer enters the box."""
-        rec = self._record(label, self.lean.run(x0, self.p, lbx, ubx, *self.lean_bounds[2:]), self.lean)
-        if rec[2].get("clearance", (0.0, 0))[0] <= FEASIBILITY_TOL or not rec[0]["success"]:
-            return rec
+        """The lean NLP from ``x0`` within ``lbx``, ``ubx``; again with the clearance rows when its answer enters the box.
+
+        Once a lean answer of a candidate has entered the box, the box is in
+        play for that candidate: its later runs use the NLP with the
+        clearance rows directly.
+        """
+        if not self.box_in_play:
+            rec = self._record(label, self.lean.run(x0, self.p, lbx, ubx, *self.lean_bounds[2:]), self.lean)
+            if rec[2].get("clearance", (0.0, 0))[0] <= FEASIBILITY_TOL or not rec[0]["success"]:
+                return rec
+            self.box_in_play = True
         return self._record(f"{label} with clearance", self.full.run(x0, self.p, lbx, ubx, *self.full_bounds[2:]), self.full)
 
 
@@ -183,6 +195,7 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
             "clearance_evaluated": int(grid.clearance_evaluated),
             "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
             "grid_shape": list(grid.shape),
+            "grid_zoomed_from_deg": grid.extras.get("zoomed_from_deg"),  # the first grid's step when few postures were feasible
             "candidates_polished": len(polished),
             "grid_best_endurance_s": grid_best_endurance(grid, model, statics, task, problem.fatigue_joints),
             "held_forever_check": "run" if check_forever else "skipped: no grid posture within its change to a grid neighbour of holding forever",

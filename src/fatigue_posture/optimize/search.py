@@ -118,13 +118,14 @@ class SearchGrid:
 
 
 # ------------------------------------------------------------------ the grid
-def family_grid(family: PostureFamily, lo: np.ndarray, hi: np.ndarray, points: int = DEFAULT_GRID_POINTS):
+def family_grid(family: PostureFamily, lo: np.ndarray, hi: np.ndarray, points: int = DEFAULT_GRID_POINTS, ranges=None):
     """A uniform grid over the family's coordinates inside ``lo``, ``hi``: (U of shape (3, N), shape, steps in rad).
 
     The step h is the same on every axis (the largest with about ``points``
-    points); an axis of zero width gets one point.
+    points); an axis of zero width gets one point. ``ranges``: coordinate →
+    (low, high), rad, instead of the whole family box (a zoomed grid).
     """
-    ranges = family.ranges(lo, hi)
+    ranges = ranges or family.ranges(lo, hi)
     widths = np.array([ranges[c][1] - ranges[c][0] for c in FAMILY_COORDINATES])
 
     def count(h):
@@ -233,25 +234,71 @@ def search_grid(model, statics, task: Task, joints, lo, hi, points: int = DEFAUL
     """
     family = family_of(statics)
     wrist = (task.wrist_z, task.wrist_y)
+
+    def evaluate(Q, valid, shape, steps, method):
+        if required_endurance_s is None:
+            return evaluate_grid(model, statics, task, Q, valid, joints, shape, steps, method)
+        return max_mass_scores(model, statics, task, Q, valid, joints, required_endurance_s, shape, steps, method)
+
     if family is not None:
         U, shape, steps = family_grid(family, lo, hi, points)
         Q, valid = family.postures(U, wrist, lo, hi)
-        method = "family grid"
+        grid = evaluate(Q, valid, shape, steps, "family grid")
+        grid.extras["U"] = U
+        zoomed = _zoomed(family, grid, lo, hi, points, wrist, evaluate)
+        if zoomed is not None:
+            grid, Q = zoomed, zoomed.Q
     else:
         n = min(points, 256)
         Q, valid = sampled_candidates(model, statics, task, lo, hi, n, seed=seed)
-        U, shape, steps, method = None, (n,), (), "sampled manifold"
-    if required_endurance_s is None:
-        grid = evaluate_grid(model, statics, task, Q, valid, joints, shape, steps, method)
-    else:
-        grid = max_mass_scores(model, statics, task, Q, valid, joints, required_endurance_s, shape, steps, method)
-    if U is not None:
-        grid.extras["U"] = U
+        grid = evaluate(Q, valid, (n,), (), "sampled manifold")
     rho = grid.extras.get("rho")
     if rho is not None and np.isfinite(rho).any():
         b, k = np.unravel_index(int(np.argmin(rho)), rho.shape)
         grid.extras["forever_q"] = Q[b, :, k].copy()
     return grid
+
+
+#: fewer feasible grid postures than this: the grid is laid again over the box around them
+ZOOM_BELOW = 60
+
+
+def _feasible_mask(grid: SearchGrid) -> np.ndarray:
+    viol = grid.extras.get("violation")
+    return (viol <= 0) if viol is not None else np.isfinite(grid.score)
+
+
+def _zoomed(family, grid: SearchGrid, lo, hi, points, wrist, evaluate) -> SearchGrid | None:
+    """A grid of the same size over the box of the feasible postures (± one step), when they are few (< ZOOM_BELOW).
+
+    A task near the edge of the reach envelope (or of strength) leaves a
+    small feasible region of the family that a grid over the whole family
+    box samples at a handful of points (the wrist at (0.70, 1.39) m: 2 of
+    1641, whose polish stopped at 1.19 s where 1.51 s holds); the zoomed grid
+    resolves it. Returns None when there is nothing to zoom into or the
+    zoomed grid finds no more feasible postures.
+    """
+    feasible = _feasible_mask(grid)
+    count = int(feasible.sum())
+    if not 0 < count < ZOOM_BELOW:
+        return None
+    U = grid.extras["U"]
+    cols = np.nonzero(feasible.any(axis=0))[0]
+    full = family.ranges(lo, hi)
+    ranges = {}
+    for i, c in enumerate(FAMILY_COORDINATES):
+        step = grid.steps_rad[i]
+        a, b = float(U[i, cols].min()) - step, float(U[i, cols].max()) + step
+        ranges[c] = (max(a, full[c][0]), min(b, full[c][1]))
+    U2, shape, steps = family_grid(family, lo, hi, points, ranges=ranges)
+    Q2, valid2 = family.postures(U2, wrist, lo, hi)
+    zoom = evaluate(Q2, valid2, shape, steps, "family grid")
+    zoom.extras["U"] = U2
+    if int(_feasible_mask(zoom).sum()) <= count:
+        return None
+    zoom.evaluated += grid.evaluated
+    zoom.extras["zoomed_from_deg"] = grid.resolution_deg
+    return zoom
 
 
 def forever_check_needed(grid: SearchGrid) -> bool:
@@ -299,15 +346,18 @@ def grid_candidates(grid: SearchGrid, max_candidates: int = 3, separation: int =
     optimum on a ridge of the max–min endurance is often no grid peak: one
     case of the uncertainty study lost 0.9 % with peaks only).
 
-    When no grid posture is feasible, the distinct postures that violate the
-    torque limits and the ZMP support least (score 0): their polish either
-    finds the feasible postures between grid points or names what cannot be met.
+    When no grid posture is feasible, the one posture that violates the
+    torque limits and the ZMP support least (score 0): its polish either
+    finds the feasible postures between grid points (40 kg: held 0.074 s) or
+    names what cannot be met (more such candidates found nothing more at
+    39.8–40.02 kg and cost 25–50 ms each on the infeasible cases of a map).
     """
     nb = grid.score.shape[0]
     S = grid.score.reshape((nb, *grid.shape))
     least_violating = not np.isfinite(S).any() and "violation" in grid.extras
     if least_violating:
         S = -grid.extras["violation"].reshape((nb, *grid.shape))
+        max_candidates = 1
     finite = np.isfinite(S)
     family = grid.method == "family grid"
     peak = (S == maximum_filter(S, size=(1, 3, 3, 3), mode="constant", cval=-np.inf)) & finite if family else finite

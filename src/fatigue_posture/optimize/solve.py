@@ -23,7 +23,7 @@ import numpy as np
 
 from ..body.model import HumanModel
 from ..errors import InputError
-from ..limits import MAX_SEARCH_POINTS, MAX_STARTS
+from ..limits import LOCAL_DEFAULT_STARTS, MAX_SEARCH_POINTS, MAX_STARTS
 from ..results import RESIM_REL_TOL, SolveResult
 from ..task import Task, recheck_posture
 from .answer import best_run, discretization_error, make_result, start_summary
@@ -60,7 +60,7 @@ def solve(
     model: HumanModel,
     statics,
     task: Task,
-    starts: int = DEFAULT_STARTS,
+    starts: int | None = None,
     seed: int = 0,
     progress: Callable[[int, int, dict], None] | None = None,
     *,
@@ -76,8 +76,8 @@ def solve(
         model, statics: the model it was built from.
         task: the task (box, wrist, fatigue parameters, ranges).
         starts: extra deterministic starting points (start 0 is the paper's
-            guess, the others seeded random postures); with ``search="local"``
-            the only ones (then at least 1).
+            guess, the others seeded random postures; default 0); with
+            ``search="local"`` the only ones (then at least 1; default 4).
         seed: seed of the random starting points.
         progress: called after each polish with (k, total, summary).
         search: ``"global"`` (default: :mod:`.search` grid, then polish of
@@ -94,6 +94,8 @@ def solve(
         with ``success=False`` and a message naming the violated constraint.
     """
     task.validate()
+    if starts is None:
+        starts = DEFAULT_STARTS if search == "global" else LOCAL_DEFAULT_STARTS
     _check_args(starts, seed, search, grid_points, candidates)
     if problem.formulation == "paper":
         return _solve_paper(problem, model, statics, task, starts, seed, progress, search, grid_points, candidates)

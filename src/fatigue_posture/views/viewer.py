@@ -89,6 +89,8 @@ MARKER_OFFSET_M = 0.14
 MARKER_RADIUS_M = 0.045
 #: Ground reaction arrow length per newton, m/N.
 GRF_SCALE_M_PER_N = 0.25 / 1000.0
+#: lateral offset (m, URDF x) of the alternatives' stick figures: behind the body as seen from the side
+ALT_OFFSET_M = 0.3
 CAMERA_FOV_DEG = 22.0
 #: Vertical extent the camera frames, m (the body is about 1.8 m tall).
 FRAMED_HEIGHT_M = 2.35
@@ -348,6 +350,7 @@ def build_scene(
         node.set_transform(_translation(p) @ np.diag([s, s, s, 1.0]))
     if labels:
         _draw_labels(root, sc, markers, zs)
+    _draw_alternatives(root, result, sc)
 
     if can_animate:
         fps = 30
@@ -381,6 +384,24 @@ def build_scene(
 #: the spheres exist and bind to placeholders. A top-level node created after the scene is
 #: walked last.
 ANIMATION_NODE = "/fatigue_posture_animation"
+
+
+def _draw_alternatives(root, result: SolveResult, sc) -> None:
+    """The other local optima of the global search: stick figures (their segments as lines) beside the body."""
+    import meshcat.geometry as mg
+
+    from .posture_plot import ALT_COLORS
+
+    for k, alt in enumerate(getattr(result, "alternatives", None) or []):
+        frames = alt.get("frames") if isinstance(alt, dict) else None
+        if not isinstance(frames, dict):
+            continue
+        pts = [[ALT_OFFSET_M, float(frames[n]["y"]), float(frames[n]["z"])] for a, b in sc.segments for n in (a, b) if n in frames]
+        if len(pts) < 2:
+            continue
+        color = int(ALT_COLORS[k % len(ALT_COLORS)][1:], 16)
+        root["alternatives"][str(k + 1)].set_object(
+            mg.LineSegments(mg.PointsGeometry(np.array(pts, float).T), mg.LineBasicMaterial(color=color, linewidth=3)))
 
 
 def _SetAnimationLast(animation, play=True, repetitions=1):
