@@ -1,14 +1,15 @@
 """Benchmark: cases per second of one sweep, serial vs local processes vs Dask.
 
-The same sweep (default: 40 box masses, 2–39 kg, the paper's wrist, 4 starts
-per case as in the experiment files; ``--starts 1`` for the raw solve rate)
+The same sweep (default: 40 box masses, 2–39 kg, the paper's wrist, the
+global search per case as in the experiment files; ``--search local
+--starts 1`` for the raw rate of one local solve)
 runs three times into fresh tables: serially in this process, in 2 local
 worker processes, and on a Dask ``LocalCluster`` of 2 worker processes (one
 thread each). For each it prints the wall time including start-up (worker
 spawn, imports, NLP build), the cases per second on that wall time, and the
 steady-state rate after the first finished case; then it checks the three
 tables agree (same case ids, same endurance within 1e-9 relative).
-Usage: python scripts/bench_sweep.py [--cases N] [--starts S] [--workers W] [--no-dask]
+Usage: python scripts/bench_sweep.py [--cases N] [--search global|local] [--starts S] [--workers W] [--no-dask]
 """
 
 import argparse
@@ -41,15 +42,17 @@ def _timed(run):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=40, help="box masses in the sweep (default 40)")
-    parser.add_argument("--starts", type=int, default=DEFAULT_STARTS, help=f"solver starts per case (default {DEFAULT_STARTS})")
+    parser.add_argument("--search", choices=("global", "local"), default="global", help="search per case (default global)")
+    parser.add_argument("--starts", type=int, default=DEFAULT_STARTS, help=f"extra solver starts per case (default {DEFAULT_STARTS})")
     parser.add_argument("--workers", type=int, default=2, help="local / Dask worker processes (default 2)")
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask run")
     args = parser.parse_args(argv)
     exp = experiment_from_dict(
-        {"name": "bench", "solver": {"starts": args.starts}, "sweep": {"axes": {"task.box_mass_kg": {"start": 2.0, "stop": 39.0, "num": args.cases}}}}
+        {"name": "bench", "solver": {"search": args.search, "starts": args.starts}, "sweep": {"axes": {"task.box_mass_kg": {"start": 2.0, "stop": 39.0, "num": args.cases}}}}
     )
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
-    print(f"machine: {machine()}; sweep: {args.cases} box masses 2–39 kg, converged formulation, {args.starts} start(s) per case")
+    print(f"machine: {machine()}; sweep: {args.cases} box masses 2–39 kg, converged formulation, {args.search} search,"
+          f" {args.starts} extra start(s) per case")
     print(f"{'executor':<28} {'wall (s)':>9} {'cases/s':>8} {'first row (s)':>14} {'steady cases/s':>15}")
     results = {}
 

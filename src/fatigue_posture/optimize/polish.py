@@ -51,8 +51,6 @@ DEFAULT_CANDIDATES = 3
 TRUST_RADIUS_STEPS = 1.5
 #: times a trust region is moved to its answer while one of its bounds binds, before a free polish
 TRUST_MOVES = 4
-#: factor on the trust region's half width at each move
-TRUST_GROWTH = 1.0
 
 
 def companion(problem: EnduranceProblem, model, statics, key: str):
@@ -127,7 +125,6 @@ class Polisher:
                 if not active:
                     return rec
                 center, x0 = qx, rec[1]
-                r = r * TRUST_GROWTH
         out.append(self._run(label, x0, lbx, ubx))
         good = [o for o in out if o[0]["success"]]
         return max(good, key=lambda o: o[0][self.key]) if good else min(out, key=lambda o: o[0]["max_violation"])
@@ -156,7 +153,7 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
     lo, hi = lbx[problem.x.slice("q")], ubx[problem.x.slice("q")]
     grid = search_grid(model, statics, task, problem.fatigue_joints, lo, hi, grid_points, seed=seed) if search == "global" else None
     t_grid = time.perf_counter() - t0
-    step = grid.steps_rad and min((s for s in grid.steps_rad if s > 0), default=0.0) if grid is not None else 0.0
+    step = min((s for s in grid.steps_rad if s > 0), default=0.0) if grid is not None else 0.0
     check_forever = grid is None or forever_check_needed(grid)
     result = None
     if check_forever:
@@ -165,7 +162,7 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
     if result is None:
         lean = companion(problem, model, statics, "lean")
         pol = Polisher(problem, lean, model, problem.parameters(task), problem.bounds_for(model, task),
-                       lean.bounds_for(model, task), TRUST_RADIUS_STEPS * (step or 0.0),
+                       lean.bounds_for(model, task), TRUST_RADIUS_STEPS * step,
                        lambda q, T: problem.x.pack({"q": q, "log_T": math.log(min(max(T, 0.02), 5e4))}),
                        lambda nlp, x: nlp.q_and_T(x)[1])
         cands = grid_candidates(grid, candidates) if grid is not None else []

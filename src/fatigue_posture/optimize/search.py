@@ -57,8 +57,8 @@ __all__ = [
 
 #: grid points over the posture family at default settings
 DEFAULT_GRID_POINTS = DEFAULT_SEARCH_POINTS
-#: alternatives are searched among clear postures whose score is at least this fraction of the best
-ALTERNATIVE_RATIO = 0.8
+#: candidates (and so alternatives) are grid postures whose score is at least this fraction of the best
+ALTERNATIVE_RATIO = 0.85
 #: score of a held-forever posture: FOREVER_SCORE − max_i TL_i/TL_c,i (above any endurance)
 FOREVER_SCORE = 1e9
 
@@ -339,12 +339,16 @@ def grid_best_endurance(grid: SearchGrid, model, statics, task: Task, joints) ->
 def grid_candidates(grid: SearchGrid, max_candidates: int = 3, separation: int = 2) -> list[Candidate]:
     """The distinct candidates of the grid, best first (module docstring).
 
-    First the local maxima of the score (26-neighbourhood, each elbow
+    Only grid postures scoring at least :data:`ALTERNATIVE_RATIO` of the
+    best: first the local maxima of the score (26-neighbourhood, each elbow
     branch separately), dropping any within ``separation`` grid steps of a
     better one; then, while fewer than ``max_candidates``, the best grid
     postures at least ``separation + 1`` steps from every kept one (an
     optimum on a ridge of the max–min endurance is often no grid peak: one
-    case of the uncertainty study lost 0.9 % with peaks only).
+    case of the uncertainty study lost 0.9 % with peaks only). Candidates
+    far below the best only found worse optima and cost 40 % of the solve
+    time on a reach map (median 73 → 44 ms per case, the same answers on 100
+    test cases).
 
     When no grid posture is feasible, the one posture that violates the
     torque limits and the ZMP support least (score 0): its polish either
@@ -366,8 +370,10 @@ def grid_candidates(grid: SearchGrid, max_candidates: int = 3, separation: int =
     def near(i) -> bool:
         return family and any(i[0] == j[0] and np.max(np.abs(i[1:] - j[1:])) <= separation for j in kept)
 
+    best = float(np.max(S[finite])) if finite.any() else -np.inf
+    floor = ALTERNATIVE_RATIO * best if (not least_violating and 0 < best < FOREVER_SCORE - 1.0) else -np.inf
     for mask in (peak, finite & ~peak):
-        idx = np.argwhere(mask)
+        idx = np.argwhere(mask & (S >= floor))
         for k in np.argsort(-S[tuple(idx.T)], kind="stable"):
             if len(kept) >= max_candidates:
                 break

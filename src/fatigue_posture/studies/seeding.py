@@ -32,12 +32,14 @@ from ..task import CLEARANCE_TOL_M, recheck_posture
 from .schema import get_path
 from .spec import session_for_spec, task_from_spec
 
-__all__ = ["neighbours", "seeded_cases", "SEED_GAIN", "SEED_ROUNDS"]
+__all__ = ["neighbours", "seeded_cases", "SEED_GAIN", "SEED_ROUNDS", "SEED_SERIAL_BELOW"]
 
 #: a neighbour's carried-over posture must hold this much longer (relative) to seed a case
 SEED_GAIN = 1e-4
 #: rounds of neighbour seeding after a sweep
 SEED_ROUNDS = 3
+#: fewer re-solves than this run in the sweep's own process (starting workers costs seconds)
+SEED_SERIAL_BELOW = 16
 
 
 def neighbours(cases: Sequence[Mapping]) -> dict[str, list[str]]:

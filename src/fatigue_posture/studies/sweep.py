@@ -89,7 +89,7 @@ from ..optimize.solve import solve
 from .engine import MAX_WORKERS, SweepOutcome, TablePlan, run_cases
 from .schema import SWEEPABLE, Bool, Choice, Num, Str, check_table, fail, flatten, get_path, leaf_spec, type_name
 from .spec import Experiment, case_id, experiment_fingerprint, parameters_for, session_for_spec, solver_options, task_from_spec
-from .seeding import SEED_ROUNDS, seeded_cases
+from .seeding import SEED_ROUNDS, SEED_SERIAL_BELOW, seeded_cases
 from .table import FINGERPRINT_COLUMN, write_parquet
 
 __all__ = [
@@ -432,8 +432,11 @@ def run_sweep(
         seeded = seeded_cases(cases, {r["case_id"]: r for r in outcome.rows})
         if not seeded:
             break
+        # a few re-solves run here (the screening built this process's session); starting workers would cost more
+        few = len(seeded) < SEED_SERIAL_BELOW
         again = run_cases(seeded, plan.table, plan.columns, execute_case, progress=progress, rerun=True,
-                          label="neighbour seeding", parquet=False, **common)
+                          label="neighbour seeding", parquet=False,
+                          **(dict(common, workers=1, scheduler=None) if few else common))
         order = {c["id"]: c["index"] for c in cases}
         rows = {r["case_id"]: r for r in outcome.rows} | {r["case_id"]: r for r in again.rows}
         rows = sorted(rows.values(), key=lambda r: order[r["case_id"]])
