@@ -59,7 +59,7 @@ from ..interrupts import signals_kept
 from ..limits import MAX_STARTS
 from .nlp import BUILD_LOCK, FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
 from .polish import DEFAULT_CANDIDATES, TRUST_RADIUS_STEPS, Polisher
-from .search import DEFAULT_GRID_POINTS, grid_candidates, search_grid
+from .search import DEFAULT_GRID_POINTS, coverage, grid_candidates, search_grid
 from .starts import clear_random_posture
 from .posture import posture_bounds, posture_constraints, regularization
 
@@ -237,19 +237,8 @@ def max_load(
     best = max(recs, key=lambda r: (r[0]["success"], r[0]["mass_kg"] if r[0]["success"] else -r[0]["max_violation"]))
     res = _result(model, statics, problem, task, T_req, best[3], p, *full_b[2:], wall)
     if grid is not None:
-        b, k = np.unravel_index(int(np.argmax(grid.score)), grid.score.shape) if np.isfinite(grid.score).any() else (0, 0)
-        res.search = {
-            "method": grid.method,
-            "postures_evaluated": int(grid.evaluated),
-            "clearance_evaluated": int(grid.clearance_evaluated),
-            "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
-            "grid_shape": list(grid.shape),
-            "grid_zoomed_from_deg": grid.extras.get("zoomed_from_deg"),  # the first grid's step when few postures were feasible
-            "candidates_polished": len(recs),
-            "grid_best_mass_kg": float(grid.score[b, k]) if np.isfinite(grid.score).any() else None,
-            "grid_time_s": t_grid,
-            "total_time_s": time.perf_counter() - t0,
-        }
+        best_mass = float(np.max(grid.score)) if np.isfinite(grid.score).any() else None
+        res.search = coverage(grid, len(recs), t_grid, time.perf_counter() - t0, grid_best_mass_kg=best_mass)
     if bisection_check:
         if problem.extras.get("endurance") is None:
             from .endurance import build_problem

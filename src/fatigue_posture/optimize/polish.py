@@ -40,7 +40,7 @@ from .answer import best_run, make_result
 from .endurance import EnduranceProblem, build_forever_problem, build_problem
 from .nlp import BUILD_LOCK, FEASIBILITY_TOL
 from .batch import family_of
-from .search import DEFAULT_GRID_POINTS, forever_check_needed, grid_best_endurance, grid_candidates, search_grid
+from .search import DEFAULT_GRID_POINTS, coverage, forever_check_needed, grid_best_endurance, grid_candidates, search_grid
 from .starts import initial_guess
 
 __all__ = ["global_solve", "companion", "posture_label", "Polisher", "DEFAULT_CANDIDATES", "TRUST_RADIUS_STEPS"]
@@ -186,19 +186,11 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
     result.inputs["starts"] = starts
     result.inputs["search"] = {"method": search, "grid_points": grid_points, "candidates": candidates, "seeds": len(seeds)}
     if grid is not None:
-        result.search = {
-            "method": grid.method,
-            "postures_evaluated": int(grid.evaluated),
-            "clearance_evaluated": int(grid.clearance_evaluated),
-            "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
-            "grid_shape": list(grid.shape),
-            "grid_zoomed_from_deg": grid.extras.get("zoomed_from_deg"),  # the first grid's step when few postures were feasible
-            "candidates_polished": len(polished),
-            "grid_best_endurance_s": grid_best_endurance(grid, model, statics, task, problem.fatigue_joints),
-            "held_forever_check": "run" if check_forever else "skipped: no grid posture within its change to a grid neighbour of holding forever",
-            "grid_time_s": t_grid,
-            "total_time_s": time.perf_counter() - t0,
-        }
+        result.search = coverage(
+            grid, len(polished), t_grid, time.perf_counter() - t0,
+            grid_best_endurance_s=grid_best_endurance(grid, model, statics, task, problem.fatigue_joints),
+            held_forever_check="run" if check_forever else "skipped: no grid posture within its change to a grid neighbour of holding forever",
+        )
     return result
 
 

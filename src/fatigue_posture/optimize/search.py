@@ -52,6 +52,7 @@ __all__ = [
     "search_grid",
     "forever_check_needed",
     "grid_best_endurance",
+    "coverage",
     "FOREVER_SCORE",
 ]
 
@@ -189,13 +190,13 @@ def evaluate_grid(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray, 
     return grid
 
 
-def _lazy_clearance(statics, task: Task, grid: SearchGrid, box_center=None) -> None:
+def _lazy_clearance(statics, task: Task, grid: SearchGrid) -> None:
     """Mark postures overlapping the box as infeasible, best first, until the best clear one and its near rivals are known."""
     nb, nq, n = grid.Q.shape
     sc = grid.score.ravel()
     order = np.argsort(-sc, kind="stable")
     order = order[np.isfinite(sc[order])]
-    center = (task.wrist_z, task.wrist_y) if box_center is None else box_center
+    center = (task.wrist_z, task.wrist_y)
     size = task.box_size_m
     if not order.size or max(size) <= 0:
         grid.clearance_evaluated = 0
@@ -324,6 +325,22 @@ def forever_check_needed(grid: SearchGrid) -> bool:
     with np.errstate(invalid="ignore"):
         delta = np.maximum(hi - R, R - lo)
         return bool(np.any((R - delta <= 1.0) & fin))
+
+
+def coverage(grid: SearchGrid, candidates_polished: int, grid_time_s: float, total_time_s: float, **extra) -> dict:
+    """The result's ``search`` record: how the search covered the postures (and ``extra`` fields)."""
+    return {
+        "method": grid.method,
+        "postures_evaluated": int(grid.evaluated),
+        "clearance_evaluated": int(grid.clearance_evaluated),
+        "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
+        "grid_shape": list(grid.shape),
+        "grid_zoomed_from_deg": grid.extras.get("zoomed_from_deg"),  # the first grid's step when few postures were feasible
+        "candidates_polished": int(candidates_polished),
+        **extra,
+        "grid_time_s": grid_time_s,
+        "total_time_s": total_time_s,
+    }
 
 
 def grid_best_endurance(grid: SearchGrid, model, statics, task: Task, joints) -> float | None:
