@@ -218,11 +218,10 @@ class PostureFamily:
         k3 = ix[GLOBAL_JOINTS[2]]
         # q4(q3), q7(q3) affine: q4 = a4 + b4 q3, q7 = a7 + b7 q3
         Lt, Lf = self.links["trunk"], self.links["foot"]
-        qq = q.copy()
-        a4 = (Lt.d[ix["spine"]] * trunk - Lt.d @ qq) / Lt.d[ix["spine"]]
+        a4 = (Lt.d[ix["spine"]] * trunk - Lt.d @ q) / Lt.d[ix["spine"]]  # q holds only the knee and ankle here
         b4 = -Lt.d[k3] / Lt.d[ix["spine"]]
         flat = 0.0 if abs(_wrap(Lf.c)) < np.pi / 2 else np.pi
-        a7 = _wrap(flat - Lf.c - Lf.d @ qq) / Lf.d[ix["hip"]]
+        a7 = _wrap(flat - Lf.c - Lf.d @ q) / Lf.d[ix["hip"]]
         b7 = -Lf.d[k3] / Lf.d[ix["hip"]]
         q3_lo, q3_hi = np.full(n, lo[k3]), np.full(n, hi[k3])
         for a, b, k in ((a4, b4, ix["spine"]), (a7, b7, ix["hip"])):

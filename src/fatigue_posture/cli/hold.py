@@ -180,6 +180,17 @@ def _print_tables(con: Console, result, paper) -> None:
                    else f"alternative {k}: {alt['label']}: {alt['endurance_time_s']:.3f} s")
 
 
+def resolve_starts(args, local_default: int) -> None:
+    """``--starts``: its default for ``--search`` (0 global, ``local_default`` local), checked against the limits."""
+    from ..limits import MAX_STARTS
+
+    if args.starts is None:
+        args.starts = 0 if args.search == "global" else local_default
+    low = 1 if args.search == "local" else 0
+    if not low <= args.starts <= MAX_STARTS:
+        raise bad_input(f"--starts must be >= {low} and <= {MAX_STARTS} with --search {args.search}, got {args.starts}")
+
+
 def certificate_line(search: dict, what: str) -> str:
     """One line: how the global search covered the postures (empty for a plain multi-start)."""
     if not search:
@@ -226,14 +237,10 @@ def box_size_override(args) -> dict:
 def cmd_solve(args) -> int:
     from ..api import solve
     from ..optimize.session import session_for
-    from ..limits import LOCAL_DEFAULT_STARTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_SEARCH_POINTS, MAX_STARTS
+    from ..limits import LOCAL_DEFAULT_STARTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_SEARCH_POINTS
 
     con = Console(args)
-    if args.starts is None:
-        args.starts = 0 if args.search == "global" else LOCAL_DEFAULT_STARTS
-    low = 1 if args.search == "local" else 0
-    if not low <= args.starts <= MAX_STARTS:
-        raise bad_input(f"--starts must be >= {low} and <= {MAX_STARTS} with --search {args.search}, got {args.starts}")
+    resolve_starts(args, LOCAL_DEFAULT_STARTS)
     if not 8 <= args.search_points <= MAX_SEARCH_POINTS:
         raise bad_input(f"--search-points must be >= 8 and <= {MAX_SEARCH_POINTS}, got {args.search_points}")
     if args.seed < 0:

@@ -62,9 +62,8 @@ def cmd_max_load(args) -> int:
     answer found; 1 some required time has no answer; 2 bad input.
     """
     from ..api import max_load, paper_task
-    from .hold import box_size_override
+    from .hold import box_size_override, resolve_starts
     from ..io import check_output_file
-    from ..limits import MAX_STARTS
     from ..studies.engine import progress_bar
 
     con = Console(args)
@@ -75,11 +74,7 @@ def cmd_max_load(args) -> int:
             raise bad_input(f"--endurance values must be positive finite seconds, got {v}")
     if args.wrist is not None:
         finite("--wrist", args.wrist)
-    if args.starts is None:
-        args.starts = 0 if args.search == "global" else 1
-    low = 1 if args.search == "local" else 0
-    if not low <= args.starts <= MAX_STARTS:
-        raise bad_input(f"--starts must be >= {low} and <= {MAX_STARTS} with --search {args.search}, got {args.starts}")
+    resolve_starts(args, 1)
     check_json_target(args.json)
     if args.plot:
         check_output_file(args.plot, "--plot", image=True)

@@ -47,7 +47,7 @@ from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS
 from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
 from ..fatigue.three_compartment import target_load
 from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
-from .posture import TASK_BLOCKS, posture_bounds, posture_constraints, regularization
+from .posture import TASK_BLOCKS, posture_constraints, regularization
 
 __all__ = [
     "EnduranceProblem",
@@ -103,14 +103,6 @@ class EnduranceProblem(BuiltNLP):
         v = self.x.unpack(x)
         t = float(v["log_T"][0]) if self.log_T else float(v["T"][0])
         return v["q"], (math.exp(t) if self.log_T else t)
-
-    def bounds_for(self, model: HumanModel, task) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Variable and constraint bounds for ``task`` (lower-body ranges, support, Eq. 39 tolerance)."""
-        lbx, ubx = self.lbx.copy(), self.ubx.copy()
-        rows = self.x.slice("q")
-        lbx[rows], ubx[rows] = posture_bounds(model, task)
-        lbg, ubg = self.constraint_bounds(task)
-        return lbx, ubx, lbg, ubg
 
     def parameters(self, task) -> np.ndarray:
         """The NLP parameter vector of ``task``."""

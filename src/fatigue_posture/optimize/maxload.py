@@ -56,11 +56,10 @@ from ..task import Task, recheck_posture
 from .endurance import joint_fatigue_symbols
 from .feasibility import build_feasibility_stages, posture_infeasibility
 from ..interrupts import signals_kept
-from ..limits import MAX_STARTS
 from .nlp import BUILD_LOCK, FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
 from .polish import DEFAULT_CANDIDATES, TRUST_RADIUS_STEPS, Polisher
 from .search import DEFAULT_GRID_POINTS, coverage, grid_candidates, search_grid
-from .starts import clear_random_posture
+from .starts import check_search_args, clear_random_posture
 from .posture import posture_bounds, posture_constraints, regularization
 
 __all__ = ["build_max_load_problem", "max_load", "max_load_curve", "max_load_bisection", "polish_mass", "MAX_MASS_KG"]
@@ -196,25 +195,15 @@ def max_load(
         search, grid_points, candidates: as for :func:`fatigue_posture.optimize.solve.solve`.
     """
     T_req = _check_required_time(required_endurance_s)
-    if search not in ("global", "local"):
-        raise InputError(f"search must be global or local, got {search!r}")
-    low = 0 if search == "global" else 1
-    if isinstance(starts, bool) or not isinstance(starts, int) or not low <= starts <= MAX_STARTS:
-        raise InputError(f"starts must be an integer in [{low}, {MAX_STARTS}] with the {search} search, got {starts!r}")
+    check_search_args(starts, seed, search, grid_points, candidates)
     task = _task_for(model, task, wrist)
     problem = problem or build_max_load_problem(model, statics, task.fatigue_joints, fatigue_model=task.fatigue_model)
     lean = lean_max_load_problem(problem, model, statics)
     values = task.nlp_values(problem.fatigue_joints)
     values["required_endurance"] = T_req
     p = problem.p.pack(values)
-    q_lo, q_hi = posture_bounds(model, task)
-
-    def bounds(nlp):
-        lbx, ubx = nlp.lbx.copy(), nlp.ubx.copy()
-        lbx[nlp.x.slice("q")], ubx[nlp.x.slice("q")] = q_lo, q_hi
-        return (lbx, ubx, *nlp.constraint_bounds(task))
-
-    full_b = bounds(problem)
+    full_b = problem.bounds_for(model, task)
+    q_lo, q_hi = full_b[0][problem.x.slice("q")], full_b[1][problem.x.slice("q")]
     t0 = time.perf_counter()
     grid = None
     if search == "global":
@@ -222,7 +211,7 @@ def max_load(
                            required_endurance_s=T_req)
     t_grid = time.perf_counter() - t0
     step = min((s for s in (grid.steps_rad if grid is not None else ()) if s > 0), default=0.0)
-    pol = Polisher(problem, lean, model, p, full_b, bounds(lean), TRUST_RADIUS_STEPS * step,
+    pol = Polisher(problem, lean, model, p, full_b, lean.bounds_for(model, task), TRUST_RADIUS_STEPS * step,
                    lambda q, m: problem.x.pack({"q": q, "box_mass": min(max(m, 0.0), MAX_MASS_KG)}),
                    lambda nlp, x: float(nlp.x.unpack(x)["box_mass"][0]), key="mass_kg")
     jobs = [(f"grid {k + 1}", c.q, c.score, True) for k, c in enumerate(grid_candidates(grid, candidates))] if grid else []

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..interrupts import signals_kept
+from .posture import posture_bounds
 
 __all__ = [
     "Layout",
@@ -230,6 +231,14 @@ class BuiltNLP:
             k = int(np.argmax(v)) if v.size else 0
             out[name] = (float(v[k]) if v.size else 0.0, k)
         return out
+
+    def bounds_for(self, model, task) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``lbx, ubx, lbg, ubg`` for ``task``: the posture block ``q`` within the task's ranges, constraints as :meth:`constraint_bounds`."""
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        rows = self.x.slice("q")
+        lbx[rows], ubx[rows] = posture_bounds(model, task)
+        lbg, ubg = self.constraint_bounds(task)
+        return lbx, ubx, lbg, ubg
 
     def constraint_bounds(self, task) -> tuple[np.ndarray, np.ndarray]:
         """``lbg, ubg`` for ``task``: the ZMP group gets the task's support, Eq. 39 its tolerance."""

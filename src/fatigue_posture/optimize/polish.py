@@ -149,8 +149,8 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
                  seeds: Sequence[np.ndarray] = ()) -> SolveResult:
     """The converged formulation solved as in the module docstring (arguments as :func:`.solve.solve`)."""
     t0 = time.perf_counter()
-    lbx, ubx, _, _ = problem.bounds_for(model, task)
-    lo, hi = lbx[problem.x.slice("q")], ubx[problem.x.slice("q")]
+    bounds = problem.bounds_for(model, task)
+    lo, hi = bounds[0][problem.x.slice("q")], bounds[1][problem.x.slice("q")]
     grid = search_grid(model, statics, task, problem.fatigue_joints, lo, hi, grid_points, seed=seed) if search == "global" else None
     t_grid = time.perf_counter() - t0
     step = min((s for s in grid.steps_rad if s > 0), default=0.0) if grid is not None else 0.0
@@ -161,7 +161,7 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
     polished = []
     if result is None:
         lean = companion(problem, model, statics, "lean")
-        pol = Polisher(problem, lean, model, problem.parameters(task), problem.bounds_for(model, task),
+        pol = Polisher(problem, lean, model, problem.parameters(task), bounds,
                        lean.bounds_for(model, task), TRUST_RADIUS_STEPS * step,
                        lambda q, T: problem.x.pack({"q": q, "log_T": math.log(min(max(T, 0.02), 5e4))}),
                        lambda nlp, x: nlp.q_and_T(x)[1])
@@ -208,11 +208,12 @@ def _alternatives(problem, model, statics, task, best: SolveResult, polished) ->
     """The other distinct converged optima, best first (re-checked exactly)."""
     family = family_of(statics)
     seen = [np.array([best.q[n] for n in model.joint_names])]
+    lo, hi = _q_bounds(problem, model, task)
     out = []
     for summary, x, _, _ in sorted(polished, key=lambda r: -r[0]["T"]):
         if not summary["success"]:
             continue
-        q, T = problem.q_and_T(_canonical(problem, model, statics, x, *_q_bounds(problem, model, task)))
+        q, T = problem.q_and_T(_canonical(problem, model, statics, x, lo, hi))
         if any(_same_posture(family, q, s) for s in seen):
             continue
         check = recheck_posture(model, statics, task, q, joints=problem.fatigue_joints, T=T)
@@ -265,10 +266,7 @@ def _held_forever(problem, model, statics, task, q0, q_lo, q_hi) -> SolveResult 
     q0 = np.clip(feet_on_ground_posture(model, {}) if q0 is None else q0, q_lo, q_hi)
     for key in ("forever_lean", "forever"):
         fp = companion(problem, model, statics, key)
-        flbg, fubg = fp.constraint_bounds(task)
-        flbx, fubx = fp.lbx.copy(), fp.ubx.copy()
-        qs = fp.x.slice("q")
-        flbx[qs], fubx[qs] = q_lo, q_hi
+        flbx, fubx, flbg, fubg = fp.bounds_for(model, task)
         run = fp.run(fp.x.pack({"q": q0, "delta": 0.0}), p, flbx, fubx, flbg, fubg)
         delta = fp.x.unpack(run.x)["delta"][0]
         if not run.ipopt_success or delta <= 1e-6 or run.max_violation > FEASIBILITY_TOL:

@@ -36,7 +36,8 @@ from scipy.ndimage import maximum_filter
 
 from ..body.family import FAMILY_COORDINATES, PostureFamily
 from ..limits import DEFAULT_SEARCH_POINTS, MAX_MASS_KG
-from ..task import Task
+from ..body.statics import feet_on_ground_posture
+from ..task import Task, recheck_posture
 from .batch import CHUNK, CLEAR_CHUNK, batched, endurance_of, endurance_tables, family_of, required_load
 
 __all__ = [
@@ -146,6 +147,13 @@ def family_grid(family: PostureFamily, lo: np.ndarray, hi: np.ndarray, points: i
     return np.vstack([g.ravel() for g in mesh]), tuple(int(k) for k in n), steps
 
 
+def _valid_columns(Q: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices (branch-major) of the valid postures of ``Q`` (branches, nq, N), and those postures (nq × M)."""
+    nb, nq, n = Q.shape
+    flat = np.nonzero(valid.ravel())[0]
+    return flat, Q.transpose(1, 0, 2).reshape(nq, nb * n)[:, flat]
+
+
 def _strength(model, task: Task, joints, tau, zmp, tables):
     """Feasibility (torque limits, ZMP), its violation and per-joint endurance (joints × N) of torques ``tau`` (nq × N)."""
     lo_t, hi_t = model.torque_limits()
@@ -168,8 +176,7 @@ def evaluate_grid(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray, 
     failing = np.full((nb, n), -1)
     rho = np.full((nb, n), np.inf)  # max_i TL_i / TL_c,i where strength-feasible
     viol = np.full((nb, n), np.inf)  # how far the torque limits and the ZMP are violated (0: feasible)
-    flat = np.nonzero(valid.ravel())[0]
-    Qv = Q.transpose(1, 0, 2).reshape(nq, nb * n)[:, flat]
+    flat, Qv = _valid_columns(Q, valid)
     evaluated = Qv.shape[1]
     if evaluated:
         b = batched(statics)
@@ -347,8 +354,6 @@ def grid_best_endurance(grid: SearchGrid, model, statics, task: Task, joints) ->
     """Exact endurance (s) of the grid's best posture (None when no grid posture is feasible)."""
     if not np.isfinite(grid.score).any():
         return None
-    from ..task import recheck_posture
-
     b, k = np.unravel_index(int(np.argmax(grid.score)), grid.score.shape)
     return float(recheck_posture(model, statics, task, grid.Q[b, :, k], joints=joints, clearance=False).endurance_s)
 
@@ -414,8 +419,7 @@ def max_mass_scores(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray
     tables = endurance_tables(task, joints)
     nb, nq, n = Q.shape
     score = np.full((nb, n), -np.inf)
-    flat = np.nonzero(valid.ravel())[0]
-    Qv = Q.transpose(1, 0, 2).reshape(nq, nb * n)[:, flat]
+    flat, Qv = _valid_columns(Q, valid)
     if Qv.shape[1]:
         b = batched(statics)
         tau0, zmp0, fy0 = b.torques_zmp(Qv, 0.0)
@@ -456,8 +460,6 @@ def max_mass_scores(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray
 # ------------------------------------------------------------------ generic models
 def sampled_candidates(model, statics, task: Task, lo, hi, samples: int, seed: int = 0):
     """Random postures projected onto the feet and wrist equalities (damped Gauss–Newton): (Q (1, nq, N), valid)."""
-    from ..body.statics import feet_on_ground_posture
-
     col = {n: k for k, n in enumerate(statics.frame_names)}
     q = ca.SX.sym("q", model.nq)
     p = statics.frames(q)

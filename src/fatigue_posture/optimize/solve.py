@@ -22,37 +22,20 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..body.model import HumanModel
-from ..errors import InputError
-from ..limits import LOCAL_DEFAULT_STARTS, MAX_SEARCH_POINTS, MAX_STARTS
+from ..limits import LOCAL_DEFAULT_STARTS, MAX_STARTS
 from ..results import RESIM_REL_TOL, SolveResult
 from ..task import Task, recheck_posture
 from .answer import best_run, discretization_error, make_result, start_summary
 from .endurance import EnduranceProblem
 from .polish import DEFAULT_CANDIDATES, companion, global_solve
 from .search import DEFAULT_GRID_POINTS
-from .starts import clear_random_posture, initial_guess, seeded_paper_start
+from .starts import SEARCHES, check_search_args, clear_random_posture, initial_guess, seeded_paper_start
 
 __all__ = ["solve", "initial_guess", "clear_random_posture", "seeded_paper_start", "DEFAULT_STARTS", "MAX_STARTS",
            "SEARCHES", "DEFAULT_CANDIDATES", "DEFAULT_GRID_POINTS"]
 
 #: default number of extra deterministic starts besides the global search (``solve --starts``, ``[solver] starts``)
 DEFAULT_STARTS = 0
-#: the search modes: global grid + polish, or multi-start only
-SEARCHES = ("global", "local")
-
-
-def _check_args(starts, seed, search, grid_points, candidates) -> None:
-    if search not in SEARCHES:
-        raise InputError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
-    low = 0 if search == "global" else 1
-    if isinstance(starts, bool) or not isinstance(starts, int) or not low <= starts <= MAX_STARTS:
-        raise InputError(f"starts must be an integer in [{low}, {MAX_STARTS}] with the {search} search, got {starts!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed must be an integer >= 0, got {seed!r}")
-    if isinstance(grid_points, bool) or not isinstance(grid_points, int) or not 8 <= grid_points <= MAX_SEARCH_POINTS:
-        raise InputError(f"search points (postures of the global grid) must be an integer in [8, {MAX_SEARCH_POINTS}], got {grid_points!r}")
-    if isinstance(candidates, bool) or not isinstance(candidates, int) or not 1 <= candidates <= 64:
-        raise InputError(f"candidates must be an integer in [1, 64], got {candidates!r}")
 
 
 def solve(
@@ -96,7 +79,7 @@ def solve(
     task.validate()
     if starts is None:
         starts = DEFAULT_STARTS if search == "global" else LOCAL_DEFAULT_STARTS
-    _check_args(starts, seed, search, grid_points, candidates)
+    check_search_args(starts, seed, search, grid_points, candidates)
     if problem.formulation == "paper":
         return _solve_paper(problem, model, statics, task, starts, seed, progress, search, grid_points, candidates)
     return global_solve(problem, model, statics, task, starts=starts, seed=seed, progress=progress, search=search,

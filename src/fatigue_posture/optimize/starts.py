@@ -13,11 +13,16 @@ import math
 import numpy as np
 
 from ..body.model import HumanModel
+from ..errors import InputError
+from ..limits import MAX_SEARCH_POINTS, MAX_STARTS
 from ..body.statics import feet_on_ground_posture
 from ..task import Task, recheck_posture, resimulate
 from .endurance import EnduranceProblem
 
-__all__ = ["clear_random_posture", "initial_guess", "seeded_paper_start"]
+__all__ = ["clear_random_posture", "initial_guess", "seeded_paper_start", "check_search_args", "SEARCHES"]
+
+#: the search modes: global grid + polish, or multi-start only
+SEARCHES = ("global", "local")
 
 _CLEAR_DRAWS = 100
 
@@ -106,3 +111,18 @@ def seeded_paper_start(problem: EnduranceProblem, model, statics, task, q, T) ->
     m = problem.spline["control_points"]
     P = _fitted_control_points(problem, model, statics, task, q, T, np.empty((m, 3 * len(problem.fatigue_joints))))
     return problem.x.pack({"q": q, "T": T, "P": P.ravel(order="F")})
+
+
+def check_search_args(starts, seed, search, grid_points, candidates) -> None:
+    """One line naming the bad search argument (solve and max-load)."""
+    if search not in SEARCHES:
+        raise InputError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
+    low = 0 if search == "global" else 1
+    if isinstance(starts, bool) or not isinstance(starts, int) or not low <= starts <= MAX_STARTS:
+        raise InputError(f"starts must be an integer in [{low}, {MAX_STARTS}] with the {search} search, got {starts!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed must be an integer >= 0, got {seed!r}")
+    if isinstance(grid_points, bool) or not isinstance(grid_points, int) or not 8 <= grid_points <= MAX_SEARCH_POINTS:
+        raise InputError(f"search points (postures of the global grid) must be an integer in [8, {MAX_SEARCH_POINTS}], got {grid_points!r}")
+    if isinstance(candidates, bool) or not isinstance(candidates, int) or not 1 <= candidates <= 64:
+        raise InputError(f"candidates must be an integer in [1, 64], got {candidates!r}")

@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import InputError
 from ..optimize.posture import posture_bounds
 from ..optimize.batch import family_of
-from ..task import CLEARANCE_TOL_M, recheck_posture
+from ..task import recheck_posture
 from .schema import get_path
 from .spec import session_for_spec, task_from_spec
 
@@ -81,10 +81,6 @@ def _feasible(model, task, check) -> bool:
     return bool(np.all(tau >= lo) and np.all(tau <= hi) and task.support[0] <= st.zmp_z_m <= task.support[1])
 
 
-def _clear(statics, task, q) -> bool:
-    return min(statics.box_clearance(q, (task.wrist_z, task.wrist_y), task.box_size_m).values(), default=np.inf) >= -CLEARANCE_TOL_M
-
-
 def seeded_cases(cases: Sequence[Mapping], rows: Mapping[str, Mapping]) -> list[dict]:
     """The cases a neighbour's answer would improve, each with ``seeds`` (postures, configuration order)."""
     near = neighbours(cases)
@@ -118,8 +114,10 @@ def seeded_cases(cases: Sequence[Mapping], rows: Mapping[str, Mapping]) -> list[
             if q is None:
                 continue
             check = recheck_posture(model, statics, task, q, clearance=False)  # the costly exact clearance last
-            if check.endurance_s > own * (1 + SEED_GAIN) and _feasible(model, task, check) and _clear(statics, task, q):
-                seeds.append([float(v) for v in q])
+            if check.endurance_s > own * (1 + SEED_GAIN) and _feasible(model, task, check):
+                check.clearance_m = statics.box_clearance(q, (task.wrist_z, task.wrist_y), task.box_size_m)
+                if check.clears_box:
+                    seeds.append([float(v) for v in q])
         if seeds:
             out.append({**c, "seeds": seeds})
     return out
