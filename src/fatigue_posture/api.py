@@ -4,6 +4,7 @@
 
     import fatigue_posture as fp
     r = fp.solve(box_mass_kg=20, wrist=(0.4, 1.0))     # SolveResult; r.success says whether it is an answer
+    s = fp.solve(strategy="switching", phases=3)       # StrategyResult: 3 postures in turn, and the gain
     fp.plot_fatigue(r)                                 # a matplotlib Figure
     fp.show(r)                                         # the 3D viewer inline in a notebook
     m = fp.max_load(60)                                # heaviest box held for 60 s at the paper's wrist
@@ -23,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from .optimize.polish import DEFAULT_CANDIDATES
 from .optimize.session import session_for
 from .results import MaxLoadResult, SolveResult
 from .task import Task
+
+if TYPE_CHECKING:
+    from .results.strategy import StrategyResult
 
 __all__ = ["paper_task", "solve", "max_load", "simulate", "simulate_timeline", "schedule", "work_rest", "run_experiment",
            "load_experiment", "load_result", "show"]
@@ -76,8 +80,15 @@ def solve(
     search_points: int = DEFAULT_SEARCH_POINTS,
     candidates: int = DEFAULT_CANDIDATES,
     seeds: Sequence[Sequence[float]] = (),
-) -> SolveResult:
+    strategy: str = "single",
+    phases: int | None = None,
+    transition_s: float = 0.0,
+) -> SolveResult | StrategyResult:
     """The posture that holds the box longest, and how long (``fatigue-posture solve``).
+
+    With ``strategy="switching"``, the hold is split into ``phases`` postures held
+    in turn (``solve --strategy switching``): the single-posture optimum is solved
+    first, as above, and is the switching strategy's reference (its gain) and start.
 
     Args:
         box_mass_kg: box mass, kg (default: the paper's 25.5).
@@ -88,15 +99,33 @@ def solve(
             (default 0); with ``search="local"`` the only ones (≥ 1, default 4). seed: their seed.
         urdf: the human model (default: the bundled paper model).
         grid_points, control_points: the paper formulation's discretization.
-        progress: called after each polish with (k, polishes, summary).
+        progress: called after each polish with (k, polishes, summary); with ``strategy="switching"``
+            then after each run of the switching NLP with (k, runs, summary).
         search: ``"global"`` (grid over the held postures, then polish of the
             distinct candidates; default) or ``"local"`` (multi-start only).
         search_points: postures of the global grid (about; default 4000).
         candidates: distinct grid candidates polished (default 3).
         seeds: extra postures (configuration order) to polish.
+        strategy: ``"single"`` (one posture held until failure; default) or ``"switching"``
+            (``phases`` postures in turn, :func:`fatigue_posture.optimize.strategy.solve_strategy`;
+            needs ``formulation="converged"`` and ``search="global"``).
+        phases: switching only: K, the number of postures held in turn, 1 …
+            :data:`~fatigue_posture.limits.MAX_PHASES` (12; default 2).
+        transition_s: switching only: duration of every switch between two postures, s, 0 … :data:`~fatigue_posture.limits.MAX_TRANSITION_S` (60)
+            (default 0: instantaneous switches).
+
+    Returns:
+        A :class:`SolveResult`; with ``strategy="switching"`` a
+        :class:`~fatigue_posture.results.strategy.StrategyResult` (``success``, ``phases``,
+        ``endurance_time_s``, ``single_posture_endurance_s``, ``gain_s``).
+
+    Raises:
+        InputError: a bad value, e.g. an unknown ``strategy`` (the message lists the valid
+            ones), or ``phases`` / ``transition_s`` without ``strategy="switching"``.
     """
     from .optimize.solve import solve as solve_problem
 
+    phases, transition_s = _strategy_options(strategy, phases, transition_s, formulation, search)
     session = session_for(urdf)
     if task is None:
         task = paper_task(box_mass_kg, wrist, urdf=urdf)
@@ -108,9 +137,41 @@ def solve(
             overrides["wrist_z"], overrides["wrist_y"] = (_finite("wrist", v) for v in wrist)
         task = replace(task, **overrides)
     problem = session.endurance_problem(formulation, task.fatigue_joints, task.fatigue_model, grid_points, control_points)
-    return solve_problem(problem, session.model, session.statics, task, starts=starts, seed=seed, progress=progress,
-                         search=search, grid_points=search_points, candidates=candidates,
-                         seeds=[np.asarray(q, float) for q in seeds])
+    single = solve_problem(problem, session.model, session.statics, task, starts=starts, seed=seed, progress=progress,
+                           search=search, grid_points=search_points, candidates=candidates,
+                           seeds=[np.asarray(q, float) for q in seeds])
+    if strategy == "single":
+        return single
+    from .optimize.strategy import solve_strategy
+
+    return solve_strategy(session, task, phases, transition_s=transition_s, search_points=search_points, seed=seed,
+                          single=single, progress=progress)
+
+
+def _strategy_options(strategy, phases, transition_s, formulation, search) -> tuple[int | None, float]:
+    """``solve``'s strategy arguments, checked: ``(phases, transition_s)`` (K defaults to 2 for "switching")."""
+    from .limits import MAX_PHASES, MAX_TRANSITION_S
+    from .results.strategy import STRATEGIES
+
+    if not isinstance(strategy, str) or strategy not in STRATEGIES:
+        raise InputError(f"strategy must be one of {', '.join(STRATEGIES)}, got {strategy!r}")
+    if strategy == "single":
+        given = [n for n, v in (("phases", phases), ("transition_s", transition_s)) if (v is not None if n == "phases" else v != 0)]
+        if given:
+            raise InputError(f"{' and '.join(given)} appl{'y' if len(given) > 1 else 'ies'} to strategy='switching' only"
+                             " (strategy='single' holds one posture)")
+        return None, 0.0
+    if formulation != "converged":
+        raise InputError(f"strategy='switching' needs formulation='converged' (exact 3CC across the switches), got {formulation!r}")
+    if search != "global":
+        raise InputError(f"strategy='switching' needs search='global' (its postures come from the global grid), got {search!r}")
+    phases = 2 if phases is None else phases
+    if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= MAX_PHASES:
+        raise InputError(f"phases must be an integer in [1, {MAX_PHASES}], got {phases!r}")
+    t = _finite("transition_s", transition_s)
+    if not 0.0 <= t <= MAX_TRANSITION_S:
+        raise InputError(f"transition_s must be in [0, {MAX_TRANSITION_S:g}] s, got {t:g}")
+    return int(phases), t
 
 
 def max_load(
@@ -248,6 +309,9 @@ def _with_posture(plan, posture: str):
 def load_result(path: str | Path):
     """A result file written by ``save`` / ``solve --json``, checked on load (types, ranges, consistency).
 
+    A :class:`SolveResult`, the list of ``max-load --json``, or (``"strategy": "switching"``) a
+    :class:`~fatigue_posture.results.strategy.StrategyResult`, its endurance re-derived from its phases.
+
     Raises:
         InputError: one line naming the file and the key that is wrong.
     """
@@ -299,7 +363,9 @@ def show(result: SolveResult, *, serve: bool = False, height_px: int = 520, **kw
         An ``IPython.display.HTML`` object (displays itself in Jupyter) or the live viewer.
     """
     if not isinstance(result, SolveResult):
-        raise InputError(f"show needs a SolveResult, got {type(result).__name__}")
+        hint = (" (a switching strategy's viewer: fatigue_posture.views.strategy_viewer.write_strategy_html)"
+                if getattr(result, "strategy", None) == "switching" else "")
+        raise InputError(f"show needs a SolveResult, got {type(result).__name__}{hint}")
     if serve:
         from .views.server import serve as serve_live
 

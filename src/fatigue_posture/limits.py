@@ -27,7 +27,7 @@ This module imports nothing, so the command line can show the limits in
 from __future__ import annotations
 
 __all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS", "DEFAULT_SEARCH_POINTS", "LOCAL_DEFAULT_STARTS",
-           "MIN_PHASE_S", "MAX_PHASE_S"]
+           "MIN_PHASE_S", "MAX_PHASE_S", "MAX_PHASES", "MAX_TRANSITION_S"]
 
 MAX_STARTS = 10_000
 MAX_GRID_POINTS = 1000
@@ -42,3 +42,7 @@ DEFAULT_SEARCH_POINTS = 4000
 LOCAL_DEFAULT_STARTS = 4
 MIN_PHASE_S = 1e-3
 MAX_PHASE_S = 1e7
+#: postures of a switching strategy (``solve --strategy switching --phases K``)
+MAX_PHASES = 12
+#: longest transition between two postures of a strategy, s
+MAX_TRANSITION_S = 60.0

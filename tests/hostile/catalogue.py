@@ -168,6 +168,31 @@ def _delete(path: str):
     return edit
 
 
+def _strategy_json(tmp: Path, cli) -> dict:
+    """A two-phase switching strategy of the paper's case (small grid), solved once per CLI under test."""
+    key = ("strategy", id(cli))
+    if key not in _RESULT_CACHE:
+        path = tmp.parent / "strategy_result.json"
+        code = cli(["solve", "--strategy", "switching", "--phases", "2", "--search-points", "1000", "--json", str(path), "-q"])
+        assert code == 0, code
+        _RESULT_CACHE[key] = path.read_text()
+    return json.loads(_RESULT_CACHE[key])
+
+
+def _edited_strategy(edit: Callable[[dict], None] | None):
+    def setup(tmp: Path, cli) -> None:
+        d = _strategy_json(tmp, cli)
+        if edit:
+            edit(d)
+        _write(tmp / "s.json", json.dumps(d))
+
+    return setup
+
+
+def _scale_failing_load(d):
+    d["phases"][0]["target_load"][d["failing_joint"]] *= 1.1
+
+
 def _timeline_json(path: Path, cycle: int, T: float) -> str | None:
     """The timeline JSON holds the exact answer (cycle and time of failure) and the keys the issue asks for."""
     d = json.loads(path.read_text())
@@ -326,6 +351,21 @@ CASES: list[Case] = [
     Case("solve: --json is a folder", ["solve", "--json", "{tmp}"], 2, "input"),
     Case("solve: --out into an experiment folder", ["solve", "--out", "{tmp}/out", "-q"], 2, "data",
          setup=_run_a_then(_experiment("b")), check=_unchanged),
+    Case("solve: 0 phases", ["solve", "--strategy", "switching", "--phases", "0"], 2, "input"),
+    Case("solve: 99 phases", ["solve", "--strategy", "switching", "--phases", "99"], 2, "bounds"),
+    Case("solve: 1e20 phases", ["solve", "--strategy", "switching", "--phases", "100000000000000000000"], 2, "bounds"),
+    Case("solve: phases as float text", ["solve", "--strategy", "switching", "--phases", "2.5"], 2, "input"),
+    Case("solve: negative transition", ["solve", "--strategy", "switching", "--transition-s", "-1"], 2, "input"),
+    Case("solve: NaN transition", ["solve", "--strategy", "switching", "--transition-s", "nan"], 2, "input"),
+    Case("solve: 1e9 s transition", ["solve", "--strategy", "switching", "--transition-s", "1e9"], 2, "bounds"),
+    Case("solve: --phases without switching", ["solve", "--phases", "3"], 2, "input"),
+    Case("solve: --transition-s without switching", ["solve", "--transition-s", "1"], 2, "input"),
+    Case("solve: switching with the paper formulation", ["solve", "--strategy", "switching", "--formulation", "paper"], 2, "input"),
+    Case("solve: switching with the local search", ["solve", "--strategy", "switching", "--search", "local"], 2, "input"),
+    Case("solve: unknown strategy", ["solve", "--strategy", "zigzag"], 2, "input"),
+    Case("solve: switching, box inside the trunk", ["solve", "--strategy", "switching", "--wrist", "0", "1.0",
+                                                    "--search-points", "1000", "--json", "{tmp}/s.json"], 1, "silent",
+         check=lambda t, out, err: "a result was written for no answer" if (t / "s.json").exists() else None),
     # --------------------------------------------------------------- max-load
     Case("max-load: negative time", ["max-load", "--endurance", "-1"], 2, "input"),
     Case("max-load: zero time", ["max-load", "--endurance", "0"], 2, "input"),
@@ -349,6 +389,16 @@ CASES: list[Case] = [
     Case("plot: wrist missing", ["plot", "{tmp}/r.json", "--out", "{tmp}/p"], 2, "input", setup=_edited_result(_delete("inputs.task.wrist_z"))),
     Case("plot: not JSON", ["plot", "{tmp}/r.json", "--out", "{tmp}/p"], 2, "input", setup=lambda t, cli: _write(t / "r.json", "{nope")),
     Case("plot: result is a folder", ["plot", "{tmp}", "--out", "{tmp}/p"], 2, "input"),
+    Case("plot: a switching-strategy result", ["plot", "{tmp}/s.json", "--out", "{tmp}/p"], 2, "input",
+         setup=_edited_strategy(None)),
+    Case("plot: strategy endurance edited", ["plot", "{tmp}/s.json", "--out", "{tmp}/p"], 2, "silent",
+         setup=_edited_strategy(_set("endurance_time_s", 99.0))),
+    Case("plot: strategy gain edited", ["plot", "{tmp}/s.json", "--out", "{tmp}/p"], 2, "silent",
+         setup=_edited_strategy(_set("gain_s", 1000.0))),
+    Case("show: strategy phase load edited", ["show", "{tmp}/s.json", "--html", "{tmp}/v.html", "--no-serve"], 2, "silent",
+         setup=_edited_strategy(_scale_failing_load)),
+    Case("show: strategy without phases", ["show", "{tmp}/s.json", "--html", "{tmp}/v.html", "--no-serve"], 2, "input",
+         setup=_edited_strategy(_set("phases", []))),
     Case("show: unknown joint", ["show", "{tmp}/r.json", "--html", "{tmp}/v.html", "--no-serve"], 2, "silent",
          setup=_edited_result(_rename_joint)),
     Case("show: --no-serve without --html", ["show", "--no-serve"], 2, "input"),

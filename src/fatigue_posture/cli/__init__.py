@@ -55,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS
     from ..params import load_parameters
 
+    from .strategy import DEFAULT_PHASES, STRATEGY_CHOICES
+    from ..limits import MAX_PHASES, MAX_TRANSITION_S
     from .workrest import add_fatigue_model_options
 
     P = load_parameters()
@@ -130,6 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=box_help)
     s.add_argument("--formulation", choices=("paper", "converged"), default="converged",
                    help="paper: B-spline collocation as in the paper; converged: exact 3CC reduction (default)")
+    s.add_argument("--strategy", choices=STRATEGY_CHOICES, default="single",
+                   help="single: one posture held until failure (default); switching: --phases postures held in turn,"
+                   " each for its own time (s), the last until failure (converged formulation, global search)")
+    s.add_argument("--phases", type=int, metavar="K",
+                   help=f"with --strategy switching: postures held in turn, 1 … {MAX_PHASES} (default: {DEFAULT_PHASES})")
+    s.add_argument("--transition-s", type=float, metavar="S",
+                   help=f"with --strategy switching: duration of every switch between two postures, s, 0 … {MAX_TRANSITION_S:g}"
+                   " (default: 0, instantaneous; the joints carry their largest load on the way)")
     s.add_argument("--search", choices=("global", "local"), default="global",
                    help="global: grid over the held postures, then polish of the distinct candidates (default); local: multi-start only")
     s.add_argument("--search-points", type=int, default=DEFAULT_SEARCH_POINTS, metavar="N",
@@ -141,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--grid-points", type=int, metavar="N", help=f"paper formulation: collocation points, 4 … {MAX_GRID_POINTS} (default: {P.discretization.grid_points})")
     s.add_argument("--control-points", type=int, metavar="N",
                    help=f"paper formulation: B-spline control points, grid points + 2 … {MAX_CONTROL_POINTS} (default: {P.discretization.control_points})")
-    _json_option(s, "the result")
+    _json_option(s, "the result (with --strategy switching: the phases, their postures, loads and durations)")
     s.add_argument("--out", type=Path, metavar="DIR", help="write result.json, the plots (PNG, SVG) and viewer.html into DIR (created)")
     s.add_argument("--allow-failure", action="store_true", help="exit 0 and write files even if the solve did not converge")
     add_fatigue_model_options(s)

@@ -264,6 +264,9 @@ def cmd_solve(args) -> int:
             raise bad_input(f"--{opt.replace('_', '-')} must be >= 4 and <= {hi}, got {v}")
     if args.formulation == "converged" and (args.grid_points is not None or args.control_points is not None):
         raise bad_input("--grid-points and --control-points apply to --formulation paper only")
+    from .strategy import check_strategy_options, cmd_solve_strategy
+
+    check_strategy_options(args)  # --strategy, --phases, --transition-s
     check_json_target(args.json)
     _check_dir(args.out)
     if args.out is not None:
@@ -273,6 +276,8 @@ def cmd_solve(args) -> int:
     from .workrest import fatigue_task
 
     task = fatigue_task(args, _task_from_args(args))
+    if args.strategy == "switching":
+        return cmd_solve_strategy(args, con, task)
     session = session_for(args.urdf)
     # built (and checked) here, reused from the session's cache by solve()
     problem = session.endurance_problem(args.formulation, task.fatigue_joints, task.fatigue_model, args.grid_points, args.control_points)
@@ -325,6 +330,9 @@ def _load_solve_result(path):
 
     result = load_result(path, formulations=FORMULATIONS)
     if not isinstance(result, SolveResult):
+        if getattr(result, "strategy", None) == "switching":
+            raise InputError(f"{path} is a switching-strategy result; plot and show take a result of 'solve' (the strategy's"
+                             " plots and viewer.html: 'solve --strategy switching --out DIR')")
         raise InputError(f"{path} is a max-load result; plot and show take a result of 'solve'")
     return result
 

@@ -54,6 +54,7 @@ __all__ = [
     "steady_state",
     "infinite_endurance_threshold",
     "failure_margin",
+    "constant_load_state",
     "initial_state",
     "validate_target_load",
     "SUM_TOL",
@@ -394,7 +395,17 @@ def infinite_endurance_threshold(p):
 
 
 def failure_margin(T, TL, p, initial):
-    """Exact failure margin ``RC(T) − TL`` under a constant load (numbers, arrays or CasADi).
+    """Exact failure margin ``RC(T) − TL = 1 − M_F(T) − TL`` under a constant load (numbers, arrays or CasADi).
+
+    See :func:`constant_load_state` for the closed form.
+    """
+    xp = backend_of(T, TL, p.F, p.R, *initial)
+    _, mf_T = constant_load_state(T, TL, p, initial)
+    return xp.finish(1 - mf_T - xp.fmax(TL, TL_FLOOR))
+
+
+def constant_load_state(T, TL, p, initial):
+    """Exact ``(M_A(T), M_F(T))`` under a constant load from any state (numbers, arrays or CasADi).
 
     Under a constant target load the 3CC model (Eq. 8–13) is linear in each
     regime. From a state with ``M_A ≥ TL`` it is in regime Eq. 13 until M_A
@@ -439,13 +450,13 @@ def failure_margin(T, TL, p, initial):
     relaxing = MA0 >= TL
     t_s = xp.where(relaxing, xp.log(ratio) / k13, 0.0)
     R13, R11 = recovery_rate(p, TL, True), recovery_rate(p, TL, False)  # 3CC-r: r·R while resting
-    _, mf_13_T = phase(T, MA0, MF0, L_R, R13)
+    ma_13_T, mf_13_T = phase(T, MA0, MF0, L_R, R13)
     ma_s, mf_s = phase(t_s, MA0, MF0, L_R, R13)
     a0_11 = xp.where(relaxing, ma_s, MA0)
     mf0_11 = xp.where(relaxing, mf_s, MF0)
-    _, mf_11_T = phase(T - t_s, a0_11, mf0_11, L_D, R11)
-    mf_T = xp.where(T < t_s, mf_13_T, mf_11_T)
-    return xp.finish(1 - mf_T - TL)
+    ma_11_T, mf_11_T = phase(T - t_s, a0_11, mf0_11, L_D, R11)
+    before = T < t_s
+    return xp.finish(xp.where(before, ma_13_T, ma_11_T)), xp.finish(xp.where(before, mf_13_T, mf_11_T))
 
 
 # ---------------------------------------------------------------------------

@@ -66,6 +66,17 @@ class Session:
                 )
         return self._problems[key]
 
+    def switching_problem(self, fatigue_joints: Sequence[str], fatigue_model: str, phases: int, transitions: bool):
+        """The switching-strategy NLP of K phases, with or without transition postures (built on first use)."""
+        from .strategy_nlp import build_switching_problem
+
+        key = ("switching", fatigue_model, tuple(fatigue_joints), int(phases), bool(transitions) and phases > 1)
+        if key not in self._problems:
+            with BUILD_LOCK, signals_kept():
+                self._problems[key] = build_switching_problem(self.model, self.statics, fatigue_joints, fatigue_model,
+                                                              phases, transitions)
+        return self._problems[key]
+
     def max_load_problem(self, fatigue_joints: Sequence[str] | None = None, fatigue_model: str = "3cc") -> BuiltNLP:
         """The max-load NLP (built on first use)."""
         joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(self.params.fatigue.joints)

@@ -279,7 +279,8 @@ class MaxLoadResult:
 
 
 def load_result(path: str | Path, *, formulations=None):
-    """Read a result JSON: a :class:`SolveResult`, or the :class:`MaxLoadResult` list of ``max-load --json``.
+    """Read a result JSON: a :class:`SolveResult`, the :class:`MaxLoadResult` list of ``max-load --json``, or
+    (an object with ``"strategy"``, from ``solve --strategy switching``) a :class:`~.strategy.StrategyResult`.
 
     Nothing in the file is trusted: every key's type and range and the file's consistency are checked
     (the rules: :mod:`fatigue_posture.results.checks`); a failed check is one InputError line naming
@@ -305,6 +306,10 @@ def load_result(path: str | Path, *, formulations=None):
         return [MaxLoadResult.from_json_dict(d, source=f"{path}[{k}]") for k, d in enumerate(data)]
     if isinstance(data, dict) and "required_endurance_s" in data:
         return MaxLoadResult.from_json_dict(data, source=str(path))
+    if isinstance(data, dict) and "strategy" in data:  # a SolveResult has no "strategy"; a bad value is named by the check
+        from .strategy import StrategyResult
+
+        return StrategyResult.from_json_dict(data, source=str(path))
     return SolveResult.from_json_dict(data, source=str(path), formulations=formulations)
 
 

@@ -11,7 +11,7 @@ Layout (every table and key is optional; the defaults are the paper's case;
                    lower_body_reference_deg, lower_body_half_range_deg, coupled_failure_tolerance
     [fatigue]      model ("3cc", "3cc-r"), r_rule, r, preset, L_D_per_s, L_R_per_s, initial_state, modelled,
                    [fatigue.joints.NAME] F_per_s, R_per_s, r
-    [solver]       formulation, starts, seed
+    [solver]       formulation, search, search_points, starts, seed, strategy ("single", "switching"), phases, transition_s
     [sweep]        -> fatigue_posture.studies.sweep          (grid or list of cases)
     [uncertainty]  -> fatigue_posture.studies.uncertainty    (Monte Carlo over F and R)
     [max_load]     -> fatigue_posture.studies.maxload_study  (largest box for required times)

@@ -18,7 +18,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 from ..errors import InputError
 from ..optimize.endurance import FORMULATIONS
-from ..limits import MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS
+from ..optimize.strategy_nlp import MAX_PHASES
+from ..limits import MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS, MAX_TRANSITION_S
 from ..subject import STRENGTH_SCALINGS
 
 __all__ = [
@@ -168,6 +169,9 @@ SWEEPABLE: Mapping[str, object] = MappingProxyType(
         "solver.search": Choice(("global", "local")),
         "solver.search_points": Num("", ge=8, le=MAX_SEARCH_POINTS, integer=True),
         "solver.seed": Num("", ge=0, integer=True),
+        # the switching strategy ([solver] strategy = "switching" only; studies.spec)
+        "solver.phases": Num("", ge=1, le=MAX_PHASES, integer=True),
+        "solver.transition_s": Num("s", ge=0.0, le=MAX_TRANSITION_S),
     }
 )
 

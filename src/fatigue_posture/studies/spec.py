@@ -20,6 +20,9 @@ Every case is solved from ``[solver] starts`` deterministic starting points
 (default :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS` = 4) and keeps
 the best converged one: the best of N local solves, not a certified global
 optimum.
+``[solver] strategy = "switching"`` also solves a K-phase strategy per case
+(:func:`strategy_options`; ``phases`` default 2, ``transition_s`` default 0 s):
+these keys are in the normalized spec only then, so other files keep their ids.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from ..optimize.solve import DEFAULT_STARTS
 from ..params import PaperParameters, load_parameters
 from ..subject import DEFAULT_STRENGTH_SCALING, scale_factors, scale_parameters
 from ..task import Task
+from ..results.strategy import STRATEGIES
 from .schema import FRACTION, RATE, SWEEPABLE, Choice, Num, Str, check_table, fail, get_path, leaf_spec
 
 __all__ = [
@@ -60,10 +64,12 @@ __all__ = [
     "case_id",
     "experiment_fingerprint",
     "solver_options",
+    "strategy_options",
     "TOP_KEYS",
 ]
 
 _ID_LENGTH = 16
+_DEFAULT_PHASES = 2  # of a switching strategy without [solver] phases
 #: the top-level keys of an experiment file
 TOP_KEYS = ("name", "description", "model", "subject", "task", "fatigue", "solver", "sweep", "uncertainty", "max_load", "timeline")
 
@@ -322,9 +328,12 @@ def normalize_case(raw: Mapping, base_dir: Path) -> dict:
         joints = {n: joints[n] for n in names}
     spec["fatigue"]["joints"] = joints
 
-    sol = check_table("solver", raw.get("solver", {}), tuple(spec["solver"]))
+    sol = check_table("solver", raw.get("solver", {}), tuple(spec["solver"]) + ("strategy", "phases", "transition_s"))
     for k, v in sol.items():
-        spec["solver"][k] = leaf_spec(f"solver.{k}").check(f"solver.{k}", v)
+        spec["solver"][k] = (Choice(STRATEGIES) if k == "strategy" else leaf_spec(f"solver.{k}")).check(f"solver.{k}", v)
+    solver = spec["solver"]
+    if solver.pop("strategy", "single") == "switching":  # the strategy keys only when used: the ids of other files unchanged
+        solver.update(strategy="switching", phases=solver.get("phases", _DEFAULT_PHASES), transition_s=solver.get("transition_s", 0.0))
     if spec["solver"]["search"] == "local" and spec["solver"]["starts"] < 1:
         fail("solver.starts", "must be >= 1 with search = \"local\" (the multi-start is then the only search)")
     check_case(spec, "")
@@ -395,6 +404,9 @@ def check_case(spec: Mapping, where: str = "") -> None:
     t = spec["task"]
     if t["support_heel_z_m"] is not None and t["support_toe_z_m"] is not None and not t["support_heel_z_m"] < t["support_toe_z_m"]:
         raise InputError(f"{pre}task.support_heel_z_m must be < task.support_toe_z_m, got {t['support_heel_z_m']} and {t['support_toe_z_m']}")
+    extra = [k for k in ("phases", "transition_s") if k in spec["solver"]]
+    if extra and spec["solver"].get("strategy") != "switching":
+        raise InputError(f'{pre}solver.{extra[0]}: needs [solver] strategy = "switching" (a single posture has one phase)')
     if spec["model"]["urdf"] and is_scaled(spec):
         raise InputError(
             f"{pre}subject: scaling (stature, body mass) applies to the parameter set's own model, not to model.urdf;"
@@ -477,3 +489,10 @@ def solver_options(spec: Mapping) -> dict:
     sol = spec["solver"]
     return {"starts": sol["starts"], "seed": sol["seed"], "search": sol.get("search", "global"),
             "grid_points": sol.get("search_points", DEFAULT_SEARCH_POINTS)}
+
+
+def strategy_options(spec: Mapping) -> dict | None:
+    """The keyword arguments of :func:`fatigue_posture.optimize.strategy.solve_strategy` of a case (None: a single posture)."""
+    s = spec["solver"]
+    return {"phases": s["phases"], "transition_s": s["transition_s"], "search_points": s.get("search_points", DEFAULT_SEARCH_POINTS),
+            "seed": s["seed"]} if s.get("strategy") == "switching" else None

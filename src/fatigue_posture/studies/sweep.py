@@ -60,6 +60,12 @@ Limits: at most :data:`fatigue_posture.limits.MAX_CASES` cases (about 3 kB of me
 planned), :data:`~fatigue_posture.studies.engine.MAX_WORKERS` workers and
 :data:`~fatigue_posture.optimize.solve.MAX_STARTS` solver starts.
 
+``[solver] strategy = "switching"``: a case is solved as above (``endurance_s``,
+``failing_joint``, ``q_`` stay the single posture's: seeding is unchanged), then the
+K-phase strategy from it (:func:`~fatigue_posture.optimize.strategy.solve_strategy`);
+its row adds :data:`~fatigue_posture.studies.table.STRATEGY_COLUMNS` (with
+``save_results`` also ``sweep_cases/<case id>.strategy.json``).
+
 Execution (:mod:`.engine`): ``workers=1`` runs in this process; otherwise
 local processes whose workers build the model, statics and NLP once and
 reuse them for every case with the same model; with ``scheduler=ADDRESS``
@@ -86,11 +92,13 @@ import numpy as np
 from ..errors import InfrastructureError, InputError, NoAnswerError
 from ..limits import MAX_CASES
 from ..optimize.solve import solve
+from ..optimize.strategy import solve_strategy
 from .engine import MAX_WORKERS, SweepOutcome, TablePlan, run_cases
 from .schema import SWEEPABLE, Bool, Choice, Num, Str, check_table, fail, flatten, get_path, leaf_spec, type_name
-from .spec import Experiment, case_id, experiment_fingerprint, parameters_for, session_for_spec, solver_options, task_from_spec
+from .spec import (Experiment, case_id, experiment_fingerprint, parameters_for, session_for_spec, solver_options,
+                   strategy_options, task_from_spec)
 from .seeding import SEED_ROUNDS, SEED_SERIAL_BELOW, seeded_cases
-from .table import FINGERPRINT_COLUMN, write_parquet
+from .table import FINGERPRINT_COLUMN, STRATEGY_COLUMNS, write_parquet
 
 __all__ = [
     "normalize_sweep",
@@ -102,6 +110,7 @@ __all__ = [
     "run_sweep",
     "always_overridden",
     "MAX_CASES",
+    "STRATEGY_COLUMNS",
 ]
 
 _SWEEP_KEYS = ("mode", "axes", "cases", "workers", "save_results", "scheduler", "seed_neighbours")
@@ -267,10 +276,12 @@ def table_columns(cases: Sequence[Mapping], exp: Experiment) -> list[str]:
     q_cols = []
     for j in params.joints:
         q_cols += [f"q_{j.name}", f"q_{j.name}_deg"] if j.revolute else [f"q_{j.name}"]
+    switching = any(strategy_options(c["spec"]) is not None for c in cases)
     return (
         ["case_id", "case_index", FINGERPRINT_COLUMN]
         + varied
         + list(_STATUS_COLUMNS)
+        + (list(STRATEGY_COLUMNS) if switching else [])
         + [f"TL_{j}" for j in joints]
         + [f"T_{j}" for j in joints]
         + q_cols
@@ -284,7 +295,11 @@ def init_worker(spec: Mapping | None) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if spec is not None:
         try:
-            session_for_spec(spec).endurance_problem(spec["solver"]["formulation"], tuple(spec["fatigue"]["joints"]))
+            session = session_for_spec(spec)
+            task = task_from_spec(spec, session.params)
+            session.endurance_problem(spec["solver"]["formulation"], task.fatigue_joints, task.fatigue_model)
+            if strategy_options(spec) is not None:  # the switching NLP too
+                session.switching_problem(task.fatigue_joints, task.fatigue_model, spec["solver"]["phases"], spec["solver"]["transition_s"] > 0)
         except Exception:  # noqa: BLE001 - reported per case instead
             pass
 
@@ -321,18 +336,18 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
         row[p] = get_path(spec, p)
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     row["inputs"] = json.dumps(spec, sort_keys=True, separators=(",", ":"))
+    strategy = strategy_options(spec)
     try:
         session = session_for_spec(spec)
-        problem = session.endurance_problem(spec["solver"]["formulation"], tuple(spec["fatigue"]["joints"]))
         task = task_from_spec(spec, session.params)
+        problem = session.endurance_problem(spec["solver"]["formulation"], task.fatigue_joints, task.fatigue_model)
         seeds = [np.asarray(q, float) for q in case.get("seeds", ())]
         res = solve(problem, session.model, session.statics, task, **solver_options(spec), seeds=seeds)
     except (InputError, NoAnswerError) as exc:  # the case itself has no answer: a result
-        msg = str(exc).splitlines()[0] if str(exc) else ""
         kind = "invalid case" if isinstance(exc, InputError) else "no answer"
         row.update(
             success=False,
-            message=f"{kind}: {type(exc).__name__}: {msg}",
+            message=f"{kind}: {_one_line(exc)}",
             endurance_s=math.nan,
             resimulated_endurance_s=math.nan,
             failing_joint="",
@@ -341,6 +356,8 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
             iterations=0,
             wall_time_s=time.perf_counter() - t0,
         )
+        if strategy is not None:
+            row.update(_strategy_row(strategy, None, "not run: the single posture has no answer"))
         return row
     except InfrastructureError:
         raise
@@ -365,13 +382,46 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
         row[f"q_{n}"] = float(v)
         if n in revolute:
             row[f"q_{n}_deg"] = math.degrees(float(v))
+    strat = None
+    if strategy is not None:  # the switching strategy from the single posture's answer
+        t1 = time.perf_counter()
+        try:
+            strat = solve_strategy(session, task, strategy["phases"], transition_s=strategy["transition_s"],
+                                   search_points=strategy["search_points"], seed=strategy["seed"], single=res)
+            row.update(_strategy_row(strategy, strat, strat.message, time.perf_counter() - t1))
+        except (InputError, NoAnswerError) as exc:  # the strategy has no answer (the single posture's row stands)
+            row.update(_strategy_row(strategy, None, f"no answer: {_one_line(exc)}", time.perf_counter() - t1))
+        except Exception as exc:  # noqa: BLE001 - an environment error: not a result
+            raise _environment_error(case, exc) from None
     if save_dir:
         try:
             res.save(Path(save_dir) / f"{case['id']}.json")
+            if strat is not None:
+                strat.save(Path(save_dir) / f"{case['id']}.strategy.json")
         except Exception as exc:  # noqa: BLE001 - a full disk, a removed directory: not a result
             raise _environment_error(case, exc) from None
     row["wall_time_s"] = time.perf_counter() - t0
     return row
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}"
+
+
+def _strategy_row(options: Mapping, strat, message: str, wall_time_s: float = 0.0) -> dict:
+    """The :data:`STRATEGY_COLUMNS` of a case from its :class:`~fatigue_posture.results.strategy.StrategyResult` (None: not run)."""
+    ok = strat is not None and strat.success  # a non-answer has no endurance, gain or failing joints
+    return {
+        "strategy": "switching", "phases": int(options["phases"]), "transition_s": float(options["transition_s"]),
+        "single_posture_endurance_s": float(strat.single_posture_endurance_s) if strat is not None else math.nan,
+        "strategy_endurance_s": float(strat.endurance_time_s) if ok else math.nan,
+        "gain_s": float(strat.gain_s) if ok else math.nan, "gain_percent": float(strat.gain_percent) if ok else math.nan,
+        "strategy_success": ok, "strategy_message": message, "strategy_failing_joint": strat.failing_joint if ok else "",
+        "strategy_co_failing_joints": ";".join(strat.co_failing_joints) if ok else "",
+        "strategy_durations_s": ";".join(repr(float(ph["duration_s"])) for ph in strat.phases) if ok else "",
+        "strategy_wall_time_s": wall_time_s,
+    }
 
 
 def always_overridden(cases: Sequence[Mapping]) -> list[str]:

@@ -39,15 +39,31 @@ __all__ = [
     "format_value",
     "FLOAT_COLUMNS",
     "TEXT_COLUMNS",
+    "BOOL_COLUMNS",
+    "INT_COLUMNS",
     "FINGERPRINT_COLUMN",
+    "STRATEGY_COLUMNS",
 ]
 
-#: columns parsed as floats (besides the TL_, T_ and q_ columns)
-FLOAT_COLUMNS = ("endurance_s", "resimulated_endurance_s", "wall_time_s")
+#: columns parsed as floats (besides the TL_, T_ and q_ columns); the second line: a switching strategy's
+FLOAT_COLUMNS = ("endurance_s", "resimulated_endurance_s", "wall_time_s",
+                 "transition_s", "single_posture_endurance_s", "strategy_endurance_s", "gain_s", "gain_percent", "strategy_wall_time_s")
 #: column holding the experiment's fingerprint in every row
 FINGERPRINT_COLUMN = "experiment_id"
-#: columns kept as text
-TEXT_COLUMNS = ("case_id", FINGERPRINT_COLUMN, "message", "failing_joint", "co_failing_joints", "solver_status", "worker", "inputs")
+#: columns kept as text (the second line: a switching strategy's)
+TEXT_COLUMNS = ("case_id", FINGERPRINT_COLUMN, "message", "failing_joint", "co_failing_joints", "solver_status", "worker", "inputs",
+                "strategy", "strategy_message", "strategy_failing_joint", "strategy_co_failing_joints", "strategy_durations_s")
+#: columns of a switching-strategy case (``[solver] strategy = "switching"``, :mod:`.sweep`), after ``co_failing_joints``:
+#: its kind, K and transition time (s); the single posture's (re-simulated) endurance, the reference of the gain (s);
+#: the strategy's exact endurance (s), gain (s, %), success and one-line message; its first failing joint and every
+#: joint within 0.01 % of it; its phases' durations (s, ``;``-separated, the last until the failure); its wall time (s)
+STRATEGY_COLUMNS = ("strategy", "phases", "transition_s", "single_posture_endurance_s", "strategy_endurance_s", "gain_s",
+                    "gain_percent", "strategy_success", "strategy_message", "strategy_failing_joint",
+                    "strategy_co_failing_joints", "strategy_durations_s", "strategy_wall_time_s")
+#: columns parsed as booleans
+BOOL_COLUMNS = ("success", "strategy_success")
+#: columns parsed as integers
+INT_COLUMNS = ("case_index", "iterations", "phases")
 
 
 def format_value(v) -> str:
@@ -250,9 +266,9 @@ class ResultsTable:
 
 
 def _parse_value(column: str, text: str):
-    if column in ("success",):
+    if column in BOOL_COLUMNS:
         return text == "true"
-    if column in ("case_index", "iterations"):
+    if column in INT_COLUMNS:
         return int(text) if text else None
     if column in FLOAT_COLUMNS or column.startswith(("TL_", "T_", "q_")):
         return float(text) if text else math.nan

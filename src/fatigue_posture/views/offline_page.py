@@ -20,7 +20,21 @@ from ..io import atomic_write_text
 from ..results import SolveResult
 from .viewer import MESHCAT_INSTALL_HINT, SceneInfo, build_scene, fatigue_fraction_color, require_meshcat
 
-__all__ = ["SceneRecorder", "static_html", "write_static_html", "recorded_page"]
+__all__ = ["SceneRecorder", "static_html", "write_static_html", "recorded_page", "model_and_statics"]
+
+_MODELS: dict = {}
+
+
+def model_and_statics(urdf=None):
+    """The human model and its statics for the pages that re-evaluate postures (built once per URDF and process)."""
+    from ..body.model import load_model
+    from ..body.statics import build_statics
+
+    key = str(urdf) if urdf is not None else None
+    if key not in _MODELS:
+        model = load_model(urdf)
+        _MODELS[key] = (model, build_statics(model))
+    return _MODELS[key]
 
 
 class SceneRecorder:

@@ -44,11 +44,11 @@ from ..errors import InputError
 from ..io import atomic_write_text
 from ..results import SolveResult
 from ..results.schedule import ScheduleResult
-from .offline_page import SceneRecorder, recorded_page
+from .offline_page import SceneRecorder, model_and_statics, recorded_page
 from .timeline_plots import joint_phases, model_label, plottable_schedule, schedule_label, shown_cycles
 from .viewer import (
-    ANIMATION_NODE,
     ROOT,
+    animation_last,
     URDF_TO_MESHCAT,
     build_scene,
     fatigue_fraction_color,
@@ -62,19 +62,6 @@ BOX_LINK = "wrist"
 FPS = 30
 #: most animation keyframes (the shown phases share them)
 MAX_KEYFRAMES = 1500
-_MODELS: dict = {}
-
-
-def _model_and_statics(urdf):
-    """The human model and its statics (built once per URDF and process)."""
-    from ..body.model import load_model
-    from ..body.statics import build_statics
-
-    key = str(urdf) if urdf is not None else None
-    if key not in _MODELS:
-        model = load_model(urdf)
-        _MODELS[key] = (model, build_statics(model))
-    return _MODELS[key]
 
 
 def hold_scene_result(result: ScheduleResult, k: int, urdf=None) -> SolveResult:
@@ -85,7 +72,7 @@ def hold_scene_result(result: ScheduleResult, k: int, urdf=None) -> SolveResult:
     ``endurance_time_s`` is ``inf`` (the scene is drawn fresh, the schedule's
     animation colours it); the failing joints are the schedule's.
     """
-    model, statics = _model_and_statics(urdf)
+    model, statics = model_and_statics(urdf)
     hold = result.holds[k]
     q = np.array([float(hold["q"].get(n, 0.0)) for n in model.joint_names])
     st = statics.evaluate(q, float(hold["box_mass_kg"]))
@@ -196,20 +183,6 @@ def _fractions(result, sched, table, times, n) -> dict:
     return out
 
 
-def _set_animation(animation):
-    from meshcat.commands import SetAnimation
-
-    class _Last(SetAnimation):
-        """Stored at a top-level node created last, so a replay loads it after its targets (see viewer.py)."""
-
-        def lower(self):
-            data = super().lower()
-            data["path"] = ANIMATION_NODE
-            return data
-
-    return _Last(animation, play=True, repetitions=1)
-
-
 def _caption(result, note, single_posture, playback_s) -> str:
     posture = ("one posture for every hold" if single_posture
                else "the body takes each hold's posture at its start and keeps it through the rest after it")
@@ -303,7 +276,7 @@ def schedule_html(result: ScheduleResult, *, playback_s: float = 12.0, cycles: i
                     f[p.removeprefix("/meshcat/")].set_property("visible", "boolean", kind == "hold")
                 if len(infos) > 1:
                     f[_root_name(k)].set_property("visible", "boolean", k == k_now)
-    vis.window.send(_set_animation(anim))
+    vis.window.send(animation_last(anim))
 
     final = {j: float(v[-1]) for j, v in frac.items()}
     phases = [[ph.duration_s, ph.kind] for ph in sched.phases]

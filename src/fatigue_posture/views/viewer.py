@@ -76,6 +76,7 @@ __all__ = [
     "require_meshcat",
     "ROOT",
     "ANIMATION_NODE",
+    "animation_last",
 ]
 
 MESHCAT_INSTALL_HINT = "pip install meshcat (it brings pyzmq, u-msgpack-python and tornado)"
@@ -365,7 +366,7 @@ def build_scene(
                     node["<object>"].set_property("material.color", "color", fatigue_fraction_color(fk))
                     s = 1.0 + 0.5 * min(fk, 1.0)
                     node.set_property("scale", "vector3", [s, s, s])
-        vis.window.send(_SetAnimationLast(anim, play=True, repetitions=1))
+        vis.window.send(animation_last(anim, play=True, repetitions=1))
 
     return SceneInfo(
         urdf=urdf_path,
@@ -404,7 +405,8 @@ def _draw_alternatives(root, result: SolveResult, sc) -> None:
             mg.LineSegments(mg.PointsGeometry(np.array(pts, float).T), mg.LineBasicMaterial(color=color, linewidth=3)))
 
 
-def _SetAnimationLast(animation, play=True, repetitions=1):
+def animation_last(animation, play=True, repetitions=1):
+    """meshcat's SetAnimation stored at :data:`ANIMATION_NODE`, walked last, so a replay finds its targets."""
     from meshcat.commands import SetAnimation
 
     class _Cmd(SetAnimation):

@@ -1,0 +1,47 @@
+"""Joint torques of a moving posture with the feet on the ground: numeric inverse dynamics (Pinocchio RNEA).
+
+For a motion q(t) with the feet fixed, the generalized forces are
+``τ_free = M(q) q̈ + C(q, q̇) q̇ + g(q)`` (Pinocchio's recursive Newton–Euler,
+:func:`pinocchio.rnea`), and the joint torques are those with the ground
+wrench that makes the three global joints' generalized forces zero (the same
+construction as the statics, :mod:`.statics`)::
+
+    τ = τ_free − B (B_g)⁻¹ τ_free,g,
+
+B the n × 3 basis of the ground wrench (the contact frame's linear Jacobian
+rows z and y and its angular row x) and ``_g`` the global joints' rows.
+:func:`inertial_torques` is the part due to motion, ``τ(q, q̇, q̈) − τ(q, 0, 0)``
+(the wrist, and so the box, is held still in every posture here, so the box
+adds no inertial force). It checks that a posture change is slow enough to
+be quasi-static.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .model import GLOBAL_JOINTS, LATERAL_AXIS, PLANE_AXES, HumanModel
+
+__all__ = ["joint_torques", "inertial_torques"]
+
+
+def joint_torques(model: HumanModel, q, v, a) -> np.ndarray:
+    """Joint torques (N·m or N, project order) with the ground reaction, for q (m, rad), q̇ (/s), q̈ (/s²)."""
+    pm = model.pin_model
+    data = pm.createData()
+    qp, vp, ap = (model.to_pinocchio(x) for x in (q, v, a))
+    tau_free = model.from_pinocchio(pin.rnea(pm, data, qp, vp, ap))
+    pin.computeJointJacobians(pm, data, qp)
+    pin.updateFramePlacements(pm, data)
+    J = pin.getFrameJacobian(pm, data, model.frame_ids[model.contact_frame], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    z_ax, y_ax = PLANE_AXES
+    B = np.vstack([J[z_ax], J[y_ax], J[3 + LATERAL_AXIS]]).T[list(model.idx_q)]  # n × 3, project order
+    glob = [model.index(n) for n in GLOBAL_JOINTS]
+    return tau_free - B @ np.linalg.solve(B[glob], tau_free[glob])
+
+
+def inertial_torques(model: HumanModel, q, v, a) -> np.ndarray:
+    """The part of the joint torques due to motion, ``τ(q, q̇, q̈) − τ(q, 0, 0)`` (project order)."""
+    zero = np.zeros(model.nq)
+    return joint_torques(model, q, v, a) - joint_torques(model, q, zero, zero)

@@ -1,0 +1,421 @@
+"""The switching strategy: which postures to hold in turn, and for how long, to hold the box longest.
+
+Under the 3CC model a joint whose load drops stops fatiguing as fast (and
+recovers at ``R``), so a sequence of postures can hold longer than the best
+single posture. :func:`solve_strategy` finds a K-phase strategy:
+
+1. the best single posture (:func:`.polish.global_solve`): the K = 1 answer
+   and the reference of the gain;
+2. a pool of held postures from the family grid of the global search
+   (:func:`strategy_pool`: every grid posture meeting the torque limits, the
+   ZMP support and the body–box clearance, thinned to at most
+   :data:`POOL_SIZE` by farthest-point sampling in target-load space);
+3. every ordered pair (a, b) of the pool scored by a surrogate of the
+   two-phase strategy "a for d seconds, then b until failure" on a grid of d
+   (:func:`pair_scores`: the develop-regime closed form of M_F with
+   ``M_A`` at its equilibrium, i.e. without the short M_A transients);
+4. the switching NLP (:mod:`.strategy_nlp`, exact 3CC across the switches)
+   from several starts: all phases at the single optimum; the best distinct
+   pairs, as "a then b" and as a path from a to b in family coordinates;
+5. every converged run re-evaluated exactly (numeric statics of each posture,
+   :func:`~fatigue_posture.fatigue.piecewise.hold_sequence`), the best kept; if
+   none beats the single posture, the answer is the single posture held
+   through all K phases (gain 0, said so);
+6. the answer re-simulated by ``solve_ivp`` with TL(t) from the postures
+   (:func:`~fatigue_posture.fatigue.piecewise.resimulate_sequence`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import InputError
+from ..fatigue.piecewise import resimulate_sequence
+from ..limits import MAX_PHASES, MAX_TRANSITION_S
+from ..fatigue.three_compartment import target_load
+from ..results import SolveResult
+from ..results.strategy import StrategyResult, exact_outcome
+from ..task import CLEARANCE_TOL_M, CO_FAILING_REL, Task
+from .batch import batched, family_of
+from .nlp import FEASIBILITY_TOL
+from .posture import posture_bounds
+from .search import family_grid, sampled_candidates
+from .transitions import inertia_check
+from .strategy_nlp import SWITCH_MARGIN, TRANSITION_SUBSTEPS, SwitchingProblem
+
+__all__ = ["solve_strategy", "strategy_pool", "pair_scores", "evaluate_strategy", "POOL_SIZE", "STRATEGY_RESIM_REL_TOL"]
+
+#: most postures in the pool the pairs are drawn from
+POOL_SIZE = 800
+#: switch times scored per pair
+_PAIR_TIMES = 33
+#: distinct pairs the NLP starts from, the best by exact evaluation of the best by the surrogate
+_PAIR_STARTS = 3
+_PAIRS_CHECKED = 12
+#: the solve_ivp re-simulation must agree with the exact endurance within this (relative)
+STRATEGY_RESIM_REL_TOL = 1e-6
+
+
+def strategy_pool(model, statics, task: Task, points: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Held postures of the global search grid and their target loads: ``(Q (nq, M), TL (joints, M), info)``."""
+    lo, hi = posture_bounds(model, task)
+    family = family_of(statics)
+    if family is not None:
+        U, shape, steps = family_grid(family, lo, hi, points)
+        Q, valid = family.postures(U, (task.wrist_z, task.wrist_y), lo, hi)
+        method = f"family grid {'×'.join(map(str, shape))} at {math.degrees(max(steps)):.2f} deg"
+    else:
+        Q, valid = sampled_candidates(model, statics, task, lo, hi, min(points, 256), seed=seed)
+        method = "sampled manifold"
+    nb, nq, n = Q.shape
+    Qv = Q.transpose(1, 0, 2).reshape(nq, nb * n)[:, np.nonzero(valid.ravel())[0]]
+    b = batched(statics)
+    tau, zmp, _ = b.torques_zmp(Qv, task.box_mass) if Qv.shape[1] else (np.zeros((nq, 0)), np.zeros(0), None)
+    lo_t, hi_t = model.torque_limits()
+    heel, toe = task.support
+    ok = np.all((tau >= lo_t[:, None]) & (tau <= hi_t[:, None]), axis=0) & (zmp >= heel) & (zmp <= toe)
+    idx = np.nonzero(ok)[0]
+    if idx.size and max(task.box_size_m) > 0:
+        idx = idx[b.clear(Qv[:, idx], (task.wrist_z, task.wrist_y), task.box_size_m) >= 0.0]
+    joints = task.fatigue_joints
+    TL = np.array([[float(target_load(tau[model.index(j), c], lo_t[model.index(j)], hi_t[model.index(j)])) for c in idx]
+                   for j in joints]).reshape(len(joints), idx.size)
+    Qf = Qv[:, idx]
+    info = {"method": method, "postures_evaluated": int(Qv.shape[1]), "feasible_postures": int(idx.size)}
+    if idx.size > POOL_SIZE:
+        keep = _farthest_points(TL, POOL_SIZE)
+        Qf, TL = Qf[:, keep], TL[:, keep]
+    info["pool_size"] = int(TL.shape[1])
+    return Qf, TL, info
+
+
+def _farthest_points(X: np.ndarray, k: int) -> np.ndarray:
+    """Indices of ``k`` columns of ``X`` spread out (greedy farthest-point sampling from the lowest-load column)."""
+    first = int(np.argmin(X.max(axis=0)))
+    chosen = [first]
+    dist = np.linalg.norm(X - X[:, [first]], axis=0)
+    for _ in range(k - 1):
+        nxt = int(np.argmax(dist))
+        chosen.append(nxt)
+        dist = np.minimum(dist, np.linalg.norm(X - X[:, [nxt]], axis=0))
+    return np.array(sorted(chosen))
+
+
+def _surrogate(task: Task, TL: np.ndarray):
+    """Per joint and posture: the develop-regime equilibrium ``f∞`` of M_F, its rate R and the capacity 1 − TL."""
+    P = [task.joint_params(j) for j in task.fatigue_joints]
+    F = np.array([p.F for p in P])[:, None]
+    R = np.array([p.R for p in P])[:, None]
+    LD = np.array([p.L_D for p in P])[:, None]
+    a_inf = LD * TL / (LD + F)
+    return F * a_inf / R, R, 1.0 - TL
+
+
+def _time_to_cap(mf0, f_inf, R, cap):
+    """Surrogate time (s) for M_F to rise from ``mf0`` to ``cap`` (inf if it never does, −1 if already above)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(f_inf > cap, np.log((f_inf - mf0) / (f_inf - cap)) / R, np.inf)
+    return np.where(mf0 > cap, -1.0, t)
+
+
+def pair_scores(task: Task, TL: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Surrogate endurance (s) of "posture a for d s, then b until failure" for every ordered pair: ``(T, d, T_single)``.
+
+    ``T[a, b]`` is the best over the switch times ``d`` on a grid of
+    :data:`_PAIR_TIMES` points in [0, T_a] (``T_a``: a held alone); ``−1`` when no
+    switch time is valid.
+    """
+    f_inf, R, cap = _surrogate(task, TL)
+    mf0 = float(task.initial_state[2])
+    T_single = _time_to_cap(mf0, f_inf, R, cap).min(axis=0)
+    M = TL.shape[1]
+    best_T = np.full((M, M), -1.0)
+    best_d = np.zeros((M, M))
+    for a in range(M):
+        Ta = T_single[a]
+        if Ta <= 0:
+            continue
+        ds = np.linspace(0.0, min(Ta, 1e5) * (1 - 2e-3), _PAIR_TIMES)  # the surrogate's T_a is slightly late
+        mf = f_inf[:, [a]] + (mf0 - f_inf[:, [a]]) * np.exp(-R * ds[None, :])  # joints × D
+        t = _time_to_cap(mf[:, None, :], f_inf[:, :, None], R[:, :, None], cap[:, :, None] - SWITCH_MARGIN)  # joints × M × D
+        tb = t.min(axis=0)
+        total = np.where(tb >= 0, ds[None, :] + tb, -1.0)
+        k = np.argmax(total, axis=1)
+        best_T[a] = total[np.arange(M), k]
+        best_d[a] = ds[k]
+    return best_T, best_d, T_single
+
+
+def _distinct_pairs(best_T: np.ndarray, TL: np.ndarray, count: int) -> list[tuple[int, int]]:
+    """The best pairs whose postures differ (by 0.05 in target load) from every better pair kept."""
+    order = np.argsort(-best_T, axis=None)
+    kept: list[tuple[int, int]] = []
+    for flat in order[: 20000]:
+        a, b = np.unravel_index(int(flat), best_T.shape)
+        if best_T[a, b] <= 0 or len(kept) >= count:
+            break
+        if all(np.max(np.abs(TL[:, a] - TL[:, ka])) > 0.05 or np.max(np.abs(TL[:, b] - TL[:, kb])) > 0.05 for ka, kb in kept):
+            kept.append((int(a), int(b)))
+    return kept
+
+
+def _path(family, qa, qb, lams, task: Task, lo, hi):
+    """Postures at fractions ``lams`` of the way from ``qa`` to ``qb`` in family coordinates (nearest valid branch)."""
+    if family is None:
+        return [(1 - t) * qa + t * qb for t in lams]
+    ua, ub = family.coordinates(qa), family.coordinates(qb)
+    U = np.array([(1 - t) * ua + t * ub for t in lams]).T
+    Q, valid = family.postures(U, (task.wrist_z, task.wrist_y), lo, hi)
+    out = []
+    for s, t in enumerate(lams):
+        ref = (1 - t) * qa + t * qb
+        cand = [Q[br, :, s] for br in range(Q.shape[0]) if valid[br, s]]
+        out.append(min(cand, key=lambda q: float(np.max(np.abs(q - ref)))) if cand else ref)
+    return out
+
+
+def evaluate_strategy(model, statics, task: Task, Q, durations, trans=None, transition_s: float = 0.0) -> dict:
+    """Exact evaluation of a strategy from its postures (numeric statics, exact piecewise 3CC), independent of the NLP.
+
+    Args:
+        Q: the K phase postures (configuration order). durations: the K − 1 first phases' durations, s
+            (the last is held until failure). trans: switch k → its intermediate postures; the
+            transition lasts ``transition_s`` s at each joint's largest load on the way (:mod:`.strategy_nlp`).
+
+    Returns:
+        ``{"phases", "transitions", "outcome", "endurance_time_s", "failing_joint", "co_failing_joints",
+        "feasible", "last_phase_reached"}``.
+    """
+    trans = trans or {}
+    lo_t, hi_t = model.torque_limits()
+    lo_q, hi_q = posture_bounds(model, task)
+    heel, toe = task.support
+    joints = task.fatigue_joints
+    feasible = True
+
+    def record(q):
+        nonlocal feasible
+        q = np.clip(np.asarray(q, float), lo_q, hi_q)
+        st = statics.evaluate(q, task.box_mass)
+        tau = np.array([st.torques[n] for n in model.joint_names])
+        wrist = st.frames[model.wrist_frame]
+        clear = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if max(task.box_size_m) > 0 else {}
+        slack = FEASIBILITY_TOL * (hi_t - lo_t)  # the NLP's tolerance on the normalized torques
+        if (np.any(tau < lo_t - slack) or np.any(tau > hi_t + slack) or not heel - 1e-6 <= st.zmp_z_m <= toe + 1e-6
+                or (clear and min(clear.values()) < -CLEARANCE_TOL_M)
+                or abs(wrist["z"] - task.wrist_z) > 1e-6 or abs(wrist["y"] - task.wrist_y) > 1e-6):
+            feasible = False
+        return {"q": st.q, "segment_angles_rad": st.segment_angles_rad, "torques": st.torques, "zmp_z_m": st.zmp_z_m,
+                "target_load": {j: float(target_load(st.torques[j], lo_t[model.index(j)], hi_t[model.index(j)])) for j in joints}}
+
+    phases = [record(q) for q in Q]
+    transitions = []
+    t = 0.0
+    for k, ph in enumerate(phases):
+        ph["start_s"] = t
+        ph["duration_s"] = float(durations[k]) if k < len(Q) - 1 else math.inf
+        if k < len(Q) - 1:
+            t += float(durations[k])
+            if k in trans:
+                subs = [record(qs) for qs in trans[k]]
+                on_way = [ph, phases[k + 1], *subs]
+                transitions.append({"start_s": t, "duration_s": float(transition_s),
+                                    "target_load": {j: max(r["target_load"][j] for r in on_way) for j in joints},
+                                    "postures": [{"q": r["q"], "target_load": r["target_load"]} for r in subs]})
+                t += float(transition_s)
+    outcome = exact_outcome(task, phases, transitions)
+    times = {j: o.endurance_time_s for j, o in outcome.items()}
+    first = min(times.values())
+    co = sorted((j for j, v in times.items() if v <= first * (1 + CO_FAILING_REL)), key=times.get) if math.isfinite(first) else []
+    if math.isfinite(first):
+        phases[-1]["duration_s"] = max(first - phases[-1]["start_s"], 0.0)
+    return {"phases": phases, "transitions": transitions, "outcome": outcome, "endurance_time_s": first,
+            "failing_joint": co[0] if co else "", "co_failing_joints": co, "feasible": feasible,
+            "last_phase_reached": all(o.failure_phase is None or o.failure_phase >= _last_index(phases, transitions)
+                                      for o in outcome.values())}
+
+
+def _last_index(phases, transitions) -> int:
+    return len(phases) - 1 + len(transitions)
+
+
+def _starts(problem: SwitchingProblem, model, statics, task: Task, single_q, single_T, Q, TL, transition_s):
+    """Labelled start vectors of the NLP (module docstring, step 4) and the pair search's record."""
+    K = problem.phases
+    family = family_of(statics)
+    lo, hi = posture_bounds(model, task)
+    seeds = [("single posture", [single_q] * K, [single_T / K] * K)]
+    info = {"pairs_scored": 0}
+    if K > 1 and Q.shape[1] > 1:
+        best_T, best_d, _ = pair_scores(task, TL)
+        info["pairs_scored"] = int(best_T.size)
+        checked = []
+        for a, b in _distinct_pairs(best_T, TL, _PAIRS_CHECKED):
+            ev = evaluate_strategy(model, statics, task, [Q[:, a], Q[:, b]], [best_d[a, b]])
+            checked.append((ev["endurance_time_s"] if ev["last_phase_reached"] else -1.0, a, b))
+        checked.sort(key=lambda c: -c[0])
+        info["pairs_checked_exactly"] = len(checked)
+        info["best_pair_exact_s"] = float(checked[0][0]) if checked else None
+        for rank, (T2, a, b) in enumerate(checked[:_PAIR_STARTS]):
+            qa, qb, d = Q[:, a], Q[:, b], float(best_d[a, b])
+            h = K // 2
+            seeds.append((f"pair {rank + 1}: a then b", [qa] * h + [qb] * (K - h),
+                          [d / h] * h + [(T2 - d) / (K - h)] * (K - h)))
+            if K > 2:
+                seeds.append((f"pair {rank + 1}: path a → b", _path(family, qa, qb, np.linspace(0, 1, K), task, lo, hi), [T2 / K] * K))
+    out = []
+    for label, qs, ds in seeds:
+        trans = envelopes = None
+        if problem.transitions:
+            lams = (np.arange(TRANSITION_SUBSTEPS) + 0.5) / TRANSITION_SUBSTEPS
+            trans = {k: _path(family, qs[k], qs[k + 1], lams, task, lo, hi) for k in range(K - 1)}
+            ev = evaluate_strategy(model, statics, task, qs, ds[:-1], trans, transition_s)
+            envelopes = [np.array([tr["target_load"][j] for j in task.fatigue_joints]) for tr in ev["transitions"]]
+        out.append((label, problem.pack(np.array(qs), np.maximum(ds, 1e-3), trans, envelopes)))
+    return out, info
+
+
+def solve_strategy(session, task: Task, phases: int, *, transition_s: float = 0.0, search_points: int = 4000,
+                   seed: int = 0, single: SolveResult | None = None, progress=None) -> StrategyResult:
+    """The K-phase strategy that holds the box longest (module docstring).
+
+    Args:
+        session: :class:`~fatigue_posture.optimize.session.Session` (model, statics, built NLPs).
+        task: the task. phases: K (1 … :data:`~.strategy_nlp.MAX_PHASES`).
+        transition_s: time of every switch, s (0: instantaneous).
+        search_points: postures of the global grid. seed: for sampled (non-family) models.
+        single: the single-posture optimum when the caller has it (else solved here).
+        progress: called after each NLP run with (k, runs, summary).
+    """
+    from .solve import solve
+
+    t0 = time.perf_counter()
+    task.validate()
+    if isinstance(transition_s, bool) or not isinstance(transition_s, (int, float)) or not 0 <= transition_s <= MAX_TRANSITION_S:
+        raise InputError(f"transition_s must be a time in [0, {MAX_TRANSITION_S:g}] s, got {transition_s!r}")
+    if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= MAX_PHASES:
+        raise InputError(f"phases must be an integer in [1, {MAX_PHASES}], got {phases!r}")
+    model, statics = session.model, session.statics
+    if single is None:
+        problem1 = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
+        single = solve(problem1, model, statics, task, grid_points=search_points, seed=seed)
+    inputs = {"task": task.to_dict(), "phases": int(phases), "transition_s": float(transition_s),
+              "search_points": int(search_points), "seed": int(seed)}
+    if not single.success:
+        return _no_answer(task, inputs, f"no single posture holds the box: {single.message}", single)
+    single_q = np.array([single.q[n] for n in model.joint_names])
+    T1 = single.resimulated_endurance_time_s
+    problem = session.switching_problem(task.fatigue_joints, task.fatigue_model, phases, transition_s > 0)
+    if math.isinf(T1):
+        ev = evaluate_strategy(model, statics, task, [single_q] * phases, [1.0] * (phases - 1))
+        return _assemble(model, statics, task, inputs, ev, single, [], {"status": "not run: the single posture holds forever"},
+                         "the single posture holds the box forever: no strategy can hold longer (gain 0)", {}, t0)
+    Q, TL, pool = strategy_pool(model, statics, task, search_points, seed)
+    starts, pair_info = _starts(problem, model, statics, task, single_q, T1, Q, TL, transition_s)
+    p = problem.parameters(task, transition_s)
+    lbx, ubx, lbg, ubg = problem.bounds(model, task)
+    runs = []
+    for k, (label, x0) in enumerate(starts):
+        run = problem.run(x0, p, lbx, ubx, lbg, ubg)
+        Qs, ds, trans = problem.unpack(run.x)
+        summary = {"start": label, "status": run.status, "success": run.feasible_optimum, "iterations": run.iterations,
+                   "wall_time_s": run.wall_time_s, "T": float(np.sum(ds) + (phases - 1) * transition_s)}
+        if run.feasible_optimum:
+            ev = evaluate_strategy(model, statics, task, Qs, ds[:-1], trans, transition_s)
+            summary["exact_T"] = ev["endurance_time_s"]
+            summary["success"] = ev["feasible"] and ev["last_phase_reached"]
+            if not summary["success"]:
+                summary["rejected"] = ("a posture misses a constraint in the exact re-check" if not ev["feasible"]
+                                       else "a joint fails before the last phase in the exact re-check")
+            runs.append((summary, ev))
+        else:
+            runs.append((summary, None))
+        if progress:
+            progress(k, len(starts), summary)
+    good = sorted((r for r in runs if r[0]["success"]), key=lambda r: -r[0]["exact_T"])
+    search = {**pool, **pair_info, "starts": len(starts), "converged_runs": len(good)}
+    alternatives = _alternatives(good)
+    solver = {"runs": [r[0] for r in runs]}
+    if good and good[0][0]["exact_T"] >= T1 * (1 - 1e-9):
+        summary, ev = good[0]
+        solver.update(status=summary["status"], iterations=summary["iterations"], wall_time_s=summary["wall_time_s"],
+                      kept=summary["start"], optimizer_T=summary["T"])
+        message = ""
+    else:
+        ev = evaluate_strategy(model, statics, task, [single_q] * phases, [T1 / phases] * (phases - 1))
+        solver.update(status="single posture kept", kept="single posture (solve)", optimizer_T=T1)
+        why = "no run converged" if not good else f"the best converged run held {good[0][0]['exact_T']:.3f} s"
+        message = f"no switching strategy holds longer than the single posture ({why}); every phase holds it (gain 0)"
+    return _assemble(model, statics, task, inputs, ev, single, alternatives, solver, message, search, t0)
+
+
+def _alternatives(good) -> list:
+    out, seen = [], []
+    for summary, ev in good[1:]:
+        T = ev["endurance_time_s"]
+        if any(abs(T - s) <= 1e-4 * max(s, 1.0) for s in [good[0][1]["endurance_time_s"], *seen]):
+            continue
+        seen.append(T)
+        out.append({"from": summary["start"], "endurance_time_s": T, "failing_joints": ev["co_failing_joints"],
+                    "q": [ph["q"] for ph in ev["phases"]], "duration_s": [ph["duration_s"] for ph in ev["phases"]]})
+    return out
+
+
+def _resimulate(task: Task, ev: dict) -> float:
+    """min over the joints of the ``solve_ivp`` failure time of the strategy's load sequence (inf: none within 2T + 10 s)."""
+    from ..results.strategy import strategy_loads
+
+    T = ev["endurance_time_s"]
+    if not math.isfinite(T):
+        return math.inf
+    out = math.inf
+    for j in task.fatigue_joints:
+        loads, durations = strategy_loads(ev["phases"], ev["transitions"], j)
+        sim = resimulate_sequence(loads, durations, task.joint_params(j), tuple(task.initial_state), t_end=2 * T + 10)
+        if sim.endurance_time_s is not None:
+            out = min(out, float(sim.endurance_time_s))
+    return out
+
+
+def _assemble(model, statics, task, inputs, ev, single, alternatives, solver, message, search, t0) -> StrategyResult:
+    T = ev["endurance_time_s"]
+    resim = _resimulate(task, ev)
+    T1 = single.resimulated_endurance_time_s
+    agree = (math.isinf(T) and math.isinf(resim)) or (math.isfinite(T) and abs(resim - T) <= STRATEGY_RESIM_REL_TOL * T)
+    gain = T - T1 if math.isfinite(T) and math.isfinite(T1) else 0.0
+    if solver.get("kept") == "single posture (solve)":
+        gain = 0.0  # the same posture (T equals T1 up to the rounding of re-simulating it in K pieces)
+    success = bool(ev["feasible"] and agree)
+    if not success:
+        message = ("not an answer: " + ("a posture misses its constraints in the exact re-check" if not ev["feasible"] else
+                   f"the solve_ivp re-simulation ({resim:.6f} s) disagrees with the exact endurance ({T:.6f} s)"))
+    elif not message:
+        K = len(ev["phases"])
+        message = (f"converged ({solver.get('status')}): {K} phases hold {T:.3f} s, {gain:+.3f} s"
+                   f" ({100 * gain / T1:+.2f} %) over the single posture; {', '.join(ev['co_failing_joints'])} fail(s) at the end")
+    search = dict(search, total_time_s=time.perf_counter() - t0)
+    inertia = inertia_check(model, statics, task, ev["phases"], inputs["transition_s"]) if success else {}
+    return StrategyResult(
+        strategy="switching", success=success, message=message, endurance_time_s=T,
+        optimizer_endurance_time_s=float(solver.get("optimizer_T", T)), resimulated_endurance_time_s=resim,
+        single_posture_endurance_s=T1, gain_s=gain, gain_percent=100 * gain / T1 if math.isfinite(T1) and T1 > 0 else 0.0,
+        failing_joint=ev["failing_joint"], co_failing_joints=ev["co_failing_joints"],
+        joint_endurance_s={j: o.endurance_time_s for j, o in ev["outcome"].items()},
+        phases=ev["phases"], transitions=ev["transitions"], transition_s=float(inputs["transition_s"]),
+        states={j: [list(s) for s in o.states] for j, o in ev["outcome"].items()},
+        solver=solver, search=search, inputs=inputs, alternatives=alternatives, inertia=inertia,
+    )
+
+
+def _no_answer(task, inputs, message, single) -> StrategyResult:
+    nan = math.nan
+    return StrategyResult(
+        strategy="switching", success=False, message=message, endurance_time_s=nan, optimizer_endurance_time_s=nan,
+        resimulated_endurance_time_s=nan, single_posture_endurance_s=nan, gain_s=nan, gain_percent=nan,
+        failing_joint="", co_failing_joints=[], joint_endurance_s={}, phases=[], transitions=[],
+        transition_s=float(inputs["transition_s"]), states={}, solver={"status": single.solver.get("status")}, search={},
+        inputs=inputs,
+    )

@@ -1,0 +1,228 @@
+"""Building the switching-strategy NLP: K held postures in turn, exact 3CC across the switches (built once, reused).
+
+The hold is split into K phases; phase k holds posture ``q_k`` (every
+posture constraint of the paper, :func:`.posture.posture_constraints`: torque
+limits Eq. 27, feet Eq. 28, ZMP Eq. 29, wrist Eq. 30, body–box clearance) for
+``d_k`` seconds, so each joint's target load is constant within a phase,
+``TL_i,k = TL_i(q_k)`` (Eq. 14). The fatigue state of each joint is carried
+across the phases exactly: within a phase it is the closed form of
+:func:`~fatigue_posture.fatigue.three_compartment.constant_load_state`
+(Eq. 13 while ``M_A > TL``, then Eq. 11) started from the previous phase's
+end. The NLP is
+
+    max ln Σ_k d_k   s.t.   RC_i − TL_i,k ≥ δ at the start of every phase and the end of every phase k < K,
+                            RC_i(T) − TL_i,K ≥ 0 at the end of the last phase (Eq. 35),
+
+with ``RC = 1 − M_F`` and δ = :data:`SWITCH_MARGIN` (so that a switch taken
+at the moment a joint reaches its capacity is not a failure by rounding).
+The last phase ends when the first joint fails: T = Σ d_k.
+
+Transitions (``transition_s > 0``, a parameter): between phases k and k + 1
+the body moves for ``transition_s`` seconds through
+:data:`TRANSITION_SUBSTEPS` intermediate postures; an intermediate posture's
+family coordinates (knee, ankle, trunk flexion, :mod:`fatigue_posture.body.family`,
+linear in q) are interpolated between the two phases' (at fractions
+(s + ½)/substeps), the rest of the body follows from the constraints (feet,
+wrist), and it meets every posture constraint too. During the transition
+each joint carries, for the whole ``transition_s``, the largest target load
+it meets on the way (the two phases' postures and the intermediate ones,
+statics at each; an epigraph variable ``L_k ≥ TL(q)`` per posture): a
+conservative envelope, so a transition never relieves a joint. Since the
+3CC state is monotone in the load history (a larger TL at every moment
+gives a larger M_F at every moment), a strategy with transitions holds at
+most as long as the same postures switched instantly with phase k held
+through the transition: transition time never increases T.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from ..fatigue.models import get_fatigue_model
+from ..fatigue.three_compartment import constant_load_state, target_load
+from ..limits import MAX_PHASES
+from .batch import family_of
+from .endurance import T_BOUNDS_S, joint_fatigue_symbols
+from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
+from .posture import TASK_BLOCKS, posture_bounds, posture_constraints, regularization
+
+__all__ = ["SwitchingProblem", "build_switching_problem", "TRANSITION_SUBSTEPS", "SWITCH_MARGIN", "MAX_PHASES"]
+
+#: intermediate postures of one transition
+TRANSITION_SUBSTEPS = 4
+#: RC − TL kept at every switch (fraction of strength): a switch is never a failure by rounding
+SWITCH_MARGIN = 1e-7
+#: IPOPT options of the switching NLP: start near the (feasible) start point instead of the central path
+#: (and a run still wandering after 600 iterations is given up: converged runs take 20–450)
+WARM_START = {"mu_init": 1e-5, "bound_push": 1e-8, "bound_frac": 1e-8, "warm_start_init_point": "yes",
+              "warm_start_bound_push": 1e-8, "warm_start_mult_bound_push": 1e-8, "max_iter": 600}
+
+
+@dataclass
+class SwitchingProblem(BuiltNLP):
+    """A built switching NLP (module docstring).
+
+    Attributes (besides :class:`~fatigue_posture.optimize.nlp.BuiltNLP`'s):
+        phases: K. transitions: the NLP has transition postures (``transition_s`` a parameter).
+        fatigue_model: the fatigue model's name.
+        family_matrix: rows map q to the family coordinates (knee, ankle, trunk), rad.
+    """
+
+    phases: int = 1
+    transitions: bool = False
+    fatigue_model: str = "3cc"
+    family_matrix: np.ndarray | None = None
+
+    def blocks(self) -> list[str]:
+        """The posture blocks: ``q1`` … ``qK``, then the transition postures ``t1_1`` …."""
+        out = [f"q{k + 1}" for k in range(self.phases)]
+        if self.transitions:
+            out += [f"t{k + 1}_{s + 1}" for k in range(self.phases - 1) for s in range(TRANSITION_SUBSTEPS)]
+        return out
+
+    def unpack(self, x) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``(Q (K, nq), durations (K,) s, transition postures {k: (substeps, nq)})`` of a solution vector."""
+        v = self.x.unpack(x)
+        Q = np.array([v[f"q{k + 1}"] for k in range(self.phases)])
+        trans = {k: np.array([v[f"t{k + 1}_{s + 1}"] for s in range(TRANSITION_SUBSTEPS)])
+                 for k in range(self.phases - 1)} if self.transitions else {}
+        return Q, np.asarray(v["d"], float), trans
+
+    def pack(self, Q, durations, trans=None, envelopes=None) -> np.ndarray:
+        """The solution vector of postures, durations (s), transition postures and their load envelopes (default 1)."""
+        values = {f"q{k + 1}": Q[k] for k in range(self.phases)}
+        values["d"] = np.asarray(durations, float)
+        for k in range(self.phases - 1 if self.transitions else 0):
+            for s in range(TRANSITION_SUBSTEPS):
+                values[f"t{k + 1}_{s + 1}"] = trans[k][s]
+            values[f"L{k + 1}"] = envelopes[k] if envelopes is not None else np.ones(len(self.fatigue_joints))
+        return self.x.pack(values)
+
+    def parameters(self, task, transition_s: float = 0.0) -> np.ndarray:
+        if task.fatigue_model != self.fatigue_model:
+            raise InputError(f"the problem was built for the {self.fatigue_model} fatigue model, the task uses {task.fatigue_model}")
+        values = task.nlp_values(self.fatigue_joints)
+        if self.transitions:
+            values["transition_s"] = float(transition_s)
+        return self.p.pack(values)
+
+    def bounds(self, model, task):
+        """``lbx, ubx, lbg, ubg`` for ``task``: every posture within the task's ranges, every ZMP group in the support."""
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        lo, hi = posture_bounds(model, task)
+        for name in self.blocks():
+            rows = self.x.slice(name)
+            lbx[rows], ubx[rows] = lo, hi
+        lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        for name, grp in self.groups.items():
+            if name.startswith("zmp"):
+                lbg[grp.rows], ubg[grp.rows] = task.support
+        return lbx, ubx, lbg, ubg
+
+
+def _family_matrix(statics, nq: int) -> np.ndarray | None:
+    family = family_of(statics)
+    if family is None:
+        return None
+    return np.array([family.coordinates(e) for e in np.eye(nq)]).T  # exactly linear in q
+
+
+def build_switching_problem(model, statics, fatigue_joints, fatigue_model: str, phases: int, transitions: bool = False,
+                            regularization_weight: float = 1e-6) -> SwitchingProblem:
+    """Build the NLP of a K-phase strategy (module docstring).
+
+    Args:
+        model, statics: the human model and its statics functions.
+        fatigue_joints: the joints with a fatigue model. fatigue_model: its name.
+        phases: K, 1 … :data:`MAX_PHASES`.
+        transitions: include the transition postures (needs the model's posture family).
+
+    Raises:
+        InputError: K out of range, or transitions asked for a model without a family.
+    """
+    if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= MAX_PHASES:
+        raise InputError(f"phases must be an integer in [1, {MAX_PHASES}], got {phases!r}")
+    fm = get_fatigue_model(fatigue_model)
+    joints = tuple(fatigue_joints)
+    n, nq, K = len(joints), model.nq, int(phases)
+    A = _family_matrix(statics, nq)
+    transitions = bool(transitions) and K > 1
+    if transitions and A is None:
+        raise InputError("transition times need the planar model's posture family (knee, ankle, trunk); this model has none")
+    first = TASK_BLOCKS + ((("transition_s", 1),) if transitions else ())
+    p_layout = task_parameter_layout(fm, n, first=first)
+    par, P = p_layout.symbols("p")
+    m, wz, wy = P["box_mass"], P["wrist"][0], P["wrist"][1]
+    jp = joint_fatigue_symbols(fm, P, joints)
+    lo_t, hi_t = model.torque_limits()
+    blocks = [(f"q{k + 1}", nq) for k in range(K)]
+    if transitions:
+        blocks += [(f"t{k + 1}_{s + 1}", nq) for k in range(K - 1) for s in range(TRANSITION_SUBSTEPS)]
+        blocks += [(f"L{k + 1}", n) for k in range(K - 1)]
+    blocks.append(("d", K))
+    x_layout = Layout.of(*blocks)
+    x, X = x_layout.symbols("x")
+    d = X["d"]
+    groups, f_reg = [], 0
+    loads = {}
+
+    def hold(name, q):
+        nonlocal f_reg
+        tau, g = posture_constraints(model, statics, q, m, wz, wy, P["box_size"])
+        groups.extend((f"{gr[0]} ({name})", *gr[1:]) for gr in g)
+        loads[name] = [target_load(tau[model.index(j)], lo_t[model.index(j)], hi_t[model.index(j)]) for j in joints]
+        f_reg = f_reg + regularization(model, q, regularization_weight)
+
+    sequence = []  # (load block, duration expression, last phase)
+    for k in range(K):
+        hold(f"q{k + 1}", X[f"q{k + 1}"])
+        sequence.append((f"q{k + 1}", d[k], k == K - 1))
+        if transitions and k < K - 1:
+            sequence.append((f"L{k + 1}", P["transition_s"], False))
+    for k in range(K - 1 if transitions else 0):
+        uk, un = A @ X[f"q{k + 1}"], A @ X[f"q{k + 2}"]
+        envelope = X[f"L{k + 1}"]
+        path = [f"q{k + 1}", f"q{k + 2}"]
+        for s in range(TRANSITION_SUBSTEPS):
+            name = f"t{k + 1}_{s + 1}"
+            lam = (s + 0.5) / TRANSITION_SUBSTEPS
+            hold(name, X[name])
+            path.append(name)
+            groups.append((f"interpolation ({name})", A @ X[name] - ((1 - lam) * uk + lam * un), 0.0, 0.0,
+                           "transition posture: family coordinates interpolated between the phases", ("knee", "ankle", "trunk")))
+        rows = ca.vertcat(*[envelope[i] - loads[name][i] for name in path for i in range(n)])
+        groups.append((f"envelope (t{k + 1})", rows, 0.0, np.inf, "transition load ≥ every load on the way (each joint)"))
+        loads[f"L{k + 1}"] = [envelope[i] for i in range(n)]
+    initial = P["initial_state"]
+    margins_mid, margins_end = [], []
+    for i in range(n):
+        ma, mf = initial[1], initial[2]
+        for name, dur, last in sequence:
+            tl = loads[name][i]
+            margins_mid.append(1 - mf - tl)  # at the switch into this posture
+            ma, mf = constant_load_state(dur, tl, jp[i], (1 - ma - mf, ma, mf))
+            (margins_end if last else margins_mid).append(1 - mf - tl)
+    groups.append(("switch_margin", ca.vertcat(*margins_mid), SWITCH_MARGIN, np.inf,
+                   "residual capacity ≥ target load at every switch (Eq. 35)"))
+    groups.append(("failure_margin", ca.vertcat(*margins_end), 0.0, np.inf,
+                   "residual capacity ≥ target load at the end of the last phase (Eq. 35, 39)", joints))
+    total = ca.sum1(d) + ((K - 1) * P["transition_s"] if transitions else 0)
+    g, lbg, ubg, index = stack_groups(groups)
+    f = -ca.log(total) + f_reg
+    # the starts are feasible strategies (module :mod:`.strategy`): a small barrier keeps IPOPT in their basin
+    solver = ca.nlpsol(f"strategy_{K}", "ipopt", {"x": x, "p": par, "f": f, "g": g}, ipopt_options(WARM_START))
+    q_lo, q_hi = model.limits()
+    postures = K + (K - 1) * TRANSITION_SUBSTEPS * transitions
+    envelopes = (K - 1) * n * transitions
+    lbx = np.concatenate([np.tile(q_lo, postures), np.zeros(envelopes), np.zeros(K)])
+    ubx = np.concatenate([np.tile(q_hi, postures), np.full(envelopes, 2.0), np.full(K, T_BOUNDS_S[1])])
+    lbx[x_layout.slice("d").stop - 1] = T_BOUNDS_S[0]
+    return SwitchingProblem(
+        name=f"switching K={K}", solver=solver, x=x_layout, p=p_layout, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, groups=index,
+        fatigue_joints=joints, g_function=ca.Function("g", [x, par], [g], ["x", "p"], ["g"]),
+        phases=K, transitions=transitions, fatigue_model=fm.name, family_matrix=A,
+    )

@@ -1,0 +1,228 @@
+"""The result of a switching strategy: K postures in turn, their loads, durations and the exact endurance (SI units).
+
+:class:`StrategyResult` is what :func:`fatigue_posture.optimize.strategy.solve_strategy`
+returns and ``solve --strategy switching --json`` writes. Read back
+(:meth:`StrategyResult.from_json_dict`), nothing in the file is trusted: the
+keys and types are checked, and the endurance, the failing joints and each
+joint's state at the switches are derived again from the stored target loads
+and durations by the exact piecewise simulator
+(:func:`~fatigue_posture.fatigue.piecewise.hold_sequence`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from ..errors import InputError
+from ..fatigue.piecewise import hold_sequence
+from ..io import decode_json, encode_json, write_json
+from ..task import CO_FAILING_REL, Task
+
+__all__ = ["StrategyResult", "STRATEGIES", "strategy_loads", "exact_outcome"]
+
+#: the posture strategies of ``solve --strategy``
+STRATEGIES = ("single", "switching")
+
+
+def strategy_loads(phases: list, transitions: list, joint: str) -> tuple[list, list]:
+    """One joint's target loads and durations (s) in time order: phase, transition, phase, …, last phase."""
+    loads, durations = [], []
+    for k, ph in enumerate(phases):
+        loads.append(float(ph["target_load"][joint]))
+        if k < len(phases) - 1:
+            durations.append(float(ph["duration_s"]))
+            if k < len(transitions):
+                loads.append(float(transitions[k]["target_load"][joint]))
+                durations.append(float(transitions[k]["duration_s"]))
+    return loads, durations
+
+
+def exact_outcome(task: Task, phases: list, transitions: list) -> dict:
+    """Per fatigue joint the exact :class:`~fatigue_posture.fatigue.piecewise.SequenceOutcome`, last phase held until failure."""
+    out = {}
+    for j in task.fatigue_joints:
+        loads, durations = strategy_loads(phases, transitions, j)
+        out[j] = hold_sequence(loads, durations, task.joint_params(j), tuple(task.initial_state))
+    return out
+
+
+def _failing(times: dict) -> tuple[float, str, list]:
+    first = min(times.values())
+    if not math.isfinite(first):
+        return math.inf, "", []
+    co = sorted((j for j, t in times.items() if t <= first * (1 + CO_FAILING_REL)), key=times.get)
+    return first, co[0], co
+
+
+@dataclass
+class StrategyResult:
+    """A K-phase posture strategy and how long it holds (SI units).
+
+    Attributes:
+        strategy: ``"switching"``.
+        success: the NLP converged, every posture meets its constraints and the
+            ``solve_ivp`` re-simulation agrees with the exact endurance (module
+            :mod:`fatigue_posture.optimize.strategy`); when False, ``message`` says why.
+        message: one line.
+        endurance_time_s: exact endurance of the strategy (the last phase held until the first failure), s.
+        optimizer_endurance_time_s: the NLP's T = Σ durations (+ transitions), s.
+        resimulated_endurance_time_s: the same strategy integrated by ``solve_ivp``, s.
+        single_posture_endurance_s: the best single posture's endurance (``solve``), s.
+        gain_s: endurance_time_s − single_posture_endurance_s, s; gain_percent: the same in %.
+        failing_joint, co_failing_joints: the first joint to fail, and every joint within 0.01 % of it.
+        joint_endurance_s: fatigue joint → its failure time under the strategy, s (``inf``: never).
+        phases: per phase ``{"q", "segment_angles_rad", "torques", "target_load", "start_s", "duration_s",
+            "zmp_z_m"}`` (m, rad, N·m, fractions, s); the last phase's duration runs to the failure.
+        transitions: per switch ``{"start_s", "duration_s", "target_load", "postures": [{"q", "target_load"}]}``:
+            each joint's load through the transition is its largest on the way (``target_load``).
+        transition_s: length of every transition, s (0: instantaneous switches).
+        states: fatigue joint → ``(M_R, M_A, M_F)`` at the start of every phase and transition, then at the failure.
+        alternatives: the other distinct converged strategies, best first (``endurance_time_s``, ``from``).
+        solver: ``{"status", "iterations", "wall_time_s"}`` of the kept run, ``"runs"``: every run's summary.
+        search: how the starts were found (grid postures, pairs scored, seeds).
+        inertia: quasi-static check of the transitions (largest inertial / static torque), when there are transitions.
+        inputs: everything needed to rerun (task, phases, transition_s, search settings).
+    """
+
+    strategy: str
+    success: bool
+    message: str
+    endurance_time_s: float
+    optimizer_endurance_time_s: float
+    resimulated_endurance_time_s: float
+    single_posture_endurance_s: float
+    gain_s: float
+    gain_percent: float
+    failing_joint: str
+    co_failing_joints: list
+    joint_endurance_s: dict
+    phases: list
+    transitions: list
+    transition_s: float
+    states: dict
+    solver: dict
+    search: dict
+    inputs: dict
+    alternatives: list = field(default_factory=list)
+    inertia: dict = field(default_factory=dict)
+
+    @property
+    def task(self) -> Task:
+        return Task.from_dict(self.inputs["task"])
+
+    @property
+    def relative_resimulation_error(self) -> float:
+        a, b = self.endurance_time_s, self.resimulated_endurance_time_s
+        if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+            return math.inf
+        return abs(a - b) / b
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def to_json_dict(self) -> dict:
+        return encode_json(asdict(self))
+
+    def save(self, path: str | Path) -> Path:
+        """Write the result as JSON (atomically)."""
+        return write_json(path, asdict(self))
+
+    @classmethod
+    def from_json_dict(cls, data: dict, *, source: str = "result") -> "StrategyResult":
+        """A result from its JSON object, checked against the exact simulator (module docstring)."""
+        if not isinstance(data, dict):
+            raise InputError(f"{source}: not a strategy result: the JSON is not an object")
+        names = [f.name for f in fields(cls)]
+        missing = [n for n in names if n not in data and n not in ("alternatives", "inertia")]
+        if missing:
+            raise InputError(f"{source}: not a strategy result: missing keys {', '.join(missing)}")
+        d = {k: decode_json(data[k]) for k in names if k in data}
+        _check(d, source)
+        return cls(**d)
+
+    def summary(self) -> str:
+        task = self.inputs.get("task", {}) if isinstance(self.inputs, dict) else {}
+        where = f"box {task['box_mass']:g} kg at wrist ({task['wrist_z']:g}, {task['wrist_y']:g}) m; " if "box_mass" in task else ""
+        if not self.success:
+            return f"{where}NO ANSWER: {self.message}"
+        return (f"{where}{len(self.phases)} phases: endurance {self.endurance_time_s:.3f} s (re-simulated"
+                f" {self.resimulated_endurance_time_s:.3f} s), single posture {self.single_posture_endurance_s:.3f} s,"
+                f" gain {self.gain_s:+.3f} s ({self.gain_percent:+.2f} %), failing: {', '.join(self.co_failing_joints) or 'none'}")
+
+    def __repr__(self) -> str:
+        return f"StrategyResult({self.summary()})"
+
+
+def _bad(src, key, text):
+    return InputError(f"{src}: {key} {text}")
+
+
+def _num(src, key, v, lo=None, inf=False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or (math.isinf(v) and not inf):
+        raise _bad(src, key, f"must be a {'number or inf' if inf else 'finite number'}, got {v!r}")
+    if lo is not None and v < lo:
+        raise _bad(src, key, f"must be >= {lo:g}, got {v!r}")
+    return float(v)
+
+
+def _check(d: dict, src: str) -> None:
+    """The rules of :meth:`StrategyResult.from_json_dict` (one InputError line at the first broken)."""
+    if d["strategy"] not in STRATEGIES:
+        raise _bad(src, "strategy", f"must be one of {', '.join(STRATEGIES)}, got {d['strategy']!r}")
+    if not isinstance(d["success"], bool):
+        raise _bad(src, "success", f"must be true or false, got {d['success']!r}")
+    if not isinstance(d["inputs"], dict) or not isinstance(d["inputs"].get("task"), dict):
+        raise _bad(src, "inputs.task", "must be the task object")
+    try:
+        task = Task.from_dict(d["inputs"]["task"])
+        task.validate()
+    except (InputError, KeyError, TypeError, ValueError) as exc:
+        raise _bad(src, "inputs.task", f"is not a valid task: {exc}") from None
+    if not d["success"]:
+        return  # not an answer: nothing to re-derive
+    phases, trans = d["phases"], d["transitions"]
+    if not isinstance(phases, list) or not phases or not all(isinstance(p, dict) for p in phases):
+        raise _bad(src, "phases", "must be a non-empty list of phase objects")
+    if not isinstance(trans, list) or len(trans) not in (0, len(phases) - 1):
+        raise _bad(src, "transitions", f"must be a list of 0 or {len(phases) - 1} transitions")
+    joints = set(task.fatigue_joints)
+    for k, ph in enumerate(phases):
+        for key in ("q", "segment_angles_rad", "torques", "target_load", "start_s", "duration_s"):
+            if key not in ph:
+                raise _bad(src, f"phases[{k}]", f"has no {key}")
+        if not isinstance(ph["target_load"], dict) or set(ph["target_load"]) != joints:
+            raise _bad(src, f"phases[{k}].target_load", f"must give every fatigue joint ({', '.join(sorted(joints))})")
+        for j, tl in ph["target_load"].items():
+            _num(src, f"phases[{k}].target_load.{j}", tl, lo=0.0)
+        _num(src, f"phases[{k}].duration_s", ph["duration_s"], lo=0.0, inf=k == len(phases) - 1)
+        _num(src, f"phases[{k}].start_s", ph["start_s"], lo=0.0)
+    for k, tr in enumerate(trans):
+        if not isinstance(tr, dict) or not isinstance(tr.get("postures"), list) or not isinstance(tr.get("target_load"), dict):
+            raise _bad(src, f"transitions[{k}]", "must be an object with the target load and the list of postures")
+        if set(tr["target_load"]) != joints:
+            raise _bad(src, f"transitions[{k}].target_load", f"must give every fatigue joint ({', '.join(sorted(joints))})")
+        for j, tl in tr["target_load"].items():
+            on_way = [phases[k]["target_load"][j], phases[k + 1]["target_load"][j],
+                      *(sub["target_load"][j] for sub in tr["postures"] if isinstance(sub, dict) and isinstance(sub.get("target_load"), dict) and j in sub["target_load"])]
+            if _num(src, f"transitions[{k}].target_load.{j}", tl, lo=0.0) < max(on_way) - 1e-12:
+                raise _bad(src, f"transitions[{k}].target_load.{j}", f"must be the largest load on the way ({max(on_way)!r}), got {tl!r}")
+        _num(src, f"transitions[{k}].duration_s", tr.get("duration_s"), lo=0.0)
+    for key in ("endurance_time_s", "resimulated_endurance_time_s", "single_posture_endurance_s", "optimizer_endurance_time_s"):
+        _num(src, key, d[key], lo=0.0, inf=True)
+    for key in ("gain_s", "gain_percent", "transition_s"):
+        _num(src, key, d[key], inf=key != "transition_s")
+    outcome = exact_outcome(task, phases, trans)
+    times = {j: o.endurance_time_s for j, o in outcome.items()}
+    first, failing, co = _failing(times)
+    T = d["endurance_time_s"]
+    if not (math.isinf(first) and math.isinf(T)) and not abs(T - first) <= 1e-6 * max(first, 1.0):
+        raise _bad(src, "endurance_time_s", f"is {T!r} but the stored phases give {first!r} s (exact piecewise 3CC)")
+    if d["failing_joint"] != failing:
+        raise _bad(src, "failing_joint", f"is {d['failing_joint']!r} but the stored phases make {failing or 'none'} fail first")
+    if list(d["co_failing_joints"]) != co:
+        raise _bad(src, "co_failing_joints", f"are {d['co_failing_joints']!r} but the stored phases make {co!r} fail together")
+    single = d["single_posture_endurance_s"]
+    if math.isfinite(T) and math.isfinite(single) and not abs(d["gain_s"] - (T - single)) <= 1e-6 * max(T, 1.0):
+        raise _bad(src, "gain_s", f"must be endurance_time_s − single_posture_endurance_s = {T - single!r}, got {d['gain_s']!r}")

@@ -1,0 +1,271 @@
+"""A switching strategy as one self-contained offline Meshcat page, animating the K postures held in turn.
+
+The scene is the solve viewer's (:func:`~fatigue_posture.views.viewer.build_scene`) at the first
+phase's posture: the body of the URDF with the box on the wrist link, the ground, the foot
+support, the ZMP with the ground reaction, the centre of mass and one sphere per fatigue joint,
+recorded by :class:`~fatigue_posture.views.offline_page.SceneRecorder` and written by
+:func:`~fatigue_posture.views.offline_page.recorded_page` (meshcat's JavaScript inlined, nothing
+downloaded; the page opens from ``file://``).
+
+**Animation** (three.js keyframe tracks, played once on load, then held at the last frame):
+
+* the body: every visual's placement (``position`` and ``quaternion`` tracks of
+  ``body/visuals/<geometry>``) from Pinocchio's forward kinematics at the posture shown:
+  each phase's posture through the phase; during a transition ``q`` interpolated linearly,
+  piecewise through its intermediate postures (at fractions ``(s + 0.5)/N`` of it), shown over
+  at least :data:`SWITCH_DISPLAY_S` s of display (the clock slowed); an instantaneous switch is
+  shown the same way over that time with the simulated clock stopped (display only);
+* the joint spheres follow their joints and take the colour of the exact fatigue fraction
+  ``f = M_F / (1 − TL)`` (:func:`~.strategy_plots.strategy_histories`, ``TL`` the current
+  element's; green 0 → red 1, the failure) and grow with it;
+* the ZMP, the ground reaction and the centre of mass follow the statics of the posture shown.
+
+``[0, T]`` is compressed into ``playback_s`` s of display (plus the switches' extra time);
+a clock gives the simulated time (s) and the phase. :func:`strategy_keyframes` is the plan.
+"""
+
+from __future__ import annotations
+
+import html as _html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io import atomic_write_text
+from ..results.strategy import StrategyResult
+from .offline_page import SceneRecorder, model_and_statics, recorded_page
+from .schedule_viewer import FPS
+from .strategy_plots import phase_q, phase_scene_result, strategy_histories, strategy_horizon, strategy_segments
+from .viewer import MARKER_OFFSET_M, ROOT, animation_last, build_scene, fatigue_fraction_color, require_meshcat
+
+__all__ = ["strategy_html", "write_strategy_html", "strategy_keyframes", "PLAYBACK_S", "SWITCH_DISPLAY_S"]
+
+#: display time of the simulated ``[0, T]``, s
+PLAYBACK_S = 12.0
+#: display time of an instantaneous switch, s (the simulated clock stands still)
+SWITCH_DISPLAY_S = 0.5
+#: posture keyframes of one transition or switch
+SWITCH_FRAMES = 13
+#: fatigue samples per phase or transition (sphere colours)
+COLOR_SAMPLES = 60
+
+
+def _waypoints(result: StrategyResult, k: int) -> list:
+    """(fraction of the switch, posture) from phase k to phase k + 1, through the transition's intermediate postures."""
+    mid = result.transitions[k]["postures"] if k < len(result.transitions) else []
+    inner = [((s + 0.5) / len(mid), p["q"]) for s, p in enumerate(mid)]
+    return [(0.0, result.phases[k]["q"]), *inner, (1.0, result.phases[k + 1]["q"])]
+
+
+def _interpolate(waypoints: list, lam: float, names: list) -> dict:
+    lams = [w for w, _ in waypoints]
+    return {n: float(np.interp(lam, lams, [float(q.get(n, 0.0)) for _, q in waypoints])) for n in names}
+
+
+def strategy_keyframes(result: StrategyResult, *, playback_s: float = PLAYBACK_S, switch_s: float = SWITCH_DISPLAY_S) -> dict:
+    """The animation's plan: what is shown when (display time, s) and at which simulated time (s).
+
+    Args:
+        result: the strategy. playback_s: display time of ``[0, T]``, s (> 0).
+        switch_s: display time of an instantaneous switch, and the least of a transition, s (>= 0).
+
+    Returns:
+        ``{"segments": [{"label", "kind" ("phase", "transition", "switch"), "phase" (0-based or None), "start_s",
+        "end_s", "display_start_s", "display_end_s"}], "postures": [{"display_s", "t_s", "q": {joint: m or rad}}],
+        "element_display": element → (display start s, start s, display s per simulated s), "time_scale":
+        simulated s per display s in the phases, "display_s": total display time, s}``; one ``"phase"`` segment per
+        phase reached.
+    """
+    for name, v, zero_ok in (("playback_s", playback_s, False), ("switch_s", switch_s, True)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (v == 0 and not zero_ok):
+            raise InputError(f"{name} must be a finite number of seconds {'>= 0' if zero_ok else '> 0'}, got {v!r}")
+    segments = strategy_segments(result)
+    rate = float(playback_s) / strategy_horizon(result)
+    names = sorted({n for ph in result.phases for n in ph["q"]})
+    segs, keys, elements, pause = [], [], {}, 0.0
+
+    def add(label, kind, phase, a, b, d0, d1, postures):
+        segs.append({"label": label, "kind": kind, "phase": phase, "start_s": a, "end_s": b,
+                     "display_start_s": d0, "display_end_s": d1})
+        keys.extend({"display_s": d, "t_s": t, "q": q} for d, t, q in postures)
+
+    for i, seg in enumerate(segments):
+        a, b, d0 = seg.start_s, seg.end_s, seg.start_s * rate + pause
+        shown = max((b - a) * rate, switch_s) if seg.kind == "transition" and b > a else (b - a) * rate
+        d1 = d0 + shown
+        elements[seg.element] = (d0, a, shown / (b - a) if b > a else rate)
+        pause += shown - (b - a) * rate
+        if seg.kind == "phase":
+            q = {n: float(result.phases[seg.index]["q"].get(n, 0.0)) for n in names}
+            add(seg.label, "phase", seg.index, a, b, d0, d1, [(d0, a, q), (d1, b, q)])
+            nxt = segments[i + 1] if i + 1 < len(segments) else None
+            if nxt is not None and (nxt.kind == "phase" or nxt.end_s <= nxt.start_s):  # an instantaneous switch
+                wp, lams = _waypoints(result, seg.index), np.linspace(0.0, 1.0, SWITCH_FRAMES)
+                add(f"switch {seg.index + 1}→{seg.index + 2} (instantaneous, shown over {switch_s:g} s)", "switch", None,
+                    b, b, d1, d1 + switch_s, [(d1 + lam * switch_s, b, _interpolate(wp, lam, names)) for lam in lams])
+                pause += switch_s
+        elif b > a:
+            wp, lams = _waypoints(result, seg.index), np.linspace(0.0, 1.0, SWITCH_FRAMES)
+            add(seg.label, "transition", None, a, b, d0, d1,
+                [(d0 + lam * (d1 - d0), a + lam * (b - a), _interpolate(wp, lam, names)) for lam in lams])
+    keys = [k for k, nxt in zip(keys, keys[1:] + [None]) if nxt is None or nxt["display_s"] > k["display_s"]]
+    return {"segments": segs, "postures": keys, "element_display": elements, "time_scale": 1.0 / rate,
+            "display_s": keys[-1]["display_s"]}
+
+
+def _pin_q(pin_model, q: dict) -> np.ndarray:
+    """Pinocchio's configuration of a ``{joint: value}`` posture (1-DOF joints; missing ones neutral)."""
+    import pinocchio as pin
+
+    v = pin.neutral(pin_model)
+    for jid in range(1, pin_model.njoints):
+        if pin_model.names[jid] in q:
+            v[pin_model.joints[jid].idx_q] = float(q[pin_model.names[jid]])
+    return v
+
+
+def _translation(rec: SceneRecorder, path: str) -> np.ndarray | None:
+    """The recorded translation of the node ``/meshcat/ROOT/<path>`` (URDF x, y, z, m), or None without one."""
+    import umsgpack
+
+    node = rec.tree
+    for name in ("meshcat", ROOT, *path.split("/")):
+        if name not in node:
+            return None
+        node = node[name]
+    return None if node.transform is None else np.array(umsgpack.unpackb(node.transform)["matrix"][12:15], float)
+
+
+def _animate_postures(anim, vis, rec, result: StrategyResult, plan: dict, urdf_path: Path, urdf) -> None:
+    """Tracks of the body's visuals, the joint spheres' positions, the ZMP, ground reaction and COM (module docstring)."""
+    import pinocchio as pin
+
+    from ..body.model import build_pinocchio_model
+
+    pin_model = build_pinocchio_model(urdf_path)  # its meshes were checked by build_scene
+    geom = pin.buildGeomFromUrdf(pin_model, str(urdf_path), pin.GeometryType.VISUAL, package_dirs=[str(urdf_path.parent)])
+    data, gdata = pin_model.createData(), pin.GeometryData(geom)
+    model, statics = model_and_statics(urdf)
+    box = float(result.inputs["task"]["box_mass"])
+    st0 = statics.evaluate(phase_q(model, result.phases[0]["q"]), box)
+    moving = {p: _translation(rec, p) for p in ("zmp", "grf/shaft", "grf/head", "com", "com_line")}
+    for key in plan["postures"]:
+        pin.forwardKinematics(pin_model, data, _pin_q(pin_model, key["q"]))
+        pin.updateGeometryPlacements(pin_model, data, geom, gdata)
+        st = statics.evaluate(phase_q(model, key["q"]), box)
+        dz, dy, dcz = st.zmp_z_m - st0.zmp_z_m, st.com["y"] - st0.com["y"], st.com["z"] - st0.com["z"]
+        shift = {"zmp": (0, dz), "grf/shaft": (0, dz), "grf/head": (0, dz), "com": (dy, dcz), "com_line": (0.5 * dy, dcz)}
+        with anim.at_frame(vis, key["display_s"] * FPS) as f:
+            for i, obj in enumerate(geom.geometryObjects):
+                f[f"{ROOT}/body/visuals/{obj.name}"].set_transform(gdata.oMg[i].homogeneous)
+            for j in result.task.fatigue_joints:
+                p = np.array(data.oMi[pin_model.getJointId(j)].translation) - [MARKER_OFFSET_M, 0.0, 0.0]
+                f[f"{ROOT}/markers/{j}"].set_property("position", "vector3", p.tolist())
+            for path, p0 in moving.items():
+                if p0 is not None:
+                    f[f"{ROOT}/{path}"].set_property("position", "vector3", (p0 + [0.0, *shift[path]]).tolist())
+            f[f"{ROOT}/com_line"].set_property("scale", "vector3", [1.0, st.com["y"] / st0.com["y"], 1.0])
+
+
+def _animate_fatigue(anim, vis, result: StrategyResult, plan: dict) -> dict:
+    """Colour and scale tracks of the joint spheres (exact fatigue fraction); returns each joint's fraction at the end."""
+    hist = strategy_histories(result, COLOR_SAMPLES)
+    first = hist[result.task.fatigue_joints[0]]
+    d0, a, per_s = (np.array([plan["element_display"][e][c] for e in first["element"]]) for c in range(3))
+    disp = d0 + (first["t"] - a) * per_s
+    keep = np.flatnonzero(np.append(disp[1:] > disp[:-1], True))  # at a boundary, the element after it
+    frac = {j: h["MF"] / np.maximum(1.0 - h["TL"], 1e-12) for j, h in hist.items()}
+    for i in keep:
+        with anim.at_frame(vis, disp[i] * FPS) as f:
+            for j, fr in frac.items():
+                node = f[ROOT]["markers"][j]
+                node["<object>"].set_property("material.color", "color", fatigue_fraction_color(float(fr[i])))
+                s = 1.0 + 0.5 * min(max(float(fr[i]), 0.0), 1.0)
+                node.set_property("scale", "vector3", [s, s, s])
+    return {j: float(fr[-1]) for j, fr in frac.items()}
+
+
+def _caption(result: StrategyResult, plan: dict) -> str:
+    status = "" if result.success else '<b style="color:#b00000">NOT CONVERGED</b>: '
+    co = ", ".join(result.co_failing_joints) or "none"
+    why = "" if result.success else f"{_html.escape(result.message)}. "
+    return (f"{status}<b>Switching strategy, K = {len(result.phases)} postures</b>: endurance "
+            f"{result.endurance_time_s:.2f} s, single posture {result.single_posture_endurance_s:.2f} s, gain "
+            f"{result.gain_s:+.2f} s ({result.gain_percent:+.2f} %); failing: {_html.escape(co)}.<br>"
+            f"<span class=\"fp-small\">{why}The exact timeline in {plan['display_s']:.1f} s "
+            f"(1 s shown = {plan['time_scale']:.2f} s simulated); switches: q interpolated linearly (instantaneous ones with "
+            "the clock stopped). Spheres: fatigue M<sub>F</sub>/(1&minus;TL), green 0 &rarr; red at failure. Red: ZMP and "
+            "ground reaction, black: centre of mass.</span><br>")
+
+
+def _legend(result: StrategyResult, final: dict) -> str:
+    rows = []
+    for j in result.task.fatigue_joints:
+        css = "rgb({},{},{})".format(*(int(round(255 * c)) for c in fatigue_fraction_color(final.get(j, 0.0))))
+        tls = " / ".join(f"{ph['target_load'][j]:.2f}" for ph in result.phases)
+        te = result.joint_endurance_s.get(j, math.inf)
+        name = f"<b>{_html.escape(j)}</b>" if j in result.co_failing_joints else _html.escape(j)
+        rows.append(f'<tr><td><span class="fp-dot" style="background:{css}"></span></td><td>{name}</td><td>{tls}</td>'
+                    f"<td>{f'{te:.1f} s' if math.isfinite(te) else '&infin;'}</td></tr>")
+    return ('<table id="fp-legend"><tr><th></th><th>joint</th><th>TL (phases)</th><th>fails at</th></tr>'
+            + "".join(rows) + "</table>")
+
+
+def strategy_html(result: StrategyResult, *, playback_s: float = PLAYBACK_S, switch_s: float = SWITCH_DISPLAY_S,
+                  urdf: str | Path | None = None) -> str:
+    """A self-contained HTML page animating the strategy (module docstring).
+
+    Args:
+        result: a :class:`~fatigue_posture.results.strategy.StrategyResult` with phases (an unsuccessful
+            one is shown, captioned NOT CONVERGED).
+        playback_s: display time of the simulated ``[0, T]``, s. switch_s: display time of an instantaneous switch, s.
+        urdf: the model (default: the bundled one).
+    """
+    plan = strategy_keyframes(result, playback_s=playback_s, switch_s=switch_s)
+    require_meshcat()
+    import meshcat.animation as ma
+    import meshcat.visualizer as mv
+
+    rec = SceneRecorder()
+    vis = mv.Visualizer(window=rec)
+    info = build_scene(vis, phase_scene_result(result, 0, urdf), urdf=urdf, animate=False, labels=False)
+    anim = ma.Animation(default_framerate=FPS)
+    _animate_postures(anim, vis, rec, result, plan, info.urdf, urdf)
+    final = _animate_fatigue(anim, vis, result, plan)
+    vis.window.send(animation_last(anim))
+    clock_map = [[round(k["display_s"], 6), round(k["t_s"], 6)] for k in plan["postures"]]
+    overlay = f'<div id="fp-caption">{_caption(result, plan)}<span id="fp-clock"></span></div>{_legend(result, final)}'
+    script = _CLOCK.replace("@SEGMENTS@", json.dumps(plan["segments"])).replace("@MAP@", json.dumps(clock_map))
+    title = f"fatigue-posture switching strategy: {len(result.phases)} postures, endurance {result.endurance_time_s:.2f} s"
+    return recorded_page(rec, title, overlay, script, css=_CSS)
+
+
+def write_strategy_html(result: StrategyResult, path: str | Path, **kwargs) -> Path:
+    """Write :func:`strategy_html` to ``path`` (atomically; its directory must exist) and return the path."""
+    path = Path(path)
+    if not path.parent.is_dir():  # checked before the (slow) page is built
+        raise InputError(f"cannot write {path}: directory {path.parent} does not exist")
+    return atomic_write_text(path, strategy_html(result, **kwargs))
+
+
+_CSS = ".fp-small { font-size: 11px; color: #444; }\n#fp-clock { font-weight: bold; }\n"
+_CLOCK = """var fpSegments = @SEGMENTS@;
+var fpMap = @MAP@;
+var clk = document.getElementById('fp-clock');
+function fpTime(d) {
+  for (var i = 1; i < fpMap.length; i++) {
+    if (d <= fpMap[i][0]) { var a = fpMap[i - 1], b = fpMap[i]; return a[1] + (b[1] - a[1]) * (d - a[0]) / (b[0] - a[0]); }
+  }
+  return fpMap[fpMap.length - 1][1];
+}
+function fpTick() {
+  var d = viewer.animator.time, s = fpSegments[fpSegments.length - 1];
+  for (var i = 0; i < fpSegments.length; i++) { if (d < fpSegments[i].display_end_s) { s = fpSegments[i]; break; } }
+  clk.textContent = 'Simulated time t = ' + fpTime(d).toFixed(1) + ' s, ' + s.label;
+  requestAnimationFrame(fpTick);
+}
+fpTick();
+"""
