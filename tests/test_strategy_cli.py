@@ -197,13 +197,13 @@ def test_out_writes_the_result_the_plots_and_the_viewer(tmp_path, capsys, monkey
     """The strategy's figures and page are stood in for (drawn for real in the next test, when they exist)."""
     seen = []
 
-    def plots(result, out_dir):
+    def plots(result, out_dir, urdf=None):
         assert out_dir.is_dir() and result.success and len(result.phases) == 2
         seen.append("plots")
         (out_dir / "strategy.png").write_bytes(b"png")
         return [out_dir / "strategy.png"]
 
-    def page(result, path):
+    def page(result, path, urdf=None):
         seen.append("page")
         path.write_text("<html></html>")
         return path

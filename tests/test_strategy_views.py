@@ -3,7 +3,6 @@
 import base64
 import dataclasses
 import json
-import math
 import re
 
 import browser
@@ -16,7 +15,7 @@ from fatigue_posture.errors import InputError
 from fatigue_posture.fatigue.piecewise import hold_sequence
 from fatigue_posture.optimize.session import session_for
 from fatigue_posture.optimize.strategy import solve_strategy
-from fatigue_posture.results.strategy import StrategyResult, strategy_loads
+from fatigue_posture.results.strategy import strategy_loads
 from fatigue_posture.views.schedule_viewer import FPS
 from fatigue_posture.views.strategy_plots import (
     phase_scene_result,

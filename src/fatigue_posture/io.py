@@ -306,6 +306,7 @@ KNOWN_OUTPUT_FILES = (
     "sweep.csv", "sweep.parquet", "uncertainty.csv", "uncertainty.parquet", "uncertainty_summary.json",
     "uncertainty_histogram.png", "max_load.json", "max_load.png", "viewer.html",
     "fatigue.png", "fatigue.svg", "posture.png", "posture.svg", "summary.png",
+    "strategy.png", "strategy.svg", "strategy_postures.png",
 )
 
 

@@ -136,8 +136,8 @@ def _write_outputs(con: Console, args, result) -> None:
     con.log(f"writing result.json, the plots and viewer.html to {out}/ ...")
     paths = [result.save(out / "result.json")]
     if result.phases:
-        paths += write_strategy_plots(result, out, **({"urdf": args.urdf} if args.urdf is not None else {}))
-        paths.append(write_strategy_html(result, out / "viewer.html"))
+        paths += write_strategy_plots(result, out, urdf=args.urdf)
+        paths.append(write_strategy_html(result, out / "viewer.html", urdf=args.urdf))
     else:
         con.log("no phases to draw: result.json only")
     for p in paths:
