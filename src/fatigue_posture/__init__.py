@@ -21,6 +21,7 @@ Workflow::
     fp.simulate("elbow", 0.8)                        # one joint under a constant load, exact 3CC
     fp.simulate_timeline("elbow", 0.5, 20, 10, fatigue_model="3cc-r")   # hold 20 s / rest 10 s until failure
     fp.schedule(fp.work_rest(20, 10), posture="shared")   # the whole body, posture optimized for the schedule
+    fp.solve(strategy="switching", phases=4)          # postures held in turn (StrategyResult): longer than one
     fp.run_experiment("examples/box_mass_sweep.toml", out="results/sweep")
 
 Errors: bad input raises :class:`InputError` (a ``ValueError``) with a
