@@ -31,7 +31,13 @@ def main(argv=None) -> int:
     parser.add_argument("--no-transition", action="store_true", help="skip K = 2 with transition_s = 1")
     parser.add_argument("--search-points", type=int, default=4000, help="postures of the global grid (default 4000)")
     args = parser.parse_args(argv)
-    configs = [(int(k), 0.0) for k in args.phases.split(",") if k.strip()] + ([] if args.no_transition else [(2, 1.0)])
+    try:
+        phases = [int(k) for k in args.phases.split(",") if k.strip()]
+    except ValueError:
+        parser.error(f"--phases takes comma-separated integers, got {args.phases!r}")
+    if args.repeats < 1 or any(not 1 <= k <= 12 for k in phases):
+        parser.error("--repeats must be >= 1 and every K in --phases in 1 … 12")
+    configs = [(k, 0.0) for k in phases] + ([] if args.no_transition else [(2, 1.0)])
 
     t0 = time.perf_counter()
     session = session_for()

@@ -249,7 +249,19 @@ def test_a_saved_strategy_loads_and_a_tampered_one_is_refused(k2, tmp_path):
     assert back.endurance_time_s == k2.endurance_time_s and back.phases[1]["q"] == k2.phases[1]["q"]
     data = json.loads(path.read_text())
     data["phases"][0]["duration_s"] *= 0.9
+    with pytest.raises(InputError, match=r"phases\[1\].start_s"):
+        StrategyResult.from_json_dict(data, source="s.json")
+    data = json.loads(path.read_text())
+    data["phases"][1]["target_load"][data["failing_joint"]] *= 1.05
     with pytest.raises(InputError, match="endurance_time_s"):
+        StrategyResult.from_json_dict(data, source="s.json")
+    data = json.loads(path.read_text())
+    data["resimulated_endurance_time_s"] *= 1.001
+    with pytest.raises(InputError, match="resimulated_endurance_time_s"):
+        StrategyResult.from_json_dict(data, source="s.json")
+    data = json.loads(path.read_text())
+    data["phases"][0]["q"]["elbow"] = 5.0
+    with pytest.raises(InputError, match="elbow"):
         StrategyResult.from_json_dict(data, source="s.json")
 
 

@@ -178,19 +178,19 @@ def test_a_tampered_strategy_json_is_refused_in_one_line(two_phases, tmp_path, c
         load_result(bad)
     data["strategy"] = "zigzag"
     bad.write_text(json.dumps(data))
-    with pytest.raises(InputError, match="strategy must be one of single, switching"):
+    with pytest.raises(InputError, match="strategy must be \"switching\""):
         load_result(bad)
 
 
-@pytest.mark.parametrize("command", ["plot", "show"])
-def test_plot_and_show_point_a_strategy_result_to_solve_out(two_phases, tmp_path, capsys, command):
-    argv = ([command, str(two_phases[0]), "--out", str(tmp_path / "p")] if command == "plot"
-            else [command, str(two_phases[0]), "--html", str(tmp_path / "v.html"), "--no-serve"])
-    assert main(argv) == 2
+def test_plot_and_show_draw_a_strategy_result(two_phases, tmp_path, capsys):
+    assert main(["plot", str(two_phases[0]), "--out", str(tmp_path / "p")]) == 0
+    assert {p.name for p in (tmp_path / "p").iterdir()} >= {"strategy.png", "strategy.svg", "strategy_postures.png"}
+    assert main(["show", str(two_phases[0]), "--html", str(tmp_path / "v.html"), "--no-serve"]) == 0
+    assert (tmp_path / "v.html").read_text().startswith("<!DOCTYPE html>") or (tmp_path / "v.html").stat().st_size > 1000
+    capsys.readouterr()
+    assert main(["show", str(two_phases[0])]) == 2  # the live viewer shows one posture: the page needs --html
     err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "switching-strategy result" in err
-    assert "solve --strategy switching --out DIR" in err
-    assert not (tmp_path / "p").exists() and not (tmp_path / "v.html").exists()
+    assert len(err.strip().splitlines()) == 1 and "--html PATH" in err
 
 
 def test_out_writes_the_result_the_plots_and_the_viewer(tmp_path, capsys, monkeypatch):

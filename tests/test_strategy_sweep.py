@@ -5,8 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from fatigue_posture.limits import MAX_TRANSITION_S
-from fatigue_posture.optimize.strategy_nlp import MAX_PHASES
+from fatigue_posture.limits import MAX_PHASES, MAX_TRANSITION_S
 from fatigue_posture.studies import sweep as sw
 from fatigue_posture.studies.load import experiment_from_dict, load_experiment
 from fatigue_posture.studies.spec import case_id, experiment_fingerprint, strategy_options
@@ -69,6 +68,9 @@ def test_defaults_and_normalized_keys():
         ("[solver]\nstrategy = 'switching'\n[sweep.axes]\nsolver.phases = [2, 0]", ["sweep.axes.solver.phases[1]", ">= 1"]),
         ("[sweep.axes]\nsolver.phases = [2, 3]", ["sweep.axes.solver.phases[0]", 'strategy = "switching"']),
         ("[sweep.axes]\nsolver.strategy = ['single', 'switching']", ["sweep.axes.solver.strategy", "not a parameter"]),
+        ("[solver]\nstrategy = 'switching'\nformulation = 'paper'", ["solver.strategy", 'formulation = "converged"', "'paper'"]),
+        ("[solver]\nstrategy = 'switching'\nsearch = 'local'\nstarts = 2", ["solver.strategy", 'search = "global"', "'local'"]),
+        ("[solver]\nstrategy = 'switching'\n[sweep.axes]\nsolver.formulation = ['converged', 'paper']", ["solver.strategy", "'paper'"]),
     ],
 )
 def test_bad_strategy_keys_are_one_line_errors_naming_the_key(tmp_path, text, names):
@@ -160,3 +162,16 @@ def test_a_case_without_a_single_posture_has_no_strategy():
     row = sw.execute_case(sw.plan_cases(exp)[0])
     assert row["success"] is False and row["strategy_success"] is False
     assert math.isnan(row["gain_s"]) and math.isnan(row["strategy_endurance_s"]) and row["strategy_message"]
+
+
+def test_the_base_case_of_a_switching_experiment_has_its_strategy(tmp_path):
+    import json
+
+    from fatigue_posture.api import run_experiment
+
+    path = write(tmp_path, "[solver]\nstrategy = 'switching'\nsearch_points = 1000\n[task]\nbox_mass_kg = 20.0\n")
+    run_experiment(path, out=tmp_path / "out", plots=True, progress=False)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())["base_case"]["strategy"]
+    assert summary["success"] and summary["gain_s"] > 0
+    assert summary["endurance_time_s"] >= summary["single_posture_endurance_s"]
+    assert (tmp_path / "out" / "strategy.json").is_file() and (tmp_path / "out" / "strategy.png").is_file()

@@ -61,9 +61,12 @@ _INF = "inf"
 
 
 def encode_json(obj):
-    """A copy of ``obj`` that JSON can hold: ``±inf`` as the strings ``"inf"``/``"-inf"``, tuples as lists."""
+    """A copy of ``obj`` that JSON can hold: ``±inf`` as the strings ``"inf"``/``"-inf"``, NaN (a number a result without
+    an answer does not have) as ``null``, tuples as lists."""
     if isinstance(obj, float) and math.isinf(obj):
         return _INF if obj > 0 else "-" + _INF
+    if isinstance(obj, float) and math.isnan(obj):
+        return None
     if isinstance(obj, dict):
         return {k: encode_json(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -306,7 +309,7 @@ KNOWN_OUTPUT_FILES = (
     "sweep.csv", "sweep.parquet", "uncertainty.csv", "uncertainty.parquet", "uncertainty_summary.json",
     "uncertainty_histogram.png", "max_load.json", "max_load.png", "viewer.html",
     "fatigue.png", "fatigue.svg", "posture.png", "posture.svg", "summary.png",
-    "strategy.png", "strategy.svg", "strategy_postures.png",
+    "strategy.json", "strategy.png", "strategy.svg", "strategy_postures.png",
 )
 
 

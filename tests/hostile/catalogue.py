@@ -389,7 +389,7 @@ CASES: list[Case] = [
     Case("plot: wrist missing", ["plot", "{tmp}/r.json", "--out", "{tmp}/p"], 2, "input", setup=_edited_result(_delete("inputs.task.wrist_z"))),
     Case("plot: not JSON", ["plot", "{tmp}/r.json", "--out", "{tmp}/p"], 2, "input", setup=lambda t, cli: _write(t / "r.json", "{nope")),
     Case("plot: result is a folder", ["plot", "{tmp}", "--out", "{tmp}/p"], 2, "input"),
-    Case("plot: a switching-strategy result", ["plot", "{tmp}/s.json", "--out", "{tmp}/p"], 2, "input",
+    Case("show: a switching-strategy result without --html", ["show", "{tmp}/s.json"], 2, "input",
          setup=_edited_strategy(None)),
     Case("plot: strategy endurance edited", ["plot", "{tmp}/s.json", "--out", "{tmp}/p"], 2, "silent",
          setup=_edited_strategy(_set("endurance_time_s", 99.0))),

@@ -324,17 +324,29 @@ def _write_outputs(con: Console, args, result) -> None:
 
 # ---------------------------------------------------------------- plot / show
 def _load_solve_result(path):
-    """A checked solve result (:func:`fatigue_posture.results.load_result`, formulations from the solver's list)."""
+    """A checked result of ``solve`` (:func:`fatigue_posture.results.load_result`, formulations from the solver's
+    list): a :class:`~fatigue_posture.results.SolveResult` or a switching strategy's result."""
     from ..optimize.endurance import FORMULATIONS
     from ..results import SolveResult, load_result
+    from ..results.strategy import StrategyResult
 
     result = load_result(path, formulations=FORMULATIONS)
+    if isinstance(result, StrategyResult):
+        return result
     if not isinstance(result, SolveResult):
-        if getattr(result, "strategy", None) == "switching":
-            raise InputError(f"{path} is a switching-strategy result; plot and show take a result of 'solve' (the strategy's"
-                             " plots and viewer.html: 'solve --strategy switching --out DIR')")
         raise InputError(f"{path} is a max-load result; plot and show take a result of 'solve'")
     return result
+
+
+def _strategy_figures(result, allow_failure: bool):
+    """The drawing of a strategy result for ``plot``: refused when it is not an answer (unless ``--allow-failure``)."""
+    if not result.success and not allow_failure:
+        raise InputError(f"the strategy is not an answer ({result.message}); --allow-failure draws it anyway")
+    if not result.phases:
+        raise InputError(f"the strategy has no phases to draw ({result.message})")
+    from ..views.strategy_plots import write_strategy_plots
+
+    return lambda out: write_strategy_plots(result, out)
 
 
 def cmd_plot(args) -> int:
@@ -348,6 +360,8 @@ def cmd_plot(args) -> int:
     _check_dir(args.out)
     check_output_claim(args.out, "plot", compatible=("solve",))
     result = _load_solve_result(args.result)
+    draw = (_strategy_figures(result, args.allow_failure) if getattr(result, "strategy", None)
+            else lambda out: write_plots(result, out, allow_failure=args.allow_failure))
     con.log(f"drawing the figures of {args.result} ...")
     out = Path(args.out)
     created = not out.exists()
@@ -356,7 +370,7 @@ def cmd_plot(args) -> int:
     claim_output_dir(out, "plot", compatible=("solve",))
     try:
         # all or nothing: drawn in memory, then moved into place together (views.plots.write_plots)
-        paths = write_plots(result, out, allow_failure=args.allow_failure)
+        paths = draw(out)
     except BaseException:
         if created:
             shutil.rmtree(out, ignore_errors=True)
@@ -384,6 +398,8 @@ def cmd_show(args) -> int:
     _check_file(args.html, "--html")
     if args.result is not None:
         result = _load_solve_result(args.result)
+        if getattr(result, "strategy", None):
+            return _show_strategy(con, args, result)
     else:
         from ..api import solve
 
@@ -416,3 +432,16 @@ def cmd_show(args) -> int:
     finally:
         if viewer is not None:
             viewer.close()
+
+
+def _show_strategy(con: Console, args, result) -> int:
+    """``show STRATEGY.json --html PATH``: the strategy's offline page (the live viewer shows one posture)."""
+    if not args.html:
+        raise bad_input(f"{args.result} is a switching strategy: it opens as an offline page, add --html PATH")
+    if not result.success and not args.allow_failure:
+        raise InputError(f"the strategy is not an answer ({result.message}); --allow-failure shows it anyway")
+    from ..views.strategy_viewer import write_strategy_html
+
+    write_strategy_html(result, args.html, urdf=args.urdf)
+    con.log(f"wrote {args.html} (self-contained, opens offline; the live viewer shows single postures)")
+    return EXIT_OK

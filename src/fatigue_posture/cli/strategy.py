@@ -62,7 +62,7 @@ def cmd_solve_strategy(args, con: Console, task) -> int:
 
     K, trans = args.phases, args.transition_s
     switches = f"{trans:g} s transitions" if trans > 0 and K > 1 else "instantaneous switches"
-    con.log(f"solving the switching strategy: {K} phase(s), {switches}; first the single posture (global search, then polish)")
+    con.log(f"solving the switching strategy: {K} phase{'s' if K > 1 else ''}, {switches}; first the single posture (global search, then polish)")
 
     stage = ["polish"]  # the single posture's polishes, then the switching NLP's runs
 
@@ -88,7 +88,12 @@ def cmd_solve_strategy(args, con: Console, task) -> int:
 
 
 def _s(t: float) -> str:
-    return f"{t:.3f}" if math.isfinite(t) else ("held forever" if t > 0 else str(t))
+    """A time for a table cell: s with 3 decimals, or "forever"."""
+    return f"{t:.3f}" if math.isfinite(t) else ("forever" if t > 0 else str(t))
+
+
+def _seconds(t: float) -> str:
+    return f"{t:.3f} s" if math.isfinite(t) else ("held forever" if t > 0 else f"{t} s")
 
 
 def print_strategy(con: Console, result) -> None:
@@ -101,7 +106,7 @@ def print_strategy(con: Console, result) -> None:
     joints = list(result.phases[0]["target_load"])
     trans = result.transitions
     how = f"{result.transition_s:g} s transitions" if trans else "instantaneous switches"
-    con.result(f"Switching strategy: {len(result.phases)} phase(s), {how}; target load TL per fatigue joint (fraction of strength)")
+    con.result(f"Switching strategy: {len(result.phases)} phase{'s' if len(result.phases) > 1 else ''}, {how}; target load TL per fatigue joint (fraction of strength)")
     con.result(f"{'k':>3} {'start (s)':>10} {'duration (s)':>13}" + "".join(f" {'TL ' + j:>11}" for j in joints))
     for k, ph in enumerate(result.phases):
         con.result(f"{k + 1:>3} {ph['start_s']:>10.3f} {_s(ph['duration_s']):>13}"
@@ -110,12 +115,23 @@ def print_strategy(con: Console, result) -> None:
             tr = trans[k]
             con.result(f"{'→':>3} {tr['start_s']:>10.3f} {tr['duration_s']:>13.3f}"
                        + "".join(f" {tr['target_load'][j]:>11.3f}" for j in joints) + "  (transition: largest load on the way)")
+    angles = [n for n in result.phases[0]["q"] if not n.startswith("global")]  # the revolute joints (the global ones: pelvis place)
     con.result()
-    con.result(f"endurance time T = {_s(result.endurance_time_s)} s (exact piecewise 3CC),"
-               f" {_s(result.resimulated_endurance_time_s)} s (solve_ivp re-simulation)")
+    con.result("postures: joint angles of phase k (deg)")
+    con.result(f"{'':>3}" + "".join(f" {n:>9}" for n in angles))
+    for k, ph in enumerate(result.phases):
+        con.result(f"{'q' + str(k + 1):>3}" + "".join(f" {math.degrees(ph['q'][n]):>9.1f}" for n in angles))
+    con.result()
+    con.result(f"endurance time T = {_seconds(result.endurance_time_s)} (exact piecewise 3CC),"
+               f" {_seconds(result.resimulated_endurance_time_s)} (solve_ivp re-simulation)")
     gain = (f"gain {result.gain_s:+.3f} s ({result.gain_percent:+.2f} %)" if math.isfinite(result.gain_s)
             else f"gain {result.gain_s} s")
-    con.result(f"single posture: {_s(result.single_posture_endurance_s)} s; {gain}")
+    con.result(f"single posture: {_seconds(result.single_posture_endurance_s)}; {gain}")
+    inertia = result.inertia or {}
+    if inertia:
+        verdict = "quasi-static" if inertia["quasi_static"] else "NOT quasi-static (inertial torques >= 1 % of the static ones)"
+        con.result(f"transitions of {inertia['transition_s']:g} s: joint speeds up to {inertia['max_joint_speed_rad_s']:.2f} rad/s,"
+                   f" largest inertial / static torque {100 * inertia['max_ratio']:.2f} % ({inertia['worst_joint']}): {verdict}")
     together = [j for j in result.co_failing_joints if j != result.failing_joint]
     also = f" (within 0.01 %: {', '.join(together)})" if together else ""
     con.result(f"first to fail: {result.failing_joint or 'none'}{also}")

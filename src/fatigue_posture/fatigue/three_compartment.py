@@ -53,8 +53,7 @@ __all__ = [
     "derivatives",
     "steady_state",
     "infinite_endurance_threshold",
-    "failure_margin",
-    "constant_load_state",
+    "failure_margin", "constant_load_state",
     "initial_state",
     "validate_target_load",
     "SUM_TOL",
@@ -395,13 +394,11 @@ def infinite_endurance_threshold(p):
 
 
 def failure_margin(T, TL, p, initial):
-    """Exact failure margin ``RC(T) − TL = 1 − M_F(T) − TL`` under a constant load (numbers, arrays or CasADi).
-
-    See :func:`constant_load_state` for the closed form.
-    """
-    xp = backend_of(T, TL, p.F, p.R, *initial)
-    _, mf_T = constant_load_state(T, TL, p, initial)
-    return xp.finish(1 - mf_T - xp.fmax(TL, TL_FLOOR))
+    """Exact ``RC(T) − TL = 1 − M_F(T) − TL`` under a constant load (:func:`constant_load_state`; numbers or CasADi)."""
+    xp = backend_of(T, TL, p.F, p.R, p.L_D, p.L_R, *initial)
+    TL = xp.fmax(TL, TL_FLOOR)
+    _, mf_T = _closed_form(T, TL, p, initial, xp)
+    return xp.finish(1 - mf_T - TL)
 
 
 def constant_load_state(T, TL, p, initial):
@@ -419,20 +416,23 @@ def constant_load_state(T, TL, p, initial):
 
     with τ the time since the regime began (``R`` is the regime's recovery rate:
     :func:`recovery_rate`, ``r·R`` in Eq. 13 under the 3CC-r ``"relaxing"`` rule), and
-    ``t_s = ln((M_A0 − a∞)/(TL − a∞))/k`` for the Eq. 13 phase. Since
-    ``M_R + M_A + M_F = 1``, ``RC(T) − TL = 1 − M_F(T) − TL``; the joint fails
-    when it reaches zero (entry into regime Eq. 12). Valid until the first
-    failure (the optimizer's domain).
+    ``t_s = ln((M_A0 − a∞)/(TL − a∞))/k`` for the Eq. 13 phase. Valid until the
+    first failure, ``1 − M_F − TL = 0`` (entry into regime Eq. 12).
 
     Args:
         T: time, s. TL: target load in (0, 1].
         p: parameters with ``F``, ``R``, ``L_D``, ``L_R`` (1/s).
         initial: ``(M_R0, M_A0, M_F0)`` (sums to one).
     """
+    xp = backend_of(T, TL, p.F, p.R, p.L_D, p.L_R, *initial)
+    ma_T, mf_T = _closed_form(T, xp.fmax(TL, TL_FLOOR), p, initial, xp)
+    return xp.finish(ma_T), xp.finish(mf_T)
+
+
+def _closed_form(T, TL, p, initial, xp):
+    """``(M_A(T), M_F(T))`` of :func:`constant_load_state` for a floored ``TL`` (the expressions of both callers)."""
     MR0, MA0, MF0 = initial
     F, R, L_D, L_R = p.F, p.R, p.L_D, p.L_R
-    xp = backend_of(T, TL, F, R, L_D, L_R, MR0, MA0, MF0)
-    TL = xp.fmax(TL, TL_FLOOR)
 
     def phase(tau, a0, mf0, L, R):
         k = L + F
@@ -455,8 +455,8 @@ def constant_load_state(T, TL, p, initial):
     a0_11 = xp.where(relaxing, ma_s, MA0)
     mf0_11 = xp.where(relaxing, mf_s, MF0)
     ma_11_T, mf_11_T = phase(T - t_s, a0_11, mf0_11, L_D, R11)
-    before = T < t_s
-    return xp.finish(xp.where(before, ma_13_T, ma_11_T)), xp.finish(xp.where(before, mf_13_T, mf_11_T))
+    mf_T = xp.where(T < t_s, mf_13_T, mf_11_T)
+    return xp.where(T < t_s, ma_13_T, ma_11_T), mf_T
 
 
 # ---------------------------------------------------------------------------

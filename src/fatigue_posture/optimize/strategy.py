@@ -37,7 +37,7 @@ from ..fatigue.piecewise import resimulate_sequence
 from ..limits import MAX_PHASES, MAX_TRANSITION_S
 from ..fatigue.three_compartment import target_load
 from ..results import SolveResult
-from ..results.strategy import StrategyResult, exact_outcome
+from ..results.strategy import STRATEGY_RESIM_REL_TOL, StrategyResult, exact_outcome
 from ..task import CLEARANCE_TOL_M, CO_FAILING_REL, Task
 from .batch import batched, family_of
 from .nlp import FEASIBILITY_TOL
@@ -55,8 +55,6 @@ _PAIR_TIMES = 33
 #: distinct pairs the NLP starts from, the best by exact evaluation of the best by the surrogate
 _PAIR_STARTS = 3
 _PAIRS_CHECKED = 12
-#: the solve_ivp re-simulation must agree with the exact endurance within this (relative)
-STRATEGY_RESIM_REL_TOL = 1e-6
 
 
 def strategy_pool(model, statics, task: Task, points: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -304,6 +302,8 @@ def solve_strategy(session, task: Task, phases: int, *, transition_s: float = 0.
         single = solve(problem1, model, statics, task, grid_points=search_points, seed=seed)
     inputs = {"task": task.to_dict(), "phases": int(phases), "transition_s": float(transition_s),
               "search_points": int(search_points), "seed": int(seed)}
+    if single.formulation != "converged":
+        raise InputError(f"the single posture must be the converged formulation's optimum (the gain's reference), got {single.formulation!r}")
     if not single.success:
         return _no_answer(task, inputs, f"no single posture holds the box: {single.message}", single)
     single_q = np.array([single.q[n] for n in model.joint_names])
@@ -394,8 +394,10 @@ def _assemble(model, statics, task, inputs, ev, single, alternatives, solver, me
                    f"the solve_ivp re-simulation ({resim:.6f} s) disagrees with the exact endurance ({T:.6f} s)"))
     elif not message:
         K = len(ev["phases"])
-        message = (f"converged ({solver.get('status')}): {K} phases hold {T:.3f} s, {gain:+.3f} s"
-                   f" ({100 * gain / T1:+.2f} %) over the single posture; {', '.join(ev['co_failing_joints'])} fail(s) at the end")
+        co = ev["co_failing_joints"]
+        message = (f"converged ({solver.get('status')}): {K} phase{'s' if K > 1 else ''} hold {T:.3f} s, {gain:+.3f} s"
+                   f" ({100 * gain / T1:+.2f} %) over the single posture; {', '.join(co)}"
+                   f" {'fails' if len(co) == 1 else 'fail together'} at the end")
     search = dict(search, total_time_s=time.perf_counter() - t0)
     inertia = inertia_check(model, statics, task, ev["phases"], inputs["transition_s"]) if success else {}
     return StrategyResult(

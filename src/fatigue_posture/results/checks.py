@@ -28,7 +28,7 @@ from ..io import encode_json
 from ..params import load_parameters
 from ..task import CO_FAILING_REL, Task, resimulate
 
-__all__ = ["check_solve", "check_max_load", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
+__all__ = ["check_solve", "check_max_load", "check_posture", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
 
 #: converged formulation: an answer's optimizer T and its exact re-simulation agree within this relative tolerance
 RESIM_REL_TOL = 0.01
@@ -110,7 +110,7 @@ def _task(src: str, key: str, data, joint_names) -> Task:
     return task
 
 
-def _posture(src: str, data: dict, params) -> None:
+def check_posture(src: str, data: dict, params) -> None:
     """q within the joint limits (Table 4) and the torques, both over exactly the model's joints."""
     for j, v in _numbers(src, "q", data["q"], params.joint_names).items():
         p = params.joint(j)
@@ -170,7 +170,7 @@ def check_solve(data: dict, src: str, formulations) -> None:
     inputs = _typed(src, "inputs", data["inputs"], dict, "an object with the task")
     _typed(src, "inputs.urdf", inputs.get("urdf", ""), str, "a string (a path)")
     task = _task(src, "inputs.task", inputs.get("task"), params.joint_names)
-    _posture(src, data, params)
+    check_posture(src, data, params)
     _numbers(src, "segment_angles_rad", data["segment_angles_rad"], SEGMENT_LINKS, "segment", unit="rad")
     T = _number(src, "endurance_time_s", data["endurance_time_s"], lo=0.0, lo_open=True, inf=True, unit="s")
     resim = _number(src, "resimulated_endurance_time_s", data["resimulated_endurance_time_s"], lo=0.0, inf=True, unit="s")
@@ -232,7 +232,7 @@ def check_max_load(data: dict, src: str) -> None:
         raise _bad(src, "mass_kg", f"must be > 0 kg for a successful answer, got {_show(data['mass_kg'])}")
     inputs = _typed(src, "inputs", data.get("inputs", {}), dict, "an object (the task)")
     task = _task(src, "inputs", inputs, params.joint_names) if inputs else None
-    _posture(src, data, params)
+    check_posture(src, data, params)
     _, first = _fatigue(src, data, task, params, success, forever_blank=False)
     if not _agree(_number(src, "resimulated_endurance_s", data["resimulated_endurance_s"], lo=0.0, inf=True, unit="s"), first, _ROUNDOFF):
         raise _bad(src, "resimulated_endurance_s", f"= {_show(data['resimulated_endurance_s'])} s is not the shortest joint endurance")

@@ -18,12 +18,16 @@ from pathlib import Path
 from ..errors import InputError
 from ..fatigue.piecewise import hold_sequence
 from ..io import decode_json, encode_json, write_json
+from ..params import load_parameters
+from .checks import check_posture
 from ..task import CO_FAILING_REL, Task
 
-__all__ = ["StrategyResult", "STRATEGIES", "strategy_loads", "exact_outcome"]
+__all__ = ["StrategyResult", "STRATEGIES", "STRATEGY_RESIM_REL_TOL", "strategy_loads", "exact_outcome"]
 
 #: the posture strategies of ``solve --strategy``
 STRATEGIES = ("single", "switching")
+#: an answer's ``solve_ivp`` re-simulation agrees with its exact endurance within this (relative)
+STRATEGY_RESIM_REL_TOL = 1e-6
 
 
 def strategy_loads(phases: list, transitions: list, joint: str) -> tuple[list, list]:
@@ -147,7 +151,8 @@ class StrategyResult:
         where = f"box {task['box_mass']:g} kg at wrist ({task['wrist_z']:g}, {task['wrist_y']:g}) m; " if "box_mass" in task else ""
         if not self.success:
             return f"{where}NO ANSWER: {self.message}"
-        return (f"{where}{len(self.phases)} phases: endurance {self.endurance_time_s:.3f} s (re-simulated"
+        K = len(self.phases)
+        return (f"{where}{K} phase{'s' if K > 1 else ''}: endurance {self.endurance_time_s:.3f} s (re-simulated"
                 f" {self.resimulated_endurance_time_s:.3f} s), single posture {self.single_posture_endurance_s:.3f} s,"
                 f" gain {self.gain_s:+.3f} s ({self.gain_percent:+.2f} %), failing: {', '.join(self.co_failing_joints) or 'none'}")
 
@@ -169,8 +174,8 @@ def _num(src, key, v, lo=None, inf=False) -> float:
 
 def _check(d: dict, src: str) -> None:
     """The rules of :meth:`StrategyResult.from_json_dict` (one InputError line at the first broken)."""
-    if d["strategy"] not in STRATEGIES:
-        raise _bad(src, "strategy", f"must be one of {', '.join(STRATEGIES)}, got {d['strategy']!r}")
+    if d["strategy"] != "switching":
+        raise _bad(src, "strategy", f"must be \"switching\" in a strategy result, got {d['strategy']!r}")
     if not isinstance(d["success"], bool):
         raise _bad(src, "success", f"must be true or false, got {d['success']!r}")
     if not isinstance(d["inputs"], dict) or not isinstance(d["inputs"].get("task"), dict):
@@ -188,16 +193,24 @@ def _check(d: dict, src: str) -> None:
     if not isinstance(trans, list) or len(trans) not in (0, len(phases) - 1):
         raise _bad(src, "transitions", f"must be a list of 0 or {len(phases) - 1} transitions")
     joints = set(task.fatigue_joints)
+    params = load_parameters()
+    start = 0.0
     for k, ph in enumerate(phases):
         for key in ("q", "segment_angles_rad", "torques", "target_load", "start_s", "duration_s"):
             if key not in ph:
                 raise _bad(src, f"phases[{k}]", f"has no {key}")
+        check_posture(f"{src}: phases[{k}]", ph, params)
+        if not abs(_num(src, f"phases[{k}].start_s", ph["start_s"], lo=0.0) - start) <= 1e-9 * max(start, 1.0):
+            raise _bad(src, f"phases[{k}].start_s", f"must be where the phases and transitions before it end ({start!r} s), got {ph['start_s']!r}")
+        if k < len(phases) - 1:
+            start += _num(src, f"phases[{k}].duration_s", ph["duration_s"], lo=0.0)
+            if k < len(trans) and isinstance(trans[k], dict):
+                start += _num(src, f"transitions[{k}].duration_s", trans[k].get("duration_s"), lo=0.0)
         if not isinstance(ph["target_load"], dict) or set(ph["target_load"]) != joints:
             raise _bad(src, f"phases[{k}].target_load", f"must give every fatigue joint ({', '.join(sorted(joints))})")
         for j, tl in ph["target_load"].items():
             _num(src, f"phases[{k}].target_load.{j}", tl, lo=0.0)
         _num(src, f"phases[{k}].duration_s", ph["duration_s"], lo=0.0, inf=k == len(phases) - 1)
-        _num(src, f"phases[{k}].start_s", ph["start_s"], lo=0.0)
     for k, tr in enumerate(trans):
         if not isinstance(tr, dict) or not isinstance(tr.get("postures"), list) or not isinstance(tr.get("target_load"), dict):
             raise _bad(src, f"transitions[{k}]", "must be an object with the target load and the list of postures")
@@ -223,6 +236,10 @@ def _check(d: dict, src: str) -> None:
         raise _bad(src, "failing_joint", f"is {d['failing_joint']!r} but the stored phases make {failing or 'none'} fail first")
     if list(d["co_failing_joints"]) != co:
         raise _bad(src, "co_failing_joints", f"are {d['co_failing_joints']!r} but the stored phases make {co!r} fail together")
+    resim = d["resimulated_endurance_time_s"]
+    if not (math.isinf(T) and math.isinf(resim)) and not abs(resim - T) <= STRATEGY_RESIM_REL_TOL * max(T, 1e-9):
+        raise _bad(src, "resimulated_endurance_time_s", f"is {resim!r} but an answer agrees with endurance_time_s ({T!r}) within"
+                   f" {STRATEGY_RESIM_REL_TOL:g} (relative)")
     single = d["single_posture_endurance_s"]
     if math.isfinite(T) and math.isfinite(single) and not abs(d["gain_s"] - (T - single)) <= 1e-6 * max(T, 1.0):
         raise _bad(src, "gain_s", f"must be endurance_time_s − single_posture_endurance_s = {T - single!r}, got {d['gain_s']!r}")

@@ -8,7 +8,9 @@
 * ``[sweep]``: ``sweep.csv`` (+ ``sweep.parquet``) and a plot;
 * ``[uncertainty]``: ``uncertainty.csv``, ``uncertainty_summary.json``, a histogram;
 * ``[max_load]``: ``max_load.json`` and a plot;
-* ``[timeline]``: ``schedule.json`` and the timeline plot (and the box-mass curve).
+* ``[timeline]``: ``schedule.json`` and the timeline plot (and the box-mass curve);
+* ``[solver] strategy = "switching"``: the base case's strategy too, ``strategy.json``
+  and its plots (``strategy.png``/``.svg``, ``strategy_postures.png``).
 
 Sweeps and Monte Carlo studies resume: cases already in their table are not
 recomputed.
@@ -37,7 +39,8 @@ from ..subject import scale_factors
 from .cluster import quiet_dask_logs
 from .engine import connect_scheduler, progress_bar
 from .maxload_study import run_max_load_study
-from .spec import Experiment, experiment_fingerprint, is_scaled, parameters_for, session_for_spec, solver_options, task_from_spec
+from .spec import (Experiment, experiment_fingerprint, is_scaled, parameters_for, session_for_spec, solver_options,
+                   strategy_options, task_from_spec)
 from .sweep import run_sweep, sweep_plan
 from .uncertainty import run_uncertainty, uncertainty_plan
 
@@ -212,11 +215,16 @@ def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, 
     }
     studies = 0
     ok = True
+    strategy = strategy_options(spec)
+    if strategy is not None:  # the base case's switching strategy
+        ok = _base_strategy(session, task, result, strategy, out, outcome, summary, plots)
     if exp.sweep is not None:
         studies += 1
         res = run_sweep(exp, out, scheduler=sweep_scheduler, workers=workers, progress=progress, restart=restart, plan=plans["sweep"])
         outcome.files.update({f"sweep_{k}": v for k, v in res.files.items()})
         summary["sweep"] = res.summary()
+        if strategy is not None:
+            summary["sweep"]["strategy_succeeded"] = sum(1 for r in res.rows if r.get("strategy_success") is True)
         if plots:
             from ..views import study_plots
 
@@ -289,3 +297,24 @@ def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, 
     outcome.ok = ok
     outcome.files["summary"] = write_json(out / "summary.json", summary)
     return outcome
+
+
+def _base_strategy(session, task, result, strategy: dict, out: Path, outcome: ExperimentOutcome, summary: dict, plots: bool) -> bool:
+    """The base case's K-phase strategy from its single posture: strategy.json, its plots; False when it has no answer."""
+    from ..optimize.strategy import solve_strategy
+
+    if not result.success:
+        summary["base_case"]["strategy"] = {"success": False, "message": "not run: the single posture has no answer"}
+        return False
+    strat = solve_strategy(session, task, strategy["phases"], transition_s=strategy["transition_s"],
+                           search_points=strategy["search_points"], seed=strategy["seed"], single=result)
+    outcome.files["strategy"] = strat.save(out / "strategy.json")
+    summary["base_case"]["strategy"] = {k: getattr(strat, k) for k in (
+        "success", "message", "endurance_time_s", "resimulated_endurance_time_s", "single_posture_endurance_s", "gain_s",
+        "gain_percent", "failing_joint", "co_failing_joints")}
+    if plots and strat.success:
+        from ..views.strategy_plots import write_strategy_plots
+
+        for path in write_strategy_plots(strat, out):
+            outcome.files[path.stem + path.suffix.replace(".", "_")] = path
+    return strat.success

@@ -404,9 +404,11 @@ def check_case(spec: Mapping, where: str = "") -> None:
     t = spec["task"]
     if t["support_heel_z_m"] is not None and t["support_toe_z_m"] is not None and not t["support_heel_z_m"] < t["support_toe_z_m"]:
         raise InputError(f"{pre}task.support_heel_z_m must be < task.support_toe_z_m, got {t['support_heel_z_m']} and {t['support_toe_z_m']}")
-    extra = [k for k in ("phases", "transition_s") if k in spec["solver"]]
-    if extra and spec["solver"].get("strategy") != "switching":
+    sol, extra = spec["solver"], [k for k in ("phases", "transition_s") if k in spec["solver"]]
+    if extra and sol.get("strategy") != "switching":
         raise InputError(f'{pre}solver.{extra[0]}: needs [solver] strategy = "switching" (a single posture has one phase)')
+    if sol.get("strategy") == "switching" and (sol["formulation"], sol.get("search", "global")) != ("converged", "global"):
+        raise InputError(f'{pre}solver.strategy: "switching" needs formulation = "converged" and search = "global", got {sol["formulation"]!r} and {sol.get("search")!r}')
     if spec["model"]["urdf"] and is_scaled(spec):
         raise InputError(
             f"{pre}subject: scaling (stature, body mass) applies to the parameter set's own model, not to model.urdf;"
