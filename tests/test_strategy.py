@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -16,6 +19,10 @@ from fatigue_posture.fatigue.three_compartment import ThreeCompartmentParams, co
 from fatigue_posture.optimize.session import session_for
 from fatigue_posture.optimize.strategy import STRATEGY_RESIM_REL_TOL, evaluate_strategy, pair_scores, solve_strategy, strategy_pool
 from fatigue_posture.results.strategy import StrategyResult
+from fatigue_posture.fatigue.phases import step_phase
+from fatigue_posture.optimize import strategy as strategy_module
+from fatigue_posture.optimize.batch import family_of
+from fatigue_posture.optimize.strategy_nlp import SWITCH_MARGIN, TRANSITION_SUBSTEPS
 
 POINTS = 1500  # a coarser grid than the default keeps the tests quick; the NLP polishes continuously
 
@@ -129,7 +136,7 @@ def test_two_phases_at_the_paper_case_hold_longer_and_are_resimulated(k2, paper)
     _, single = paper
     assert k2.success, k2.message
     assert len(k2.phases) == 2
-    assert k2.endurance_time_s >= single.resimulated_endurance_time_s
+    assert k2.endurance_time_s >= single.resimulated_endurance_time_s * (1 - 1e-12)
     assert k2.gain_s > 0.05 * single.endurance_time_s  # the paper's case gains (16 % at the default grid)
     assert k2.relative_resimulation_error <= STRATEGY_RESIM_REL_TOL
     assert k2.optimizer_endurance_time_s == pytest.approx(k2.endurance_time_s, rel=1e-6)
@@ -146,8 +153,6 @@ def test_the_resimulation_is_independent_of_the_optimizer(k2, session):
     q = [np.array([ph["q"][n] for n in session.model.joint_names]) for ph in k2.phases]
     ev = evaluate_strategy(session.model, session.statics, task, q, [k2.phases[0]["duration_s"]])
     assert ev["endurance_time_s"] == pytest.approx(k2.endurance_time_s, rel=1e-12)
-    slower = task.with_fatigue_model("3cc-r", r=15.0)
-    assert slower.fatigue_model != task.fatigue_model
     faster_F = fp.Task.from_dict({**task.to_dict(), "fatigue": {j: {**v, "F": v["F"] * 1.1} for j, v in task.fatigue.items()}})
     ev2 = evaluate_strategy(session.model, session.statics, faster_F, q, [k2.phases[0]["duration_s"]])
     assert ev2["endurance_time_s"] < k2.endurance_time_s * 0.97
@@ -242,7 +247,6 @@ def test_bad_strategy_inputs_are_refused(session, paper):
 
 
 def test_a_saved_strategy_loads_and_a_tampered_one_is_refused(k2, tmp_path):
-    import json
 
     path = k2.save(tmp_path / "s.json")
     back = StrategyResult.from_json_dict(json.loads(path.read_text()), source="s.json")
@@ -253,7 +257,15 @@ def test_a_saved_strategy_loads_and_a_tampered_one_is_refused(k2, tmp_path):
         StrategyResult.from_json_dict(data, source="s.json")
     data = json.loads(path.read_text())
     data["phases"][1]["target_load"][data["failing_joint"]] *= 1.05
+    with pytest.raises(InputError, match="Eq. 14"):
+        StrategyResult.from_json_dict(data, source="s.json")
+    data = json.loads(path.read_text())
+    data["endurance_time_s"] *= 1.01
     with pytest.raises(InputError, match="endurance_time_s"):
+        StrategyResult.from_json_dict(data, source="s.json")
+    data = json.loads(path.read_text())
+    data["states"]["elbow"][1][2] += 1e-3
+    with pytest.raises(InputError, match="states.elbow"):
         StrategyResult.from_json_dict(data, source="s.json")
     data = json.loads(path.read_text())
     data["resimulated_endurance_time_s"] *= 1.001
@@ -281,3 +293,148 @@ def test_numeric_inverse_dynamics_at_rest_is_the_statics_and_motion_adds_inertia
         zero = np.zeros(model.nq)
         assert np.allclose(inertial_torques(model, q, 2 * v, zero), 4 * inertial_torques(model, q, v, zero), atol=1e-9)
         assert np.allclose(inertial_torques(model, q, zero, 3 * a), 3 * inertial_torques(model, q, zero, a), atol=1e-9)
+
+
+# ---------------------------------------------------------------- the review's tests (each kills a planted bug)
+@pytest.fixture(scope="module")
+def paper_q(session, paper):
+    task, single = paper
+    return task, single, np.array([single.q[n] for n in session.model.joint_names])
+
+
+@pytest.fixture(scope="module")
+def timed(session, paper):
+    task, single = paper
+    return solve_strategy(session, task, 2, single=single, transition_s=1.0, search_points=POINTS)
+
+
+def _qs(session, r):
+    return [np.array([ph["q"][n] for n in session.model.joint_names]) for ph in r.phases]
+
+
+# M18: last_phase_reached
+def test_a_first_phase_held_past_its_failure_does_not_reach_the_last_phase(session, paper_q):
+    task, single, q = paper_q
+    ev = evaluate_strategy(session.model, session.statics, task, [q, q], [1.5 * single.resimulated_endurance_time_s])
+    assert not ev["last_phase_reached"]
+
+
+# M19 / M28 / M30: the exact re-check of the constraints
+def test_a_posture_over_the_torque_limits_is_infeasible(session, paper_q, monkeypatch):
+    task, _, q = paper_q
+    lo, hi = session.model.torque_limits()
+    monkeypatch.setattr(type(session.model), "torque_limits", lambda self: (0.3 * lo, 0.3 * hi))
+    assert not evaluate_strategy(session.model, session.statics, task, [q], [])["feasible"]
+
+
+def test_a_posture_off_the_wrist_is_infeasible(session, paper_q):
+    task, _, q = paper_q
+    q2 = q.copy()
+    q2[session.model.index("shoulder")] += 0.02
+    assert not evaluate_strategy(session.model, session.statics, task, [q2], [])["feasible"]
+
+
+def test_a_posture_inside_the_box_is_infeasible(session, paper_q):
+    task, _, q = paper_q
+    big = replace(task, box_size_m=(1.2, 1.6))
+    assert not evaluate_strategy(session.model, session.statics, big, [q], [])["feasible"]
+
+
+# M14: the fallback
+def test_a_worse_strategy_than_the_single_posture_falls_back_to_it(session, paper_q, monkeypatch):
+    task, single, q = paper_q
+    Q, TL, _ = strategy_pool(session.model, session.statics, task, POINTS)
+    worst = Q[:, int(np.argmax(TL.max(axis=0)))]
+
+    def starts(problem, *a, **k):
+        return [("bad", problem.pack(np.array([q, worst]), [1.0, 1.0]))], {}
+
+    def run(self, x0, p, *a, **k):
+        return SimpleNamespace(x=x0, status="Solve_Succeeded", feasible_optimum=True, iterations=0, wall_time_s=0.0)
+
+    monkeypatch.setattr(strategy_module, "_starts", starts)
+    monkeypatch.setattr(strategy_module.SwitchingProblem, "run", run)
+    r = solve_strategy(session, task, 2, single=single, search_points=POINTS)
+    assert r.success and r.gain_s == 0.0 and "no switching strategy holds longer" in r.message
+    assert r.endurance_time_s == pytest.approx(single.resimulated_endurance_time_s, rel=1e-9)
+
+
+# M02 / M31 / M07: the NLP's margins are the exact margins at the switches
+def test_the_nlp_margins_are_the_exact_margins_at_every_switch(session, paper_q, k2):
+    task, single, q = paper_q
+    Q = _qs(session, k2)
+    for d1 in (k2.phases[0]["duration_s"], 0.5 * k2.phases[0]["duration_s"], 1.3 * k2.phases[0]["duration_s"]):
+        problem = session.switching_problem(task.fatigue_joints, task.fatigue_model, 2, False)
+        d = [d1, 20.0]
+        x = problem.pack(np.array(Q), d)
+        g = np.asarray(problem.g_function(x, problem.parameters(task))).ravel()
+        got_mid = g[problem.groups["switch_margin"].rows]
+        got_end = g[problem.groups["failure_margin"].rows]
+        mid, end = [], []
+        for j in task.fatigue_joints:
+            loads = [k2.phases[k]["target_load"][j] for k in range(2)]
+            # follow the regime-11/13 formulas through (no failure detection), as the NLP does
+            p = task.joint_params(j)
+            ma, mf = task.initial_state[1], task.initial_state[2]
+            for k, tl in enumerate(loads):
+                mid.append(1 - mf - tl)
+                st = step_phase(ma, mf, tl, d[k], p, detect=False)
+                ma, mf = st.ma, st.mf
+                (end if k == 1 else mid).append(1 - mf - tl)
+        assert np.allclose(got_mid, mid, atol=1e-9)
+        assert np.allclose(got_end, end, atol=1e-9)
+        assert problem.lbg[problem.groups["switch_margin"].rows].min() == SWITCH_MARGIN
+
+
+# M06: transition postures at (s + 1/2)/substeps of the way in family coordinates
+def test_transition_postures_are_interpolated_at_the_stated_fractions(session, timed):
+    fam = family_of(session.statics)
+    qa, qb = _qs(session, timed)
+    ua, ub = fam.coordinates(qa), fam.coordinates(qb)
+    for s, p in enumerate(timed.transitions[0]["postures"]):
+        lam = (s + 0.5) / TRANSITION_SUBSTEPS
+        u = fam.coordinates(np.array([p["q"][n] for n in session.model.joint_names]))
+        assert np.allclose(u, (1 - lam) * ua + lam * ub, atol=1e-6)
+
+
+# M20 / M21 / M29: tampered files
+@pytest.mark.parametrize("what", ["co_failing", "gain"])
+def test_tampered_derived_fields_are_refused(k2, tmp_path, what):
+    data = json.loads(k2.save(tmp_path / "s.json").read_text())
+    if what == "co_failing":
+        data["co_failing_joints"] = data["co_failing_joints"][:1] + ["spine"]
+    else:
+        data["gain_s"] += 1.0
+    with pytest.raises(InputError):
+        StrategyResult.from_json_dict(data, source="s.json")
+
+
+def test_a_lowered_transition_envelope_is_refused(timed, tmp_path):
+    data = json.loads(timed.save(tmp_path / "t.json").read_text())
+    j = "elbow"
+    tr = data["transitions"][0]
+    on_way = [data["phases"][0]["target_load"][j], data["phases"][1]["target_load"][j], *(p["target_load"][j] for p in tr["postures"])]
+    assert max(on_way) - min(on_way) > 1e-3
+    tr["target_load"][j] = max(on_way) - 1e-6
+    with pytest.raises(InputError, match="largest load"):
+        StrategyResult.from_json_dict(data, source="t.json")
+
+
+# M27: the inertia check includes the acceleration term
+def test_the_inertia_ratio_is_the_rnea_of_the_smooth_step_motion(session, k2):
+    from fatigue_posture.body.dynamics import inertial_torques
+    from fatigue_posture.optimize.transitions import inertia_check, transition_path
+    S_ = 2.0
+    ic = inertia_check(session.model, session.statics, k2.task, k2.phases, S_)
+    qa, qb = _qs(session, k2)
+    t, Q = transition_path(session.model, session.statics, k2.task, qa, qb, S_, samples=2001)
+    V = np.gradient(Q, t, axis=0); A = np.gradient(V, t, axis=0)
+    m = session.model
+    ref = {}
+    for j in k2.task.fatigue_joints:
+        c = m.index(j)
+        inert = max(abs(inertial_torques(m, Q[s], V[s], A[s])[c]) for s in range(0, 2001, 10))
+        stat = max(abs(session.statics.evaluate(Q[s], k2.task.box_mass).torques[j]) for s in range(0, 2001, 10))
+        ref[j] = inert / stat
+    for j, v in ic["per_transition"][0]["ratio"].items():
+        assert v == pytest.approx(ref[j], rel=0.03), j

@@ -172,9 +172,9 @@ def test_a_tampered_strategy_json_is_refused_in_one_line(two_phases, tmp_path, c
     text = str(exc.value)
     assert "\n" not in text and str(bad) in text and "endurance_time_s" in text
     data = json.loads(two_phases[0].read_text())
-    data["phases"][0]["target_load"][data["failing_joint"]] *= 1.1  # the failing joint loaded more: it fails sooner
+    data["phases"][0]["target_load"][data["failing_joint"]] *= 1.1  # no longer the load of its torque
     bad.write_text(json.dumps(data))
-    with pytest.raises(InputError, match="endurance_time_s"):
+    with pytest.raises(InputError, match="Eq. 14"):
         load_result(bad)
     data["strategy"] = "zigzag"
     bad.write_text(json.dumps(data))

@@ -194,16 +194,24 @@ def evaluate_strategy(model, statics, task: Task, Q, durations, trans=None, tran
     joints = task.fatigue_joints
     feasible = True
 
+    foot = model.params.foot
+
     def record(q):
         nonlocal feasible
-        q = np.clip(np.asarray(q, float), lo_q, hi_q)
+        q = np.asarray(q, float)
+        if np.any(q < lo_q - 1e-6) or np.any(q > hi_q + 1e-6):  # IPOPT may end 1e-8 outside a bound: clipped below
+            feasible = False
+        q = np.clip(q, lo_q, hi_q)
         st = statics.evaluate(q, task.box_mass)
         tau = np.array([st.torques[n] for n in model.joint_names])
-        wrist = st.frames[model.wrist_frame]
+        fr = st.frames
+        wrist = fr[model.wrist_frame]
         clear = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if max(task.box_size_m) > 0 else {}
         slack = FEASIBILITY_TOL * (hi_t - lo_t)  # the NLP's tolerance on the normalized torques
+        feet = [fr[model.contact_frame]["z"] - foot.ankle_z, fr[model.contact_frame]["y"] - foot.ground_y,
+                *(fr[n]["y"] - foot.ground_y for n in ("ball", "toe") if n in fr)]  # Eq. 28
         if (np.any(tau < lo_t - slack) or np.any(tau > hi_t + slack) or not heel - 1e-6 <= st.zmp_z_m <= toe + 1e-6
-                or (clear and min(clear.values()) < -CLEARANCE_TOL_M)
+                or (clear and min(clear.values()) < -CLEARANCE_TOL_M) or max(map(abs, feet)) > 1e-6
                 or abs(wrist["z"] - task.wrist_z) > 1e-6 or abs(wrist["y"] - task.wrist_y) > 1e-6):
             feasible = False
         return {"q": st.q, "segment_angles_rad": st.segment_angles_rad, "torques": st.torques, "zmp_z_m": st.zmp_z_m,

@@ -26,12 +26,14 @@ linear in q) are interpolated between the two phases' (at fractions
 wrist), and it meets every posture constraint too. During the transition
 each joint carries, for the whole ``transition_s``, the largest target load
 it meets on the way (the two phases' postures and the intermediate ones,
-statics at each; an epigraph variable ``L_k ≥ TL(q)`` per posture): a
-conservative envelope, so a transition never relieves a joint. Since the
-3CC state is monotone in the load history (a larger TL at every moment
-gives a larger M_F at every moment), a strategy with transitions holds at
-most as long as the same postures switched instantly with phase k held
-through the transition: transition time never increases T.
+statics at each; an epigraph variable ``L_k ≥ TL(q)`` per posture): an
+envelope over those postures, so a transition never relieves a joint below
+the loads it joins. Since the 3CC state is monotone in the load history (a
+larger TL at every moment gives a larger M_F at every moment; plain 3CC and
+the 3CC-r rules "rest" and "threshold" — not "relaxing", where a larger load
+can switch on the faster resting recovery), a strategy with transitions
+holds at most as long as the same postures switched instantly with phase k
+held through the transition: transition time never increases T.
 """
 
 from __future__ import annotations

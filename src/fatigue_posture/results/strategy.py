@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..fatigue.piecewise import hold_sequence
+from ..fatigue.three_compartment import target_load
 from ..io import decode_json, encode_json, write_json
 from ..params import load_parameters
 from .checks import check_posture
@@ -192,54 +193,94 @@ def _check(d: dict, src: str) -> None:
         raise _bad(src, "phases", "must be a non-empty list of phase objects")
     if not isinstance(trans, list) or len(trans) not in (0, len(phases) - 1):
         raise _bad(src, "transitions", f"must be a list of 0 or {len(phases) - 1} transitions")
-    joints = set(task.fatigue_joints)
-    params = load_parameters()
-    start = 0.0
+    S = _num(src, "transition_s", d["transition_s"], lo=0.0)
+    _check_phases(src, task, phases, trans, S)
+    _check_outcome(src, task, d)
+
+
+def _loads_of(src: str, where: str, record, joints: set, torques=None) -> None:
+    """``record["target_load"]`` over exactly the fatigue joints, each >= 0 and, with the torques, Eq. 14 of its torque."""
+    tl = record.get("target_load") if isinstance(record, dict) else None
+    if not isinstance(tl, dict) or set(tl) != joints:
+        raise _bad(src, f"{where}.target_load", f"must give every fatigue joint ({', '.join(sorted(joints))})")
+    for j, v in tl.items():
+        _num(src, f"{where}.target_load.{j}", v, lo=0.0)
+        if torques is not None:
+            p = load_parameters().joint(j)
+            expect = float(target_load(_num(src, f"{where}.torques.{j}", torques.get(j), inf=False), p.torque_lower, p.torque_upper))
+            if not abs(v - expect) <= 1e-9 * max(expect, 1.0):
+                raise _bad(src, f"{where}.target_load.{j}", f"is {v!r} but its torque gives {expect!r} (Eq. 14)")
+
+
+def _check_phases(src: str, task: Task, phases: list, trans: list, S: float) -> None:
+    """Postures in range, TL of each torque, start times cumulative, transitions of ``S`` s at the largest load on the way."""
+    joints, params, start = set(task.fatigue_joints), load_parameters(), 0.0
     for k, ph in enumerate(phases):
         for key in ("q", "segment_angles_rad", "torques", "target_load", "start_s", "duration_s"):
             if key not in ph:
                 raise _bad(src, f"phases[{k}]", f"has no {key}")
         check_posture(f"{src}: phases[{k}]", ph, params)
+        _loads_of(src, f"phases[{k}]", ph, joints, ph["torques"])
         if not abs(_num(src, f"phases[{k}].start_s", ph["start_s"], lo=0.0) - start) <= 1e-9 * max(start, 1.0):
             raise _bad(src, f"phases[{k}].start_s", f"must be where the phases and transitions before it end ({start!r} s), got {ph['start_s']!r}")
-        if k < len(phases) - 1:
-            start += _num(src, f"phases[{k}].duration_s", ph["duration_s"], lo=0.0)
-            if k < len(trans) and isinstance(trans[k], dict):
-                start += _num(src, f"transitions[{k}].duration_s", trans[k].get("duration_s"), lo=0.0)
-        if not isinstance(ph["target_load"], dict) or set(ph["target_load"]) != joints:
-            raise _bad(src, f"phases[{k}].target_load", f"must give every fatigue joint ({', '.join(sorted(joints))})")
-        for j, tl in ph["target_load"].items():
-            _num(src, f"phases[{k}].target_load.{j}", tl, lo=0.0)
-        _num(src, f"phases[{k}].duration_s", ph["duration_s"], lo=0.0, inf=k == len(phases) - 1)
+        start += _num(src, f"phases[{k}].duration_s", ph["duration_s"], lo=0.0, inf=k == len(phases) - 1)
+        if k < len(trans):
+            tr = trans[k]
+            if not isinstance(tr, dict) or not isinstance(tr.get("postures"), list) or not tr["postures"]:
+                raise _bad(src, f"transitions[{k}]", "must be an object with the target load and the postures on the way")
+            if _num(src, f"transitions[{k}].duration_s", tr.get("duration_s"), lo=0.0) != S:
+                raise _bad(src, f"transitions[{k}].duration_s", f"must be transition_s ({S!r} s), got {tr['duration_s']!r}")
+            if not abs(_num(src, f"transitions[{k}].start_s", tr.get("start_s"), lo=0.0) - start) <= 1e-9 * max(start, 1.0):
+                raise _bad(src, f"transitions[{k}].start_s", f"must be the end of phase {k + 1} ({start!r} s), got {tr['start_s']!r}")
+            for i, sub in enumerate(tr["postures"]):
+                _loads_of(src, f"transitions[{k}].postures[{i}]", sub, joints)
+            _loads_of(src, f"transitions[{k}]", tr, joints)
+            start += S
     for k, tr in enumerate(trans):
-        if not isinstance(tr, dict) or not isinstance(tr.get("postures"), list) or not isinstance(tr.get("target_load"), dict):
-            raise _bad(src, f"transitions[{k}]", "must be an object with the target load and the list of postures")
-        if set(tr["target_load"]) != joints:
-            raise _bad(src, f"transitions[{k}].target_load", f"must give every fatigue joint ({', '.join(sorted(joints))})")
         for j, tl in tr["target_load"].items():
-            on_way = [phases[k]["target_load"][j], phases[k + 1]["target_load"][j],
-                      *(sub["target_load"][j] for sub in tr["postures"] if isinstance(sub, dict) and isinstance(sub.get("target_load"), dict) and j in sub["target_load"])]
-            if _num(src, f"transitions[{k}].target_load.{j}", tl, lo=0.0) < max(on_way) - 1e-12:
-                raise _bad(src, f"transitions[{k}].target_load.{j}", f"must be the largest load on the way ({max(on_way)!r}), got {tl!r}")
-        _num(src, f"transitions[{k}].duration_s", tr.get("duration_s"), lo=0.0)
+            on_way = max(phases[k]["target_load"][j], phases[k + 1]["target_load"][j], *(sub["target_load"][j] for sub in tr["postures"]))
+            if tl != on_way:
+                raise _bad(src, f"transitions[{k}].target_load.{j}", f"must be the largest load on the way ({on_way!r}), got {tl!r}")
+
+
+def _check_outcome(src: str, task: Task, d: dict) -> None:
+    """The endurance, the failing joints, each joint's endurance and states, the re-simulation and the gain, derived again."""
     for key in ("endurance_time_s", "resimulated_endurance_time_s", "single_posture_endurance_s", "optimizer_endurance_time_s"):
         _num(src, key, d[key], lo=0.0, inf=True)
-    for key in ("gain_s", "gain_percent", "transition_s"):
-        _num(src, key, d[key], inf=key != "transition_s")
+    for key in ("gain_s", "gain_percent"):
+        _num(src, key, d[key])
+    phases, trans = d["phases"], d["transitions"]
     outcome = exact_outcome(task, phases, trans)
     times = {j: o.endurance_time_s for j, o in outcome.items()}
     first, failing, co = _failing(times)
     T = d["endurance_time_s"]
-    if not (math.isinf(first) and math.isinf(T)) and not abs(T - first) <= 1e-6 * max(first, 1.0):
+
+    def same(a, b) -> bool:
+        return (math.isinf(a) and math.isinf(b)) or abs(a - b) <= 1e-9 * max(abs(b), 1.0)
+
+    if not same(T, first):
         raise _bad(src, "endurance_time_s", f"is {T!r} but the stored phases give {first!r} s (exact piecewise 3CC)")
+    last = phases[-1]
+    if math.isfinite(T) and not same(last["duration_s"], T - last["start_s"]):
+        raise _bad(src, f"phases[{len(phases) - 1}].duration_s", f"must run to the failure ({T - last['start_s']!r} s), got {last['duration_s']!r}")
     if d["failing_joint"] != failing:
         raise _bad(src, "failing_joint", f"is {d['failing_joint']!r} but the stored phases make {failing or 'none'} fail first")
     if list(d["co_failing_joints"]) != co:
         raise _bad(src, "co_failing_joints", f"are {d['co_failing_joints']!r} but the stored phases make {co!r} fail together")
+    for j, o in outcome.items():
+        if not isinstance(d["joint_endurance_s"], dict) or not same(d["joint_endurance_s"].get(j, math.nan), o.endurance_time_s):
+            raise _bad(src, f"joint_endurance_s.{j}", f"must be {o.endurance_time_s!r} s (the stored phases)")
+        got = d["states"].get(j) if isinstance(d["states"], dict) else None
+        if not isinstance(got, list) or len(got) != len(o.states) or not all(
+                isinstance(a, list) and len(a) == 3 and all(same(x, y) for x, y in zip(a, b)) for a, b in zip(got, o.states)):
+            raise _bad(src, f"states.{j}", "must be the compartments at every switch of the stored phases (exact piecewise 3CC)")
     resim = d["resimulated_endurance_time_s"]
     if not (math.isinf(T) and math.isinf(resim)) and not abs(resim - T) <= STRATEGY_RESIM_REL_TOL * max(T, 1e-9):
         raise _bad(src, "resimulated_endurance_time_s", f"is {resim!r} but an answer agrees with endurance_time_s ({T!r}) within"
                    f" {STRATEGY_RESIM_REL_TOL:g} (relative)")
     single = d["single_posture_endurance_s"]
-    if math.isfinite(T) and math.isfinite(single) and not abs(d["gain_s"] - (T - single)) <= 1e-6 * max(T, 1.0):
-        raise _bad(src, "gain_s", f"must be endurance_time_s − single_posture_endurance_s = {T - single!r}, got {d['gain_s']!r}")
+    if math.isfinite(T) and math.isfinite(single):
+        if not abs(d["gain_s"] - (T - single)) <= 1e-6 * max(T, 1.0):
+            raise _bad(src, "gain_s", f"must be endurance_time_s − single_posture_endurance_s = {T - single!r}, got {d['gain_s']!r}")
+        if not abs(d["gain_percent"] - 100 * d["gain_s"] / single) <= 1e-9 * max(abs(d["gain_percent"]), 1.0):
+            raise _bad(src, "gain_percent", f"must be 100 · gain_s / single_posture_endurance_s, got {d['gain_percent']!r}")
