@@ -246,34 +246,34 @@ def test_bad_strategy_inputs_are_refused(session, paper):
             solve_strategy(session, task, 2, single=single, transition_s=S)
 
 
-def test_a_saved_strategy_loads_and_a_tampered_one_is_refused(k2, tmp_path):
+def _scale(*keys, by):
+    def edit(data):
+        *path, last = [data["failing_joint"] if k == "<failing>" else k for k in keys]
+        node = data
+        for k in path:
+            node = node[k]
+        node[last] = node[last] * by if by is not None else 5.0
+    return edit
 
+
+def test_a_saved_strategy_loads(k2, tmp_path):
     path = k2.save(tmp_path / "s.json")
     back = StrategyResult.from_json_dict(json.loads(path.read_text()), source="s.json")
     assert back.endurance_time_s == k2.endurance_time_s and back.phases[1]["q"] == k2.phases[1]["q"]
-    data = json.loads(path.read_text())
-    data["phases"][0]["duration_s"] *= 0.9
-    with pytest.raises(InputError, match=r"phases\[1\].start_s"):
-        StrategyResult.from_json_dict(data, source="s.json")
-    data = json.loads(path.read_text())
-    data["phases"][1]["target_load"][data["failing_joint"]] *= 1.05
-    with pytest.raises(InputError, match="Eq. 14"):
-        StrategyResult.from_json_dict(data, source="s.json")
-    data = json.loads(path.read_text())
-    data["endurance_time_s"] *= 1.01
-    with pytest.raises(InputError, match="endurance_time_s"):
-        StrategyResult.from_json_dict(data, source="s.json")
-    data = json.loads(path.read_text())
-    data["states"]["elbow"][1][2] += 1e-3
-    with pytest.raises(InputError, match="states.elbow"):
-        StrategyResult.from_json_dict(data, source="s.json")
-    data = json.loads(path.read_text())
-    data["resimulated_endurance_time_s"] *= 1.001
-    with pytest.raises(InputError, match="resimulated_endurance_time_s"):
-        StrategyResult.from_json_dict(data, source="s.json")
-    data = json.loads(path.read_text())
-    data["phases"][0]["q"]["elbow"] = 5.0
-    with pytest.raises(InputError, match="elbow"):
+
+
+@pytest.mark.parametrize("edit,message", [
+    (_scale("phases", 0, "duration_s", by=0.9), r"phases\[1\].start_s"),
+    (_scale("phases", 1, "target_load", "<failing>", by=1.05), "Eq. 14"),
+    (_scale("endurance_time_s", by=1.01), "endurance_time_s"),
+    (lambda data: data["states"]["elbow"][1].__setitem__(2, data["states"]["elbow"][1][2] + 1e-3), "states.elbow"),
+    (_scale("resimulated_endurance_time_s", by=1.001), "resimulated_endurance_time_s"),
+    (_scale("phases", 0, "q", "elbow", by=None), "elbow"),  # 5 rad: outside the joint's range
+])
+def test_a_tampered_strategy_is_refused(k2, tmp_path, edit, message):
+    data = json.loads(k2.save(tmp_path / "s.json").read_text())
+    edit(data)
+    with pytest.raises(InputError, match=message):
         StrategyResult.from_json_dict(data, source="s.json")
 
 

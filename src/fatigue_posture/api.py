@@ -150,7 +150,7 @@ def solve(
 
 def _strategy_options(strategy, phases, transition_s, formulation, search) -> tuple[int | None, float]:
     """``solve``'s strategy arguments, checked: ``(phases, transition_s)`` (K defaults to 2 for "switching")."""
-    from .limits import MAX_PHASES, MAX_TRANSITION_S
+    from .optimize.strategy_nlp import check_strategy_args
     from .results.strategy import STRATEGIES
 
     if not isinstance(strategy, str) or strategy not in STRATEGIES:
@@ -165,13 +165,7 @@ def _strategy_options(strategy, phases, transition_s, formulation, search) -> tu
         raise InputError(f"strategy='switching' needs formulation='converged' (exact 3CC across the switches), got {formulation!r}")
     if search != "global":
         raise InputError(f"strategy='switching' needs search='global' (its postures come from the global grid), got {search!r}")
-    phases = 2 if phases is None else phases
-    if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= MAX_PHASES:
-        raise InputError(f"phases must be an integer in [1, {MAX_PHASES}], got {phases!r}")
-    t = _finite("transition_s", transition_s)
-    if not 0.0 <= t <= MAX_TRANSITION_S:
-        raise InputError(f"transition_s must be in [0, {MAX_TRANSITION_S:g}] s, got {t:g}")
-    return int(phases), t
+    return check_strategy_args(2 if phases is None else phases, transition_s)
 
 
 def max_load(

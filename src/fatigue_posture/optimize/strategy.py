@@ -34,17 +34,16 @@ import numpy as np
 
 from ..errors import InputError
 from ..fatigue.piecewise import resimulate_sequence
-from ..limits import MAX_PHASES, MAX_TRANSITION_S
 from ..fatigue.three_compartment import target_load
 from ..results import SolveResult
-from ..results.strategy import STRATEGY_RESIM_REL_TOL, StrategyResult, exact_outcome
+from ..results.strategy import STRATEGY_RESIM_REL_TOL, StrategyResult, exact_outcome, strategy_loads
 from ..task import CLEARANCE_TOL_M, CO_FAILING_REL, Task
 from .batch import batched, family_of
 from .nlp import FEASIBILITY_TOL
 from .posture import posture_bounds
 from .search import family_grid, sampled_candidates
 from .transitions import inertia_check
-from .strategy_nlp import SWITCH_MARGIN, TRANSITION_SUBSTEPS, SwitchingProblem
+from .strategy_nlp import SWITCH_MARGIN, TRANSITION_SUBSTEPS, SwitchingProblem, check_strategy_args
 
 __all__ = ["solve_strategy", "strategy_pool", "pair_scores", "evaluate_strategy", "POOL_SIZE", "STRATEGY_RESIM_REL_TOL"]
 
@@ -79,7 +78,7 @@ def strategy_pool(model, statics, task: Task, points: int, seed: int = 0) -> tup
     if idx.size and max(task.box_size_m) > 0:
         idx = idx[b.clear(Qv[:, idx], (task.wrist_z, task.wrist_y), task.box_size_m) >= 0.0]
     joints = task.fatigue_joints
-    TL = np.array([[float(target_load(tau[model.index(j), c], lo_t[model.index(j)], hi_t[model.index(j)])) for c in idx]
+    TL = np.array([target_load(tau[model.index(j), idx], lo_t[model.index(j)], hi_t[model.index(j)])
                    for j in joints]).reshape(len(joints), idx.size)
     Qf = Qv[:, idx]
     info = {"method": method, "postures_evaluated": int(Qv.shape[1]), "feasible_postures": int(idx.size)}
@@ -300,10 +299,7 @@ def solve_strategy(session, task: Task, phases: int, *, transition_s: float = 0.
 
     t0 = time.perf_counter()
     task.validate()
-    if isinstance(transition_s, bool) or not isinstance(transition_s, (int, float)) or not 0 <= transition_s <= MAX_TRANSITION_S:
-        raise InputError(f"transition_s must be a time in [0, {MAX_TRANSITION_S:g}] s, got {transition_s!r}")
-    if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= MAX_PHASES:
-        raise InputError(f"phases must be an integer in [1, {MAX_PHASES}], got {phases!r}")
+    phases, transition_s = check_strategy_args(phases, transition_s)
     model, statics = session.model, session.statics
     if single is None:
         problem1 = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
@@ -374,8 +370,6 @@ def _alternatives(good) -> list:
 
 def _resimulate(task: Task, ev: dict) -> float:
     """min over the joints of the ``solve_ivp`` failure time of the strategy's load sequence (inf: none within 2T + 10 s)."""
-    from ..results.strategy import strategy_loads
-
     T = ev["endurance_time_s"]
     if not math.isfinite(T):
         return math.inf

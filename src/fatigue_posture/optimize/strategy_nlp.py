@@ -38,6 +38,7 @@ held through the transition: transition time never increases T.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -46,13 +47,14 @@ import numpy as np
 from ..errors import InputError
 from ..fatigue.models import get_fatigue_model
 from ..fatigue.three_compartment import constant_load_state, target_load
-from ..limits import MAX_PHASES
+from ..limits import MAX_PHASES, MAX_TRANSITION_S
 from .batch import family_of
 from .endurance import T_BOUNDS_S, joint_fatigue_symbols
 from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
 from .posture import TASK_BLOCKS, posture_bounds, posture_constraints, regularization
 
-__all__ = ["SwitchingProblem", "build_switching_problem", "TRANSITION_SUBSTEPS", "SWITCH_MARGIN", "MAX_PHASES"]
+__all__ = ["SwitchingProblem", "build_switching_problem", "check_strategy_args", "TRANSITION_SUBSTEPS", "SWITCH_MARGIN",
+           "MAX_PHASES"]
 
 #: intermediate postures of one transition
 TRANSITION_SUBSTEPS = 4
@@ -126,6 +128,17 @@ class SwitchingProblem(BuiltNLP):
         return lbx, ubx, lbg, ubg
 
 
+def check_strategy_args(phases, transition_s) -> tuple[int, float]:
+    """K (1 … :data:`~fatigue_posture.limits.MAX_PHASES`) and the transition time (s, 0 … ``MAX_TRANSITION_S``), checked."""
+    if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= MAX_PHASES:
+        raise InputError(f"phases must be an integer in [1, {MAX_PHASES}], got {phases!r}")
+    if isinstance(transition_s, bool) or not isinstance(transition_s, (int, float)) or not math.isfinite(transition_s):
+        raise InputError(f"transition_s must be a finite number, got {transition_s!r}")
+    if not 0.0 <= transition_s <= MAX_TRANSITION_S:
+        raise InputError(f"transition_s must be in [0, {MAX_TRANSITION_S:g}] s, got {transition_s:g}")
+    return int(phases), float(transition_s)
+
+
 def _family_matrix(statics, nq: int) -> np.ndarray | None:
     family = family_of(statics)
     if family is None:
@@ -146,11 +159,10 @@ def build_switching_problem(model, statics, fatigue_joints, fatigue_model: str, 
     Raises:
         InputError: K out of range, or transitions asked for a model without a family.
     """
-    if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or not 1 <= phases <= MAX_PHASES:
-        raise InputError(f"phases must be an integer in [1, {MAX_PHASES}], got {phases!r}")
+    K, _ = check_strategy_args(phases, 0.0)
     fm = get_fatigue_model(fatigue_model)
     joints = tuple(fatigue_joints)
-    n, nq, K = len(joints), model.nq, int(phases)
+    n, nq = len(joints), model.nq
     A = _family_matrix(statics, nq)
     transitions = bool(transitions) and K > 1
     if transitions and A is None:
