@@ -102,3 +102,27 @@ def lift_result(lift_task):
     r = solve_lift(session_for(), lift_task, replan=True, replan_cycles=3)
     assert r.success, r.message
     return r
+
+
+# ------------------------------------------------------------------ the app
+#: keys of a result that are wall-clock timings (differ between two runs of the same inputs)
+TIMING_KEYS = {"wall_time_s", "total_time_s", "grid_time_s", "times_s", "elapsed_ms", "time_s", "build_time_s", "solve_time_s"}
+
+
+def without_timings(obj):
+    """A copy of a JSON result without its wall-clock timings (for comparing two runs of the same inputs)."""
+    if isinstance(obj, dict):
+        return {k: without_timings(v) for k, v in obj.items() if k not in TIMING_KEYS}
+    if isinstance(obj, list):
+        return [without_timings(v) for v in obj]
+    return obj
+
+
+@pytest.fixture(scope="session")
+def app_server():
+    """The app served from a background thread on a free loopback port, shared by the app's tests."""
+    from fatigue_posture.app import AppServer
+
+    server = AppServer().start()
+    yield server
+    server.stop()

@@ -30,8 +30,9 @@ FLOORS = {
     "studies": 5,
     "api": 6,
     "cli": 6,
+    "app": 6,
 }
-SAME_FLOOR_ALLOWED = {("results", "task"), ("lifting", "task"), ("results", "lifting"), ("results", "schedules"), ("studies", "views"), ("cli", "api")}
+SAME_FLOOR_ALLOWED = {("results", "task"), ("lifting", "task"), ("results", "lifting"), ("results", "schedules"), ("studies", "views"), ("cli", "api"), ("cli", "app"), ("app", "api")}
 #: modules allowed to print: the command line, and the meshcat bridge subprocess (its URLs on stdout are its protocol)
 MAY_PRINT = ("fatigue_posture.cli", "fatigue_posture.views.meshcat_bridge")
 MAX_LINES = 500

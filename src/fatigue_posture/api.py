@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from .results.strategy import StrategyResult
 
 __all__ = ["paper_task", "solve", "max_load", "simulate", "simulate_timeline", "schedule", "work_rest", "run_experiment",
-           "load_experiment", "load_result", "show", "lift"]
+           "load_experiment", "load_result", "show", "lift", "constant_load_run"]
 
 
 def _finite(name: str, value) -> float:
@@ -219,6 +219,46 @@ def simulate(joint: str, target_load: float, *, initial="active", task: Task | N
     tl = validate_target_load(target_load)
     state = initial_state(initial, session_for().params)
     return task.model.simulate_constant_load(tl, task.joint_params(joint), state)
+
+
+def constant_load_run(joint: str, target_load: float, *, initial="active", task: Task | None = None, samples: int = 1001,
+                      t_end_s: float | None = None):
+    """One joint under a constant load, exact 3CC, as the CLI's ``simulate --json`` writes it.
+
+    Args:
+        joint, target_load, initial, task: as in :func:`simulate`.
+        samples: points of the sampled curves (plus every switch time).
+        t_end_s: end of the samples, s (default: the endurance time; the curves then continue past the failure).
+
+    Returns:
+        ``(simulation, trajectory, record)``: the :class:`~fatigue_posture.fatigue.exact.ConstantLoadResult`,
+        its sampled :class:`~fatigue_posture.fatigue.exact.Trajectory`, and the JSON record (``joint``,
+        ``target_load``, ``initial``, ``model``, ``r_rule``, ``r``, ``endurance_time_s``, ``holds_forever``,
+        ``t`` (s), ``MR``, ``MA``, ``MF`` (fractions), ``units``).
+    """
+    from .fatigue.three_compartment import initial_state, validate_target_load
+
+    task = task or paper_task()
+    tl = validate_target_load(target_load)
+    jp = task.joint_params(joint)
+    sim = task.model.simulate_constant_load(tl, jp, initial_state(initial, session_for().params))
+    traj = sim.dense(samples, t_end_s, continue_past_failure=t_end_s is not None)
+    record = {
+        "joint": joint,
+        "target_load": tl,
+        "initial": initial,
+        "model": task.model.family,
+        "r_rule": task.model.options.get("r_rule"),
+        "r": getattr(jp, "r", 1.0),
+        "endurance_time_s": sim.endurance_time_s,
+        "holds_forever": sim.holds_forever,
+        "t": traj.t.tolist(),
+        "MR": traj.MR.tolist(),
+        "MA": traj.MA.tolist(),
+        "MF": traj.MF.tolist(),
+        "units": {"t": "s", "MR": "fraction", "MA": "fraction", "MF": "fraction"},
+    }
+    return sim, traj, record
 
 
 def _fatigue_task(task: Task | None, fatigue_model: str | None, r, r_rule, preset) -> Task:

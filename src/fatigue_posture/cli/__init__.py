@@ -212,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .lift import add_lift_parser
 
     add_lift_parser(sub, common, urdf_help)
+    from .app import add_app_parser
+
+    add_app_parser(sub, common)
     return parser
 
 

@@ -83,7 +83,6 @@ def cmd_torques(args) -> int:
 
 # ---------------------------------------------------------------- simulate
 def cmd_simulate(args) -> int:
-    from ..fatigue.three_compartment import initial_state
     from ..params import load_parameters
     from ..task import Task
     from .workrest import cmd_simulate_timeline, fatigue_task
@@ -112,31 +111,17 @@ def cmd_simulate(args) -> int:
             raise bad_input(f"--{name.replace('_', '-')} needs --work-s (a work–rest cycle)")
     if args.duty_cycle:
         raise bad_input("--duty-cycle needs --work-s and --rest-s (a work–rest cycle)")
-    jp = task.joint_params(args.joint)
-    sim = task.model.simulate_constant_load(tl, jp, initial_state(args.initial, params))
+    from ..api import constant_load_run
+
+    sim, traj, payload = constant_load_run(args.joint, tl, initial=args.initial, task=task, samples=args.samples,
+                                           t_end_s=args.t_end)
     if sim.holds_forever:
         con.result(f"{args.joint}: target load {tl:g} can be held forever (RC stays above TL; threshold analysis in the README)")
     elif sim.failed_at_start:
         con.result(f"{args.joint}: target load {tl:g} exceeds the residual capacity at t = 0 (endurance 0 s)")
     else:
         con.result(f"{args.joint}: endurance time {sim.endurance_time_s:.4f} s at target load {tl:g} (initial state: {args.initial})")
-    traj = sim.dense(args.samples, args.t_end, continue_past_failure=args.t_end is not None)
     if args.json:
-        payload = {
-            "joint": args.joint,
-            "target_load": tl,
-            "initial": args.initial,
-            "model": task.model.family,
-            "r_rule": task.model.options.get("r_rule"),
-            "r": getattr(jp, "r", 1.0),
-            "endurance_time_s": sim.endurance_time_s,
-            "holds_forever": sim.holds_forever,
-            "t": traj.t.tolist(),
-            "MR": traj.MR.tolist(),
-            "MA": traj.MA.tolist(),
-            "MF": traj.MF.tolist(),
-            "units": {"t": "s", "MR": "fraction", "MA": "fraction", "MF": "fraction"},
-        }
         con.write_json(args.json, payload)
     if args.plot:
         from ..views.plots import plot_compartments

@@ -1,0 +1,83 @@
+"""The interactive what-if app in the browser (``fatigue-posture app``), on the library's own engine.
+
+A Starlette ASGI application (:mod:`.server`) served by uvicorn: a page
+(:mod:`static <fatigue_posture.app>`) where the box, the wrist, the subject,
+the fatigue model and the task type are set and the optimal posture, the
+endurance, the failing joints, the alternatives and the fatigue curves are
+shown, re-solved on every change; a JSON API under it keyed like the Python
+API. Requests (:mod:`.requests`) → computations (:mod:`.engine`) on lanes
+(:mod:`.lanes`) → what the page draws (:mod:`.present`) and the exports
+(:mod:`.report`).
+
+Starlette and uvicorn are the ``app`` extra (``pip install "fatigue-posture[app]"``);
+without them :func:`require_web` names that install step.
+"""
+
+from __future__ import annotations
+
+import importlib
+import threading
+import time
+
+from ..errors import FatiguePostureError
+
+__all__ = ["serve", "AppServer", "require_web", "APP_INSTALL_HINT", "DEFAULT_PORT"]
+
+APP_INSTALL_HINT = 'pip install "fatigue-posture[app]" (Starlette and uvicorn)'
+DEFAULT_PORT = 8050
+
+
+def require_web() -> None:
+    """Raise one line naming the install step when Starlette or uvicorn is missing."""
+    try:
+        for name in ("starlette", "uvicorn"):
+            importlib.import_module(name)
+    except ImportError as exc:
+        raise FatiguePostureError(f"the app needs Starlette and uvicorn ({exc.name} is missing); install them: {APP_INSTALL_HINT}") from None
+
+
+def _server(host: str, port: int):
+    import uvicorn
+
+    from .server import create_app
+
+    config = uvicorn.Config(create_app(), host=host, port=port, log_level="warning", access_log=False, lifespan="on")
+    return uvicorn.Server(config)
+
+
+def serve(host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> None:
+    """Serve the app until interrupted (blocking)."""
+    require_web()
+    _server(host, port).run()
+
+
+class AppServer:
+    """The app served from a background thread (tests, benchmarks, notebooks): ``with AppServer() as s: s.url``."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0):
+        require_web()
+        self._server = _server(host, port)
+        self._thread = threading.Thread(target=self._server.run, name="fatigue-posture-app", daemon=True)
+        self.host = host
+        self.url = ""
+
+    def start(self, timeout_s: float = 30.0) -> "AppServer":
+        self._thread.start()
+        t0 = time.perf_counter()
+        while not self._server.started:
+            if not self._thread.is_alive() or time.perf_counter() - t0 > timeout_s:
+                raise FatiguePostureError(f"the app server did not start within {timeout_s:g} s")
+            time.sleep(0.02)
+        port = self._server.servers[0].sockets[0].getsockname()[1]
+        self.url = f"http://{self.host}:{port}"
+        return self
+
+    def stop(self) -> None:
+        self._server.should_exit = True
+        self._thread.join(15)
+
+    def __enter__(self) -> "AppServer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

@@ -1,0 +1,258 @@
+"""Where the app's computations run: one worker thread for the quick ones, worker processes for the long ones.
+
+**The quick lane** (:class:`Lane`): a hold, a switching strategy, a work–rest
+schedule, a max load, a simulation. One thread runs them one at a time in
+arrival order, so its sessions (the built NLPs, per thread) stay built and no
+two solves share CasADi objects. A request may name a *channel* (the page
+sends one per lane of each page load): a newer job on the channel supersedes
+the older ones, which are dropped if still queued or stopped at their next
+progress check (:class:`~.engine.Cancelled`), and answered
+:class:`Superseded`. Requests without a channel (the JSON API's clients)
+never cancel each other.
+
+**The long lanes** (:class:`ProcessLane`): a lift (10–60 s) and the reach
+map (one solve per wrist position). Each runs in its own worker process,
+started on first use with the ``spawn`` method: a long job neither holds the
+quick lane's interpreter (its GIL) nor waits for it, and cancelling it is
+certain: a superseded job that is between steps stops at the next one
+(the process checks a shared counter), one inside a solver call has its
+process terminated (a new one starts for the next job).
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing as mp
+import queue
+import threading
+import time
+from concurrent.futures import Future
+from typing import Any, Callable
+
+from .engine import Cancelled
+
+__all__ = ["Lane", "ProcessLane", "Superseded", "Job"]
+
+
+class Superseded(Exception):
+    """A newer request on the same channel replaced this one."""
+
+
+class Job:
+    """A submitted computation: its :class:`~concurrent.futures.Future` and its cancel flag."""
+
+    _ids = itertools.count(1)
+
+    def __init__(self, fn: Callable, channel: str | None):
+        self.id = next(self._ids)
+        self.fn = fn
+        self.channel = channel
+        self.future: Future = Future()
+        self._cancel = threading.Event()
+        self.submitted = time.perf_counter()
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    def cancelled(self) -> bool:
+        return self._cancel.is_set()
+
+
+class Lane:
+    """One worker thread running jobs in order (module docstring)."""
+
+    def __init__(self, name: str = "quick"):
+        self.name = name
+        self._queue: queue.Queue = queue.Queue()
+        self._latest: dict[str, Job] = {}
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._loop, name=f"fatigue-posture-{name}", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn: Callable[[Callable[[], bool]], Any], channel: str | None = None) -> Job:
+        """Queue ``fn(cancelled)``; a job on ``channel`` supersedes the channel's older jobs."""
+        job = Job(fn, channel)
+        if channel is not None:
+            with self._lock:
+                old = self._latest.get(channel)
+                self._latest[channel] = job
+            if old is not None:
+                old.cancel()
+        self._queue.put(job)
+        return job
+
+    def _loop(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            if job.cancelled():
+                job.future.set_exception(Superseded())
+            else:
+                try:
+                    job.future.set_result(job.fn(job.cancelled))
+                except Cancelled:
+                    job.future.set_exception(Superseded())
+                except BaseException as exc:  # handed to the request that asked (it answers 422 or 500)
+                    job.future.set_exception(exc)
+            if job.channel is not None:
+                with self._lock:
+                    if self._latest.get(job.channel) is job:
+                        del self._latest[job.channel]
+
+    def close(self) -> None:
+        self._queue.put(None)
+
+
+# ------------------------------------------------------------------ worker processes
+#: cancelled job ids the worker process can see (a ring of the latest)
+CANCEL_RING = 256
+
+
+def _worker(inbox, outbox, cancelled_ids) -> None:
+    """The worker process's loop: ``(job_id, kind, body)`` in; ``("cell" | "done" | "error", job_id, ...)`` out."""
+    from ..errors import InputError
+    from . import engine
+
+    while True:
+        msg = inbox.get()
+        if msg is None:
+            return
+        job_id, kind, body = msg
+
+        def cancelled(job_id=job_id) -> bool:
+            return job_id in cancelled_ids[:]
+
+        try:
+            if kind == "reach_map":
+                engine.reach_cells(body, cancelled, on_cell=lambda cell, job_id=job_id: outbox.put(("cell", job_id, cell)))
+                outbox.put(("done", job_id, None))
+            else:
+                c = engine.run(kind, body, cancelled)
+                outbox.put(("done", job_id, {"payload": c.payload, "urdf": c.urdf, "request": c.request}))
+        except engine.Cancelled:
+            outbox.put(("cancelled", job_id, None))
+        except InputError as exc:
+            outbox.put(("error", job_id, {"error": str(exc), "field": getattr(exc, "field", None), "status": 422}))
+        except Exception as exc:  # noqa: BLE001 - reported to the page as one line
+            outbox.put(("error", job_id, {"error": f"{type(exc).__name__}: {exc}".splitlines()[0], "field": None, "status": 500}))
+
+
+class ProcessLane:
+    """A worker process running one long job at a time (module docstring).
+
+    :meth:`submit` returns a job id; ``on_message(kind, payload)`` is called on
+    a reader thread for every ``"cell"``, then once with ``"done"``,
+    ``"error"`` or ``"cancelled"``.
+    """
+
+    def __init__(self, name: str):
+        self.name = name
+        self._ctx = mp.get_context("spawn")
+        self._lock = threading.Lock()
+        self._proc = None
+        self._handlers: dict[int, Callable[[str, Any], None]] = {}
+        self._running: int | None = None
+        self._queued: list[int] = []
+        self._channels: dict[str, int] = {}
+        self._requests: dict[int, tuple[str, Any]] = {}
+        self._ids = itertools.count(1)
+        self._cancels = 0
+        self._cancelled = self._ctx.Array("q", CANCEL_RING)
+
+    def _start(self) -> None:
+        self._inbox = self._ctx.Queue()
+        self._outbox = self._ctx.Queue()
+        self._proc = self._ctx.Process(target=_worker, args=(self._inbox, self._outbox, self._cancelled),
+                                       name=f"fatigue-posture-{self.name}", daemon=True)
+        self._proc.start()
+        reader = threading.Thread(target=self._read, args=(self._proc, self._outbox), daemon=True)
+        reader.start()
+
+    def _read(self, proc, outbox) -> None:
+        while True:
+            try:
+                kind, job_id, payload = outbox.get(timeout=0.5)
+            except queue.Empty:
+                if not proc.is_alive():
+                    return
+                continue
+            with self._lock:
+                handler = self._handlers.get(job_id)
+                final = kind != "cell"
+                if final:
+                    self._handlers.pop(job_id, None)
+                    self._requests.pop(job_id, None)
+                    if self._running == job_id:
+                        self._running = None
+                    if job_id in self._queued:
+                        self._queued.remove(job_id)
+            if handler is not None:
+                handler(kind, payload)
+
+    def submit(self, kind: str, body: Any, on_message: Callable[[str, Any], None], channel: str | None = None) -> int:
+        """Queue a job (``kind`` of :data:`~.engine.RUNNERS` or ``"reach_map"``); the channel's older job is cancelled."""
+        with self._lock:
+            job_id = next(self._ids)
+            old = self._channels.get(channel) if channel is not None else None
+            if channel is not None:
+                self._channels[channel] = job_id
+        if old is not None:
+            self.cancel(old)
+        with self._lock:
+            if self._proc is None or not self._proc.is_alive():
+                self._start()
+            self._handlers[job_id] = on_message
+            self._requests[job_id] = (kind, body)
+            self._queued.append(job_id)
+            self._inbox.put((job_id, kind, body))
+        return job_id
+
+    def cancel(self, job_id: int) -> None:
+        """Cancel a job: queued or between steps it stops at once; a lift inside its solver has its process terminated."""
+        with self._lock:
+            handler = self._handlers.pop(job_id, None)
+            self._requests.pop(job_id, None)
+            if handler is None:
+                return
+            self._cancelled[self._cancels % CANCEL_RING] = job_id
+            self._cancels += 1
+            running = bool(self._queued) and self._queued[0] == job_id
+            if job_id in self._queued:
+                self._queued.remove(job_id)
+        handler("cancelled", None)
+        if running and self.name == "lift":
+            self._restart()
+
+    def cancel_channel(self, channel: str | None) -> None:
+        """Cancel the channel's job, if it has one still running or queued."""
+        if channel is None:
+            return
+        with self._lock:
+            job_id = self._channels.pop(channel, None)
+        if job_id is not None:
+            self.cancel(job_id)
+
+    def _restart(self) -> None:
+        """Terminate the worker (its job is inside a solver call) and start a fresh one with the jobs still queued."""
+        with self._lock:
+            proc = self._proc
+            self._proc = None
+        if proc is not None and proc.pid is not None:
+            proc.terminate()
+            proc.join(5)
+        with self._lock:
+            pending = [j for j in self._queued if j in self._requests]
+            if pending:
+                self._start()
+                for j in pending:
+                    kind, body = self._requests[j]
+                    self._inbox.put((j, kind, body))
+
+    def close(self) -> None:
+        with self._lock:
+            proc = self._proc
+            self._proc = None
+        if proc is not None and proc.pid is not None:
+            proc.terminate()
+            proc.join(5)
