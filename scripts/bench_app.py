@@ -14,15 +14,13 @@ Usage: python scripts/bench_app.py [--positions N] [--repeats N]
 """
 
 import argparse
-import os
-import shutil
 import statistics
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _bench import machine  # noqa: E402
+from _bench import chromium_driver, machine, wait_page  # noqa: E402
 
 import httpx  # noqa: E402
 
@@ -58,21 +56,10 @@ step();
 
 
 def _page(url: str, positions: int, repeats: int) -> tuple[list[float], list[float]]:
-    os.environ.setdefault("SE_OFFLINE", "true")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.options import Options
-    from selenium.webdriver.chrome.service import Service
-
-    opts = Options()
-    opts.binary_location = shutil.which("chromium") or "/usr/bin/chromium"
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
-                 "--window-size=1280,900"):
-        opts.add_argument(flag)
-    d = webdriver.Chrome(options=opts, service=Service(executable_path=shutil.which("chromedriver")))
+    d = chromium_driver()
     try:
         d.get(url + "/")
-        _wait(d, "window.fp && window.fp.shown >= 1 && window.fp.state === 'idle'")
+        wait_page(d, "window.fp && window.fp.shown >= 1 && window.fp.state === 'idle'")
         medians, scenes = [], []
         d.set_script_timeout(600)
         for k in range(repeats):
@@ -85,14 +72,6 @@ def _page(url: str, positions: int, repeats: int) -> tuple[list[float], list[flo
         return medians, scenes
     finally:
         d.quit()
-
-
-def _wait(d, cond: str, timeout_s: float = 120.0) -> None:
-    t0 = time.perf_counter()
-    while not d.execute_script(f"return {cond};"):
-        if time.perf_counter() - t0 > timeout_s:
-            raise SystemExit(f"the page did not reach {cond} within {timeout_s:g} s")
-        time.sleep(0.002)
 
 
 def main(argv=None) -> int:

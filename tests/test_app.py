@@ -96,16 +96,29 @@ def test_no_answer_is_a_200_with_the_solvers_sentence(client):
         ("/api/lift", {"pick": [0.35, 0.75]}, "box_mass_kg", "box_mass_kg (kg) is required"),
         ("/api/reach-map", {"grid": {"z": [0.1, 0.5, 0]}}, "grid", "grid.z must be"),
         ("/api/reach-map", {"grid": {"z": [0.1, 0.8, 100], "y": [0.5, 1.6, 100]}}, "grid", "grid has 10000 wrist positions"),
+        ("/api/solve", {"fatigue_parameters": {"elbow": {"F_per_s": -1}}}, "fatigue_parameters",
+         "fatigue_parameters.elbow.F_per_s: must be a number > 0"),
+        ("/api/solve", {"box_mass_kg": 10**400}, "box_mass_kg", "box_mass_kg must be a finite number, got an integer of 401 digits"),
+        ("/api/schedule", {"work_s": 10**400}, "work_s", "work_s must be a finite number"),
+        ("/api/lift", {"box_mass_kg": 20, "cycle_s": 0.001}, "cycle_s", "cycle time 0.001 s is too short"),
+        ("/api/lift", {"box_mass_kg": 20, "rest_s": 0.0001}, "rest_s", "rest time must be 0 or at least"),
     ],
 )
 def test_bad_input_is_a_422_with_one_line_naming_the_key(client, path, body, field, start):
-    content = json.dumps(body).replace("NaN", "NaN")  # JSON has no NaN: Python writes it, the server refuses it
+    content = json.dumps(body)  # Python writes NaN, which is not JSON: the server refuses it
     r = client.post(path, content=content, headers={"content-type": "application/json"})
     assert r.status_code == 422, r.text
     err = r.json()
     assert err["field"] == field
     assert err["error"].startswith(start), err["error"]
     assert "\n" not in err["error"] and "Traceback" not in err["error"]
+
+
+def test_a_body_that_is_not_a_request_is_a_422(client):
+    for content, start in ((b"[" * 100000, "the request body is nested too deeply"), (b"{\"box_mass_kg\": ", "the request body is not valid JSON"),
+                           (b"[1, 2]", "the request must be a JSON object"), (b"\xff\xfe", "the request body is not valid JSON")):
+        r = client.post("/api/solve", content=content, headers={"content-type": "application/json"})
+        assert r.status_code == 422 and r.json()["error"].startswith(start), (content[:20], r.text[:200])
 
 
 def test_the_request_keys_are_the_experiment_files_checks():
@@ -242,6 +255,43 @@ def test_a_newer_job_on_a_channel_supersedes_the_queued_ones():
         lane.close()
 
 
+def test_a_channel_is_ordered_by_the_pages_sequence_numbers():
+    lane = Lane("test")
+    try:
+        newer = lane.submit(lambda cancelled: "five", channel="page", seq=5)
+        older = lane.submit(lambda cancelled: "three", channel="page", seq=3)  # sent before 5, arrived after it
+        assert older.future.done()  # refused at once, never run
+        with pytest.raises(Superseded):
+            older.future.result(0)
+        assert newer.future.result(10) == "five"
+        assert lane.submit(lambda cancelled: "six", channel="page", seq=6).future.result(10) == "six"
+        assert lane.submit(lambda cancelled: "other page", channel="other", seq=1).future.result(10) == "other page"
+    finally:
+        lane.close()
+
+
+def test_a_job_superseded_after_its_last_check_is_not_the_answer():
+    lane = Lane("test")
+    started, release = threading.Event(), threading.Event()
+    try:
+        first = lane.submit(lambda cancelled: (started.set(), release.wait(10), "stale")[-1], channel="c")
+        started.wait(5)
+        second = lane.submit(lambda cancelled: "fresh", channel="c")
+        release.set()
+        with pytest.raises(Superseded):
+            first.future.result(10)
+        assert second.future.result(10) == "fresh"
+    finally:
+        lane.close()
+
+
+def test_page_requests_older_than_the_channels_newest_are_409(client):
+    h = {"X-Channel": "test-order"}
+    first = client.post("/app/run", json={"task": "hold", "request": CASE}, headers={**h, "X-Seq": "7"})
+    late = client.post("/app/run", json={"task": "hold", "request": CASE}, headers={**h, "X-Seq": "6"})
+    assert first.status_code == 200 and late.status_code == 409 and late.json()["superseded"] is True
+
+
 def test_a_running_job_stops_at_its_next_progress_check():
     from fatigue_posture.app.engine import Cancelled
 
@@ -279,8 +329,10 @@ def test_a_cancelled_lift_has_its_worker_process_terminated():
         assert proc is not None and proc.is_alive()
         lane.cancel(job)
         assert done.wait(5) and events == ["cancelled"]
-        proc.join(10)
-        assert not proc.is_alive()  # a solver call cannot be interrupted: its process was
+        t0 = time.perf_counter()
+        while proc.exitcode is None and time.perf_counter() - t0 < 15:  # (the lane reaps it: no second join here)
+            time.sleep(0.1)
+        assert proc.exitcode is not None  # a solver call cannot be interrupted: its process was
         # the lane serves the next job with a fresh worker
         got = threading.Event()
         box = {}
@@ -289,6 +341,27 @@ def test_a_cancelled_lift_has_its_worker_process_terminated():
         assert got.wait(120) and box["kind"] == "done"
         assert box["payload"]["payload"]["endurance_time_s"] == pytest.approx(
             fp.simulate("elbow", 0.5).endurance_time_s, rel=1e-12)
+    finally:
+        lane.close()
+
+
+def test_a_worker_process_that_dies_fails_its_jobs_with_one_line():
+    import os
+    import signal
+
+    lane = ProcessLane("reach")
+    got, box = threading.Event(), []
+    try:
+        lane.submit("reach_map", {"box_mass_kg": 20}, lambda kind, payload: (box.append((kind, payload)), got.set() if kind != "cell" else None))
+        t0 = time.perf_counter()
+        while not any(k == "cell" for k, _ in box):  # the worker is up and solving
+            assert time.perf_counter() - t0 < 120
+            time.sleep(0.1)
+        os.kill(lane._proc.pid, signal.SIGKILL)  # killed from outside (out of memory, an operator)
+        assert got.wait(10)
+        kind, payload = box[-1]
+        assert kind == "error" and "worker process stopped" in payload["error"] and "\n" not in payload["error"]
+        assert not lane._handlers and not lane._queued and not lane._channels  # nothing left behind
     finally:
         lane.close()
 
@@ -302,34 +375,67 @@ def test_app_command_rejects_a_busy_port_and_a_bad_one(app_server):
     assert proc.returncode == 2 and "--port must be in 1 … 65535" in proc.stderr
 
 
-def test_app_command_serves_until_interrupted(tmp_path):
+def test_app_command_serves_until_interrupted():
+    import os
     import signal
+
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "fatigue_posture.cli", "app", "--port", str(port)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        t0 = time.perf_counter()
+        _wait_health(proc, port)
+        r = httpx.post(f"http://127.0.0.1:{port}/api/simulate", json={"joint": "knee", "target_load": 0.3}, timeout=60)
+        assert r.status_code == 200
+        job = httpx.post(f"http://127.0.0.1:{port}/api/reach-map", json={"box_mass_kg": 20}, timeout=60).json()["job"]
+        while httpx.get(f"http://127.0.0.1:{port}/api/jobs/{job}", timeout=60).json()["done"] < 1:  # its worker is busy
+            assert time.perf_counter() - t0 < 120
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in a terminal: the whole process group, workers included
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+        assert f"http://localhost:{port}/" in out
+        assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_app_command_stops_on_sigterm_with_143():
+    import signal
+
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "fatigue_posture.cli", "app", "--port", str(port)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_health(proc, port)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 143, err  # 128 + SIGTERM, as every command (README "Command line")
+        assert "Traceback" not in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _free_port() -> int:
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "fatigue_posture.cli", "app", "--port", str(port)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        t0 = time.perf_counter()
-        while True:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).json()["ok"]:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert proc.poll() is None and time.perf_counter() - t0 < 60
-            time.sleep(0.2)
-        r = httpx.post(f"http://127.0.0.1:{port}/api/simulate", json={"joint": "knee", "target_load": 0.3}, timeout=60)
-        assert r.status_code == 200
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
-        assert proc.returncode == 0, err
-        assert f"http://localhost:{port}/" in out
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        return s.getsockname()[1]
+
+
+def _wait_health(proc, port: int, timeout_s: float = 60.0) -> None:
+    t0 = time.perf_counter()
+    while True:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).json()["ok"]:
+                return
+        except httpx.HTTPError:
+            pass
+        assert proc.poll() is None and time.perf_counter() - t0 < timeout_s
+        time.sleep(0.2)
 
 
 def test_page_lift_runs_in_its_worker_and_answers_as_the_library(client, lift_result):

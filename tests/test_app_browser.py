@@ -173,16 +173,33 @@ def test_a_bad_value_shows_the_one_line_next_to_its_field(page, app_server):
 
 
 def test_only_the_newest_answer_is_shown(page, app_server):
+    """Moves faster than the answers, with answers arriving in between: never an older answer after a newer one."""
+    page.set_script_timeout(120)
     targets = [(0.3 + 0.02 * k, 0.95 + 0.01 * k) for k in range(12)]
-    seqs = page.execute_script(
-        "var out = []; for (var p of arguments[0]) { out.push(window.fpSetWrist(p[0], p[1])); } return out;", targets)
-    last = max(s for s in seqs if s is not None)
+    first = len(_fp(page, "window.fp.shownSeqs"))
+    sent = page.execute_async_script(
+        """
+        var steps = arguments[0], done = arguments[arguments.length - 1], out = [], k = 0;
+        (function next() {
+          if (k === steps.length) { done(out); return; }
+          out.push([window.fpSetWrist(steps[k][0], steps[k][1], true), steps[k]]);
+          k += 1;
+          setTimeout(next, k % 3 === 0 ? 250 : 20);  // bursts of three, then a pause long enough for an answer
+        })();
+        """, [list(t) for t in targets])
+    seqs = {int(q): w for q, w in sent if q is not None}
+    last = max(seqs)
     shown = _wait_answer(page, last)
-    assert _fp(page, "window.fp.shown") == last
-    z, y = targets[-1]
+    history = _fp(page, "window.fp.shownSeqs")[first:]
+    assert history and history[-1] == last
+    assert all(a < b for a, b in zip(history, history[1:])), history  # never an older answer after a newer one
+    assert len(history) >= 2  # answers did arrive in between
+    assert set(history) <= set(seqs)
+    z, y = seqs[last]
     assert shown["view"]["scene"]["wrist_target"] == pytest.approx([z, y])
     _, api = _api(app_server, "/api/solve", {"box_mass_kg": 30, "wrist": [z, y]})
     assert without_timings(shown["result"]) == without_timings(api)
+    page.execute_script("window.fpEndDrag();")
 
 
 def test_export_the_report_and_the_json(page, app_server):
@@ -219,8 +236,12 @@ def test_the_reach_map_fills_in_behind_the_figure(page):
     assert reach["total"] == 180 and reach["state"] in ("running", "done")
     progress = page.find_element(By.ID, "reach-progress")
     assert float(progress.get_attribute("value")) > 0
+    n = _fp(page, "window.fp.reach.done")  # cells drawn at least (more may arrive before the screenshot)
     side = _png(page.find_element(By.ID, "side-view"))
-    assert (np.abs(side.astype(int) - side_before.astype(int)).max(axis=-1) > 40).mean() > 0.02  # the heat map is drawn
+    changed = (np.abs(side.astype(int) - side_before.astype(int)).max(axis=-1) > 40).mean()
+    # a cell is 0.05 m x 0.1 m at the view's 210 px/m; hatched cells (no answer) and cells under the figure change less
+    cell = (0.05 * 210) * (0.1 * 210) / (side.shape[0] * side.shape[1])
+    assert changed > 0.3 * n * cell, (changed, n)  # the heat map is drawn as it fills in
     page.find_element(By.ID, "reach-toggle").click()  # off: the job is cancelled
     _wait(page, "window.fp.reach.state !== 'running'", 30, "the reach map stopped")
 

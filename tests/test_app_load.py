@@ -2,8 +2,8 @@
 
 The server is ``fatigue-posture app`` in a subprocess (its memory measured
 alone, worker processes included). Each client loops over a seeded mix of
-requests: holds at eight wrist positions, a max load, a simulation and a bad
-request; every answer is compared with the answer computed here, in this
+requests: holds at eight wrist positions, a max load, a simulation, a bad
+request and the page's ``/app/run`` on the client's own channel; every answer is compared with the answer computed here, in this
 process, by the Python API (the CLI's own functions), timings aside; the bad
 request must get the same 422 line every time.
 """
@@ -85,6 +85,9 @@ def _expected():
     _, _, record = constant_load_run("shoulder", 0.4)
     cases.append(("/api/simulate", {"joint": "shoulder", "target_load": 0.4}, 200, encode_json(record)))
     cases.append(("/api/solve", {"box_mass_kg": -3}, 422, None))
+    for z, y in WRISTS[:3]:  # the page's endpoint, on each client's own channel (its lanes, views and kept answers)
+        body = {"task": "hold", "request": {"box_mass_kg": 20, "wrist": [z, y]}}
+        cases.append(("/app/run", body, 200, cases[WRISTS.index((z, y))][3]))
     return cases
 
 
@@ -99,11 +102,16 @@ def test_twenty_clients_for_thirty_seconds(served):
 
     def client(k: int) -> None:
         rng = random.Random(1000 + k)
+        seq = 0
         with httpx.Client(base_url=url, timeout=120) as c:
             while time.perf_counter() < stop:
                 path, body, status, want = rng.choice(cases)
+                headers = {"content-type": "application/json"}
+                if path == "/app/run":
+                    seq += 1
+                    headers.update({"X-Channel": f"load-{k}-run", "X-Seq": str(seq)})
                 try:
-                    r = c.post(path, content=json.dumps(body), headers={"content-type": "application/json"})
+                    r = c.post(path, content=json.dumps(body), headers=headers)
                 except httpx.HTTPError as exc:
                     errors.append(f"client {k}: {path}: {type(exc).__name__}: {exc}")
                     continue
@@ -111,7 +119,9 @@ def test_twenty_clients_for_thirty_seconds(served):
                     errors.append(f"client {k}: {path} {body}: HTTP {r.status_code} {r.text[:200]}")
                 elif status == 422:
                     bad_lines.add(r.json()["error"])
-                elif without_timings(r.json()) != want:
+                elif path == "/app/run" and not (r.json()["success"] and without_timings(r.json()["result"]) == want):
+                    errors.append(f"client {k}: {path} {body}: a different answer")
+                elif path != "/app/run" and without_timings(r.json()) != want:
                     errors.append(f"client {k}: {path} {body}: a different answer")
                 counts[k] += 1
 

@@ -9,8 +9,8 @@ API. Requests (:mod:`.requests`) → computations (:mod:`.engine`) on lanes
 (:mod:`.lanes`) → what the page draws (:mod:`.present`) and the exports
 (:mod:`.report`).
 
-Starlette and uvicorn are the ``app`` extra (``pip install "fatigue-posture[app]"``);
-without them :func:`require_web` names that install step.
+Starlette and uvicorn are dependencies of the package; if they are missing
+(a partial install), :func:`require_web` names the install step.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from ..errors import FatiguePostureError
 
 __all__ = ["serve", "AppServer", "require_web", "APP_INSTALL_HINT", "DEFAULT_PORT"]
 
-APP_INSTALL_HINT = 'pip install "fatigue-posture[app]" (Starlette and uvicorn)'
+APP_INSTALL_HINT = "pip install starlette uvicorn (dependencies of fatigue-posture: reinstalling it brings them)"
 DEFAULT_PORT = 8050
 
 
@@ -41,7 +41,8 @@ def _server(host: str, port: int):
 
     from .server import create_app
 
-    config = uvicorn.Config(create_app(), host=host, port=port, log_level="warning", access_log=False, lifespan="on")
+    config = uvicorn.Config(create_app(), host=host, port=port, log_level="warning", access_log=False, lifespan="on",
+                            timeout_graceful_shutdown=5)
     return uvicorn.Server(config)
 
 

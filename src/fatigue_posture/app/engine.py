@@ -22,7 +22,6 @@ runs every computation of a lane on one thread, so they stay built.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Mapping
 
@@ -132,6 +131,11 @@ def run_workrest(body: Mapping, cancelled=None) -> Computed:
     return Computed("workrest", result, encode_json(result.to_dict()), dict(body), _urdf(session))
 
 
+#: how LiftTask's messages begin → the request key they are about
+_LIFT_FIELDS = (("box mass", "box_mass_kg"), ("pick", "pick"), ("place", "place"), ("cycle time", "cycle_s"),
+                ("rest time", "rest_s"), ("intervals", "intervals"), ("carry fraction", None), ("work duration", None))
+
+
 def run_lift(body: Mapping, cancelled=None) -> Computed:
     """A repetitive lift (``lift``): the motion by optimal control, then its fatigue over cycles, with NIOSH."""
     from ..lifting import DEFAULT_CYCLE_S, DEFAULT_PICK, DEFAULT_PLACE, LiftTask
@@ -154,13 +158,12 @@ def run_lift(body: Mapping, cancelled=None) -> Computed:
                         cycle_s=number(body, "cycle_s", unit="s", gt=0.0, default=DEFAULT_CYCLE_S),
                         rest_s=number(body, "rest_s", unit="s", lo=0.0, default=0.0),
                         intervals=integer(body, "intervals", lo=4, hi=MAX_LIFT_INTERVALS, default=APP_LIFT_INTERVALS),
-                        task=task, **fields)
-        lift.validate() if hasattr(lift, "validate") else None
+                        task=task, **fields)  # LiftTask checks its fields as it is made
     except RequestError:
         raise
     except InputError as exc:
         text = str(exc)
-        field = next((k for k in ("pick", "place", "cycle_s", "rest_s", "box_mass_kg", "intervals") if k in text), None)
+        field = next((k for words, k in _LIFT_FIELDS if text.startswith(words)), None)
         raise RequestError(text, field) from None
     every = integer(body, "replan_every", lo=1, hi=MAX_LIFT_CYCLES, default=1)
     max_cycles = integer(body, "max_cycles", lo=1, hi=MAX_LIFT_CYCLES)
@@ -262,6 +265,3 @@ def reach_cells(body: Mapping, cancelled=None, on_cell: Callable[[dict], None] |
             on_cell(cell)
     return cells
 
-
-def finite_or_none(v) -> float | None:
-    return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None

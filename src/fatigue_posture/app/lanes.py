@@ -26,12 +26,17 @@ import multiprocessing as mp
 import queue
 import threading
 import time
+from collections import OrderedDict
 from concurrent.futures import Future
 from typing import Any, Callable
 
 from .engine import Cancelled
 
 __all__ = ["Lane", "ProcessLane", "Superseded", "Job"]
+
+
+#: channels whose newest sequence number is remembered (the least recently used are forgotten)
+MAX_CHANNELS = 1024
 
 
 class Superseded(Exception):
@@ -43,10 +48,11 @@ class Job:
 
     _ids = itertools.count(1)
 
-    def __init__(self, fn: Callable, channel: str | None):
+    def __init__(self, fn: Callable, channel: str | None, seq: int | None = None):
         self.id = next(self._ids)
         self.fn = fn
         self.channel = channel
+        self.seq = seq
         self.future: Future = Future()
         self._cancel = threading.Event()
         self.submitted = time.perf_counter()
@@ -65,15 +71,29 @@ class Lane:
         self.name = name
         self._queue: queue.Queue = queue.Queue()
         self._latest: dict[str, Job] = {}
+        self._seqs: OrderedDict[str, int] = OrderedDict()  # the newest sequence number seen per channel
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._loop, name=f"fatigue-posture-{name}", daemon=True)
         self._thread.start()
 
-    def submit(self, fn: Callable[[Callable[[], bool]], Any], channel: str | None = None) -> Job:
-        """Queue ``fn(cancelled)``; a job on ``channel`` supersedes the channel's older jobs."""
-        job = Job(fn, channel)
+    def submit(self, fn: Callable[[Callable[[], bool]], Any], channel: str | None = None, seq: int | None = None) -> Job:
+        """Queue ``fn(cancelled)``; a job on ``channel`` supersedes the channel's older jobs.
+
+        ``seq`` (the page's request number) orders the channel by when the page sent its requests, not by
+        when they arrived: a job older than one already seen on the channel is superseded at once.
+        """
+        job = Job(fn, channel, seq)
         if channel is not None:
             with self._lock:
+                if seq is not None:
+                    newest = self._seqs.get(channel)
+                    if newest is not None and seq < newest:
+                        job.future.set_exception(Superseded())
+                        return job
+                    self._seqs[channel] = seq
+                    self._seqs.move_to_end(channel)
+                    while len(self._seqs) > MAX_CHANNELS:
+                        self._seqs.popitem(last=False)
                 old = self._latest.get(channel)
                 self._latest[channel] = job
             if old is not None:
@@ -90,7 +110,10 @@ class Lane:
                 job.future.set_exception(Superseded())
             else:
                 try:
-                    job.future.set_result(job.fn(job.cancelled))
+                    out = job.fn(job.cancelled)
+                    if job.cancelled():  # superseded after its last progress check: still not the answer asked for
+                        raise Cancelled()
+                    job.future.set_result(out)
                 except Cancelled:
                     job.future.set_exception(Superseded())
                 except BaseException as exc:  # handed to the request that asked (it answers 422 or 500)
@@ -110,7 +133,13 @@ CANCEL_RING = 256
 
 
 def _worker(inbox, outbox, cancelled_ids) -> None:
-    """The worker process's loop: ``(job_id, kind, body)`` in; ``("cell" | "done" | "error", job_id, ...)`` out."""
+    """The worker process's loop: ``(job_id, kind, body)`` in; ``("cell" | "done" | "error", job_id, ...)`` out.
+
+    Ctrl-C in the terminal reaches the whole process group: the worker ignores it (the server stops it).
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from ..errors import InputError
     from . import engine
 
@@ -136,6 +165,17 @@ def _worker(inbox, outbox, cancelled_ids) -> None:
             outbox.put(("error", job_id, {"error": str(exc), "field": getattr(exc, "field", None), "status": 422}))
         except Exception as exc:  # noqa: BLE001 - reported to the page as one line
             outbox.put(("error", job_id, {"error": f"{type(exc).__name__}: {exc}".splitlines()[0], "field": None, "status": 500}))
+
+
+def _stop(proc) -> None:
+    """Stop a worker process: SIGTERM, then SIGKILL (inside CasADi a SIGTERM may be recorded and not acted on)."""
+    if proc is None or proc.pid is None:
+        return
+    proc.terminate()
+    proc.join(2)
+    if proc.is_alive():
+        proc.kill()
+        proc.join(5)
 
 
 class ProcessLane:
@@ -175,20 +215,38 @@ class ProcessLane:
                 kind, job_id, payload = outbox.get(timeout=0.5)
             except queue.Empty:
                 if not proc.is_alive():
+                    self._died(proc)
                     return
                 continue
             with self._lock:
                 handler = self._handlers.get(job_id)
-                final = kind != "cell"
-                if final:
-                    self._handlers.pop(job_id, None)
-                    self._requests.pop(job_id, None)
-                    if self._running == job_id:
-                        self._running = None
-                    if job_id in self._queued:
-                        self._queued.remove(job_id)
+                if kind != "cell":
+                    self._forget(job_id)
             if handler is not None:
                 handler(kind, payload)
+
+    def _forget(self, job_id: int) -> None:
+        """Drop a finished job's bookkeeping (lock held)."""
+        self._handlers.pop(job_id, None)
+        self._requests.pop(job_id, None)
+        if job_id in self._queued:
+            self._queued.remove(job_id)
+        for ch in [c for c, j in self._channels.items() if j == job_id]:
+            del self._channels[ch]
+
+    def _died(self, proc) -> None:
+        """The worker stopped without being told to (killed, out of memory): its jobs fail with one line."""
+        with self._lock:
+            if self._proc is not proc:  # terminated on purpose by :meth:`_restart`
+                return
+            self._proc = None
+            lost = [(j, self._handlers.get(j)) for j in list(self._queued)]
+            for j, _ in lost:
+                self._forget(j)
+        for _, handler in lost:
+            if handler is not None:
+                handler("error", {"error": f"the {self.name} worker process stopped (exit code {proc.exitcode});"
+                                           " send the request again", "field": None, "status": 500})
 
     def submit(self, kind: str, body: Any, on_message: Callable[[str, Any], None], channel: str | None = None) -> int:
         """Queue a job (``kind`` of :data:`~.engine.RUNNERS` or ``"reach_map"``); the channel's older job is cancelled."""
@@ -209,20 +267,19 @@ class ProcessLane:
         return job_id
 
     def cancel(self, job_id: int) -> None:
-        """Cancel a job: queued or between steps it stops at once; a lift inside its solver has its process terminated."""
+        """Cancel a job: queued or between steps it stops at once; a lift inside its solver has its process terminated
+        (on a thread of its own: the caller, often the server's event loop, does not wait for it)."""
         with self._lock:
-            handler = self._handlers.pop(job_id, None)
-            self._requests.pop(job_id, None)
+            handler = self._handlers.get(job_id)
             if handler is None:
                 return
+            running = bool(self._queued) and self._queued[0] == job_id
+            self._forget(job_id)
             self._cancelled[self._cancels % CANCEL_RING] = job_id
             self._cancels += 1
-            running = bool(self._queued) and self._queued[0] == job_id
-            if job_id in self._queued:
-                self._queued.remove(job_id)
         handler("cancelled", None)
         if running and self.name == "lift":
-            self._restart()
+            threading.Thread(target=self._restart, name=f"fatigue-posture-{self.name}-restart", daemon=True).start()
 
     def cancel_channel(self, channel: str | None) -> None:
         """Cancel the channel's job, if it has one still running or queued."""
@@ -238,13 +295,13 @@ class ProcessLane:
         with self._lock:
             proc = self._proc
             self._proc = None
-        if proc is not None and proc.pid is not None:
-            proc.terminate()
-            proc.join(5)
+            pending = [j for j in self._queued if j in self._requests]  # sent to the process being terminated
+        _stop(proc)
         with self._lock:
-            pending = [j for j in self._queued if j in self._requests]
+            pending = [j for j in pending if j in self._requests]
             if pending:
-                self._start()
+                if self._proc is None or not self._proc.is_alive():  # (a submit meanwhile may have started one)
+                    self._start()
                 for j in pending:
                     kind, body = self._requests[j]
                     self._inbox.put((j, kind, body))
@@ -253,6 +310,4 @@ class ProcessLane:
         with self._lock:
             proc = self._proc
             self._proc = None
-        if proc is not None and proc.pid is not None:
-            proc.terminate()
-            proc.join(5)
+        _stop(proc)

@@ -69,7 +69,7 @@ def _lift_scene_result(result, urdf):
     st = statics.evaluate(q, box)
     task = dict(result.inputs["task"])
     (task["wrist_z"], task["wrist_y"]), task["box_mass"] = result.inputs["pick_m"], box
-    peak = {j: max(float(c["peak_TL"].get(j, 0.0)) for c in result.cycles[:1]) for j in result.cycles[0]["peak_TL"]} if result.cycles else {}
+    peak = {j: float(v) for j, v in result.cycles[0]["peak_TL"].items()} if result.cycles else {}  # the first cycle's
     failing = set(result.failing_joints or ([result.failing_joint] if result.failing_joint else []))
     return SolveResult(
         formulation="lift", success=True, message="the first sample of a lift (at the pick)", endurance_time_s=math.inf,

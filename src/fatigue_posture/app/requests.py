@@ -20,7 +20,7 @@ Keys (SI units):
 * work–rest: the hold's keys and ``work_s``, ``rest_s`` (s), ``cycles`` (null: until failure), ``posture``;
 * lift: ``box_mass_kg``, ``pick``, ``place`` ([z, y], m), ``cycle_s``, ``rest_s`` (s), ``replan``,
   ``replan_every``, ``max_cycles``, ``intervals``;
-* max-load: ``endurance_s`` (s), ``wrist``, ``search_points``;
+* max-load: ``endurance_s`` (s), ``wrist``;
 * simulate: ``joint``, ``target_load`` (fraction of strength), ``initial``, ``samples``, ``t_end_s``;
 * reach map: the hold's keys (``wrist`` ignored) and ``grid`` (``{"z": [z0, z1, n], "y": [y0, y1, n]}``, m).
 """
@@ -45,7 +45,7 @@ KINDS = {
     "switching": _HOLD + ("phases", "transition_s"),
     "workrest": _HOLD + ("work_s", "rest_s", "cycles", "posture"),
     "lift": ("box_mass_kg", "pick", "place", "cycle_s", "rest_s", "replan", "replan_every", "max_cycles", "intervals") + _FATIGUE,
-    "max_load": ("endurance_s", "wrist", "search_points") + _FATIGUE,
+    "max_load": ("endurance_s", "wrist") + _FATIGUE,
     "simulate": ("joint", "target_load", "initial", "samples", "t_end_s", "fatigue_model", "r", "r_rule", "preset"),
     "reach_map": _HOLD + ("grid",),
 }
@@ -89,7 +89,7 @@ def _field_of(message: str) -> tuple[str, str | None]:
     for old, new in _WORDING:
         message = message.replace(old, new)
     for file_key, key in _RENAMES:
-        m = re.match(rf"{re.escape(file_key)}(\.[A-Za-z_]+)?(:|\s)", message)
+        m = re.match(rf"{re.escape(file_key)}((?:\.[A-Za-z_]+)*)(:|\s)", message)
         if m:
             rest = message[len(file_key):]
             if key == "fatigue_parameters" and m.group(1):
@@ -101,6 +101,25 @@ def _field_of(message: str) -> tuple[str, str | None]:
     return message, None
 
 
+def _finite(v) -> bool:
+    """A JSON number that is a finite float (a 400-digit integer is not: it has no float)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
+
+
+def _shown(v, limit: int = 60) -> str:
+    """``repr(v)`` cut to ``limit`` characters (a message stays one short line)."""
+    try:
+        text = repr(v)
+    except ValueError:  # an integer too long to print
+        text = type(v).__name__
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
 def check_keys(body: Any, kind: str) -> dict:
     """``body`` as a dict with only the keys of ``kind`` (a one-line :class:`RequestError` otherwise)."""
     if not isinstance(body, dict):
@@ -109,7 +128,24 @@ def check_keys(body: Any, kind: str) -> dict:
     unknown = [k for k in body if k not in valid]
     if unknown:
         raise RequestError(f"unknown key {unknown[0]!r} for {kind.replace('_', '-')}; valid: {', '.join(valid)}", unknown[0])
+    for key, value in body.items():
+        _no_huge_integer(key, value, key)
     return dict(body)
+
+
+def _no_huge_integer(where: str, value, field: str) -> None:
+    """Refuse an integer no float can hold (a 400-digit number), naming where it is."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        try:
+            float(value)
+        except OverflowError:
+            raise RequestError(f"{where} must be a finite number, got an integer of {len(str(abs(value)))} digits", field) from None
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _no_huge_integer(f"{where}.{k}", v, field)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _no_huge_integer(f"{where}[{i}]", v, field)
 
 
 def number(body: Mapping, key: str, *, unit: str, lo: float | None = None, hi: float | None = None, gt: float | None = None,
@@ -118,8 +154,8 @@ def number(body: Mapping, key: str, *, unit: str, lo: float | None = None, hi: f
     v = body.get(key)
     if v is None:
         return default
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise RequestError(f"{key} must be a finite number ({unit}), got {v!r}", key)
+    if not _finite(v):
+        raise RequestError(f"{key} must be a finite number ({unit}), got {_shown(v)}", key)
     v = float(v)
     bad = (lo is not None and v < lo) or (hi is not None and v > hi) or (gt is not None and v <= gt)
     if bad:
@@ -134,8 +170,8 @@ def integer(body: Mapping, key: str, *, lo: int, hi: int, default=None) -> int |
     v = body.get(key)
     if v is None:
         return default
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer():
-        raise RequestError(f"{key} must be a whole number in [{lo}, {hi}], got {v!r}", key)
+    if not _finite(v) or not float(v).is_integer():
+        raise RequestError(f"{key} must be a whole number in [{lo}, {hi}], got {_shown(v)}", key)
     if not lo <= v <= hi:
         raise RequestError(f"{key} must be a whole number in [{lo}, {hi}], got {int(v)}", key)
     return int(v)
@@ -146,10 +182,9 @@ def point(body: Mapping, key: str, default=None) -> tuple[float, float] | None:
     v = body.get(key)
     if v is None:
         return default
-    ok = isinstance(v, (list, tuple)) and len(v) == 2 and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+    ok = isinstance(v, (list, tuple)) and len(v) == 2 and all(_finite(x) for x in v)
     if not ok:
-        raise RequestError(f"{key} must be [z, y] in m (two finite numbers), got {v!r}", key)
+        raise RequestError(f"{key} must be [z, y] in m (two finite numbers), got {_shown(v)}", key)
     return float(v[0]), float(v[1])
 
 
@@ -196,10 +231,10 @@ def reach_grid(body: Mapping) -> list[tuple[float, float]]:
         spec.update(grid)
     axes = {}
     for axis, v in spec.items():
-        ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(_finite(x) for x in v)
         if not ok or not float(v[2]).is_integer() or not 1 <= v[2] <= 200 or v[1] < v[0]:
-            raise RequestError(f"grid.{axis} must be [first, last, points] in m with first <= last and 1..200 points, got {v!r}", "grid")
+            raise RequestError(f"grid.{axis} must be [first, last, points] in m with first <= last and 1..200 points,"
+                               f" got {_shown(v)}", "grid")
         a, b, n = float(v[0]), float(v[1]), int(v[2])
         axes[axis] = [a] if n == 1 else [a + (b - a) * k / (n - 1) for k in range(n)]
     if len(axes["z"]) * len(axes["y"]) > MAX_REACH_CELLS:

@@ -43,7 +43,7 @@ __all__ = ["create_app", "AppState", "STATIC_DIR", "meshcat_script_path", "resul
 STATIC_DIR = Path(__file__).parent / "static"
 #: answers kept for the 3D scene and the exports (least recently used dropped)
 KEEP_RESULTS = 64
-#: reach-map jobs kept (finished ones dropped first)
+#: reach-map jobs kept (finished ones dropped first, :meth:`AppState.keep_job`)
 KEEP_JOBS = 16
 _EXPORTS = {"result.json", "figure.png", "figure.svg", "report.html"}
 
@@ -97,15 +97,39 @@ class AppState:
         self.lift = ProcessLane("lift")
         self.reach = ProcessLane("reach")
         self.results: OrderedDict[str, engine.Computed] = OrderedDict()
+        self.pinned: OrderedDict[str, str] = OrderedDict()  # channel → its newest answer's key
         self.jobs: OrderedDict[int, ReachJob] = OrderedDict()
         self.lock = threading.Lock()
 
-    def keep(self, key: str, c: engine.Computed) -> None:
+    def keep(self, key: str, c: engine.Computed, channel: str | None = None) -> None:
+        """Keep an answer for its 3D scene and exports; each channel's newest answer is never the one dropped."""
         with self.lock:
             self.results[key] = c
             self.results.move_to_end(key)
-            while len(self.results) > KEEP_RESULTS:
-                self.results.popitem(last=False)
+            if channel is not None:
+                self.pinned[channel] = key
+                self.pinned.move_to_end(channel)
+                while len(self.pinned) > KEEP_RESULTS // 2:
+                    self.pinned.popitem(last=False)
+            held = set(self.pinned.values())
+            for old in list(self.results):
+                if len(self.results) <= KEEP_RESULTS:
+                    break
+                if old not in held:
+                    del self.results[old]
+
+    def keep_job(self, job: "ReachJob") -> None:
+        """Keep a reach-map job; past :data:`KEEP_JOBS`, finished ones go first, and a running one dropped is cancelled."""
+        with self.lock:
+            self.jobs[job.id] = job
+            drop = []
+            while len(self.jobs) - len(drop) > KEEP_JOBS:
+                done = [j for j, v in self.jobs.items() if v.state != "running" and j not in drop]
+                drop.append(done[0] if done else next(j for j in self.jobs if j not in drop))
+            for j in drop:
+                del self.jobs[j]
+        for j in drop:
+            self.reach.cancel(j)  # nothing happens if it had finished
 
     def kept(self, key: str) -> engine.Computed:
         with self.lock:
@@ -155,11 +179,19 @@ async def _body(request) -> dict:
     try:
         return json.loads(raw or b"{}", parse_constant=_no_constant)
     except (ValueError, UnicodeDecodeError) as exc:
-        raise RequestError(f"the request body is not valid JSON ({exc})") from None
+        raise RequestError(f"the request body is not valid JSON ({str(exc)[:200]})") from None
+    except RecursionError:
+        raise RequestError("the request body is nested too deeply to be a request") from None
+
+
+def _seq(request) -> int | None:
+    """The page's request number (header ``X-Seq``), None if absent or not a whole number."""
+    v = request.headers.get("x-seq", "")
+    return int(v) if v.isdigit() and len(v) < 18 else None
 
 
 async def _quick(state: AppState, request, fn):
-    job = state.quick.submit(fn, request.headers.get("x-channel"))
+    job = state.quick.submit(fn, request.headers.get("x-channel"), _seq(request))
     return await asyncio.wrap_future(job.future)
 
 
@@ -202,11 +234,11 @@ async def _compute(state: AppState, request, task: str, body) -> engine.Computed
     return await _quick(state, request, lambda cancelled: engine.run(task, body, cancelled))
 
 
-def _page_answer(state: AppState, task: str, c: engine.Computed, elapsed_ms: float) -> dict:
+def _page_answer(state: AppState, task: str, c: engine.Computed, elapsed_ms: float, channel: str | None = None) -> dict:
     from .present import headline, view_of
 
     key = result_key(task, c.request)
-    state.keep(key, c)
+    state.keep(key, c, channel)
     r = c.result
     ok = c.success
     exports = {f: f"/app/export/{key}/{n}" for f, n in (("json", "result.json"), ("png", "figure.png"), ("svg", "figure.svg"),
@@ -257,16 +289,17 @@ def create_app(state: AppState | None = None):
             raise RequestError(f"task must be one of hold, switching, workrest, lift, got {task!r}", "task")
         t0 = time.perf_counter()
         req = body.get("request", {})
+        channel = request.headers.get("x-channel")
         if task == "lift":  # the lift comes back from its worker process; its view is drawn here
             c = await _compute(state, request, task, req)
             answer = await asyncio.wrap_future(state.views.submit(
-                lambda cancelled: _page_answer(state, task, c, 1000.0 * (time.perf_counter() - t0))).future)
+                lambda cancelled: _page_answer(state, task, c, 1000.0 * (time.perf_counter() - t0), channel)).future)
         else:  # solved and drawn in one job of the quick lane: no second hop between threads
-            state.lift.cancel_channel(request.headers.get("x-channel"))  # the page moved on from a lift
+            state.lift.cancel_channel(channel)  # the page moved on from a lift
 
             def job(cancelled):
                 c = engine.run(task, req, cancelled)
-                return _page_answer(state, task, c, 1000.0 * (time.perf_counter() - t0))
+                return _page_answer(state, task, c, 1000.0 * (time.perf_counter() - t0), channel)
             answer = await _quick(state, request, job)
         return _json(answer)
 
@@ -307,10 +340,7 @@ def create_app(state: AppState | None = None):
         case_spec({k: v for k, v in body.items() if k not in ("grid", "wrist")}, with_wrist=False)  # bad values: 422 now
         job = ReachJob(0, total)  # exists before its first cell can arrive
         job.id = state.reach.submit("reach_map", body, job.on_message, request.headers.get("x-channel"))
-        with state.lock:
-            state.jobs[job.id] = job
-            while len(state.jobs) > KEEP_JOBS:
-                state.jobs.popitem(last=False)
+        state.keep_job(job)
         return _json({"job": job.id, "total": total})
 
     def _job(request) -> ReachJob:

@@ -46,6 +46,7 @@
     seq: 0, // sequence number of the latest /app/run request sent
     shown: 0, // sequence number of the answer shown
     latencies: [], // ms from the input event to the end of the redraw, one per shown answer
+    shownSeqs: [], // the request number of every answer shown, in order (never decreasing)
     state: "idle",
     lastResponse: null, // the last shown /app/run JSON
     reach: { state: "off", done: 0, total: 0 },
@@ -709,7 +710,7 @@
     var changed = stale !== on;
     stale = on;
     $("answer").classList.toggle("stale", on);
-    $("meshcat-wrap").classList.toggle("stale", on);
+    if (on) $("meshcat-wrap").classList.add("stale");
     if (on) setExports(null);
     if (changed && drawReady) drawSide();
   }
@@ -800,6 +801,8 @@
     pendingInputT = now();
     if (fp.state !== "solving") setState("solving");
     markStale(true);
+    // the max load shown is for the inputs before this change: grey it until it is asked again
+    if ($("max-load-answer").className === "fp-answer") $("max-load-answer").className = "fp-answer stale";
     startSolveTimer($("task").value);
   }
 
@@ -869,7 +872,9 @@
     markStale(true);
     startSolveTimer(body.task);
     var isCurrent = function () { return mySeq === fp.seq && myGen === gen; };
-    fetch("/app/run", { method: "POST", headers: header("run"), body: json, signal: ctl.signal })
+    var hdr = header("run");
+    hdr["X-Seq"] = String(mySeq); // the server orders this channel by it, not by arrival
+    fetch("/app/run", { method: "POST", headers: hdr, body: json, signal: ctl.signal })
       .then(function (resp) {
         return resp.text().then(function (text) {
           var data = null;
@@ -927,9 +932,10 @@
     current = data;
     fp.lastResponse = data;
     fp.shown = seq;
+    fp.shownSeqs.push(seq);
     stale = false;
     $("answer").classList.remove("stale");
-    $("meshcat-wrap").classList.remove("stale");
+    // the 3D view stays greyed until this answer's scene is drawn (requestScene)
     renderAnswer(data);
     drawSide();
     drawFatigue(data);
@@ -1020,6 +1026,7 @@
         r.d.commands.forEach(function (c) {
           try { viewer.handle_command_bytearray(b64ToBytes(c)); } catch (e) { /* one bad command: keep the rest */ }
         });
+        if (!stale) $("meshcat-wrap").classList.remove("stale");
         $("meshcat-note").textContent = "3D view (drag to orbit)";
         // the scene is drawn on the next animation frame: time it after the one following
         requestAnimationFrame(function () {
