@@ -261,3 +261,21 @@ def test_a_work_rest_timeline_shows_its_cycles_to_failure(page, app_server):
     assert str(api["cycles_completed"]) in page.find_element(By.ID, "cycles-to-failure").text
     Select(page.find_element(By.ID, "task")).select_by_value("hold")
     _wait_answer(page, before + 2)
+
+
+def test_an_unreachable_hand_is_the_solvers_sentence_not_an_answer(page, app_server):
+    from selenium.webdriver.common.by import By
+
+    before = _set_field(page, "wrist_z", "2.0")
+    shown = _wait_answer(page, before + 1)
+    y = float(page.find_element(By.ID, "wrist_y").get_attribute("value"))
+    mass = float(page.find_element(By.ID, "box_mass_kg").get_attribute("value"))
+    _, api = _api(app_server, "/api/solve", {"box_mass_kg": mass, "wrist": [2.0, y]})
+    assert api["success"] is False and shown["success"] is False
+    # the sentence next to the box and wrist fields is the solver's one line, as the CLI prints it
+    assert page.find_element(By.ID, "form-error").text.strip() == api["message"]
+    assert "out of reach" in api["message"]
+    assert not any(ch.isdigit() for ch in page.find_element(By.ID, "endurance").text)  # no number shown as an answer
+    assert "disabled" in page.find_element(By.ID, "export-report").get_attribute("class")
+    before = _set_field(page, "wrist_z", "0.4")
+    assert _wait_answer(page, before + 1)["success"]
