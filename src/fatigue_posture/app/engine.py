@@ -102,8 +102,7 @@ def run_hold(body: Mapping, cancelled=None, *, kind: str = "hold") -> Computed:
 
         _check(cancelled)
         result = solve_strategy(session, task, single=result, progress=_progress(cancelled), **options)
-        return Computed("switching", result, encode_json(result.to_dict()), dict(body), _urdf(session))
-    return Computed("hold", result, encode_json(result.to_dict()), dict(body), _urdf(session))
+    return Computed("hold" if options is None else "switching", result, encode_json(result.to_dict()), dict(body), _urdf(session))
 
 
 def run_workrest(body: Mapping, cancelled=None) -> Computed:

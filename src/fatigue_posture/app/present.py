@@ -57,28 +57,6 @@ def scene_dict(scene) -> dict:
     }
 
 
-def _lift_scene_result(result, urdf):
-    """The lift's first sample (at the pick) as a :class:`~fatigue_posture.results.SolveResult` for the pictures."""
-    from ..results import SolveResult
-    from ..views.offline_page import model_and_statics
-
-    model, statics = model_and_statics(urdf)
-    m = result.motion
-    q = np.array([float(m["q"][n][0]) for n in model.joint_names])
-    box = float(m["box_mass_kg"][0])
-    st = statics.evaluate(q, box)
-    task = dict(result.inputs["task"])
-    (task["wrist_z"], task["wrist_y"]), task["box_mass"] = result.inputs["pick_m"], box
-    peak = {j: float(v) for j, v in result.cycles[0]["peak_TL"].items()} if result.cycles else {}  # the first cycle's
-    failing = set(result.failing_joints or ([result.failing_joint] if result.failing_joint else []))
-    return SolveResult(
-        formulation="lift", success=True, message="the first sample of a lift (at the pick)", endurance_time_s=math.inf,
-        resimulated_endurance_time_s=math.inf, failing_joint=result.failing_joint or "", co_failing_joints=sorted(failing),
-        joint_endurance_s={}, q=st.q, segment_angles_rad=st.segment_angles_rad, torques=st.torques, failure_condition={},
-        failure_condition_optimizer={}, target_load=peak, zmp_z_m=st.zmp_z_m, ground_reaction=st.ground_reaction,
-        frames=st.frames, com=st.com, solver={}, starts=[], inputs={"task": task, "urdf": str(model.urdf_path)})
-
-
 def scene_result_of(c: Computed):
     """The posture shown, as a :class:`~fatigue_posture.results.SolveResult` (None without an answer or posture)."""
     if not c.success or c.kind in ("max_load", "simulate"):
@@ -93,7 +71,9 @@ def scene_result_of(c: Computed):
         from ..views.schedule_viewer import hold_scene_result
 
         return hold_scene_result(c.result, 0, c.urdf)
-    return _lift_scene_result(c.result, c.urdf)
+    from ..views.lift_viewer import pick_scene_result
+
+    return pick_scene_result(c.result, c.urdf, first_cycle_loads=True)
 
 
 def _horizon(result) -> float:

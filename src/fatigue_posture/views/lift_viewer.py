@@ -44,7 +44,7 @@ from .schedule_viewer import FPS
 from .strategy_viewer import recorded_translation
 from .viewer import MARKER_OFFSET_M, ROOT, animation_last, build_scene, fatigue_fraction_color, require_meshcat
 
-__all__ = ["lift_html", "write_lift_html", "lift_keyframes", "plan_times", "BOX_NODE"]
+__all__ = ["lift_html", "write_lift_html", "lift_keyframes", "plan_times", "pick_scene_result", "BOX_NODE"]
 
 #: the level box carried, under the scene's root (URDF coordinates)
 BOX_NODE = "lift_box"
@@ -105,17 +105,32 @@ def lift_keyframes(result: LiftResult, *, urdf: str | Path | None = None, replan
     return {"segments": segments, "keys": keys, "display_s": keys[-1]["display_s"]}
 
 
-def _scene_result(result: LiftResult, q, box_mass: float, urdf) -> SolveResult:
-    """A :class:`~fatigue_posture.results.SolveResult` of one posture of the lift, for the scene (not an answer)."""
+def pick_scene_result(result: LiftResult, urdf: str | Path | None = None, *, first_cycle_loads: bool = False) -> SolveResult:
+    """The lift's first sample (at the pick) as a :class:`~fatigue_posture.results.SolveResult`, for the scene (not an answer).
+
+    Args:
+        result: a lift with a sampled motion. urdf: the model (default: the bundled one).
+        first_cycle_loads: give the joints the first cycle's peak target loads and mark the failing joints
+            (default: every load 0, nothing failing; the animation colours the joints itself).
+    """
+    m = check_lift(result)
     model, statics = model_and_statics(urdf)
+    q = np.array([float(m["q"][n][0]) for n in model.joint_names])
+    box_mass = float(m["box_mass_kg"][0])
     st = statics.evaluate(q, box_mass)
     task = dict(result.inputs["task"])
     (task["wrist_z"], task["wrist_y"]), task["box_mass"] = result.inputs["pick_m"], box_mass
+    if first_cycle_loads:
+        loads = {j: float(v) for j, v in result.cycles[0]["peak_TL"].items()} if result.cycles else {}
+        first = result.failing_joint or ""
+        failing = sorted(set(result.failing_joints or ([first] if first else [])))
+    else:
+        loads, first, failing = {j: 0.0 for j in fatigue_joints(result)}, "", []
     return SolveResult(
-        formulation="lift", success=True, message="the first sample of a lift", endurance_time_s=float("inf"),
-        resimulated_endurance_time_s=float("inf"), failing_joint="", co_failing_joints=[], joint_endurance_s={},
+        formulation="lift", success=True, message="the first sample of a lift (at the pick)", endurance_time_s=float("inf"),
+        resimulated_endurance_time_s=float("inf"), failing_joint=first, co_failing_joints=failing, joint_endurance_s={},
         q=st.q, segment_angles_rad=st.segment_angles_rad, torques=st.torques, failure_condition={},
-        failure_condition_optimizer={}, target_load={j: 0.0 for j in fatigue_joints(result)}, zmp_z_m=st.zmp_z_m,
+        failure_condition_optimizer={}, target_load=loads, zmp_z_m=st.zmp_z_m,
         ground_reaction=st.ground_reaction, frames=st.frames, com=st.com, solver={}, starts=[],
         inputs={"task": task, "urdf": str(model.urdf_path)})
 
@@ -214,8 +229,7 @@ def lift_html(result: LiftResult, *, urdf: str | Path | None = None, replanned: 
 
     rec = SceneRecorder()
     vis = mv.Visualizer(window=rec)
-    k0 = plan["keys"][0]
-    build_scene(vis, _scene_result(result, k0["q"], k0["box_mass_kg"], urdf), urdf=urdf, animate=False, labels=False)
+    build_scene(vis, pick_scene_result(result, urdf), urdf=urdf, animate=False, labels=False)
     anim = ma.Animation(default_framerate=FPS)
     _animate(anim, vis, rec, result, plan, urdf)
     vis.window.send(animation_last(anim))
