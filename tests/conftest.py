@@ -62,13 +62,75 @@ def _is_end_to_end(item) -> bool:
     return Path(str(item.fspath)).name == "test_end_to_end.py"
 
 
+#: session fixtures that take tens of seconds to build: every test that needs one (directly or through
+#: another fixture) is ``slow``, and under pytest-xdist they all run on one worker, which builds it once
+SHARED_EXPENSIVE_FIXTURES = ("lift_result",)
+
+
+def _group(item) -> str:
+    """The pytest-xdist group of a test: the expensive fixture it needs, else its module.
+
+    A module's tests stay on one worker so that its module-scoped fixtures
+    (a browser, screenshots, solved results) are built once per run.
+    """
+    for name in SHARED_EXPENSIVE_FIXTURES:
+        if name in item.fixturenames:
+            return name
+    return Path(str(item.fspath)).relative_to(Path(__file__).parent).as_posix()
+
+
 def pytest_collection_modifyitems(session, config, items):
-    """The end-to-end test last: its command runs in the background meanwhile."""
-    items.sort(key=_is_end_to_end)
+    """Mark and group the tests (see ``_group``); the expensive groups first, the end-to-end test last.
+
+    Under ``--dist loadgroup`` a group is handed to the first free worker in
+    collection order, so the longest group starts first and the end-to-end
+    test (waiting for the background quick-start job) comes last.
+    """
+    for item in items:
+        group = _group(item)
+        item.add_marker(pytest.mark.xdist_group(group))
+        if group in SHARED_EXPENSIVE_FIXTURES:
+            item.add_marker(pytest.mark.slow)
+    items.sort(key=lambda item: (_group(item) not in SHARED_EXPENSIVE_FIXTURES, _is_end_to_end(item)))
+
+
+def _is_xdist_worker(config) -> bool:
+    return hasattr(config, "workerinput")
+
+
+class _XdistController:
+    """Under pytest-xdist the controller runs the quick-start job; the worker that draws the test waits for it."""
+
+    def __init__(self):
+        import tempfile
+
+        self.base = Path(tempfile.mkdtemp(prefix="fatigue-posture-quickstart-"))
+        self.started = False
+
+    def pytest_configure_node(self, node):
+        node.workerinput["fp_quickstart_dir"] = str(self.base)
+
+    def pytest_xdist_node_collection_finished(self, node, ids):
+        if not self.started and any(i.startswith("tests/test_end_to_end.py") or "test_end_to_end.py::" in i for i in ids):
+            import quickstart_job
+
+            quickstart_job.start(self.base)
+            self.started = True
+
+
+def pytest_configure(config):
+    if config.pluginmanager.hasplugin("xdist") and getattr(config.option, "numprocesses", None) and not _is_xdist_worker(config):
+        config.pluginmanager.register(_XdistController(), "fp_xdist_controller")
+    elif _is_xdist_worker(config) and "fp_quickstart_dir" in config.workerinput:
+        import quickstart_job
+
+        quickstart_job.attach(Path(config.workerinput["fp_quickstart_dir"]))
 
 
 def pytest_collection_finish(session):
-    """Start the README's quick-start command in the background when test_end_to_end will run."""
+    """Serial run: start the README's quick-start command in the background when test_end_to_end will run."""
+    if _is_xdist_worker(session.config):
+        return
     if any(_is_end_to_end(item) for item in session.items):
         import quickstart_job
 
@@ -76,10 +138,14 @@ def pytest_collection_finish(session):
 
 
 def pytest_sessionfinish(session, exitstatus):
+    import shutil
     import sys
 
     if "quickstart_job" in sys.modules:
         sys.modules["quickstart_job"].cleanup()
+    controller = session.config.pluginmanager.get_plugin("fp_xdist_controller")
+    if controller is not None:
+        shutil.rmtree(controller.base, ignore_errors=True)
 
 
 #: collocation intervals per phase of the shared lift: the smallest grid whose lifts pass the 10x re-check

@@ -64,6 +64,7 @@ def test_unsuccessful_results_say_so():
     assert "NO ANSWER" in repr(r) and "too heavy" in r.summary()
 
 
+@pytest.mark.slow
 def test_max_load_and_simulate():
     m = fp.max_load(60.0)
     assert m.success and 24.2 < m.mass_kg < 24.3 and "max load" in repr(m)
@@ -73,6 +74,7 @@ def test_max_load_and_simulate():
     assert sim.endurance_time_s == pytest.approx(27.772208702563642, rel=1e-9)  # README: 27.77 s
 
 
+@pytest.mark.slow
 def test_plots_return_figures_and_save_when_asked(paper, tmp_path):
     fig = fp.plot_fatigue(paper)
     assert type(fig).__name__ == "Figure" and len(fig.axes) >= 5

@@ -24,9 +24,13 @@ from conftest import without_timings
 
 DRIVER_HINT = "apt-get install chromium-driver (CI: ./scripts/install_browser.sh)"
 
+#: waits are for conditions; this deadline (s) only turns a hang into a failure (a normal answer takes 0.1 s)
+DEADLINE_S = 600.0
+
 
 @pytest.fixture(scope="module")
-def page(app_server):
+def driver(app_server):
+    """One Chromium for the module (starting one takes seconds); each test opens the page afresh (``page``)."""
     os.environ.setdefault("SE_OFFLINE", "true")  # Selenium Manager must not look for a driver online
     from selenium import webdriver
     from selenium.webdriver.chrome.options import Options
@@ -41,18 +45,24 @@ def page(app_server):
         opts.add_argument("--headless=new" if flag == "--headless" else flag)
     opts.add_argument("--window-size=1280,900")
     d = webdriver.Chrome(options=opts, service=Service(executable_path=driver_path))
-    d.set_script_timeout(120)
-    d.get(app_server.url + "/")
-    _wait_answer(d, 1)
+    d.set_script_timeout(DEADLINE_S)
     yield d
     d.quit()
+
+
+@pytest.fixture
+def page(driver, app_server):
+    """The app's page as a user opens it (box 20 kg, wrist (0.4, 1.0) m, hold), answered: no test sees another's state."""
+    driver.get(app_server.url + "/")
+    _wait_answer(driver, 1)
+    return driver
 
 
 def _fp(d, expr: str):
     return d.execute_script(f"return {expr};")
 
 
-def _wait(d, cond: str, timeout_s: float = 120.0, what: str = ""):
+def _wait(d, cond: str, timeout_s: float = DEADLINE_S, what: str = ""):
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < timeout_s:
         v = d.execute_script(f"try {{ return {cond}; }} catch (e) {{ return null; }}")
@@ -62,7 +72,7 @@ def _wait(d, cond: str, timeout_s: float = 120.0, what: str = ""):
     pytest.fail(f"the page did not reach {what or cond} within {timeout_s:g} s (state {_fp(d, 'window.fp && window.fp.state')})")
 
 
-def _wait_answer(d, seq: int, timeout_s: float = 120.0) -> dict:
+def _wait_answer(d, seq: int, timeout_s: float = DEADLINE_S) -> dict:
     _wait(d, f"window.fp && window.fp.shown >= {seq} && window.fp.state === 'idle'", timeout_s, f"answer {seq}")
     return _fp(d, "window.fp.lastResponse")
 
@@ -75,7 +85,7 @@ def _png(element) -> np.ndarray:
 
 
 def _api(app_server, path, body):
-    r = httpx.post(app_server.url + path, json=body, timeout=120)
+    r = httpx.post(app_server.url + path, json=body, timeout=DEADLINE_S)
     return r.status_code, r.json()
 
 
@@ -92,6 +102,7 @@ def _set_field(d, field_id: str, value: str) -> int:
     return before
 
 
+@pytest.mark.slow
 def test_the_page_shows_the_optimum_as_the_api_answers_it(page, app_server):
     from selenium.webdriver.common.by import By
 
@@ -106,12 +117,22 @@ def test_the_page_shows_the_optimum_as_the_api_answers_it(page, app_server):
     side = _png(page.find_element(By.ID, "side-view"))
     assert browser.foreground(side).mean() > 0.03
     # the Meshcat view draws the body (skin and box colours, WebGL on SwiftShader)
-    _wait(page, "document.querySelector('#meshcat-pane canvas') !== null", 60, "the 3D canvas")
-    time.sleep(2.0)
-    pane = _png(page.find_element(By.ID, "meshcat-pane"))
+    _wait(page, "document.querySelector('#meshcat-pane canvas') !== null", DEADLINE_S, "the 3D canvas")
+    pane = _until_drawn(lambda: _png(page.find_element(By.ID, "meshcat-pane")), lambda img: browser.body_mask(img).mean() > 0.01)
     assert browser.body_mask(pane).mean() > 0.01, browser.body_mask(pane).mean()
 
 
+def _until_drawn(shoot, drawn, timeout_s: float = DEADLINE_S):
+    """Screenshots until ``drawn(image)`` (WebGL draws when its frames come, sooner or later); the last one."""
+    t0 = time.perf_counter()
+    img = shoot()
+    while not drawn(img) and time.perf_counter() - t0 < timeout_s:
+        time.sleep(0.25)
+        img = shoot()
+    return img
+
+
+@pytest.mark.slow
 def test_changing_the_box_mass_changes_the_endurance_and_the_posture(page, app_server):
     from selenium.webdriver.common.by import By
 
@@ -130,10 +151,12 @@ def test_changing_the_box_mass_changes_the_endurance_and_the_posture(page, app_s
     assert (np.abs(side_after.astype(int) - side_before.astype(int)).max(axis=-1) > 40).mean() > 0.002
 
 
+@pytest.mark.slow
 def test_dragging_the_box_moves_the_wrist_and_re_solves(page, app_server):
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
 
+    _wait_answer(page, _set_field(page, "box_mass_kg", "30") + 1)
     canvas = page.find_element(By.ID, "side-view")
     x, y = _fp(page, "window.fpBoxCenterPx()")
     w, h = canvas.size["width"], canvas.size["height"]
@@ -143,7 +166,7 @@ def test_dragging_the_box_moves_the_wrist_and_re_solves(page, app_server):
     for k in range(1, 6):
         chain.move_to_element_with_offset(canvas, x - w / 2 + 6 * k, y - h / 2 - 5 * k)
     chain.release().perform()
-    _wait(page, f"window.fp.seq > {before}", 30, "a request from the drag")
+    _wait(page, f"window.fp.seq > {before}", DEADLINE_S, "a request from the drag")
     seq = _fp(page, "window.fp.seq")
     shown = _wait_answer(page, seq)
     z = float(page.find_element(By.ID, "wrist_z").get_attribute("value"))
@@ -156,6 +179,7 @@ def test_dragging_the_box_moves_the_wrist_and_re_solves(page, app_server):
     assert shown["view"]["scene"]["wrist_target"] == pytest.approx([z, yv])
 
 
+@pytest.mark.slow
 def test_a_bad_value_shows_the_one_line_next_to_its_field(page, app_server):
     from selenium.webdriver.common.by import By
 
@@ -172,19 +196,28 @@ def test_a_bad_value_shows_the_one_line_next_to_its_field(page, app_server):
     assert _fp(page, "document.querySelector('.fp-error[data-for=\"box_mass_kg\"]').textContent.trim()") == ""
 
 
+@pytest.mark.slow
 def test_only_the_newest_answer_is_shown(page, app_server):
-    """Moves faster than the answers, with answers arriving in between: never an older answer after a newer one."""
-    page.set_script_timeout(120)
+    """Moves faster than the answers, with answers arriving in between: never an older answer after a newer one.
+
+    Bursts of three moves 20 ms apart (faster than a solve); after each burst
+    the script waits until the page has shown an answer newer than the burst's
+    start, so that answers arrive in between whatever the machine's speed.
+    """
+    _wait_answer(page, _set_field(page, "box_mass_kg", "30") + 1)
     targets = [(0.3 + 0.02 * k, 0.95 + 0.01 * k) for k in range(12)]
     first = len(_fp(page, "window.fp.shownSeqs"))
     sent = page.execute_async_script(
         """
-        var steps = arguments[0], done = arguments[arguments.length - 1], out = [], k = 0;
+        var steps = arguments[0], done = arguments[arguments.length - 1], out = [], k = 0, burstStart = 0;
+        function answered() { return window.fp.shown > burstStart; }
         (function next() {
           if (k === steps.length) { done(out); return; }
+          if (k % 3 === 0) { burstStart = window.fp.seq; }
           out.push([window.fpSetWrist(steps[k][0], steps[k][1], true), steps[k]]);
           k += 1;
-          setTimeout(next, k % 3 === 0 ? 250 : 20);  // bursts of three, then a pause long enough for an answer
+          if (k % 3 !== 0) { setTimeout(next, 20); return; }
+          (function wait() { if (answered()) { next(); } else { setTimeout(wait, 20); } })();
         })();
         """, [list(t) for t in targets])
     seqs = {int(q): w for q, w in sent if q is not None}
@@ -193,7 +226,7 @@ def test_only_the_newest_answer_is_shown(page, app_server):
     history = _fp(page, "window.fp.shownSeqs")[first:]
     assert history and history[-1] == last
     assert all(a < b for a, b in zip(history, history[1:])), history  # never an older answer after a newer one
-    assert len(history) >= 2  # answers did arrive in between
+    assert len(history) >= 4  # an answer after each of the four bursts
     assert set(history) <= set(seqs)
     z, y = seqs[last]
     assert shown["view"]["scene"]["wrist_target"] == pytest.approx([z, y])
@@ -202,6 +235,7 @@ def test_only_the_newest_answer_is_shown(page, app_server):
     page.execute_script("window.fpEndDrag();")
 
 
+@pytest.mark.slow
 def test_export_the_report_and_the_json(page, app_server):
     from selenium.webdriver.common.by import By
 
@@ -210,14 +244,14 @@ def test_export_the_report_and_the_json(page, app_server):
     js = page.find_element(By.ID, "export-json").get_attribute("href")
     png = page.find_element(By.ID, "export-png").get_attribute("href")
     assert report and js and png
-    got = httpx.get(js, timeout=60).json()
+    got = httpx.get(js, timeout=DEADLINE_S).json()
     assert got == shown["result"]
-    assert httpx.get(png, timeout=60).content[:8] == b"\x89PNG\r\n\x1a\n"
+    assert httpx.get(png, timeout=DEADLINE_S).content[:8] == b"\x89PNG\r\n\x1a\n"
     page.execute_script("window.open(arguments[0], '_blank');", report)
     main = page.current_window_handle
     page.switch_to.window([h for h in page.window_handles if h != main][0])
     try:
-        _wait(page, "document.readyState === 'complete' && document.querySelectorAll('svg').length >= 2", 60, "the report")
+        _wait(page, "document.readyState === 'complete' && document.querySelectorAll('svg').length >= 2", DEADLINE_S, "the report")
         text = page.find_element(By.TAG_NAME, "body").text
         assert f"{shown['result']['endurance_time_s']:.2f}" in text
         assert all(j in text for j in shown["result"]["co_failing_joints"])
@@ -226,12 +260,13 @@ def test_export_the_report_and_the_json(page, app_server):
         page.switch_to.window(main)
 
 
+@pytest.mark.slow
 def test_the_reach_map_fills_in_behind_the_figure(page):
     from selenium.webdriver.common.by import By
 
     side_before = _png(page.find_element(By.ID, "side-view"))
     page.find_element(By.ID, "reach-toggle").click()
-    _wait(page, "window.fp.reach && window.fp.reach.done >= 20", 120, "20 reach-map cells")
+    _wait(page, "window.fp.reach && window.fp.reach.done >= 20", DEADLINE_S, "20 reach-map cells")
     reach = _fp(page, "window.fp.reach")
     assert reach["total"] == 180 and reach["state"] in ("running", "done")
     progress = page.find_element(By.ID, "reach-progress")
@@ -243,13 +278,15 @@ def test_the_reach_map_fills_in_behind_the_figure(page):
     cell = (0.05 * 210) * (0.1 * 210) / (side.shape[0] * side.shape[1])
     assert changed > 0.3 * n * cell, (changed, n)  # the heat map is drawn as it fills in
     page.find_element(By.ID, "reach-toggle").click()  # off: the job is cancelled
-    _wait(page, "window.fp.reach.state !== 'running'", 30, "the reach map stopped")
+    _wait(page, "window.fp.reach.state !== 'running'", DEADLINE_S, "the reach map stopped")
 
 
+@pytest.mark.slow
 def test_a_work_rest_timeline_shows_its_cycles_to_failure(page, app_server):
     from selenium.webdriver.support.ui import Select
     from selenium.webdriver.common.by import By
 
+    _wait_answer(page, _set_field(page, "box_mass_kg", "30") + 1)
     before = _fp(page, "window.fp.seq")
     Select(page.find_element(By.ID, "task")).select_by_value("workrest")
     shown = _wait_answer(page, before + 1)
@@ -263,6 +300,7 @@ def test_a_work_rest_timeline_shows_its_cycles_to_failure(page, app_server):
     _wait_answer(page, before + 2)
 
 
+@pytest.mark.slow
 def test_an_unreachable_hand_is_the_solvers_sentence_not_an_answer(page, app_server):
     from selenium.webdriver.common.by import By
 

@@ -69,7 +69,7 @@ def served():
         time.sleep(0.2)
     yield url, psutil.Process(proc.pid)
     proc.terminate()
-    proc.wait(30)
+    proc.wait(120)
 
 
 def _expected():
@@ -91,6 +91,7 @@ def _expected():
     return cases
 
 
+@pytest.mark.slow
 def test_twenty_clients_for_thirty_seconds(served):
     url, server = served
     cases = _expected()

@@ -61,6 +61,7 @@ def test_constants():
 
 
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.slow
 def test_png_decodes_to_a_drawn_image(results, kind):
     from PIL import Image
 
@@ -75,6 +76,7 @@ def test_png_decodes_to_a_drawn_image(results, kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.slow
 def test_svg_parses_with_an_svg_root(results, kind):
     data = figure_bytes(results[kind], "svg")
     root = ET.fromstring(data)
@@ -84,6 +86,7 @@ def test_svg_parses_with_an_svg_root(results, kind):
     assert failing and failing in texts  # the result's own figure: its failing joint is named
 
 
+@pytest.mark.slow
 def test_hold_figure_is_the_fatigue_figure(results):
     texts = "".join(ET.fromstring(figure_bytes(results["hold"], "svg")).itertext())
     assert "Joint fatigue over the hold" in texts and "fails first" in texts
@@ -110,6 +113,7 @@ def test_unsuccessful_result_is_not_drawn(results, kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.slow
 def test_report_is_one_self_contained_document(reports, kind):
     doc = reports[kind]
     assert doc.startswith("<!DOCTYPE html>") and doc.rstrip().endswith("</html>")
@@ -134,6 +138,7 @@ def test_report_is_one_self_contained_document(reports, kind):
     assert "converged" in text_of(doc)
 
 
+@pytest.mark.slow
 def test_hold_report(results, reports):
     r, doc = results["hold"], reports["hold"]
     text = text_of(doc)
@@ -150,6 +155,7 @@ def test_hold_report(results, reports):
     assert report_html(r, kind="hold", inputs=INPUTS["hold"]) == doc  # deterministic: no date, fixed ids
 
 
+@pytest.mark.slow
 def test_hold_report_alternatives_escaped_and_none(results):
     r = results["hold"]
     label = 'lean <forward> & "bend"'
@@ -162,6 +168,7 @@ def test_hold_report_alternatives_escaped_and_none(results):
     assert "found no other distinct local optimum" in none and "every value is the default" in none
 
 
+@pytest.mark.slow
 def test_inputs_are_escaped(results):
     doc = report_html(results["hold"], kind="hold", inputs={"preset": "<script>alert(1)</script>", "subject": {"stature_m": 1.8}})
     assert "<script" not in doc.lower() and "&lt;script&gt;" in doc
@@ -222,6 +229,7 @@ def test_unsuccessful_report_says_no_answer(results, kind):
     assert doc.count("<html") == 1
 
 
+@pytest.mark.slow
 def test_report_checks_kind_and_inputs(results):
     hold = results["hold"]
     with pytest.raises(InputError, match="hold, switching, workrest, lift"):

@@ -98,6 +98,7 @@ def test_every_module_has_a_floor():
     assert not missing, f"add these to FLOORS: {missing}"
 
 
+@pytest.mark.slow
 def test_layers_are_respected():
     bad = []
     for name, deps in graph().items():
@@ -113,11 +114,13 @@ def test_layers_are_respected():
     assert not bad, "\n".join(sorted(bad))
 
 
+@pytest.mark.slow
 def test_views_never_import_the_optimizer_or_the_studies():
     bad = [(n, d) for n, deps in graph().items() if top(n) == "views" for d in deps if top(d) in ("optimize", "studies")]
     assert not bad
 
 
+@pytest.mark.slow
 def test_no_import_cycles():
     g = graph()
     state, stack, cycles = {}, [], []
@@ -139,6 +142,7 @@ def test_no_import_cycles():
     assert not cycles, cycles[:3]
 
 
+@pytest.mark.slow
 def test_no_private_name_is_imported_across_modules():
     bad = []
     for name, path in MODS.items():
@@ -159,6 +163,7 @@ def test_no_private_name_is_imported_across_modules():
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.slow
 def test_only_the_cli_prints():
     bad = []
     for name, path in MODS.items():

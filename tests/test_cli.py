@@ -122,6 +122,7 @@ def test_version(capsys):
     assert proc.returncode == 0 and proc.stdout.strip() == f"fatigue-posture {__version__}"
 
 
+@pytest.mark.slow
 def test_console_script_error_has_no_traceback():
     proc = subprocess.run(
         [sys.executable, "-m", "fatigue_posture.cli", "torques", "--q", "1", "2"],
@@ -180,6 +181,7 @@ def test_solve_json_dash_puts_the_tables_on_stderr(capsys):
     assert "Table 6" in cap.err and "Table 7" in cap.err and "solving" in cap.err
 
 
+@pytest.mark.slow
 def test_infeasible_solve_exits_1_with_one_line_and_no_file(tmp_path, capsys):
     out = tmp_path / "r.json"
     code = main(["solve", "--wrist", "2.0", "1.0", "--json", str(out), "--out", str(tmp_path / "d")])
@@ -272,6 +274,7 @@ def saved_result(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_plot_writes_the_figures(tmp_path, saved_result, capsys):
     out = tmp_path / "new" / "plots"  # --out creates the missing parents
     assert main(["plot", str(saved_result), "--out", str(out)]) == 0
@@ -368,6 +371,7 @@ def test_verbose_adds_detail(capsys):
     assert "polish 1/" in cap.err and "polish 1/" not in cap.out
 
 
+@pytest.mark.slow
 def test_simulate_plot(tmp_path):
     png = tmp_path / "elbow.png"
     assert main(["simulate", "--joint", "elbow", "--target-load", "0.7", "--plot", str(png)]) == 0
@@ -377,6 +381,7 @@ def test_simulate_plot(tmp_path):
     assert img.shape[1] > 400 and len(np.unique(img[..., :3].round(2).reshape(-1, 3), axis=0)) > 20
 
 
+@pytest.mark.slow
 def test_show_serves_until_interrupted(saved_result):
     """The live viewer: the URL it prints answers over loopback; Ctrl-C stops it with exit 0."""
     import signal
@@ -397,10 +402,10 @@ def test_show_serves_until_interrupted(saved_result):
             if "http://127.0.0.1:" in line:
                 url = line.split()[2]
         assert url, proc.stderr.read() if proc.poll() is not None else "no URL printed"
-        with urllib.request.urlopen(url, timeout=20) as resp:
+        with urllib.request.urlopen(url, timeout=120) as resp:
             assert resp.status == 200 and b"meshcat" in resp.read().lower()
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) == 0
+        assert proc.wait(timeout=120) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -409,6 +414,7 @@ def test_show_serves_until_interrupted(saved_result):
         proc.stderr.close()
 
 
+@pytest.mark.slow
 def test_solve_paper_formulation_from_the_cli(tmp_path, capsys):
     out = tmp_path / "p.json"
     assert main(["solve", "--formulation", "paper", "--quiet", "--json", str(out)]) == 0

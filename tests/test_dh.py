@@ -183,6 +183,7 @@ def test_gravity_torques_are_the_gradient_of_the_potential():
             np.testing.assert_allclose(tau, grad, atol=1e-6 * (1 + np.abs(grad).max()))
 
 
+@pytest.mark.slow
 def test_full_torques_are_lagrange_equations_of_the_energies():
     rng = np.random.default_rng(RNG_SEED + 5)
     for table in (random_tree(rng), dh.human_dh_table()):
@@ -193,7 +194,36 @@ def test_full_torques_are_lagrange_equations_of_the_energies():
         Mq = dh.mass_matrix(table, q)
         np.testing.assert_allclose(Mq, M, atol=1e-10 * (1 + np.abs(M).max()))
         np.testing.assert_allclose(Mq, Mq.T, atol=1e-12 * np.abs(Mq).max())
-        assert np.linalg.eigvalsh(Mq).min() > 0
+        assert_psd_with_null_space(Mq, known_null_space(table))
+
+
+def known_null_space(table) -> np.ndarray:
+    """Orthonormal columns spanning the motions that move no mass (n × k; k = 0 for a generic tree).
+
+    In the paper's human model q3 (global rotation), q4 (spine) and q7 (hip)
+    share one point (Table 1): turning q3 by −δ and both children by +δ moves
+    no link, so M·v = 0 exactly for v = −e_q3 + e_q4 + e_q7, at every q.
+    """
+    names = [j.name for j in table.joints]
+    if not {"global_rotation", "spine", "hip"} <= set(names):
+        return np.zeros((table.n, 0))
+    v = np.zeros(table.n)
+    v[names.index("global_rotation")], v[names.index("spine")], v[names.index("hip")] = -1.0, 1.0, 1.0
+    return (v / np.linalg.norm(v))[:, None]
+
+
+def assert_psd_with_null_space(M: np.ndarray, N: np.ndarray) -> None:
+    """M is positive semi-definite with exactly the null space N: M·N = 0 and M positive definite on N's complement.
+
+    Tolerances are relative to the matrix's scale (|M|max), never to zero:
+    the null direction's eigenvalue is rounding (±1e-14 here), the complement's
+    smallest is ~8e-5 |M|max for the human model (the toe's inertia).
+    """
+    scale = np.abs(M).max()
+    np.testing.assert_allclose(M @ N, 0.0, atol=1e-12 * scale)
+    basis, _, _ = np.linalg.svd(np.eye(M.shape[0]) - N @ N.T)
+    Q = basis[:, : M.shape[0] - N.shape[1]]  # orthonormal complement of N
+    assert np.linalg.eigvalsh(Q.T @ M @ Q).min() > 1e-6 * scale
 
 
 def test_external_loads_are_minus_jacobian_transpose():

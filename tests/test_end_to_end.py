@@ -6,9 +6,12 @@ this test waits for it and checks what it promised.
 
 import json
 
+import pytest
+
 import quickstart_job
 
 
+@pytest.mark.slow  # a fresh venv and pip install: 1–3 min
 def test_quick_start_command_gives_the_promised_files():
     code, stdout, stderr, work = quickstart_job.wait()
     assert code == 0, stderr[-3000:]

@@ -11,6 +11,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 @pytest.mark.parametrize("script", sorted(p.name for p in EXAMPLES.glob("*.py")))
+@pytest.mark.slow
 def test_example_script_runs(script, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "argv", [script, str(tmp_path / "out")])
@@ -20,6 +21,7 @@ def test_example_script_runs(script, tmp_path, monkeypatch, capsys):
     assert "Traceback" not in out
 
 
+@pytest.mark.slow
 def test_solve_example_writes_its_files(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(sys, "argv", ["solve_paper_case.py", str(tmp_path)])
     runpy.run_path(str(EXAMPLES / "solve_paper_case.py"), run_name="__main__")
@@ -27,6 +29,7 @@ def test_solve_example_writes_its_files(tmp_path, monkeypatch, capsys):
     assert "52.30 s" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_notebook_runs_cell_by_cell(tmp_path, monkeypatch):
     """Executes the code cells in order in one namespace, as a kernel would; the last expression of each is evaluated."""
     import ast

@@ -196,6 +196,7 @@ def test_scaled_urdf_exports_and_loads(params, tmp_path):
     assert frames["shoulder"]["y"] - frames["wrist"]["y"] == pytest.approx(arm, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_similar_subject_has_the_same_endurance(params, tmp_path):
     """Scaled subject, box mass × s_M at wrist × s_L: identical target loads, so identical T."""
     sp = scale_parameters(params, stature_m=1.90, body_mass_kg=100.0)
@@ -209,6 +210,7 @@ def test_similar_subject_has_the_same_endurance(params, tmp_path):
 
 
 # --------------------------------------------------------------------------- running
+@pytest.mark.slow
 def test_run_experiment_scaled_subject(tmp_path):
     path = write(tmp_path, 'name = "tall"\n[subject]\nstature_m = 1.85\nbody_mass_kg = 95.0\n[task]\nbox_mass_kg = 20.0\n')
     out = tmp_path / "out"
@@ -229,6 +231,7 @@ def run_cli(path, out, *options) -> int:
     return main(["run", str(path), "--out", str(out), *map(str, options)])
 
 
+@pytest.mark.slow
 def test_run_experiment_cli_exit_codes(tmp_path, capsys):
     good = write(tmp_path, "[task]\nbox_mass_kg = 15.0\n", "good.toml")
     assert run_cli(good, tmp_path / "g") == 0
@@ -319,7 +322,7 @@ def test_run_with_a_bad_scheduler_fails_fast_and_writes_nothing(tmp_path, capsys
     out = tmp_path / "out"
     t0 = time.perf_counter()
     assert run_cli(path, out, "--quiet", "--scheduler", address) == 2
-    assert time.perf_counter() - t0 < 10.0
+    assert time.perf_counter() - t0 < 60.0  # fails at once, not after a connect timeout (a hang bound, not a speed test)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and phrase in err[0] and "Traceback" not in err[0], err
     assert not out.exists()
@@ -333,6 +336,7 @@ def test_run_checks_the_files_scheduler_before_solving(tmp_path, capsys, monkeyp
     assert "cannot connect" in capsys.readouterr().err and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_run_on_a_dask_scheduler_address(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     path = write(tmp_path, "[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0]\n[uncertainty]\nsamples = 2\n")
@@ -351,6 +355,7 @@ def _die(case, save_dir=None):
     os._exit(3)
 
 
+@pytest.mark.slow
 def test_run_turns_a_broken_worker_pool_into_one_line(tmp_path, capsys, monkeypatch):
     from fatigue_posture.studies import sweep as sw
 

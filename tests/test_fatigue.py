@@ -230,6 +230,7 @@ def test_drive_regimes_and_signs():
 
 @given(joint_params(), states(), loads)
 @HYP
+@pytest.mark.slow
 def test_drive_matches_paper_and_casadi(p, s, tl):
     mr, ma, _ = s
     ref = drive_reference(mr, ma, tl, p)
@@ -406,6 +407,7 @@ def test_past_failure_matches_ivp(table6):
 
 @given(joint_params(), states(), loads)
 @HYP
+@pytest.mark.slow
 def test_exact_vs_ivp(p, s, tl):
     res = simulate_constant_load(tl, p, s)
     e = res.endurance_time_s
@@ -467,6 +469,7 @@ def test_endurance_strictly_decreasing_table3(params):
 # --- time-varying load ------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_time_varying_vs_rk4(table6):
     p, tl = table6["elbow"]
 
@@ -511,6 +514,7 @@ def test_time_varying_validation(table6):
     assert r.failed_at_start and r.endurance_time_s == 0.0
 
 
+@pytest.mark.slow
 def test_smoothing_effect_on_endurance(table6):
     """Smoothing C by eps changes the endurance by O(eps²) relative (measured: ~1e-5 at eps=1e-3)."""
     p, tl = table6["elbow"]

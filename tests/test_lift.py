@@ -107,6 +107,7 @@ def test_the_effort_objective_is_the_integral_of_squared_target_loads(session, r
     assert total == pytest.approx(result.solver["objective"], rel=0.02)  # the NLP integrates at 3 points per interval
 
 
+@pytest.mark.slow
 def test_fatigue_over_cycles_matches_solve_ivp_on_the_same_loads(result, lift20):
     loads = {j: np.asarray(v) for j, v in result.fatigue_loads["loads"].items()}
     durations = np.asarray(result.fatigue_loads["durations_s"])
@@ -119,6 +120,7 @@ def test_fatigue_over_cycles_matches_solve_ivp_on_the_same_loads(result, lift20)
             assert rec["RC_end"][j] == pytest.approx(r.cycle_end_states[c][0] + r.cycle_end_states[c][1], abs=1e-8)
 
 
+@pytest.mark.slow
 def test_piecewise_constant_loads_converge_to_the_continuous_load(session, result, lift20):
     """One cycle of the first joint to fail: solve_ivp on TL(t) of the spline itself vs the 10x piecewise-constant loads."""
     model = session.model
@@ -192,6 +194,7 @@ def test_niosh_is_evaluated_for_the_same_lift(result, lift20):
     assert result.niosh["multipliers"]["VM"] == pytest.approx(1.0)  # the pick is at NIOSH's knuckle height, V = 75 cm
 
 
+@pytest.mark.slow
 def test_json_round_trip_and_tampering(tmp_path, result):
     from fatigue_posture.api import load_result
 
@@ -220,6 +223,7 @@ def test_json_round_trip_and_tampering(tmp_path, result):
         load_result(tmp_path / "bad.json")
 
 
+@pytest.mark.slow
 def test_a_heavier_box_costs_more_effort_and_fewer_cycles(session, result):
     light = solve_lift(session, LiftTask(box_mass_kg=10.0, intervals=N))
     assert light.success, light.message
@@ -257,6 +261,7 @@ def test_bad_solver_arguments_are_refused_before_solving(session, lift20):
             solve_lift(session, lift20, **kw)
 
 
+@pytest.mark.slow
 def test_3cc_r_without_rest_is_3cc_on_a_lift(result, lift20):
     """r·R needs TL = 0 (the rest rule): a lift's loads never reach it, so 3CC-r gives 3CC's cycles exactly."""
     loads = {j: np.asarray(v) for j, v in result.fatigue_loads["loads"].items()}
@@ -319,6 +324,7 @@ def test_a_non_finite_motion_fails_the_recheck(session, result, lift20):
     assert not check["finite"] and not check["passed"]
 
 
+@pytest.mark.slow
 def test_replanned_3cc_r_without_rest_is_replanned_3cc(session, result, lift20):
     """The re-planning sees the fatigue model only through RC; without TL = 0 the two models give the same RC."""
     r_lift = replace(lift20, task=lift20.task.with_fatigue_model("3cc-r"))

@@ -46,6 +46,7 @@ def test_an_existing_directory_of_another_run_is_refused_up_front(capsys, tmp_pa
     assert "holds the output of a solve run" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_lift_command_prints_the_report_and_writes_json_and_files(capsys, tmp_path, lift_result):
     """The shared session's NLP (conftest) is reused: the same grid, box and lift as the lift_result fixture."""
     out = tmp_path / "run"

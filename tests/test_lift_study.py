@@ -42,6 +42,7 @@ def test_bad_lift_tables_are_one_line_errors(table, match):
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_a_lift_experiment_writes_the_base_lift_and_the_sweep_table(tmp_path, lift_result):
     from fatigue_posture.api import run_experiment
 

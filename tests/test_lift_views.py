@@ -172,6 +172,7 @@ def test_cycles_figure_marks_the_failing_cycle(failing):
         (c, failing.cycles[-1]["RC_end"][failing.failing_joint]))
 
 
+@pytest.mark.slow
 def test_write_lift_plots_writes_valid_png_and_svg(answer, tmp_path):
     paths = write_lift_plots(answer, tmp_path / "out")
     assert [p.name for p in paths] == list(LIFT_PLOT_FILES) == ["lift_motion.png", "lift_motion.svg", "lift_cycles.png", "lift_cycles.svg"]
@@ -193,6 +194,7 @@ def test_write_lift_plots_writes_valid_png_and_svg(answer, tmp_path):
 
 
 # ------------------------------------------------------------------ not an answer, bad inputs
+@pytest.mark.slow
 def test_a_result_that_is_not_an_answer_is_drawn_titled_so(not_answer, tmp_path):
     assert not not_answer.success and not not_answer.cycles
     motion, cycles = plot_lift_cycle(not_answer), plot_lift_cycles(not_answer)

@@ -54,6 +54,7 @@ def test_max_load_at_60_s_holds_for_60_s(at_60, model, statics, params):
     assert "max load" in r.message and "kg for 60 s" in r.message
 
 
+@pytest.mark.slow
 def test_max_load_agrees_with_bisection_on_solve(at_60, model, statics, converged):
     m_bis = max_load_bisection(model, statics, 60.0, problem=converged, tol_kg=1e-7)
     assert m_bis == pytest.approx(at_60.mass_kg, rel=1e-6)
@@ -71,6 +72,7 @@ def test_required_time_of_the_paper_case_gives_the_papers_box(model, statics, ml
     assert r.success and r.mass_kg == pytest.approx(25.5, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_curve_decreases_and_is_bounded_by_strength(model, statics, mlp):
     times = [300.0, 1.0, 30.0, 120.0, 10.0]
     curve = max_load_curve(model, statics, times, problem=mlp)
@@ -83,6 +85,7 @@ def test_curve_decreases_and_is_bounded_by_strength(model, statics, mlp):
         assert r.resimulated_endurance_s >= r.required_endurance_s * (1 - 1e-6)
 
 
+@pytest.mark.slow
 def test_other_wrist_and_task(model, statics, mlp, params):
     near = max_load(model, statics, 60.0, wrist=(0.3, 1.1), problem=mlp)
     far = max_load(model, statics, 60.0, wrist=(0.55, 1.1), problem=mlp)
@@ -99,6 +102,7 @@ def test_bad_required_time(model, statics, mlp):
             max_load(model, statics, bad, problem=mlp)
 
 
+@pytest.mark.slow
 def test_max_load_cli(tmp_path, capsys):
     path = tmp_path / "ml.json"
     png = tmp_path / "ml.png"
@@ -147,6 +151,7 @@ def answer_and_failure(at_60, model, statics, mlp):
     return at_60, far
 
 
+@pytest.mark.slow
 def test_max_load_cli_without_an_answer_writes_nothing(tmp_path, capsys, monkeypatch, answer_and_failure):
     import fatigue_posture.optimize.maxload as ml
 
@@ -173,6 +178,7 @@ def test_max_load_cli_without_an_answer_writes_nothing(tmp_path, capsys, monkeyp
     assert not (tmp_path / "far.json").exists()
 
 
+@pytest.mark.slow
 def test_experiment_max_load_table(tmp_path):
     exp = experiment_from_dict({"max_load": {"endurance_s": 60}})
     assert exp.max_load == {"endurance_s": [60.0], "bisection_check": False, "starts": 1}

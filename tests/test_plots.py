@@ -42,6 +42,7 @@ def _kind(name):
     return name.split(".")[0]
 
 
+@pytest.mark.slow
 def test_write_plots_writes_every_figure(plots, result):
     out, paths = plots
     names = [p.name for p in paths]
@@ -53,6 +54,7 @@ def test_write_plots_writes_every_figure(plots, result):
     assert {stat.S_IMODE(p.stat().st_mode) for p in paths} == {file_mode()}  # 0666 minus the umask, not 0600
 
 
+@pytest.mark.slow
 def test_pngs_have_the_documented_size_and_are_not_blank(plots):
     _, paths = plots
     for p in paths:
@@ -75,6 +77,7 @@ def test_the_blank_check_rejects_a_blank_image():
     assert not browser.non_blank(speck)
 
 
+@pytest.mark.slow
 def test_svg_is_valid_xml_with_paths_and_text(plots, result):
     out, _ = plots
     for name in ("fatigue.svg", "posture.svg"):
@@ -86,12 +89,14 @@ def test_svg_is_valid_xml_with_paths_and_text(plots, result):
     assert "NOT CONVERGED" not in (out / "fatigue.svg").read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_svg_renders_in_a_browser(plots, tmp_path):
     out, _ = plots
     img = browser.screenshot((out / "fatigue.svg").as_uri(), tmp_path / "svg.png", size=(1200, 1050), budget_ms=500)
     assert browser.non_blank(img, min_fraction=0.03)
 
 
+@pytest.mark.slow
 def test_svg_output_is_deterministic(result, tmp_path):
     a, b = tmp_path / "a.svg", tmp_path / "b.svg"
     plot_posture(result, a)
@@ -99,6 +104,7 @@ def test_svg_output_is_deterministic(result, tmp_path):
     assert a.read_bytes() == b.read_bytes()
 
 
+@pytest.mark.slow
 def test_plot_functions_return_figures_and_write_only_when_given_a_path(result, tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 
@@ -171,6 +177,7 @@ def test_unsuccessful_results_are_refused(failed, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_unsuccessful_results_plot_titled_not_converged_when_allowed(failed, tmp_path):
     paths = write_plots(failed, tmp_path / "figs", allow_failure=True)
     assert len(paths) == 5 + len(failed.target_load)
@@ -190,6 +197,7 @@ def test_bad_arguments_are_reported(result, tmp_path):
     assert not list(tmp_path.iterdir())  # nothing written, no directory created
 
 
+@pytest.mark.slow
 def test_write_plots_is_all_or_nothing(result, tmp_path, monkeypatch):
     """A figure that fails to encode: no new figure in the directory, the old ones untouched, no temporary files."""
     from matplotlib.figure import Figure
@@ -210,6 +218,7 @@ def test_write_plots_is_all_or_nothing(result, tmp_path, monkeypatch):
     assert [p.name for p in out.iterdir()] == ["fatigue.png"] and (out / "fatigue.png").read_bytes() == b"old figure"
 
 
+@pytest.mark.slow
 def test_a_plot_failing_mid_set_writes_nothing(result, tmp_path, monkeypatch):
     """The summary (the last figure) fails to draw: the directory is not even created."""
     from fatigue_posture.views import plots
@@ -224,6 +233,7 @@ def test_a_plot_failing_mid_set_writes_nothing(result, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("fail_at", [1, 5, 10])
+@pytest.mark.slow
 def test_a_rename_failing_mid_set_rolls_back(result, tmp_path, monkeypatch, fail_at):
     """The disk fails while the files are moved into place (after 0, 4 or 9 of 10): the directory is as before."""
     import errno
@@ -246,6 +256,10 @@ def test_a_rename_failing_mid_set_rolls_back(result, tmp_path, monkeypatch, fail
         return real(src, dst, *a, **k)
 
     monkeypatch.setattr(os, "replace", replace)
+    from fatigue_posture.views import plots
+
+    # the figures' encoding is not what is tested here (test_write_plots_writes_every_figure does it): skip it
+    monkeypatch.setattr(plots, "figure_bytes", lambda fig, fmt: f"figure as {fmt}".encode())
     with pytest.raises(OSError, match="No space left") as exc:
         write_plots(result, out)
     monkeypatch.undo()
@@ -253,6 +267,7 @@ def test_a_rename_failing_mid_set_rolls_back(result, tmp_path, monkeypatch, fail
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no new file, no temporary, old contents back
 
 
+@pytest.mark.slow
 def test_cli_plot_is_whole_or_nothing(result, tmp_path, monkeypatch, capsys):
     """``fatigue-posture plot``: a failure mid-set exits with one line and leaves no file."""
     from fatigue_posture.cli import main
@@ -297,6 +312,7 @@ def test_posture_geometry_follows_the_urdf_visuals(result):
     assert abs(u[0] * v[1] - u[1] * v[0]) < 1e-12  # on the trunk line
 
 
+@pytest.mark.slow
 def test_infinite_endurance_is_plotted(result, tmp_path):
     held = dataclasses.replace(
         result,
@@ -311,6 +327,7 @@ def test_infinite_endurance_is_plotted(result, tmp_path):
         assert browser.non_blank(img, min_fraction=0.03)
 
 
+@pytest.mark.slow
 def test_plot_compartments_of_one_simulation(tmp_path, params):
     from fatigue_posture.fatigue import ThreeCompartmentParams
     from fatigue_posture.fatigue.exact import simulate_constant_load

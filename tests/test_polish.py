@@ -27,6 +27,7 @@ def _T(r):
 
 
 @pytest.mark.parametrize("mass, wrist", CASES, ids=[f"{m}kg@{w[0]},{w[1]}" for m, w in CASES])
+@pytest.mark.slow
 def test_default_is_the_best_known_optimum(mass, wrist):
     r = fp.solve(box_mass_kg=mass, wrist=wrist)
     fine = fp.solve(box_mass_kg=mass, wrist=wrist, search_points=32000, candidates=6)
@@ -94,6 +95,7 @@ def test_the_answer_is_repeatable_and_canonical():
         assert a.q[n] == pytest.approx(b.q[n], abs=1e-6), n
 
 
+@pytest.mark.slow
 def test_a_model_without_a_family_samples_the_constraint_manifold(monkeypatch):
     import fatigue_posture.optimize.search as search
 
@@ -104,6 +106,7 @@ def test_a_model_without_a_family_samples_the_constraint_manifold(monkeypatch):
 
 
 @pytest.mark.parametrize("T_req", LOADS)
+@pytest.mark.slow
 def test_max_load_is_global(T_req):
     r = fp.max_load(T_req)
     fine_s = session_for()
@@ -122,12 +125,14 @@ def test_max_load_for_a_hundredth_of_a_second_passes_its_re_check():
     assert r.success and r.resimulated_endurance_s >= 0.01  # lowered at its posture until the exact simulation holds
 
 
+@pytest.mark.slow
 def test_max_load_check_is_an_independent_global_bisection():
     r = fp.max_load(10.0, check=True)
     assert r.mass_kg == pytest.approx(35.8726, rel=1e-4)  # the 35.56 kg of a one-start max-load was a local optimum
     assert r.bisection_mass_kg == pytest.approx(r.mass_kg, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_paper_formulation_is_seeded_and_gated():
     """Seeded from the converged optimum; a T the exact re-simulation contradicts by more than 1 % is not a success."""
     r = fp.solve(formulation="paper")

@@ -92,6 +92,7 @@ def test_unknown_formulation_is_rejected(model, statics):
         build_problem(model, statics, "fast")
 
 
+@pytest.mark.slow
 def test_task_round_trips_and_fills_the_named_nlp_parameters(model, statics, params):
     """Task.to_dict/from_dict (as stored in results), and the named NLP blocks built from the task."""
     import json
@@ -127,6 +128,7 @@ def test_unknown_joints_are_input_errors(model, statics, params):
         build_problem(model, statics, "converged", fatigue_joints=("elbow", "neck"))
 
 
+@pytest.mark.slow
 def test_every_posture_problem_has_the_body_box_clearance(model, statics, params):
     """Converged, paper, held-forever, max-load and the feasibility stages after reach all carry the clearance group."""
     from fatigue_posture.optimize.endurance import build_forever_problem
@@ -162,6 +164,7 @@ def test_clearance_rows_are_exact_at_zero_and_constant_far_from_the_box():
         assert row == pytest.approx(CLEARANCE_RANGE_M) and grad == 0.0
 
 
+@pytest.mark.slow
 def test_the_clearance_is_inactive_at_the_papers_case(model, statics, params):
     """The paper's posture (25.5 kg, wrist (0.4, 1.05) m) keeps every body segment > 5 cm from the box."""
     from fatigue_posture.optimize.solve import solve

@@ -59,6 +59,7 @@ def cycles_or_inf(out):
     ("3cc", 0.15, 3), ("3cc-r", 0.15, 3),  # holds through the cycles
     ("3cc", 0.64, 3), ("3cc-r", 0.68, 5),  # the shoulder fails in cycle 2 / 4, the knee in cycle 3 / 5
 ])
+@pytest.mark.slow
 def test_exact_cycles_match_solve_ivp(model, level, cycles):
     rng = np.random.default_rng([31, MODELS.index(model), int(100 * level)])
     params = joint_params(model, ("shoulder", "knee"))
@@ -116,6 +117,7 @@ def test_constant_load_cycles_are_the_constant_hold(model):
 
 
 @pytest.mark.parametrize("model, rest, level", [("3cc", 0.0, 0.2), ("3cc-r", 0.0, 0.2), ("3cc", 1.5, 0.2), ("3cc-r", 1.5, 0.5)])
+@pytest.mark.slow
 def test_records_equal_step_cycle_repeated(model, rest, level):
     rng = np.random.default_rng([8, MODELS.index(model), int(rest)])
     params = joint_params(model, ("spine", "shoulder", "elbow"))
@@ -171,6 +173,7 @@ def test_ties_list_every_failing_joint():
 
 
 @pytest.mark.parametrize("model", MODELS)
+@pytest.mark.slow
 def test_below_endurance_limit_holds_forever(model):
     rng = np.random.default_rng([13, MODELS.index(model)])
     params = joint_params(model)
@@ -211,6 +214,7 @@ def test_max_cycles_bounds_the_shift_not_the_verdict():
 
 
 @pytest.mark.parametrize("model", MODELS)
+@pytest.mark.slow
 def test_more_load_never_helps_and_rest_never_hurts(model):
     """Doubling TL raises M_A and M_F (comparison principle) and the threshold; a rest only recovers."""
     fewer_doubled = longer_rested = 0

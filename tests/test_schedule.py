@@ -23,6 +23,7 @@ def paper_r():
     return cont, shared
 
 
+@pytest.mark.slow
 def test_a_schedule_is_its_joints_exact_timelines(paper_r):
     cont, _ = paper_r
     task = cont.task
@@ -41,6 +42,7 @@ def test_a_schedule_is_its_joints_exact_timelines(paper_r):
     assert cont.endurance_time_s > solo.endurance_time_s
 
 
+@pytest.mark.slow
 def test_final_states_are_taken_when_the_body_stops(paper_r):
     cont, _ = paper_r
     task, t_end = cont.task, cont.endurance_time_s
@@ -61,6 +63,7 @@ def test_final_states_are_taken_when_the_body_stops(paper_r):
     assert state_at(phases, p, (0.0, 1.0, 0.0), 40 * 30.0) == pytest.approx((1 - ma - mf, ma, mf), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_the_intermittent_optimum_beats_the_continuous_posture_where_recovery_differs(paper_r):
     cont, shared = paper_r
     assert shared.success and shared.holds[0]["posture"] == "shared"
@@ -76,6 +79,7 @@ def test_the_intermittent_optimum_beats_the_continuous_posture_where_recovery_di
 
 @pytest.mark.parametrize("family", ["3cc", "3cc-r"])
 @pytest.mark.parametrize("mass, wrist", [(10.0, (0.40, 1.05)), (20.0, (0.30, 1.10)), (30.0, (0.35, 0.95))])
+@pytest.mark.slow
 def test_the_intermittent_optimum_never_loses(family, mass, wrist):
     res = fp.schedule(fp.work_rest(15, 15, box_mass_kg=mass, wrist=wrist), fatigue_model=family, posture="shared",
                       search_points=1500)
@@ -96,6 +100,7 @@ def _encoded(res):
     return encode_json(res.to_dict())
 
 
+@pytest.mark.slow
 def test_answers_duty_cycle_and_rest(paper_r):
     _, shared = paper_r
     dc = shared.answers["sustainable_duty_cycle"]
@@ -117,6 +122,7 @@ def _given(res) -> dict:
     return {k: v for k, v in res.holds[0]["q"].items() if not k.startswith("global_")}
 
 
+@pytest.mark.slow
 def test_a_given_posture_is_used_as_given(paper_r):
     cont, _ = paper_r
     res = fp.schedule(Schedule((SchedulePhase("hold", 20, posture=_given(cont)), SchedulePhase("rest", 10))), task=cont.task)
@@ -144,6 +150,7 @@ def test_schedule_validation():
                               SchedulePhase("hold", 10, box_mass_kg=20, posture="shared"))))
 
 
+@pytest.mark.slow
 def test_a_tampered_result_is_refused(paper_r, tmp_path):
     cont, shared = paper_r
     for res in (cont, shared):
@@ -171,6 +178,7 @@ def test_a_tampered_result_is_refused(paper_r, tmp_path):
             load_schedule_result(tmp_path / "bad.json")
 
 
+@pytest.mark.slow
 def test_simulate_cli_writes_the_timeline_keys(tmp_path, capsys):
     out = tmp_path / "s.json"
     code = main(["simulate", "--joint", "elbow", "--target-load", "0.5", "--work-s", "20", "--rest-s", "10", "--cycles", "50",
@@ -211,6 +219,7 @@ def test_simulate_cli_bad_input(argv, text, capsys, tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_schedule_cli(tmp_path, capsys):
     exp = tmp_path / "w.toml"
     exp.write_text('[fatigue]\nmodel = "3cc-r"\n[timeline]\nrepeat = 960\n[[timeline.phase]]\nkind = "hold"\nduration_s = 20\n'
@@ -250,6 +259,7 @@ def test_experiment_files_take_the_fatigue_model():
     assert "model" not in plain.base["fatigue"]  # the plain 3CC's spec (and experiment ids) are unchanged
 
 
+@pytest.mark.slow
 def test_rest_rule_keeps_the_continuous_hold_and_relaxing_changes_it():
     base = fp.paper_task()
     a = fp.solve(task=base)
@@ -286,6 +296,7 @@ def test_shift_outcomes_name_only_what_happens_within_it():
     assert "periodic steady state" in res.answers["minimum_rest"]["after"]
 
 
+@pytest.mark.slow
 def test_bad_schedules_are_refused_before_any_optimization(paper_r, tmp_path):
     cont, _ = paper_r
     bent = {**_given(cont), "spine": math.radians(-30.0)}

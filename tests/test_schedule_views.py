@@ -132,6 +132,7 @@ def test_the_failure_line_is_at_the_failing_joints_failure(res):
     assert _axes(fig, j).get_xlim()[1] == pytest.approx(res.failure_cycle * PERIOD) and "shown" not in title
 
 
+@pytest.mark.slow
 def test_truncation_is_said_in_the_title(res):
     few = plot_timeline(res, cycles=2)
     assert "first 2 of 3 cycles shown" in few.get_suptitle()
@@ -144,6 +145,7 @@ def test_truncation_is_said_in_the_title(res):
         plot_timeline(res, cycles=0)
 
 
+@pytest.mark.slow
 def test_the_timeline_figure_is_written(res, tmp_path):
     for suffix in ("png", "svg", "pdf"):
         path = tmp_path / f"timeline.{suffix}"
@@ -155,6 +157,7 @@ def test_the_timeline_figure_is_written(res, tmp_path):
         plot_timeline(dataclasses.replace(res, success=False, message="no posture"))
 
 
+@pytest.mark.slow
 def test_one_joints_timeline_figure(res, tmp_path):
     """``simulate --work-s … --plot``: a sampled timeline drawn as given, rests where TL = 0."""
     j = res.failing_joint
@@ -199,6 +202,7 @@ def test_cycles_against_duty_cycle_bracket_the_sustainable_duty_cycle(res):
     assert own["endurance_time_s"][0] == pytest.approx(res.endurance_time_s, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_the_duty_cycle_plot(res, tmp_path):
     asked = fp.schedule(fp.work_rest(WORK, REST, 30), fatigue_model="3cc-r", duty_cycle=True)
     data = cycles_vs_duty_cycle(asked)
@@ -230,6 +234,7 @@ def test_the_duty_cycle_curve_needs_one_hold(two_holds, res):
 
 
 # ------------------------------------------------------------------ cycles against box mass
+@pytest.mark.slow
 def test_cycles_against_box_mass(res, tmp_path):
     results = [fp.schedule(fp.work_rest(WORK, REST), task=fp.paper_task(m), fatigue_model="3cc-r") for m in (30.0, 15.0, 20.0)]
     bad = dataclasses.replace(results[0], success=False, message="no posture holds the box", holds=[],
@@ -337,11 +342,19 @@ def _box_pixels(img):
     return int(((r - g >= 25) & (g - b >= 25) & (b < 95) & (r > 80)).sum())
 
 
+@pytest.mark.slow
 def test_the_page_in_chromium_hides_the_box_in_the_rest(res, tmp_path):
-    """One cycle in 4 s: the hold at the start (box shown), the rest at the end (held there: box hidden)."""
-    page = write_schedule_html(res, tmp_path / "one_cycle.html", cycles=1, playback_s=4.0)
-    hold = browser.screenshot(page.as_uri(), tmp_path / "hold.png", budget_ms=300)
-    rest = browser.screenshot(page.as_uri(), tmp_path / "rest.png", budget_ms=6000)
+    """One cycle: the hold at the start (box shown), the rest at the end (held there: box hidden).
+
+    The animation's clock runs on the page's time, which on a busy machine
+    runs ahead of Chromium's virtual-time budget: the hold is shot in a page
+    playing the cycle in an hour (still in the hold, however slow the
+    machine), the rest in one playing it in 2 s and then holding its end.
+    """
+    slow = write_schedule_html(res, tmp_path / "one_cycle_slow.html", cycles=1, playback_s=3600.0)
+    fast = write_schedule_html(res, tmp_path / "one_cycle.html", cycles=1, playback_s=2.0)
+    hold = browser.screenshot(slow.as_uri(), tmp_path / "hold.png", budget_ms=1000)
+    rest = browser.screenshot(fast.as_uri(), tmp_path / "rest.png", budget_ms=4000)
     for img in (hold, rest):
         assert browser.shows_figure(img, min_fraction=0.05), browser.body_fraction(img)
     assert _box_pixels(hold) > 2000 and _box_pixels(rest) < 50, (_box_pixels(hold), _box_pixels(rest))

@@ -87,6 +87,7 @@ def test_converged_posture_does_not_depend_on_the_start(converged, model, static
         assert other.q[n] == pytest.approx(converged_result.q[n], abs=1e-4), n  # 0.006 deg
 
 
+@pytest.mark.slow
 def test_converged_is_locally_optimal(converged_result, model, statics, task):
     """No feasible neighbour holds longer: perturb along the constraint manifold, re-simulate exactly.
 
@@ -155,6 +156,7 @@ def _bounds(model, task):
     return posture_bounds(model, task)
 
 
+@pytest.mark.slow
 def test_paper_formulation_solves_and_satisfies_its_constraints(paper_result, model, statics, task):
     r = paper_result
     assert r.success, r.message
@@ -171,6 +173,7 @@ def test_paper_formulation_solves_and_satisfies_its_constraints(paper_result, mo
     assert abs(prod) <= task.coupled_failure_tolerance + 1e-8
 
 
+@pytest.mark.slow
 def test_paper_formulation_is_limited_by_its_discretization(paper_result, converged_result, model, statics, task):
     """Refining the paper's grid moves T toward the converged value, never beyond it."""
     fine = solve(build_problem(model, statics, "paper", grid_points=41, control_points=43), model, statics, task, starts=2)
@@ -182,6 +185,7 @@ def test_paper_formulation_is_limited_by_its_discretization(paper_result, conver
     assert fine.resimulated_endurance_time_s <= T_exact * (1 + 1e-6)
 
 
+@pytest.mark.slow
 def test_unreachable_wrist_is_infeasible_and_named(converged, model, statics, params):
     r = solve(converged, model, statics, Task.from_params(params, wrist_z=2.0, wrist_y=1.0), starts=2)
     assert not r.success
@@ -195,6 +199,7 @@ def test_too_heavy_box_is_infeasible_and_named(converged, model, statics, params
     assert "torque limits" in r.message and "elbow" in r.message
 
 
+@pytest.mark.slow
 def test_box_far_forward_cannot_balance(converged, model, statics, params):
     r = solve(converged, model, statics, Task.from_params(params, box_mass=150.0), starts=1)
     assert not r.success

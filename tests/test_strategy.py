@@ -84,6 +84,7 @@ def test_the_casadi_closed_form_equals_numbers_and_its_derivative_finite_differe
 
 
 @pytest.mark.parametrize("seed", range(6))
+@pytest.mark.slow
 def test_the_exact_sequence_agrees_with_solve_ivp(seed):
     rng = np.random.default_rng(seed)
     p = _random_params(rng, ("rest", "relaxing", "threshold")[seed % 3], (1.0, 15.0)[seed % 2])
@@ -112,6 +113,7 @@ def test_a_load_sequence_needs_matching_durations():
 
 
 # ---------------------------------------------------------------- the optimizer
+@pytest.mark.slow
 def test_one_phase_is_the_single_posture_optimum(session, paper):
     task, single = paper
     r = solve_strategy(session, task, 1, single=single, search_points=POINTS)
@@ -123,6 +125,7 @@ def test_one_phase_is_the_single_posture_optimum(session, paper):
     assert max(abs(seg[s] - single.segment_angles_rad[s]) for s in seg) < 1e-3
 
 
+@pytest.mark.slow
 def test_a_strategy_of_one_posture_equals_that_posture(session, paper):
     task, single = paper
     q = np.array([single.q[n] for n in session.model.joint_names])
@@ -132,6 +135,7 @@ def test_a_strategy_of_one_posture_equals_that_posture(session, paper):
     assert ev["co_failing_joints"] == single.co_failing_joints
 
 
+@pytest.mark.slow
 def test_two_phases_at_the_paper_case_hold_longer_and_are_resimulated(k2, paper):
     _, single = paper
     assert k2.success, k2.message
@@ -147,6 +151,7 @@ def test_two_phases_at_the_paper_case_hold_longer_and_are_resimulated(k2, paper)
     assert k2.phases[1]["start_s"] + k2.phases[1]["duration_s"] == pytest.approx(k2.endurance_time_s)
 
 
+@pytest.mark.slow
 def test_the_resimulation_is_independent_of_the_optimizer(k2, session):
     """Changing the fatigue parameters the evaluator uses changes its answer: it does not read the NLP's T."""
     task = k2.task
@@ -158,6 +163,7 @@ def test_the_resimulation_is_independent_of_the_optimizer(k2, session):
     assert ev2["endurance_time_s"] < k2.endurance_time_s * 0.97
 
 
+@pytest.mark.slow
 def test_four_phases_hold_at_least_as_long_as_two(session, paper, k2):
     task, single = paper
     r4 = solve_strategy(session, task, 4, single=single, search_points=POINTS)
@@ -166,6 +172,7 @@ def test_four_phases_hold_at_least_as_long_as_two(session, paper, k2):
     assert r4.relative_resimulation_error <= STRATEGY_RESIM_REL_TOL
 
 
+@pytest.mark.slow
 def test_transition_time_never_increases_the_endurance(session, paper, k2):
     task, single = paper
     previous = k2.endurance_time_s
@@ -187,6 +194,7 @@ def test_transition_time_never_increases_the_endurance(session, paper, k2):
     assert r.inertia["max_ratio"] < 0.01 and r.inertia["quasi_static"]
 
 
+@pytest.mark.slow
 def test_the_inertial_ratio_falls_with_the_square_of_the_transition_time(session, k2):
     from fatigue_posture.optimize.transitions import inertia_check
 
@@ -200,6 +208,7 @@ TASKS = [(m, w) for m in (10.0, 20.0, 30.0, 36.0) for w in ((0.4, 1.05), (0.3, 1
 
 
 @pytest.mark.parametrize("mass,wrist", TASKS)
+@pytest.mark.slow
 def test_the_gain_is_never_negative(session, mass, wrist):
     task = fp.paper_task(mass, wrist)
     single = fp.solve(task=task, search_points=POINTS)
@@ -213,6 +222,7 @@ def test_the_gain_is_never_negative(session, mass, wrist):
         assert r.relative_resimulation_error <= STRATEGY_RESIM_REL_TOL
 
 
+@pytest.mark.slow
 def test_a_box_held_forever_needs_no_strategy(session):
     task = fp.paper_task(1.0)
     single = fp.solve(task=task)
@@ -222,6 +232,7 @@ def test_a_box_held_forever_needs_no_strategy(session):
     assert "forever" in r.message
 
 
+@pytest.mark.slow
 def test_the_pair_surrogate_ranks_like_the_exact_evaluation(session, paper):
     task, _ = paper
     Q, TL, info = strategy_pool(session.model, session.statics, task, POINTS)
@@ -236,6 +247,7 @@ def test_the_pair_surrogate_ranks_like_the_exact_evaluation(session, paper):
     assert best[k, k] == pytest.approx(T1[k], rel=1e-3)
 
 
+@pytest.mark.slow
 def test_bad_strategy_inputs_are_refused(session, paper):
     task, single = paper
     for K in (0, 13, 2.5, True):
@@ -256,6 +268,7 @@ def _scale(*keys, by):
     return edit
 
 
+@pytest.mark.slow
 def test_a_saved_strategy_loads(k2, tmp_path):
     path = k2.save(tmp_path / "s.json")
     back = StrategyResult.from_json_dict(json.loads(path.read_text()), source="s.json")
@@ -270,6 +283,7 @@ def test_a_saved_strategy_loads(k2, tmp_path):
     (_scale("resimulated_endurance_time_s", by=1.001), "resimulated_endurance_time_s"),
     (_scale("phases", 0, "q", "elbow", by=None), "elbow"),  # 5 rad: outside the joint's range
 ])
+@pytest.mark.slow
 def test_a_tampered_strategy_is_refused(k2, tmp_path, edit, message):
     data = json.loads(k2.save(tmp_path / "s.json").read_text())
     edit(data)
@@ -313,6 +327,7 @@ def _qs(session, r):
 
 
 # M18: last_phase_reached
+@pytest.mark.slow
 def test_a_first_phase_held_past_its_failure_does_not_reach_the_last_phase(session, paper_q):
     task, single, q = paper_q
     ev = evaluate_strategy(session.model, session.statics, task, [q, q], [1.5 * single.resimulated_endurance_time_s])
@@ -320,6 +335,7 @@ def test_a_first_phase_held_past_its_failure_does_not_reach_the_last_phase(sessi
 
 
 # M19 / M28 / M30: the exact re-check of the constraints
+@pytest.mark.slow
 def test_a_posture_over_the_torque_limits_is_infeasible(session, paper_q, monkeypatch):
     task, _, q = paper_q
     lo, hi = session.model.torque_limits()
@@ -327,6 +343,7 @@ def test_a_posture_over_the_torque_limits_is_infeasible(session, paper_q, monkey
     assert not evaluate_strategy(session.model, session.statics, task, [q], [])["feasible"]
 
 
+@pytest.mark.slow
 def test_a_posture_off_the_wrist_is_infeasible(session, paper_q):
     task, _, q = paper_q
     q2 = q.copy()
@@ -334,6 +351,7 @@ def test_a_posture_off_the_wrist_is_infeasible(session, paper_q):
     assert not evaluate_strategy(session.model, session.statics, task, [q2], [])["feasible"]
 
 
+@pytest.mark.slow
 def test_a_posture_inside_the_box_is_infeasible(session, paper_q):
     task, _, q = paper_q
     big = replace(task, box_size_m=(1.2, 1.6))
@@ -341,6 +359,7 @@ def test_a_posture_inside_the_box_is_infeasible(session, paper_q):
 
 
 # M14: the fallback
+@pytest.mark.slow
 def test_a_worse_strategy_than_the_single_posture_falls_back_to_it(session, paper_q, monkeypatch):
     task, single, q = paper_q
     Q, TL, _ = strategy_pool(session.model, session.statics, task, POINTS)
@@ -360,6 +379,7 @@ def test_a_worse_strategy_than_the_single_posture_falls_back_to_it(session, pape
 
 
 # M02 / M31 / M07: the NLP's margins are the exact margins at the switches
+@pytest.mark.slow
 def test_the_nlp_margins_are_the_exact_margins_at_every_switch(session, paper_q, k2):
     task, single, q = paper_q
     Q = _qs(session, k2)
@@ -387,6 +407,7 @@ def test_the_nlp_margins_are_the_exact_margins_at_every_switch(session, paper_q,
 
 
 # M06: transition postures at (s + 1/2)/substeps of the way in family coordinates
+@pytest.mark.slow
 def test_transition_postures_are_interpolated_at_the_stated_fractions(session, timed):
     fam = family_of(session.statics)
     qa, qb = _qs(session, timed)
@@ -399,6 +420,7 @@ def test_transition_postures_are_interpolated_at_the_stated_fractions(session, t
 
 # M20 / M21 / M29: tampered files
 @pytest.mark.parametrize("what", ["co_failing", "gain"])
+@pytest.mark.slow
 def test_tampered_derived_fields_are_refused(k2, tmp_path, what):
     data = json.loads(k2.save(tmp_path / "s.json").read_text())
     if what == "co_failing":
@@ -409,6 +431,7 @@ def test_tampered_derived_fields_are_refused(k2, tmp_path, what):
         StrategyResult.from_json_dict(data, source="s.json")
 
 
+@pytest.mark.slow
 def test_a_lowered_transition_envelope_is_refused(timed, tmp_path):
     data = json.loads(timed.save(tmp_path / "t.json").read_text())
     j = "elbow"
@@ -421,6 +444,7 @@ def test_a_lowered_transition_envelope_is_refused(timed, tmp_path):
 
 
 # M27: the inertia check includes the acceleration term
+@pytest.mark.slow
 def test_the_inertia_ratio_is_the_rnea_of_the_smooth_step_motion(session, k2):
     from fatigue_posture.body.dynamics import inertial_torques
     from fatigue_posture.optimize.transitions import inertia_check, transition_path

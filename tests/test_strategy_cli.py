@@ -51,6 +51,7 @@ def no_solve(monkeypatch):
     monkeypatch.setattr(fatigue_posture.optimize.strategy, "solve_strategy", must_not_solve)
 
 
+@pytest.mark.slow
 def test_two_phases_write_a_loadable_json_with_the_documented_keys(two_phases):
     from fatigue_posture.results import load_result
     from fatigue_posture.results.strategy import StrategyResult
@@ -76,6 +77,7 @@ def test_two_phases_write_a_loadable_json_with_the_documented_keys(two_phases):
     assert "solving the switching strategy" in err and f"wrote {path}" in err
 
 
+@pytest.mark.slow
 def test_the_console_shows_the_phases_the_endurance_and_the_gain(two_phases):
     path, out, _ = two_phases
     data = json.loads(path.read_text())
@@ -95,6 +97,7 @@ def test_the_console_shows_the_phases_the_endurance_and_the_gain(two_phases):
     assert "solving" not in out and "wrote" not in out  # logs stay on stderr
 
 
+@pytest.mark.slow
 def test_one_phase_equals_solve(tmp_path, capsys):
     single = tmp_path / "single.json"
     assert main(["solve", *PTS, "-q", "--json", str(single)]) == 0
@@ -159,6 +162,7 @@ def test_no_answer_exits_1_with_one_line_and_no_file(tmp_path, capsys):
     assert load_result(out).success is False
 
 
+@pytest.mark.slow
 def test_a_tampered_strategy_json_is_refused_in_one_line(two_phases, tmp_path, capsys):
     from fatigue_posture.errors import InputError
     from fatigue_posture.results import load_result
@@ -182,6 +186,7 @@ def test_a_tampered_strategy_json_is_refused_in_one_line(two_phases, tmp_path, c
         load_result(bad)
 
 
+@pytest.mark.slow
 def test_plot_and_show_draw_a_strategy_result(two_phases, tmp_path, capsys):
     assert main(["plot", str(two_phases[0]), "--out", str(tmp_path / "p")]) == 0
     assert {p.name for p in (tmp_path / "p").iterdir()} >= {"strategy.png", "strategy.svg", "strategy_postures.png"}
@@ -193,6 +198,7 @@ def test_plot_and_show_draw_a_strategy_result(two_phases, tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and "--html PATH" in err
 
 
+@pytest.mark.slow
 def test_out_writes_the_result_the_plots_and_the_viewer(tmp_path, capsys, monkeypatch):
     """The strategy's figures and page are stood in for (drawn for real in the next test, when they exist)."""
     seen = []
@@ -221,6 +227,7 @@ def test_out_writes_the_result_the_plots_and_the_viewer(tmp_path, capsys, monkey
     assert f"wrote 3 files to {out}/" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_out_with_the_real_plots_and_viewer(tmp_path, capsys):
     pytest.importorskip("fatigue_posture.views.strategy_plots")
     pytest.importorskip("fatigue_posture.views.strategy_viewer")
@@ -239,6 +246,7 @@ def test_out_into_an_experiment_folder_is_refused_before_computing(tmp_path, cap
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_api_switching_returns_a_strategy_result_solving_the_single_posture_once(monkeypatch):
     import fatigue_posture as fp
     import fatigue_posture.optimize.solve

@@ -128,6 +128,7 @@ def switching_run(tmp_path_factory):
     return exp, res, out
 
 
+@pytest.mark.slow
 def test_switching_sweep_rows_hold_at_least_the_single_posture(switching_run):
     exp, res, out = switching_run
     assert res.total == 2 and res.computed == 2
@@ -149,6 +150,7 @@ def test_switching_sweep_rows_hold_at_least_the_single_posture(switching_run):
     assert rows[0]["single_posture_endurance_s"] > rows[1]["single_posture_endurance_s"]  # heavier: shorter
 
 
+@pytest.mark.slow
 def test_switching_columns_follow_the_single_posture_columns(switching_run):
     exp, res, out = switching_run
     header = (out / "sweep.csv").read_text(encoding="utf-8").splitlines()[0].split(",")
@@ -164,6 +166,7 @@ def test_a_case_without_a_single_posture_has_no_strategy():
     assert math.isnan(row["gain_s"]) and math.isnan(row["strategy_endurance_s"]) and row["strategy_message"]
 
 
+@pytest.mark.slow
 def test_the_base_case_of_a_switching_experiment_has_its_strategy(tmp_path):
     import json
 

@@ -74,6 +74,7 @@ def _first(h, element):
 
 
 # ------------------------------------------------------------------ histories
+@pytest.mark.slow
 def test_segments_follow_the_stored_phases(res):
     segs = strategy_segments(res)
     phases = [s for s in segs if s.kind == "phase"]
@@ -84,6 +85,7 @@ def test_segments_follow_the_stored_phases(res):
     assert [s.kind for s in segs] == (["phase", "transition", "phase"] if res.transitions else ["phase", "phase"])
 
 
+@pytest.mark.slow
 def test_histories_are_exact_at_every_element_start(res, hist_of):
     h_all = hist_of(res)
     for j, h in h_all.items():
@@ -94,6 +96,7 @@ def test_histories_are_exact_at_every_element_start(res, hist_of):
             assert got == pytest.approx(tuple(res.states[j][seg.element]), abs=1e-12), (j, seg)
 
 
+@pytest.mark.slow
 def test_histories_end_each_element_in_the_next_stored_state(res, hist_of):
     for j, h in hist_of(res).items():
         for seg in strategy_segments(res)[:-1]:
@@ -102,6 +105,7 @@ def test_histories_end_each_element_in_the_next_stored_state(res, hist_of):
             assert (h["MR"][i], h["MA"][i], h["MF"][i]) == pytest.approx(tuple(res.states[j][seg.element + 1]), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_histories_agree_with_the_sequence_simulated_from_zero(res, hist_of):
     """Mid-element samples against hold_sequence run from t = 0 up to that time (not from the stored states)."""
     task = res.task
@@ -116,6 +120,7 @@ def test_histories_agree_with_the_sequence_simulated_from_zero(res, hist_of):
             assert (h["MR"][i], h["MA"][i], h["MF"][i]) == pytest.approx(tuple(out.states[-1]), abs=1e-9), (j, e)
 
 
+@pytest.mark.slow
 def test_compartments_sum_to_one(res, hist_of):
     for h in hist_of(res).values():
         assert np.allclose(h["MR"] + h["MA"] + h["MF"], 1.0, atol=1e-12)
@@ -124,6 +129,7 @@ def test_compartments_sum_to_one(res, hist_of):
         assert np.all(np.diff(h["t"]) >= 0.0)
 
 
+@pytest.mark.slow
 def test_tl_steps_are_the_stored_target_loads(res, hist_of):
     for j, h in hist_of(res).items():
         for seg in strategy_segments(res):
@@ -135,6 +141,7 @@ def test_tl_steps_are_the_stored_target_loads(res, hist_of):
     assert any(res.phases[0]["target_load"][j] != res.phases[1]["target_load"][j] for j in hist_of(res))
 
 
+@pytest.mark.slow
 def test_rc_stays_above_tl_until_the_failing_joint_meets_it(res, hist_of):
     h_all = hist_of(res)
     T = res.endurance_time_s
@@ -147,6 +154,7 @@ def test_rc_stays_above_tl_until_the_failing_joint_meets_it(res, hist_of):
     assert others and all(h_all[j]["RC"][-1] - h_all[j]["TL"][-1] > 1e-4 for j in others)
 
 
+@pytest.mark.slow
 def test_bad_inputs_are_refused(instant):
     with pytest.raises(InputError, match="n_per_phase"):
         strategy_histories(instant, 1)
@@ -158,6 +166,7 @@ def test_bad_inputs_are_refused(instant):
 
 
 # ------------------------------------------------------------------ figures
+@pytest.mark.slow
 def test_write_strategy_plots_writes_png_and_svg(res, tmp_path):
     paths = write_strategy_plots(res, tmp_path / "out")
     assert [p.name for p in paths] == ["strategy.png", "strategy.svg", "strategy_postures.png"]
@@ -172,6 +181,7 @@ def test_write_strategy_plots_writes_png_and_svg(res, tmp_path):
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(p.name for p in paths)
 
 
+@pytest.mark.slow
 def test_plot_strategy_draws_each_joint_and_the_failure(timed, tmp_path):
     fig = plot_strategy(timed, tmp_path / "s.pdf")
     assert (tmp_path / "s.pdf").read_bytes().startswith(b"%PDF")
@@ -191,12 +201,14 @@ def test_plot_strategy_draws_each_joint_and_the_failure(timed, tmp_path):
                                         round(timed.phases[1]["target_load"][ax.get_gid()], 12)}
 
 
+@pytest.mark.slow
 def test_unconverged_strategy_is_titled_so(instant):
     bad = dataclasses.replace(instant, success=False, message="not an answer: test")
     assert "NOT CONVERGED" in plot_strategy(bad).get_suptitle()
     assert "NOT CONVERGED" in plot_strategy_postures(bad).get_suptitle()
 
 
+@pytest.mark.slow
 def test_postures_figure_has_one_axes_per_phase(res):
     fig = plot_strategy_postures(res)
     assert len(fig.axes) == len(res.phases)
@@ -211,6 +223,7 @@ def test_postures_figure_has_one_axes_per_phase(res):
     assert max(abs(elbows[0]["z"] - e["z"]) + abs(elbows[0]["y"] - e["y"]) for e in elbows[1:]) > 1e-3
 
 
+@pytest.mark.slow
 def test_bad_figure_path_is_refused_before_drawing(instant, tmp_path):
     with pytest.raises(InputError):
         plot_strategy(instant, tmp_path / "x.txt")
@@ -233,6 +246,7 @@ def pages(instant, timed):
     return {id(r): strategy_html(r) for r in (instant, timed)}
 
 
+@pytest.mark.slow
 def test_keyframe_plan_has_every_phase_and_a_watchable_length(res):
     plan = strategy_keyframes(res)
     phases = [s for s in plan["segments"] if s["kind"] == "phase"]
@@ -252,6 +266,7 @@ def test_keyframe_plan_has_every_phase_and_a_watchable_length(res):
         assert (s["end_s"] == s["start_s"]) == (s["kind"] == "switch")
 
 
+@pytest.mark.slow
 def test_transition_postures_are_interpolated_through_the_intermediate_ones(timed):
     plan = strategy_keyframes(timed)
     tr = next(s for s in plan["segments"] if s["kind"] == "transition")
@@ -264,6 +279,7 @@ def test_transition_postures_are_interpolated_through_the_intermediate_ones(time
         assert v == pytest.approx(0.5 * (p[1]["q"][n] + p[2]["q"][n]), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_page_is_self_contained_and_animates_the_k_postures(res, pages):
     page = pages[id(res)]
     assert page.startswith("<!DOCTYPE html>") and "<script src" not in page and "<link" not in page
@@ -288,6 +304,7 @@ def test_page_is_self_contained_and_animates_the_k_postures(res, pages):
     assert max(k["time"] for keys in tracks.values() for k in keys) / FPS == pytest.approx(strategy_keyframes(res)["display_s"])
 
 
+@pytest.mark.slow
 def test_write_strategy_html_is_atomic(instant, tmp_path, monkeypatch):
     out = tmp_path / "strategy.html"
     out.write_text("old", encoding="utf-8")
@@ -301,10 +318,13 @@ def test_write_strategy_html_is_atomic(instant, tmp_path, monkeypatch):
         write_strategy_html(instant, tmp_path / "missing" / "s.html")
 
 
+@pytest.mark.slow
 def test_page_shows_the_postures_in_turn(instant, tmp_path):
-    page = write_strategy_html(instant, tmp_path / "s.html")
-    first = browser.screenshot(page.as_uri(), tmp_path / "first.png", budget_ms=300)
-    last = browser.screenshot(page.as_uri(), tmp_path / "last.png", budget_ms=20000)
+    # an hour-long playback is still at its first posture however slow the machine; a 2 s one holds its last
+    slow = write_strategy_html(instant, tmp_path / "slow.html", playback_s=3600.0)
+    fast = write_strategy_html(instant, tmp_path / "fast.html", playback_s=2.0)
+    first = browser.screenshot(slow.as_uri(), tmp_path / "first.png", budget_ms=1000)
+    last = browser.screenshot(fast.as_uri(), tmp_path / "last.png", budget_ms=8000)
     for img in (first, last):
         assert browser.shows_figure(img, min_fraction=0.03), browser.body_fraction(img)
     assert browser.mask_difference(first, last) > 0.35  # a static body: ~0.13

@@ -35,6 +35,7 @@ def cell_texts(fig) -> list[str]:
     return [t.get_text() for t in fig.axes[0].texts]
 
 
+@pytest.mark.slow
 def test_endurance_vs_mass(tmp_path):
     rows = [row(T=math.inf, joint="spine", **{"task.box_mass_kg": 1.0})]
     rows += [row(T=300.0 / m, joint="ankle" if m < 25 else "elbow", **{"task.box_mass_kg": float(m)}) for m in range(5, 40, 5)]
@@ -52,6 +53,7 @@ def test_endurance_vs_mass(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.png"]
 
 
+@pytest.mark.slow
 def test_endurance_map(tmp_path):
     rows = []
     for z in (0.2, 0.3, 0.4):
@@ -103,6 +105,7 @@ def test_co_failing_marks():
     assert sorted(cell_texts(sp.plot_endurance_map(cells))) == sorted(["el\nkn", "5\njoints", "an", "el"])
 
 
+@pytest.mark.slow
 def test_max_load_curve(tmp_path):
     res = [
         SimpleNamespace(success=True, required_endurance_s=t, mass_kg=40 - 5 * math.log(t), limiting="fatigue", limiting_joints=["elbow"], failing_joint="elbow", wrist_z_m=0.4, wrist_y_m=1.05)
@@ -118,6 +121,7 @@ def test_max_load_curve(tmp_path):
     assert not (tmp_path / "none.png").exists()
 
 
+@pytest.mark.slow
 def test_endurance_histogram(tmp_path):
     mc = SimpleNamespace(
         endurance_s=[40.0 + i % 17 for i in range(100)] + [math.inf],
@@ -130,6 +134,7 @@ def test_endurance_histogram(tmp_path):
     assert not (tmp_path / "h3.png").exists()
 
 
+@pytest.mark.slow
 def test_plot_sweep_dispatch(tmp_path):
     one = [row(**{"task.box_mass_kg": m}) for m in (5.0, 10.0)]
     files = sp.plot_sweep(one, {"axes": {"task.box_mass_kg": [5.0, 10.0]}}, tmp_path)
@@ -142,6 +147,7 @@ def test_plot_sweep_dispatch(tmp_path):
         sp.plot_sweep(three, {"axes": {"a": [1.0], "b": [2.0], "c": [3.0]}}, tmp_path)
 
 
+@pytest.mark.slow
 def test_plots_from_a_real_sweep(tmp_path):
     from fatigue_posture.studies.load import experiment_from_dict
     from fatigue_posture.studies.sweep import run_sweep

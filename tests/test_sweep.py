@@ -131,6 +131,7 @@ def serial_run(tmp_path_factory):
     return exp, sw.run_sweep(exp, out, workers=1, progress=False)
 
 
+@pytest.mark.slow
 def test_serial_sweep_records_infeasible_cases_and_goes_on(serial_run):
     exp, res = serial_run
     assert res.total == 6 and res.computed == 6 and res.skipped == 0 and res.executor == "serial"
@@ -148,6 +149,7 @@ def test_serial_sweep_records_infeasible_cases_and_goes_on(serial_run):
             assert r[f"q_{j}_deg"] == pytest.approx(math.degrees(r[f"q_{j}"]), rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_resume_computes_nothing_twice(serial_run, tmp_path):
     exp, res = serial_run
     again = sw.run_sweep(exp, res.table.parent, workers=1, progress=False)
@@ -155,6 +157,7 @@ def test_resume_computes_nothing_twice(serial_run, tmp_path):
     assert_same_table(res.rows, again.rows, rel=0.0)
 
 
+@pytest.mark.slow
 def test_parquet_matches_csv(serial_run):
     pa = pytest.importorskip("pyarrow.parquet")
     _, res = serial_run
@@ -167,6 +170,7 @@ def test_parquet_matches_csv(serial_run):
     assert stat.S_IMODE(res.parquet.stat().st_mode) == file_mode() == stat.S_IMODE(res.table.stat().st_mode)
 
 
+@pytest.mark.slow
 def test_local_processes_give_the_same_table(serial_run, tmp_path):
     exp, res = serial_run
     par = sw.run_sweep(exp, tmp_path, workers=2, progress=False)
@@ -175,6 +179,7 @@ def test_local_processes_give_the_same_table(serial_run, tmp_path):
     assert_same_table(res.rows, par.rows)
 
 
+@pytest.mark.slow
 def test_dask_worker_processes_give_the_same_table(serial_run, tmp_path):
     """A LocalCluster of real worker processes (the distributed path: pickling, worker-side NLP cache)."""
     distributed = pytest.importorskip("distributed")
@@ -191,6 +196,7 @@ def test_dask_worker_processes_give_the_same_table(serial_run, tmp_path):
     assert_same_table(res.rows, dsk2.rows)
 
 
+@pytest.mark.slow
 def test_dask_scheduler_without_workers_is_refused(tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://", dashboard_address=None) as cluster:
@@ -247,6 +253,7 @@ def _cli(*args) -> list[str]:
 
 
 @pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_losing_or_repeating_cases(tmp_path, workers):
     """`fatigue-posture run` the 50-case example, SIGKILL it half-way, run it again, check the table."""
     example = EXAMPLES / "box_mass_sweep.toml"
@@ -260,7 +267,7 @@ def test_killed_sweep_resumes_without_losing_or_repeating_cases(tmp_path, worker
             time.sleep(0.005)
         assert proc.poll() is None, f"the sweep ended before it could be killed: {proc.stderr.read().decode()[-2000:]}"
         os.killpg(proc.pid, signal.SIGKILL)  # the run and its worker processes
-        proc.wait(timeout=30)
+        proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

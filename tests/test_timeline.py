@@ -184,6 +184,7 @@ def test_step_phase_matches_the_exact_simulator():
 
 
 @pytest.mark.parametrize("case", range(24))
+@pytest.mark.slow
 def test_timeline_matches_solve_ivp(case):
     rng = np.random.default_rng([2024, case])
     rule, r = R_RULES[case % 3], (1.0, 5.0, 15.0, 30.0)[(case // 3) % 4]
@@ -258,6 +259,7 @@ N_BRUTE = 54
 
 
 @pytest.mark.parametrize("case", range(N_BRUTE))
+@pytest.mark.slow
 def test_timeline_matches_brute_force(case):
     p, phases, initial, cycles = brute_force_case(case)
     res, shift = simulate_timeline(phases, p, initial), simulate_timeline(phases, p, initial, cycles)
@@ -359,6 +361,7 @@ DUTY_CASES = [
 
 
 @pytest.mark.parametrize("joint, rule, r, TL, period, initial", DUTY_CASES)
+@pytest.mark.slow
 def test_sustainable_duty_cycle_is_the_boundary(joint, rule, r, TL, period, initial):
     p = params(joint, r, rule)
     dc = sustainable_duty_cycle(TL, period, p, initial)

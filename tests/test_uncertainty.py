@@ -22,6 +22,7 @@ def test_sampling_is_seeded_and_prefix_stable():
     assert a == b and c[:20] == a and a != d
 
 
+@pytest.mark.slow
 def test_lognormal_default_has_the_stated_median_and_cv():
     s = unc.sample_fatigue(NOMINAL, samples=40000, seed=0)
     for j, fr in NOMINAL.items():
@@ -101,6 +102,7 @@ def one_start(model, statics, params, problem):
                                     search="local")
 
 
+@pytest.mark.slow
 def test_in_process_monte_carlo(in_process):
     r = in_process
     assert len(r.samples) == N_MC and all(r.success) and len(r.endurance_s) == N_MC
@@ -118,6 +120,7 @@ def test_in_process_monte_carlo(in_process):
     assert sum(s["co_failing_group_fraction"].values()) == pytest.approx(1.0)
 
 
+@pytest.mark.slow
 def test_the_global_search_never_loses_against_one_local_start(in_process, one_start):
     """The default (global search) is never below a single local start, sample by sample."""
     assert one_start.summary["starts"] == 1 and one_start.summary["search"] == "local" and one_start.samples == in_process.samples
@@ -125,6 +128,7 @@ def test_the_global_search_never_loses_against_one_local_start(in_process, one_s
     assert all(a >= b * (1 - 1e-6) for a, b in zip(best, one))  # 1e-6: two IPOPT runs at tol 1e-9 reach one optimum to ~1e-8
 
 
+@pytest.mark.slow
 def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, one_start, tmp_path):
     exp = experiment_from_dict({"uncertainty": {"samples": N_MC, "seed": 0, "workers": 1}})
     assert exp.base["solver"]["starts"] == 0 and exp.base["solver"]["search"] == "global"
@@ -145,6 +149,7 @@ def test_experiment_monte_carlo_uses_the_solver_starts_and_resumes(in_process, o
     assert r1.endurance_s == pytest.approx(one_start.endurance_s, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_fixed_samples_are_all_run(tmp_path):
     exp = experiment_from_dict({"task": {"box_mass_kg": 30.0}, "uncertainty": {"samples": 3, "distribution": "fixed", "workers": 1}})
     r = unc.run_uncertainty(exp, tmp_path, progress=False)

@@ -36,14 +36,19 @@ def page(result, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def shots(page, leaning, tmp_path_factory):
+def shots(result, leaning, tmp_path_factory):
     """Screenshots of the offline page: early in the animation, at its end, and of another posture."""
     d = tmp_path_factory.mktemp("shots")
-    other = write_static_html(leaning, d / "leaning.html")
+    # the animation's clock can run ahead of Chromium's virtual-time budget on a busy machine: "early" is shot
+    # in a page playing [0, T] in an hour (still at the start however slow the machine), "end" in one playing
+    # it in 1 s and then holding its end
+    early = write_static_html(result, d / "early.html", playback_s=3600.0)
+    end = write_static_html(result, d / "end.html", playback_s=1.0)
+    other = write_static_html(leaning, d / "leaning.html", playback_s=1.0)
     return {
-        "early": browser.screenshot(page.as_uri(), d / "early.png", budget_ms=300),
-        "end": browser.screenshot(page.as_uri(), d / "end.png", budget_ms=12000),
-        "leaning": browser.screenshot(other.as_uri(), d / "leaning.png", budget_ms=12000),
+        "early": browser.screenshot(early.as_uri(), d / "early.png", budget_ms=1000),
+        "end": browser.screenshot(end.as_uri(), d / "end.png", budget_ms=4000),
+        "leaning": browser.screenshot(other.as_uri(), d / "leaning.png", budget_ms=4000),
         "blank": browser.screenshot("about:blank", d / "blank.png", budget_ms=200),
     }
 
@@ -160,6 +165,7 @@ def test_missing_urdf_is_reported(result):
 
 
 # ------------------------------------------------------------------ offline page in Chromium
+@pytest.mark.slow
 def test_the_figure_check_rejects_a_blank_page(shots):
     assert shots["blank"].shape == (720, 640, 3)
     assert browser.body_fraction(shots["blank"]) == 0.0
@@ -168,6 +174,7 @@ def test_the_figure_check_rejects_a_blank_page(shots):
     assert not browser.shows_figure(grey)
 
 
+@pytest.mark.slow
 def test_static_page_shows_the_figure(shots):
     for name in ("early", "end", "leaning"):
         img = shots[name]
@@ -175,6 +182,7 @@ def test_static_page_shows_the_figure(shots):
         assert browser.shows_figure(img, min_fraction=0.05), (name, browser.body_fraction(img))
 
 
+@pytest.mark.slow
 def test_a_different_posture_gives_a_different_picture(shots):
     # same posture at another animation time: only the joint spheres (which grow with fatigue) differ
     same = browser.mask_difference(shots["early"], shots["end"])
@@ -193,6 +201,7 @@ def _red_pixels(img):
     return int(((r > 150) & (g < 60) & (b < 60)).sum())
 
 
+@pytest.mark.slow
 def test_the_animation_turns_the_failing_joints_red(shots):
     early, end = shots["early"], shots["end"]
     # at the start every joint sphere is green; at T only the spine (not failing) is still green
@@ -202,11 +211,12 @@ def test_the_animation_turns_the_failing_joints_red(shots):
 
 
 # ------------------------------------------------------------------ live server in Chromium
+@pytest.mark.slow
 def test_live_viewer_serves_the_figure(result, leaning, shots, tmp_path):
     live, url = serve(result)
     try:
         assert re.fullmatch(r"http://127\.0\.0\.1:\d+/static/", url) and live.url == url and live.running
-        with _local.open(url, timeout=5) as resp:
+        with _local.open(url, timeout=120) as resp:
             assert resp.status == 200 and b"main.min.js" in resp.read()
         # a live page waits on its WebSocket: slow under load (the suite runs a pip install meanwhile)
         first = browser.screenshot(url, tmp_path / "live.png", budget_ms=12000, timeout_s=90, attempts=3)
@@ -255,6 +265,7 @@ def _accepts(host: str, port: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_live_server_is_not_reachable_from_the_network(result):
     """Default host: the page (and the ZeroMQ socket) listen on loopback only, not on this machine's other address."""
     ip = _non_loopback_ipv4()
@@ -283,6 +294,7 @@ def test_server_that_exits_is_reported(result, monkeypatch):
         serve(result)
 
 
+@pytest.mark.slow
 def test_server_that_hangs_is_stopped(result, monkeypatch):
     started = []
 
@@ -348,6 +360,7 @@ def test_the_models_own_meshes_are_embedded(result, tmp_path, filename):
 
 @pytest.mark.parametrize("filename", ["{tmp}/secret.stl", "file://{tmp}/secret.stl", "../secret.stl", "meshes/../../secret.stl",
                                       "/dev/zero", "http://example.com/x.stl", "meshes/missing.stl", "meshes/link.stl"])
+@pytest.mark.slow
 def test_a_mesh_outside_the_model_is_refused(result, tmp_path, filename):
     urdf = _urdf_with_mesh(tmp_path, filename.format(tmp=tmp_path))
     (tmp_path / "model" / "meshes" / "link.stl").symlink_to(tmp_path / "secret.stl")  # inside by name, outside in fact
@@ -391,6 +404,7 @@ def result_file(result, tmp_path_factory):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGHUP", 129), ("SIGINT", 0), ("SIGKILL", -9)])
+@pytest.mark.slow
 def test_show_stops_its_server_when_it_is_stopped(result_file, sig, code):
     """``fatigue-posture show`` killed by a signal (even kill -9): its meshcat server is gone, by PID and by port."""
     import os
@@ -410,7 +424,7 @@ def test_show_stops_its_server_when_it_is_stopped(result_file, sig, code):
         bridge = _children(cli.pid)
         assert len(bridge) == 1 and _alive(bridge[0]) and _accepts("127.0.0.1", port)
         os.kill(cli.pid, getattr(signal, sig))
-        assert cli.wait(timeout=15) == code
+        assert cli.wait(timeout=120) == code
         deadline = time.monotonic() + 10
         # a dying multi-threaded process shows its leader as a zombie before the kernel has closed every socket
         while (_alive(bridge[0]) or _accepts("127.0.0.1", port)) and time.monotonic() < deadline:
@@ -424,9 +438,10 @@ def test_show_stops_its_server_when_it_is_stopped(result_file, sig, code):
         for pid in [cli.pid, *bridge]:
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
-        cli.wait(timeout=10)
+        cli.wait(timeout=120)
 
 
+@pytest.mark.slow
 def test_the_bridge_exits_when_its_parent_pipe_closes(tmp_path):
     """meshcat_bridge --watch-stdin: end-of-file on stdin (the parent gone) ends it at once."""
     port = _free_port()
@@ -435,9 +450,9 @@ def test_the_bridge_exits_when_its_parent_pipe_closes(tmp_path):
     try:
         assert proc.stdout.readline().startswith("zmq_url=") and _accepts("127.0.0.1", port)
         proc.stdin.close()
-        assert proc.wait(timeout=5) == 0
+        assert proc.wait(timeout=120) == 0
         assert not _accepts("127.0.0.1", port)
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait(timeout=5)
+            proc.wait(timeout=120)

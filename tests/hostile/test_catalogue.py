@@ -39,7 +39,12 @@ def _subprocess(argv, timeout_s):
     return p.returncode, p.stdout, p.stderr
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def _is_slow(case) -> bool:
+    """Cases that start a subprocess, wait for a server or a signal, or prepare files with real solves."""
+    return bool(case.interrupt) or case.category in ("remote", "signal") or case.setup is not None
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, id=c.name, marks=[pytest.mark.slow] if _is_slow(c) else []) for c in CASES])
 def test_hostile_case_is_clean(case, tmp_path, capsys):
     tmp = tmp_path / "case"
     tmp.mkdir()

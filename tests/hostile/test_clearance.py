@@ -28,6 +28,7 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "fatigue_posture.cli", *args], capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_cli_solve_refuses_a_box_inside_the_body(tmp_path):
     r = _cli("solve", "--wrist", *INSIDE, "--quiet", "--out", str(tmp_path / "out"))
     assert r.returncode == 1, r.stderr
@@ -36,6 +37,7 @@ def test_cli_solve_refuses_a_box_inside_the_body(tmp_path):
     assert "no feasible posture found" in lines[0] and "box–body clearance" in lines[0]
 
 
+@pytest.mark.slow
 def test_cli_max_load_refuses_a_box_inside_the_body():
     r = _cli("max-load", "--endurance", "60", "--wrist", *INSIDE, "--quiet")
     assert r.returncode == 1, r.stderr
@@ -44,6 +46,7 @@ def test_cli_max_load_refuses_a_box_inside_the_body():
     assert "box–body clearance" in lines[0]
 
 
+@pytest.mark.slow
 def test_api_refuses_a_box_inside_the_body():
     r = fp.solve(wrist=(0.0, 1.0), starts=1)
     assert not r.success and "box–body clearance" in r.message
@@ -51,6 +54,7 @@ def test_api_refuses_a_box_inside_the_body():
     assert not m.success and "box–body clearance" in m.message
 
 
+@pytest.mark.slow
 def test_a_wrist_just_outside_the_boundary_is_an_answer_that_clears_the_box():
     """At (0.30, 1.05) m the box's back face touches the trunk: the constraint is active and holds."""
     from fatigue_posture.optimize.session import session_for

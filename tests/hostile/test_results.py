@@ -297,6 +297,7 @@ BAD_URDFS = [
 
 
 @pytest.mark.parametrize("case, text, fragment", BAD_URDFS, ids=[c[0] for c in BAD_URDFS])
+@pytest.mark.slow
 def test_a_malformed_urdf_is_one_line_on_stderr(tmp_path, case, text, fragment):
     """In a subprocess, so that urdfdom's C++ output (fd 2, beneath sys.stderr) would be seen."""
     bad = tmp_path / "BAD.urdf"

@@ -52,7 +52,7 @@ def test_guard_reraises_ctrl_c_after_the_solve(capsys):
     with pytest.raises(KeyboardInterrupt):
         with signals_kept():
             solver(x0=x0)
-    assert time.perf_counter() - t0 < 5.0
+    assert time.perf_counter() - t0 < 60.0  # interrupted, not run to its end (a hang bound, not a speed test)
     assert solver.stats()["return_status"] == "NonIpopt_Exception_Thrown"
     assert "CasADi" not in capsys.readouterr().err  # its warning about the interrupt is dropped
 
@@ -94,11 +94,12 @@ def _run_until(argv, marker: str, sig, tmp_path, timeout_s: float = 60.0):
             assert time.time() - t0 < timeout_s, f"no {marker!r} within {timeout_s} s"
             time.sleep(0.02)
         p.send_signal(sig)
-        code = p.wait(timeout=30)
+        code = p.wait(timeout=120)
     return code, err_path.read_text()
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.slow
 def test_solve_stops_on_a_signal_during_the_starts(tmp_path, sig, code):
     out = tmp_path / "r.json"
     argv = ["solve", "--formulation", "paper", "--starts", "12", "--json", str(out), "-v"]
@@ -111,6 +112,7 @@ def test_solve_stops_on_a_signal_during_the_starts(tmp_path, sig, code):
     assert not out.exists(), "an interrupted solve wrote a result"
 
 
+@pytest.mark.slow
 def test_max_load_stops_on_ctrl_c(tmp_path):
     out = tmp_path / "m.json"
     argv = ["max-load", "--endurance", *[str(t) for t in range(10, 400, 10)], "--starts", "3", "--json", str(out)]

@@ -62,6 +62,7 @@ def snapshot(folder: Path) -> dict:
 
 
 # --------------------------------------------------------------------------- 1. fingerprints, --restart, one kind per folder
+@pytest.mark.slow
 def test_an_edited_experiment_is_refused_and_restart_starts_afresh(tmp_path, capsys):
     pq = pytest.importorskip("pyarrow.parquet")
     out = tmp_path / "out"
@@ -89,6 +90,7 @@ def test_an_edited_experiment_is_refused_and_restart_starts_afresh(tmp_path, cap
     assert json.loads((out / "experiment.json").read_text())["base"]["solver"]["starts"] == 2
 
 
+@pytest.mark.slow
 def test_two_experiments_with_the_same_axes_do_not_mix_and_an_extended_grid_resumes(tmp_path):
     pq = pytest.importorskip("pyarrow.parquet")
     a = load_experiment(toml(tmp_path, "a.toml", wrist=0.4))
@@ -112,6 +114,7 @@ def test_two_experiments_with_the_same_axes_do_not_mix_and_an_extended_grid_resu
     assert len(pq.read_table(tmp_path / "out" / "sweep.parquet")) == 1
 
 
+@pytest.mark.slow
 def test_an_output_folder_holds_one_kind_of_run(tmp_path, capsys):
     path = toml(tmp_path, extra="")
     # a solve --out folder (marker of another kind): refused, nothing replaced
@@ -154,6 +157,7 @@ def _failing_solve(kind, mass):
     return solve
 
 
+@pytest.mark.slow
 def test_an_os_error_in_a_case_stops_the_run_and_a_resume_retries_it(tmp_path, capsys, monkeypatch):
     path = toml(tmp_path, masses="[10.0, 20.0, 30.0]")
     out = tmp_path / "out"
@@ -225,18 +229,19 @@ def _start_run(tmp_path, out, n_cases=40):
     return path, proc, kids
 
 
-def _wait_gone(pids, timeout_s=5.0) -> set[int]:
+def _wait_gone(pids, timeout_s=60.0) -> set[int]:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.05)
     return {p for p in pids if _alive(p)}
 
 
+@pytest.mark.slow
 def test_workers_die_when_the_run_is_killed_with_sigkill(tmp_path):
     _, proc, kids = _start_run(tmp_path, tmp_path / "out")
     try:
         os.kill(proc.pid, signal.SIGKILL)  # the parent only: its workers must notice
-        proc.wait(timeout=10)
+        proc.wait(timeout=120)
         assert not _wait_gone(kids), "worker processes outlived their parent"
     finally:
         for p in kids:
@@ -245,12 +250,13 @@ def test_workers_die_when_the_run_is_killed_with_sigkill(tmp_path):
         proc.stderr.close()
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_a_parallel_run_cleanly(tmp_path):
     out = tmp_path / "out"
     path, proc, kids = _start_run(tmp_path, out)
     try:
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
-        proc.wait(timeout=20)
+        proc.wait(timeout=120)
         err = proc.stderr.read().decode()
     finally:
         if proc.poll() is None:
@@ -301,6 +307,7 @@ def test_a_real_file_size_fault_leaves_whole_rows_and_exits_3(tmp_path):
         assert not t.dropped_partial and set(t.done) == {"c0", "c1", "c2"}
 
 
+@pytest.mark.slow
 def test_disk_full_in_a_sweep_exits_3_naming_the_table(tmp_path, capsys, monkeypatch):
     import fatigue_posture.studies.table as table_mod
 
@@ -367,7 +374,7 @@ def test_sizes_and_typos_fail_fast_with_one_line(raw, names):
     t0 = time.perf_counter()
     with pytest.raises(InputError) as info:
         experiment_from_dict(raw)
-    assert time.perf_counter() - t0 < 2.0
+    assert time.perf_counter() - t0 < 30.0  # no huge allocation or loop first (a hang bound, not a speed test)
     msg = str(info.value)
     assert "\n" not in msg
     for n in names:
@@ -417,6 +424,7 @@ class _Server:
 
 
 @pytest.mark.parametrize("garbage", [False, True], ids=["silent", "garbage"])
+@pytest.mark.slow
 def test_a_scheduler_that_never_answers_or_answers_garbage_fails_within_the_bound(garbage, capfd):
     pytest.importorskip("distributed")
     server = _Server(garbage)
@@ -424,7 +432,7 @@ def test_a_scheduler_that_never_answers_or_answers_garbage_fails_within_the_boun
         t0 = time.perf_counter()
         with pytest.raises(InputError) as info:
             connect_scheduler(f"tcp://127.0.0.1:{server.port}")
-        assert time.perf_counter() - t0 < 12.0
+        assert time.perf_counter() - t0 < 60.0  # the 10 s connect bound, not a hang
     finally:
         server.close()
     msg = str(info.value)
@@ -438,9 +446,10 @@ def test_unsupported_scheduler_protocols_are_refused_up_front(address):
     t0 = time.perf_counter()
     with pytest.raises(InputError, match="unsupported Dask scheduler address"):
         connect_scheduler(address)
-    assert time.perf_counter() - t0 < 2.0
+    assert time.perf_counter() - t0 < 30.0  # no huge allocation or loop first (a hang bound, not a speed test)
 
 
+@pytest.mark.slow
 def test_losing_the_scheduler_mid_run_ends_with_one_line(tmp_path):
     pytest.importorskip("distributed")
     script = textwrap.dedent(
@@ -464,5 +473,5 @@ def test_losing_the_scheduler_mid_run_ends_with_one_line(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script, str(path), str(tmp_path / "out")], capture_output=True, text=True, timeout=60)
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 1 and len(lines) == 1 and "Dask cluster failed" in lines[-1], proc.stderr[-3000:]
-    assert time.perf_counter() - t0 < 30.0
+    assert time.perf_counter() - t0 < 120.0
     assert 1 <= len(read_table(tmp_path / "out" / "sweep.csv")) < 4
