@@ -111,7 +111,7 @@ class _XdistController:
         node.workerinput["fp_quickstart_dir"] = str(self.base)
 
     def pytest_xdist_node_collection_finished(self, node, ids):
-        if not self.started and any(i.startswith("tests/test_end_to_end.py") or "test_end_to_end.py::" in i for i in ids):
+        if not self.started and any("test_end_to_end.py::" in i for i in ids):
             import quickstart_job
 
             quickstart_job.start(self.base)

@@ -46,7 +46,6 @@ def start(base: Path | None = None) -> Path:
         proc = subprocess.Popen(["bash", "-c", script], cwd=work, stdout=out, stderr=err, env=env,
                                 start_new_session=True, preexec_fn=lambda: os.nice(19))
     (base / "pgid").write_text(str(proc.pid))
-    (base / "t0").write_text(repr(time.time()))
     _JOB.update(base=base, proc=proc, owner=True)
     return base
 
@@ -74,16 +73,6 @@ def wait(timeout_s: float = 1800.0) -> tuple[int, str, str, Path]:
         time.sleep(0.5)
     code = int((base / "rc").read_text())
     return code, (base / "stdout").read_text(), (base / "stderr").read_text(), base / "repo"
-
-
-def duration_s() -> float | None:
-    """How long the command has run, or ran (None before it started)."""
-    base = _JOB.get("base")
-    if base is None or not (base / "t0").is_file():
-        return None
-    t0 = float((base / "t0").read_text())
-    end = (base / "rc").stat().st_mtime if (base / "rc").is_file() else time.time()
-    return end - t0
 
 
 def cleanup() -> None:
