@@ -45,7 +45,7 @@ def test_gravity_points_down(params):
 
 
 def test_parameters_are_frozen(params):
-    with pytest.raises(Exception):
+    with pytest.raises(AttributeError):  # dataclasses.FrozenInstanceError
         params.joints[0].lower = 0.0  # type: ignore[misc]
 
 

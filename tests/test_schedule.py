@@ -10,7 +10,6 @@ import fatigue_posture as fp
 from fatigue_posture.cli import main
 from fatigue_posture.errors import InputError
 from fatigue_posture.fatigue.timeline import cycle_pass, simulate_timeline, state_at
-from fatigue_posture.optimize.session import session_for
 from fatigue_posture.results.schedule import ScheduleResult, load_schedule_result
 from fatigue_posture.schedules import Schedule, SchedulePhase, work_rest
 
@@ -112,7 +111,7 @@ def test_answers_duty_cycle_and_rest(paper_r):
                                     SchedulePhase("rest", (1 - D * factor) * 30))), task=task)
         assert res.holds_forever is forever
     rest = shared.answers["minimum_rest"]
-    j = rest["limiting_joint"]
+    assert rest["limiting_joint"] in rest["joints"]
     assert rest["rest_s"] == max(rest["joints"].values())
     assert rest["rest_s"] > 0
 

@@ -452,7 +452,8 @@ def test_the_inertia_ratio_is_the_rnea_of_the_smooth_step_motion(session, k2):
     ic = inertia_check(session.model, session.statics, k2.task, k2.phases, S_)
     qa, qb = _qs(session, k2)
     t, Q = transition_path(session.model, session.statics, k2.task, qa, qb, S_, samples=2001)
-    V = np.gradient(Q, t, axis=0); A = np.gradient(V, t, axis=0)
+    V = np.gradient(Q, t, axis=0)
+    A = np.gradient(V, t, axis=0)
     m = session.model
     ref = {}
     for j in k2.task.fatigue_joints:

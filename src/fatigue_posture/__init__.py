@@ -65,7 +65,7 @@ _LAZY = {
     "InputError": ("fatigue_posture.errors", "InputError"),
 }
 
-__all__ = sorted(_LAZY) + ["__version__"]
+__all__ = [*sorted(_LAZY), "__version__"]  # noqa: PLE0604
 
 
 def __getattr__(name: str):

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field, replace
-from typing import Mapping
+from collections.abc import Mapping
 
 from .errors import InputError
 from .limits import MAX_LIFT_INTERVALS, MAX_MASS_KG, MIN_PHASE_S
@@ -142,7 +142,7 @@ class LiftTask:
                 "fatigue_model": self.task.fatigue_model, "task": self.task.to_dict()}
 
     @classmethod
-    def from_dict(cls, d: Mapping) -> "LiftTask":
+    def from_dict(cls, d: Mapping) -> LiftTask:
         """Inverse of :meth:`to_dict`."""
         try:
             return cls(box_mass_kg=d["box_mass_kg"], pick=tuple(d["pick_m"]), place=tuple(d["place_m"]), cycle_s=d["cycle_s"],

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
-from typing import Mapping
+from collections.abc import Mapping
 
 from .errors import InputError
 from .limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS

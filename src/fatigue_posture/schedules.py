@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 from .errors import InputError
 from .fatigue.timeline import MAX_CYCLES, LoadPhase
@@ -95,7 +95,7 @@ class SchedulePhase:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping) -> "SchedulePhase":
+    def from_dict(cls, d: Mapping) -> SchedulePhase:
         w = d.get("wrist")
         return cls(kind=d["kind"], duration_s=d["duration_s"], box_mass_kg=d.get("box_mass_kg"),
                    wrist=tuple(w) if w is not None else None, posture=d.get("posture", "optimal"))
@@ -145,7 +145,7 @@ class Schedule:
         return {"cycles": self.cycles, "cycle_s": self.cycle_s, "phases": [ph.to_dict() for ph in self.phases]}
 
     @classmethod
-    def from_dict(cls, d: Mapping) -> "Schedule":
+    def from_dict(cls, d: Mapping) -> Schedule:
         return cls(phases=tuple(SchedulePhase.from_dict(p) for p in d["phases"]), cycles=d.get("cycles"))
 
 

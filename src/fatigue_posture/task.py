@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, replace
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 from .errors import InputError
 from .limits import MAX_MASS_KG
@@ -82,7 +82,7 @@ class Task:
     box_size_m: tuple[float, float] = field(default_factory=lambda: load_parameters().task.box_size)
 
     @classmethod
-    def from_params(cls, params: PaperParameters, **overrides) -> "Task":
+    def from_params(cls, params: PaperParameters, **overrides) -> Task:
         """The paper's task from the parameter file; keyword overrides replace fields."""
         t = params.task
         base = cls(
@@ -102,7 +102,7 @@ class Task:
         return replace(base, **overrides) if overrides else base
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "Task":
+    def from_dict(cls, data: Mapping) -> Task:
         """Inverse of :meth:`to_dict` (as stored in a result's ``inputs["task"]``)."""
         d = dict(data)
         # results written before the named parameters stored (F, R) pairs
@@ -173,7 +173,7 @@ class Task:
         if not self.support[0] < self.support[1]:
             raise InputError(f"support segment must have heel z < toe z, got {tuple(self.support)}")
 
-    def with_fatigue(self, family: str | None = None, rule: str | None = None, r=None, preset: str | None = None) -> "Task":
+    def with_fatigue(self, family: str | None = None, rule: str | None = None, r=None, preset: str | None = None) -> Task:
         """This task with the fatigue options a user gave (None: not given); unchanged when none is.
 
         ``r``, ``rule`` or ``preset`` without ``family`` mean ``"3cc-r"``; see :meth:`with_fatigue_model`.
@@ -182,7 +182,7 @@ class Task:
             family = "3cc-r"
         return self if family is None else self.with_fatigue_model(family, rule, r, preset)
 
-    def with_fatigue_model(self, family: str = "3cc-r", rule: str | None = None, r=None, preset: str | None = None) -> "Task":
+    def with_fatigue_model(self, family: str = "3cc-r", rule: str | None = None, r=None, preset: str | None = None) -> Task:
         """This task with the fatigue model ``family`` (``"3cc"`` or ``"3cc-r"``) and its parameters.
 
         Args:

@@ -24,12 +24,11 @@ import re
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 __all__ = ["Case", "CASES", "classify", "quiet_server", "garbage_server", "run_interrupted"]
 

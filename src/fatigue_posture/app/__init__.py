@@ -62,7 +62,7 @@ class AppServer:
         self.host = host
         self.url = ""
 
-    def start(self, timeout_s: float = 30.0) -> "AppServer":
+    def start(self, timeout_s: float = 30.0) -> AppServer:
         self._thread.start()
         t0 = time.perf_counter()
         while not self._server.started:
@@ -77,7 +77,7 @@ class AppServer:
         self._server.should_exit = True
         self._thread.join(15)
 
-    def __enter__(self) -> "AppServer":
+    def __enter__(self) -> AppServer:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -23,7 +23,8 @@ runs every computation of a lane on one thread, so they stay built.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Mapping
+from typing import Any
+from collections.abc import Callable, Mapping
 
 from ..errors import InputError
 from ..io import encode_json

@@ -118,7 +118,7 @@ class AppState:
                 if old not in held:
                     del self.results[old]
 
-    def keep_job(self, job: "ReachJob") -> None:
+    def keep_job(self, job: ReachJob) -> None:
         """Keep a reach-map job; past :data:`KEEP_JOBS`, finished ones go first, and a running one dropped is cancelled."""
         with self.lock:
             self.jobs[job.id] = job

@@ -90,7 +90,7 @@ class PostureFamily:
 
     # ---------------------------------------------------------------- building
     @classmethod
-    def of(cls, model: HumanModel, statics) -> "PostureFamily | None":
+    def of(cls, model: HumanModel, statics) -> PostureFamily | None:
         """The family of ``model`` (``statics`` gives its forward kinematics), or None when it has none."""
         names = set(model.joint_names)
         frames = set(statics.frame_names)

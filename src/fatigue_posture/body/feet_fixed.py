@@ -23,7 +23,7 @@ postures with numeric Pinocchio and refuses a model where it does not hold.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import casadi as ca
 import numpy as np

@@ -31,7 +31,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -266,7 +266,7 @@ def _native_problem(lines: list[str], exc: BaseException | None) -> str | None:
     return None
 
 
-def build_pinocchio_model(path: str | Path) -> "pin.Model":
+def build_pinocchio_model(path: str | Path) -> pin.Model:
     """Pinocchio's model of the URDF ``path`` (:func:`read_urdf` first); its C++ messages never reach stderr.
 
     Raises:

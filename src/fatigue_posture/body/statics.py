@@ -29,7 +29,7 @@ instead of ours. Tests compare both against numeric Pinocchio.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import casadi as ca
 import numpy as np

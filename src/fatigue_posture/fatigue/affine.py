@@ -92,7 +92,7 @@ class Signal:
     def __init__(self, kind: int, g0: float, c: float, p1: float, p2: float, l1: float, l2: float):
         self.kind, self.g0, self.c, self.p1, self.p2, self.l1, self.l2 = kind, g0, c, p1, p2, l1, l2
 
-    def combine(self, other: "Signal", wa: float, wb: float, w0: float) -> "Signal":
+    def combine(self, other: Signal, wa: float, wb: float, w0: float) -> Signal:
         """``wa·self + wb·other + w0`` (both from the same system, so same modes)."""
         return Signal(
             self.kind, wa * self.g0 + wb * other.g0 + w0, wa * self.c + wb * other.c + w0,

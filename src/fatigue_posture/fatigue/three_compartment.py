@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Sequence, Union
+from collections.abc import Sequence
 
 from ..errors import InputError
 from ..params import PaperParameters, load_parameters
@@ -66,7 +66,7 @@ __all__ = [
     "recovery_rate",
 ]
 
-InitialSpec = Union[str, Sequence[float]]
+InitialSpec = str | Sequence[float]
 
 #: allowed |M_R + M_A + M_F - 1| of a user-supplied state
 SUM_TOL = 1e-9
@@ -207,7 +207,7 @@ class ThreeCompartmentParams:
         L_R: float | None = None,
         r: float = 1.0,
         r_rule: str = "rest",
-    ) -> "ThreeCompartmentParams":
+    ) -> ThreeCompartmentParams:
         """The parameters of ``joint`` from the parameter file (Table 3, Section 3.2).
 
         Any of ``F``, ``R``, ``L_D``, ``L_R`` given overrides the file; ``r``
@@ -244,7 +244,7 @@ class ThreeCompartmentParams:
         )
 
 
-def joint_params(params: "ThreeCompartmentParams | str", parameters: PaperParameters | None = None) -> "ThreeCompartmentParams":
+def joint_params(params: ThreeCompartmentParams | str, parameters: PaperParameters | None = None) -> ThreeCompartmentParams:
     """``params`` itself, or the parameters of the joint named ``params`` from the parameter file."""
     if isinstance(params, ThreeCompartmentParams):
         return params
@@ -432,7 +432,7 @@ def constant_load_state(T, TL, p, initial):
 def _closed_form(T, TL, p, initial, xp):
     """``(M_A(T), M_F(T))`` of :func:`constant_load_state` for a floored ``TL`` (the expressions of both callers)."""
     MR0, MA0, MF0 = initial
-    F, R, L_D, L_R = p.F, p.R, p.L_D, p.L_R
+    F, L_D, L_R = p.F, p.L_D, p.L_R
 
     def phase(tau, a0, mf0, L, R):
         k = L + F

@@ -45,7 +45,7 @@ class FeasibilityStage(BuiltNLP):
     """
 
     reason: str = ""
-    without_clearance: "FeasibilityStage | None" = None
+    without_clearance: FeasibilityStage | None = None
 
 
 def build_feasibility_stages(model: HumanModel, statics) -> list[FeasibilityStage]:

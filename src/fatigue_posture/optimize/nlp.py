@@ -26,7 +26,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -87,7 +87,7 @@ class Layout:
     blocks: tuple[tuple[str, int], ...]
 
     @classmethod
-    def of(cls, *blocks: tuple[str, int]) -> "Layout":
+    def of(cls, *blocks: tuple[str, int]) -> Layout:
         names = [b[0] for b in blocks]
         if len(set(names)) != len(names):
             raise InputError(f"layout block names must be unique, got {names}")

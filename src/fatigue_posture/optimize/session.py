@@ -13,7 +13,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 from ..body.model import HumanModel, load_model
 from ..body.statics import build_statics

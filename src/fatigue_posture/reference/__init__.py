@@ -12,4 +12,4 @@ from .human import __all__ as _human_all
 from .lagrangian import *  # noqa: F401,F403
 from .lagrangian import __all__ as _lagrangian_all
 
-__all__ = [*_dh_all, *_lagrangian_all, *_human_all]
+__all__ = [*_dh_all, *_lagrangian_all, *_human_all]  # noqa: PLE0604

@@ -48,7 +48,7 @@ joints: a moment does no work on a prismatic joint.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -232,7 +232,7 @@ class LinkInertial:
         return J
 
     @classmethod
-    def from_com_inertia(cls, mass: float, com, inertia_com) -> "LinkInertial":
+    def from_com_inertia(cls, mass: float, com, inertia_com) -> LinkInertial:
         """Build from the inertia tensor about the COM (3x3, DH-frame axes).
 
         Applies the parallel-axis theorem to move it to the DH-frame origin.
@@ -313,19 +313,19 @@ class DHTable:
         return out
 
     # ---- copies with changes (for perturbation studies) ---------------
-    def with_joint(self, frame: int | str, **changes) -> "DHTable":
+    def with_joint(self, frame: int | str, **changes) -> DHTable:
         i = self.index(frame)
         joints = list(self.joints)
         joints[i] = replace(joints[i], **changes)
         return DHTable(tuple(joints), self.links, self.gravity)
 
-    def with_link(self, frame: int | str, **changes) -> "DHTable":
+    def with_link(self, frame: int | str, **changes) -> DHTable:
         i = self.index(frame)
         links = list(self.links)
         links[i] = replace(links[i], **changes)
         return DHTable(self.joints, tuple(links), self.gravity)
 
-    def with_gravity(self, gravity) -> "DHTable":
+    def with_gravity(self, gravity) -> DHTable:
         return DHTable(self.joints, self.links, gravity)
 
     @property

@@ -6,7 +6,7 @@ Plain numpy; it knows nothing about Pinocchio or CasADi (the tests' oracle).
 
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 

@@ -160,7 +160,7 @@ class SolveResult:
         return write_json(path, asdict(self))
 
     @classmethod
-    def from_json_dict(cls, data: dict, *, source: str = "result", formulations=None) -> "SolveResult":
+    def from_json_dict(cls, data: dict, *, source: str = "result", formulations=None) -> SolveResult:
         """A result from its JSON object, checked (:func:`load_result`); ``source`` names it in messages."""
         if not isinstance(data, dict):
             raise InputError(f"{source}: not a fatigue-posture result: the JSON is not an object")
@@ -255,7 +255,7 @@ class MaxLoadResult:
         return write_json(path, asdict(self))
 
     @classmethod
-    def from_json_dict(cls, data: dict, *, source: str = "result") -> "MaxLoadResult":
+    def from_json_dict(cls, data: dict, *, source: str = "result") -> MaxLoadResult:
         """An answer from its JSON object, checked (:func:`load_result`); ``source`` names it in messages."""
         names = [f.name for f in fields(cls)]
         if not isinstance(data, dict) or "required_endurance_s" not in data:

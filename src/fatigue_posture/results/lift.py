@@ -134,7 +134,7 @@ class LiftResult:
                 f"failing_joint={self.failing_joint}, NIOSH LI={self.niosh.get('lifting_index', float('nan')):.2f})")
 
     @classmethod
-    def from_json_dict(cls, data: dict, *, source: str = "result") -> "LiftResult":
+    def from_json_dict(cls, data: dict, *, source: str = "result") -> LiftResult:
         """A result from its JSON dict, its fatigue re-derived from the stored loads (module docstring).
 
         Raises:

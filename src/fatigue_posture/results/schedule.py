@@ -159,7 +159,7 @@ class ScheduleResult:
         return f"ScheduleResult({self.summary()})"
 
     @classmethod
-    def from_json_dict(cls, data: dict, source: str = "result") -> "ScheduleResult":
+    def from_json_dict(cls, data: dict, source: str = "result") -> ScheduleResult:
         """A checked result: keys and types, then every joint re-simulated from the stored target loads."""
         if not isinstance(data, dict):
             raise InputError(f"{source}: not a schedule result (a JSON object)")

@@ -135,7 +135,7 @@ class StrategyResult:
         return write_json(path, asdict(self))
 
     @classmethod
-    def from_json_dict(cls, data: dict, *, source: str = "result") -> "StrategyResult":
+    def from_json_dict(cls, data: dict, *, source: str = "result") -> StrategyResult:
         """A result from its JSON object, checked against the exact simulator (module docstring)."""
         if not isinstance(data, dict):
             raise InputError(f"{source}: not a strategy result: the JSON is not an object")

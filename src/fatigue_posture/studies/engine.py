@@ -39,7 +39,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from ..errors import InfrastructureError, InputError, OutputError
 from .cluster import connect_scheduler, run_dask, worker_probe

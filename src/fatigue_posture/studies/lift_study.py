@@ -35,7 +35,7 @@ import io
 import itertools
 import math
 from pathlib import Path
-from typing import Mapping
+from collections.abc import Mapping
 
 from ..io import atomic_write_text
 from ..lifting import COUPLINGS, DEFAULT_CYCLE_S, DEFAULT_INTERVALS, DEFAULT_PICK, DEFAULT_PLACE, LiftTask, MAX_CYCLE_S

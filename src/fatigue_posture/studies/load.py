@@ -28,7 +28,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import replace
 from pathlib import Path
-from typing import Mapping
+from collections.abc import Mapping
 
 from ..errors import InputError
 from .lift_study import normalize_lift

@@ -13,7 +13,7 @@ at the experiment's base task and wrist position.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from ..optimize.maxload import max_load_curve
 from ..optimize.solve import MAX_STARTS

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 from ..errors import InputError
 from ..io import KNOWN_OUTPUT_FILES, check_output_claim, check_output_dir, check_output_file, claim_output_dir, write_json

@@ -24,7 +24,7 @@ import io
 import math
 import os
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 from ..errors import InputError, OutputError
 from ..interrupts import raise_pending
@@ -191,7 +191,7 @@ class ResultsTable:
         self._fd: int | None = None
         self._size = 0
 
-    def __enter__(self) -> "ResultsTable":
+    def __enter__(self) -> ResultsTable:
         self.open()
         return self
 

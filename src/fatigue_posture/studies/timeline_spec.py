@@ -26,7 +26,7 @@ Layout (durations in s, masses in kg, positions in m, angles in degrees)::
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 from ..limits import MAX_MASS_KG, MAX_PHASE_S, MIN_PHASE_S
 from ..schedules import POSTURE_CHOICES, Schedule, SchedulePhase

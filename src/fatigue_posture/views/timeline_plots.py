@@ -26,7 +26,7 @@ torque. Functions return the ``Figure``; given a ``path`` (``.png``,
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
