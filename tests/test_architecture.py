@@ -12,6 +12,7 @@ PKG = "fatigue_posture"
 #: or from its own package; same-floor imports across packages are allowed only where listed.
 FLOORS = {
     "errors": 0,
+    "fields": 1,
     "params": 1,
     "io": 1,
     "limits": 0,
@@ -27,15 +28,20 @@ FLOORS = {
     "lifting": 3,
     "optimize": 4,
     "views": 5,
-    "studies": 5,
-    "api": 6,
-    "cli": 6,
-    "app": 6,
+    "studies": 6,
+    "analyses": 6,
+    "api": 7,
+    "cli": 7,
+    "app": 7,
 }
-SAME_FLOOR_ALLOWED = {("results", "task"), ("lifting", "task"), ("results", "lifting"), ("results", "schedules"), ("studies", "views"), ("cli", "api"), ("cli", "app"), ("app", "api")}
+SAME_FLOOR_ALLOWED = {("results", "task"), ("lifting", "task"), ("results", "lifting"), ("results", "schedules"), ("studies", "views"), ("studies", "analyses"), ("cli", "api"), ("cli", "app"), ("app", "api")}
 #: modules allowed to print: the command line, and the meshcat bridge subprocess (its URLs on stdout are its protocol)
 MAY_PRINT = ("fatigue_posture.cli", "fatigue_posture.views.meshcat_bridge")
-MAX_LINES = 500
+MAX_FUNCTION_LINES = 60
+#: a ratchet on the package's Python lines (docstrings and blank lines included): 26,633 when issue 25's
+#: rooms landed (25,925 before: code 16,079 → 15,685 lines, docstrings 5,653 → 6,159 and blank lines
+#: 3,880 → 4,471 from splitting long functions); issue 25 aims at 22,000. Lower it as the source shrinks.
+MAX_SOURCE_LINES = 26_700
 
 
 def modules() -> dict[str, Path]:
@@ -175,10 +181,25 @@ def test_only_the_cli_prints():
     assert not bad, bad
 
 
-@pytest.mark.parametrize("name", sorted(MODS))
-def test_modules_are_small(name):
-    n = len(MODS[name].read_text(encoding="utf-8").splitlines())
-    assert n <= MAX_LINES, f"{name} has {n} lines"
+def test_functions_are_short():
+    """Short functions, one idea each: none longer than MAX_FUNCTION_LINES (its docstring not counted)."""
+    long = []
+    for name, path in MODS.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                doc = node.body[0]
+                if isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant) and isinstance(doc.value.value, str):
+                    n -= doc.end_lineno - doc.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long.append(f"{name}:{node.lineno} {node.name} ({n} lines)")
+    assert not long, "\n".join(sorted(long))
+
+
+def test_the_source_stays_within_its_budget():
+    """The package's Python source does not grow past its ratchet (MAX_SOURCE_LINES)."""
+    n = sum(len(p.read_text(encoding="utf-8").splitlines()) for p in MODS.values())
+    assert n <= MAX_SOURCE_LINES, f"src/fatigue_posture has {n} lines of Python"
 
 
 def test_the_public_api_is_small_and_lazy():
@@ -187,7 +208,7 @@ def test_the_public_api_is_small_and_lazy():
 
     import fatigue_posture as fp
 
-    assert 12 <= len(fp.__all__) <= 24
+    assert 12 <= len(fp.__all__) <= 48  # the API functions, every result type, the registry's parts
     for name in fp.__all__:
         assert getattr(fp, name) is not None
     # importing the package does not import the heavy stack (numpy, casadi, pinocchio)

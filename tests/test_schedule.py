@@ -308,3 +308,15 @@ def test_bad_schedules_are_refused_before_any_optimization(paper_r, tmp_path):
 
     with pytest.raises(InputError, match="timeline.duty_cycle"):
         experiment_from_dict({"timeline": {"duty_cycle": True, "phase": [{"duration_s": 5}, {"duration_s": 5}]}})
+
+
+def test_a_failed_mass_of_the_curve_keeps_its_mass():
+    """A box mass whose schedule has no answer (no hold, so no hold mass) is still its row's mass (was None: a traceback)."""
+    from types import SimpleNamespace
+
+    from fatigue_posture.studies.schedule_study import curve_rows
+
+    failed = SimpleNamespace(holds=[], success=False, failure_cycle=None, endurance_time_s=float("nan"),
+                             failing_joint="", holds_forever=False, message="no feasible posture")
+    rows = curve_rows([failed], [500])
+    assert rows[0]["box_mass_kg"] == 500.0 and rows[0]["success"] is False and rows[0]["endurance_time_s"] is None

@@ -36,8 +36,33 @@ Layers (each imports only from those above it): ``params``/``io``/``errors``
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.2.0"
+
+if TYPE_CHECKING:  # what type checkers see; at run time the names are imported on first use (__getattr__)
+    from .analyses import Analysis, Request, declare, register, run
+    from .api import lift, load_experiment, load_result, max_load, paper_task, run_experiment, schedule, show, simulate, simulate_timeline, solve, work_rest
+    from .body.model import load_model
+    from .body.statics import StaticsResult
+    from .errors import FatiguePostureError, InputError
+    from .fatigue.exact import ConstantLoadResult
+    from .fatigue.timeline import JointTimeline
+    from .fields import FieldError
+    from .lifting import LiftTask
+    from .niosh import NioshResult
+    from .params import load_parameters
+    from .results import MaxLoadResult, SolveResult
+    from .results.base import ResultRecord
+    from .results.lift import LiftResult
+    from .results.schedule import ScheduleResult
+    from .results.strategy import StrategyResult
+    from .schedules import Schedule
+    from .studies.run import ExperimentOutcome
+    from .studies.uncertainty import UncertaintyResult
+    from .task import Task
+    from .views.plots import plot_fatigue, plot_summary
+    from .views.posture_plot import plot_posture
 
 #: public name → (module, attribute); imported on first use so ``import fatigue_posture`` stays fast
 _LAZY = {
@@ -53,8 +78,26 @@ _LAZY = {
     "show": ("fatigue_posture.api", "show"),
     "paper_task": ("fatigue_posture.api", "paper_task"),
     "load_result": ("fatigue_posture.api", "load_result"),
+    "run": ("fatigue_posture.analyses", "run"),
+    "register": ("fatigue_posture.analyses", "register"),
+    "Analysis": ("fatigue_posture.analyses", "Analysis"),
+    "Request": ("fatigue_posture.analyses", "Request"),
+    "declare": ("fatigue_posture.analyses", "declare"),
+    "FieldError": ("fatigue_posture.fields", "FieldError"),
+    "ResultRecord": ("fatigue_posture.results.base", "ResultRecord"),
     "SolveResult": ("fatigue_posture.results", "SolveResult"),
     "MaxLoadResult": ("fatigue_posture.results", "MaxLoadResult"),
+    "StrategyResult": ("fatigue_posture.results.strategy", "StrategyResult"),
+    "ScheduleResult": ("fatigue_posture.results.schedule", "ScheduleResult"),
+    "LiftResult": ("fatigue_posture.results.lift", "LiftResult"),
+    "ConstantLoadResult": ("fatigue_posture.fatigue.exact", "ConstantLoadResult"),
+    "JointTimeline": ("fatigue_posture.fatigue.timeline", "JointTimeline"),
+    "StaticsResult": ("fatigue_posture.body.statics", "StaticsResult"),
+    "NioshResult": ("fatigue_posture.niosh", "NioshResult"),
+    "ExperimentOutcome": ("fatigue_posture.studies.run", "ExperimentOutcome"),
+    "UncertaintyResult": ("fatigue_posture.studies.uncertainty", "UncertaintyResult"),
+    "Schedule": ("fatigue_posture.schedules", "Schedule"),
+    "LiftTask": ("fatigue_posture.lifting", "LiftTask"),
     "Task": ("fatigue_posture.task", "Task"),
     "plot_fatigue": ("fatigue_posture.views.plots", "plot_fatigue"),
     "plot_summary": ("fatigue_posture.views.plots", "plot_summary"),
@@ -68,15 +111,26 @@ _LAZY = {
 __all__ = [*sorted(_LAZY), "__version__"]  # noqa: PLE0604
 
 
-def __getattr__(name: str):
-    try:
-        module, attr = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'fatigue_posture' has no attribute {name!r}") from None
+def __getattr__(name: str) -> Any:
+    """A public name, imported on first use; an analysis registered without a hand-written API function gets one."""
+    if name not in _LAZY:
+        return _analysis_function(name)  # not cached: the registry may change (plug-ins, tests)
+    module, attr = _LAZY[name]
     value = getattr(importlib.import_module(module), attr)
     globals()[name] = value
     return value
 
 
-def __dir__():
+def _analysis_function(name: str) -> Any:
+    if name.startswith("_"):
+        raise AttributeError(f"module 'fatigue_posture' has no attribute {name!r}")
+    from .analyses import analyses, api_function
+
+    for analysis in analyses().values():
+        if analysis.api_function_name == name:
+            return api_function(analysis)
+    raise AttributeError(f"module 'fatigue_posture' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))

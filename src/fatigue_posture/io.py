@@ -23,6 +23,7 @@ Writing through a symlink writes the link's target (the link stays).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -33,27 +34,9 @@ from collections.abc import Callable, Mapping
 from .interrupts import raise_pending
 from .errors import InputError, OutputError
 
-__all__ = [
-    "IMAGE_SUFFIXES",
-    "encode_json",
-    "decode_json",
-    "json_text",
-    "write_json",
-    "atomic_write",
-    "atomic_write_text",
-    "check_output_file",
-    "check_output_dir",
-    "prepare_output_dir",
-    "file_mode",
-    "write_target",
-    "write_files_together",
-    "MARKER_NAME",
-    "RUN_KINDS",
-    "KNOWN_OUTPUT_FILES",
-    "check_output_claim",
-    "claim_output_dir",
-    "read_marker",
-]
+__all__ = ["IMAGE_SUFFIXES", "encode_json", "decode_json", "json_text", "write_json", "atomic_write", "atomic_write_text",
+           "check_output_file", "check_output_dir", "prepare_output_dir", "file_mode", "write_target", "write_files_together",
+           "MARKER_NAME", "RUN_KINDS", "KNOWN_OUTPUT_FILES", "check_output_claim", "claim_output_dir", "read_marker"]
 
 #: Image formats the plots write (matplotlib's Agg and SVG backends).
 IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
@@ -94,13 +77,10 @@ def json_text(payload) -> str:
 
 def _umask() -> int:
     """The process umask, read without changing it (Linux ``/proc``; else the classic swap)."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
+    with contextlib.suppress(OSError, ValueError), open("/proc/self/status", encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
@@ -151,10 +131,8 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
         except OSError as exc:
             raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
-        try:
+        with contextlib.suppress(OSError):
             Path(tmp).unlink(missing_ok=True)  # gone after the replace; left only by a failed write
-        except OSError:
-            pass
     return path
 
 
@@ -187,11 +165,11 @@ def write_files_together(out_dir: str | Path, contents: Mapping[str, bytes]) -> 
         out.mkdir(parents=True, exist_ok=True)
         for name, data in contents.items():
             current = out / name
-            fd, tmp = tempfile.mkstemp(prefix=f".{targets[name].name}.", suffix=".tmp", dir=targets[name].parent)
-            staged[name] = Path(tmp)
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{targets[name].name}.", suffix=".tmp", dir=targets[name].parent)
+            staged[name] = Path(tmp_name)
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)
-            os.chmod(tmp, file_mode())
+            os.chmod(tmp_name, file_mode())
         for name, tmp in staged.items():
             current, dest = out / name, targets[name]
             if dest.exists():
@@ -207,10 +185,8 @@ def write_files_together(out_dir: str | Path, contents: Mapping[str, bytes]) -> 
         for tmp in staged.values():
             tmp.unlink(missing_ok=True)
         if created:
-            try:
+            with contextlib.suppress(OSError):
                 out.rmdir()
-            except OSError:
-                pass
         if isinstance(exc, OSError) and not isinstance(exc, OutputError):
             raise OutputError(f"cannot write {current}: {exc.strerror or exc}") from None
         raise
@@ -257,6 +233,14 @@ def check_output_file(path: str | Path, option: str = "output", *, image: bool =
     return path
 
 
+def _not_a_file(path: str | Path, option: str) -> Path:
+    """``path`` as a Path; InputError when it exists and is not a directory."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {path} exists and is not a directory")
+    return path
+
+
 def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     """Check, without creating anything, that the directory ``path`` exists or can be created (with its parents).
 
@@ -264,9 +248,7 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
         InputError: ``path`` or an ancestor is not a directory, or the nearest
             existing ancestor is not writable.
     """
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise InputError(f"{option} {path} exists and is not a directory")
+    path = _not_a_file(path, option)
     probe = path
     while not probe.exists():
         if probe.parent == probe:
@@ -286,9 +268,7 @@ def prepare_output_dir(path: str | Path, option: str = "--out") -> Path:
         InputError: ``path`` exists and is not a directory, or cannot be
             created or written.
     """
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise InputError(f"{option} {path} exists and is not a directory")
+    path = _not_a_file(path, option)
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -340,19 +320,13 @@ def read_marker(path: str | Path) -> dict | None:
     except ValueError:
         data = None
     if not isinstance(data, dict) or data.get("kind") not in RUN_KINDS:
-        raise InputError(f"{marker} is not a fatigue-posture marker (a JSON object with kind one of {', '.join(RUN_KINDS)}); remove it or use another output directory")
+        raise InputError(f"{marker} is not a fatigue-posture marker (a JSON object with kind one of {', '.join(RUN_KINDS)});"
+                         " remove it or use another output directory")
     return data
 
 
-def check_output_claim(
-    path: str | Path,
-    kind: str,
-    identity: str | None = None,
-    *,
-    restart: bool = False,
-    compatible: tuple[str, ...] = (),
-    option: str = "--out",
-) -> dict | None:
+def check_output_claim(path: str | Path, kind: str, identity: str | None = None, *, restart: bool = False,
+                       compatible: tuple[str, ...] = (), option: str = "--out") -> dict | None:
     """Check, without writing anything, that the output directory ``path`` may take a run of ``kind``.
 
     Args:
@@ -392,7 +366,7 @@ def check_output_claim(
         return None
     if marker["kind"] != kind and marker["kind"] not in compatible:
         raise InputError(f"{option} {path} holds the output of a {marker['kind']} run, not of a {kind} run; use another output directory")
-    if marker["kind"] == kind and identity is not None and marker.get("identity") is not None and marker["identity"] != identity and not restart:
+    if marker["kind"] == kind and not restart and identity is not None and marker.get("identity") not in (None, identity):
         raise InputError(
             f"{option} {path} holds the output of another {kind} (identity {marker['identity']}, this one {identity});"
             " use another output directory, or --restart to replace it"
@@ -400,15 +374,8 @@ def check_output_claim(
     return marker
 
 
-def claim_output_dir(
-    path: str | Path,
-    kind: str,
-    identity: str | None = None,
-    *,
-    restart: bool = False,
-    compatible: tuple[str, ...] = (),
-    option: str = "--out",
-) -> Path:
+def claim_output_dir(path: str | Path, kind: str, identity: str | None = None, *, restart: bool = False,
+                     compatible: tuple[str, ...] = (), option: str = "--out") -> Path:
     """:func:`check_output_claim`, then create the directory and write its marker (the run's first write).
 
     The marker is written when missing or when it names another identity

@@ -19,13 +19,11 @@ Choices (README "Model assumptions"):
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass, field, replace
 from collections.abc import Mapping
 
 from .errors import InputError
-from .limits import MAX_LIFT_INTERVALS, MAX_MASS_KG, MIN_PHASE_S
+from .limits import MAX_LIFT_INTERVALS, MIN_PHASE_S, box_mass_problem, range_problem
 from .task import Task
 
 __all__ = ["LiftTask", "DEFAULT_PICK", "DEFAULT_PLACE", "DEFAULT_CYCLE_S", "DEFAULT_INTERVALS", "COUPLINGS",
@@ -57,10 +55,9 @@ CHECK_TOLERANCES = {
 
 
 def _number(name: str, value, lo: float, hi: float, unit: str, lo_open: bool = False) -> float:
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(float(value))
-    if not ok or value > hi or value < lo or (lo_open and value == lo):
-        bound = f"({lo:g}, {hi:g}]" if lo_open else f"[{lo:g}, {hi:g}]"
-        raise InputError(f"{name} must be a number in {bound} {unit}, got {value!r}")
+    """``value`` as a float in [lo, hi] ((lo, hi] when ``lo_open``); the one-line InputError of :func:`range_problem` otherwise."""
+    if problem := range_problem(name, value, lo, hi, unit, lo_open=lo_open):
+        raise InputError(problem)
     return float(value)
 
 
@@ -92,13 +89,30 @@ class LiftTask:
     task: Task = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "box_mass_kg", _number("box mass", self.box_mass_kg, 0.0, MAX_MASS_KG, "kg", lo_open=True))
+        if problem := box_mass_problem("box mass", self.box_mass_kg, positive=True):
+            raise InputError(problem)
+        object.__setattr__(self, "box_mass_kg", float(self.box_mass_kg))
         for name in ("pick", "place"):
             v = getattr(self, name)
             if isinstance(v, (str, bytes)) or not (hasattr(v, "__len__") and len(v) == 2):
                 raise InputError(f"{name} must be two numbers (z forward, y up) in m, got {v!r}")
             object.__setattr__(self, name, tuple(_number(f"{name} {a}", x, 0.0, 3.0, "m (forward of the ankles, above the ground)")
                                                  for a, x in zip("zy", v)))
+        self._check_timing()
+        if self.coupling not in COUPLINGS:
+            raise InputError(f"coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}")
+        if self.pick == self.place:
+            raise InputError("pick and place must be different locations")
+        if self.task is None:
+            from .params import load_parameters
+
+            object.__setattr__(self, "task", Task.from_params(load_parameters()))
+        if not isinstance(self.task, Task):
+            raise InputError(f"task must be a Task, got {type(self.task).__name__}")
+        object.__setattr__(self, "task", replace(self.task, box_mass=self.box_mass_kg))
+
+    def _check_timing(self) -> None:
+        """The cycle, rest, carry fraction, intervals and work duration, each in its range (one-line InputError)."""
         _number("cycle time", self.cycle_s, 0.0, MAX_CYCLE_S, "s", lo_open=True)
         rest = _number("rest time", self.rest_s, 0.0, 1e6, "s")
         if 0.0 < rest < MIN_PHASE_S:
@@ -112,17 +126,6 @@ class LiftTask:
             raise InputError(f"cycle time {self.cycle_s:g} s is too short for {self.intervals} intervals per phase: the fatigue's"
                              f" sub-intervals would last under {MIN_PHASE_S:g} s (at least {need:g} s, or fewer intervals)")
         _number("work duration", self.work_hours, 0.0, 8.0, "h", lo_open=True)
-        if self.coupling not in COUPLINGS:
-            raise InputError(f"coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}")
-        if self.pick == self.place:
-            raise InputError("pick and place must be different locations")
-        if self.task is None:
-            from .params import load_parameters
-
-            object.__setattr__(self, "task", Task.from_params(load_parameters()))
-        if not isinstance(self.task, Task):
-            raise InputError(f"task must be a Task, got {type(self.task).__name__}")
-        object.__setattr__(self, "task", replace(self.task, box_mass=self.box_mass_kg))
 
     @property
     def durations(self) -> tuple[float, float]:

@@ -20,15 +20,23 @@ were chosen from measurements on a 2-core machine (README "Reliability"):
   state waits for it); above 1e7 s (116 days) sums of phases overflow nothing
   but mean nothing either.
 
+:func:`range_problem` and :func:`box_mass_problem` say what is wrong with a
+bounded number (the box mass against :data:`MAX_MASS_KG`), in one line;
+:func:`is_finite_number` is the test of a plain finite number.
+
 This module imports nothing, so the command line can show the limits in
-``--help`` without loading the numerical stack.
+``--help`` without loading the numerical stack (and so the callers raise the
+line as an :class:`~fatigue_posture.errors.InputError`).
 """
 
 from __future__ import annotations
 
-__all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS", "DEFAULT_SEARCH_POINTS", "LOCAL_DEFAULT_STARTS",
-           "MIN_PHASE_S", "MAX_PHASE_S", "MAX_PHASES", "MAX_TRANSITION_S",
-           "MAX_LIFT_INTERVALS", "MAX_LIFT_CYCLES"]
+import math
+import numbers
+
+__all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS",
+           "DEFAULT_SEARCH_POINTS", "LOCAL_DEFAULT_STARTS", "MIN_PHASE_S", "MAX_PHASE_S", "MAX_PHASES", "MAX_TRANSITION_S",
+           "MAX_LIFT_INTERVALS", "MAX_LIFT_CYCLES", "is_finite_number", "range_problem", "box_mass_problem"]
 
 MAX_STARTS = 10_000
 MAX_GRID_POINTS = 1000
@@ -51,3 +59,27 @@ MAX_TRANSITION_S = 60.0
 MAX_LIFT_INTERVALS = 200
 #: cycles of a lift simulated or re-planned at most
 MAX_LIFT_CYCLES = 100_000
+
+
+def is_finite_number(value: object) -> bool:
+    """True for a finite int or float that is not a boolean (False for NaN, ±inf, True, a string)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def range_problem(where: str, value: object, lo: float, hi: float, unit: str, *, lo_open: bool = False) -> str:
+    """What is wrong with ``value`` as a number in [lo, hi] ((lo, hi] when ``lo_open``), in one line.
+
+    Returns:
+        "" for a real number (not a boolean) in range, else ``"{where} must be a number in [lo, hi] {unit}, got …"``
+        (NaN and ±inf are out of every range).
+    """
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        x = value if isinstance(value, int) else float(value)  # a huge int is compared exactly, not overflowed
+        if (lo < x if lo_open else lo <= x) and x <= hi:
+            return ""
+    return f"{where} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, got {value!r}"
+
+
+def box_mass_problem(where: str, value: object, *, positive: bool = False) -> str:
+    """:func:`range_problem` of a box mass, kg: in [0, :data:`MAX_MASS_KG`] ((0, …] when ``positive``)."""
+    return range_problem(where, value, 0.0, MAX_MASS_KG, "kg", lo_open=positive)

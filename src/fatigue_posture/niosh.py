@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from types import MappingProxyType
+from typing import Any
 from collections.abc import Mapping
 
 from .errors import InputError
@@ -262,38 +263,42 @@ def niosh_lift(load_kg: float, *, h_m: float, v_origin_m: float, v_destination_m
         InputError: a value out of range or NaN, an unknown coupling, more than 8 h of lifting.
     """
     t = load_niosh_tables()
-    load = _number("load_kg", load_kg, "kg", positive=True)
-    h = _number("h_m", h_m, "m")
-    v0 = _number("v_origin_m", v_origin_m, "m")
-    v1 = _number("v_destination_m", v_destination_m, "m")
+    inp = _checked_inputs(t, load_kg, h_m=h_m, v_origin_m=v_origin_m, v_destination_m=v_destination_m, asymmetry_deg=asymmetry_deg,
+                          frequency_per_min=frequency_per_min, duration_h=duration_h, coupling=coupling,
+                          h_destination_m=h_destination_m, asymmetry_destination_deg=asymmetry_destination_deg)
+    load, f, dur, key, h1 = inp["load_kg"], inp["frequency_per_min"], inp["duration_h"], inp["coupling"], inp["h_destination_m"]
+    v0_cm, v1_cm = _cm(inp["v_origin_m"]), _cm(inp["v_destination_m"])
+    d_cm, fm = round(abs(v1_cm - v0_cm), _CM_DIGITS), t.fm(f, dur, v0_cm)
+    origin = _point(t, _cm(inp["h_m"]), v0_cm, d_cm, inp["asymmetry_deg"], fm, key)
+    dest = None if h1 is None else _point(t, _cm(h1), v1_cm, d_cm, inp["asymmetry_destination_deg"], fm, key)
+    rwl0 = math.prod(origin.values())
+    rwl1 = None if dest is None else math.prod(dest.values())
+    return NioshResult(load_kg=load, rwl_kg=rwl0, lifting_index=_index(load, rwl0),
+                       multipliers=MappingProxyType(origin), duration_category=t.duration_category(dur).name,
+                       frequency_used_per_min=max(f, t.f_floor_per_min), vertical_travel_m=d_cm / _CM_PER_M,
+                       inputs=MappingProxyType(inp), destination_rwl_kg=rwl1,
+                       destination_lifting_index=None if rwl1 is None else _index(load, rwl1),
+                       destination_multipliers=None if dest is None else MappingProxyType(dest))
+
+
+def _checked_inputs(t: NioshTables, load_kg, *, h_m, v_origin_m, v_destination_m, asymmetry_deg, frequency_per_min, duration_h,
+                    coupling, h_destination_m, asymmetry_destination_deg) -> dict[str, Any]:
+    """The inputs of :func:`niosh_lift`, checked in order (SI; the coupling lower-case): InputError naming the first bad one."""
     a_unit, floor = f"degrees; above {t.a_max_deg:g} AM = 0", f"{t.f_floor_per_min:g}"
-    f_unit = f"lifts/min; below {floor} counts as {floor}"
-    a0 = _number("asymmetry_deg", asymmetry_deg, a_unit)
-    f = _number("frequency_per_min", frequency_per_min, f_unit)
-    dur = _number("duration_h", duration_h, f"hours, at most {t.durations[-1].max_hours:g}", positive=True)
-    category = t.duration_category(dur)  # refuses more than the longest category
+    inputs: dict[str, Any] = {
+        "load_kg": _number("load_kg", load_kg, "kg", positive=True), "h_m": _number("h_m", h_m, "m"),
+        "v_origin_m": _number("v_origin_m", v_origin_m, "m"), "v_destination_m": _number("v_destination_m", v_destination_m, "m"),
+        "asymmetry_deg": _number("asymmetry_deg", asymmetry_deg, a_unit),
+        "frequency_per_min": _number("frequency_per_min", frequency_per_min, f"lifts/min; below {floor} counts as {floor}"),
+        "duration_h": _number("duration_h", duration_h, f"hours, at most {t.durations[-1].max_hours:g}", positive=True),
+    }
+    t.duration_category(inputs["duration_h"])  # refuses more than the longest category
     key = coupling.strip().lower() if isinstance(coupling, str) else None
     if key not in t.couplings:
         raise InputError(f"unknown coupling {coupling!r}; valid: {', '.join(t.couplings)}")
     h1 = None if h_destination_m is None else _number("h_destination_m", h_destination_m, "m")
     if asymmetry_destination_deg is not None and h1 is None:
         raise InputError("asymmetry_destination_deg needs h_destination_m (significant control at the destination)")
-    a1 = 0.0 if asymmetry_destination_deg is None else _number(
-        "asymmetry_destination_deg", asymmetry_destination_deg, a_unit)
-    v0_cm, v1_cm = _cm(v0), _cm(v1)
-    d_cm, fm = round(abs(v1_cm - v0_cm), _CM_DIGITS), t.fm(f, dur, v0_cm)
-    origin = _point(t, _cm(h), v0_cm, d_cm, a0, fm, key)
-    rwl0 = math.prod(origin.values())
-    inputs = {"load_kg": load, "h_m": h, "v_origin_m": v0, "v_destination_m": v1, "asymmetry_deg": a0,
-              "frequency_per_min": f, "duration_h": dur, "coupling": key, "h_destination_m": h1,
-              "asymmetry_destination_deg": None if h1 is None else a1}
-    dest = {}
-    if h1 is not None:
-        m1 = _point(t, _cm(h1), v1_cm, d_cm, a1, fm, key)
-        rwl1 = math.prod(m1.values())
-        dest = dict(destination_rwl_kg=rwl1, destination_lifting_index=_index(load, rwl1),
-                    destination_multipliers=MappingProxyType(m1))
-    return NioshResult(load_kg=load, rwl_kg=rwl0, lifting_index=_index(load, rwl0),
-                       multipliers=MappingProxyType(origin), duration_category=category.name,
-                       frequency_used_per_min=max(f, t.f_floor_per_min), vertical_travel_m=d_cm / _CM_PER_M,
-                       inputs=MappingProxyType(inputs), **dest)
+    a1 = 0.0 if asymmetry_destination_deg is None else _number("asymmetry_destination_deg", asymmetry_destination_deg, a_unit)
+    inputs.update(coupling=key, h_destination_m=h1, asymmetry_destination_deg=None if h1 is None else a1)
+    return inputs

@@ -9,27 +9,17 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from .errors import InputError
-from .limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS
+from .limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS, is_finite_number
 
-__all__ = [
-    "JointParams",
-    "SegmentParams",
-    "FootParams",
-    "FatigueJointParams",
-    "FatigueParams",
-    "TaskParams",
-    "DiscretizationParams",
-    "PaperParameters",
-    "load_parameters",
-    "DEFAULT_PARAMETER_FILE",
-]
+__all__ = ["JointParams", "SegmentParams", "FootParams", "FatigueJointParams", "FatigueParams", "TaskParams", "DiscretizationParams",
+           "PaperParameters", "load_parameters", "DEFAULT_PARAMETER_FILE"]
 
 DEFAULT_PARAMETER_FILE = "paper_parameters.toml"
 
@@ -217,11 +207,15 @@ def _angle(value: float, revolute: bool) -> float:
     return math.radians(value) if revolute else float(value)
 
 
+def _vec3(values: Sequence) -> tuple[float, float, float]:
+    x, y, z = values
+    return float(x), float(y), float(z)
+
+
 def _read(path: Path | None) -> tuple[dict, str]:
-    if path is None:
-        ref = Path(__file__).resolve().parent / "data" / DEFAULT_PARAMETER_FILE  # package data (not zip-safe)
-        return tomllib.loads(ref.read_text(encoding="utf-8")), str(ref)
-    return tomllib.loads(Path(path).read_text(encoding="utf-8")), str(path)
+    """The TOML of ``path`` (None: the package's data file, not zip-safe) and its name."""
+    ref = Path(__file__).resolve().parent / "data" / DEFAULT_PARAMETER_FILE if path is None else Path(path)
+    return tomllib.loads(ref.read_text(encoding="utf-8")), str(ref)
 
 
 def _box_size(t: Mapping, source: str) -> dict:
@@ -231,105 +225,75 @@ def _box_size(t: Mapping, source: str) -> dict:
         if key not in t:
             raise InputError(f"parameter file {source}: [task] has no {key} (the box size, m; the paper's file has it)")
         v = t[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+        if not (is_finite_number(v) and v >= 0):
             raise InputError(f"parameter file {source}: [task] {key} must be a finite number >= 0 (m), got {v!r}")
         out[name] = float(v)
     return out
 
 
-def _parse(raw: dict, source: str) -> PaperParameters:
-    g = raw["gravity"]
-    gravity = tuple(float(g["acceleration_m_s2"]) * float(c) for c in g["direction"])
-    segments = {}
-    for s in raw["segments"]:
-        segments[s["name"]] = SegmentParams(
-            name=s["name"],
-            link=s["link"],
-            length=float(s["length_m"]),
-            mass=float(s["mass_kg"]),
-            com_dh=tuple(float(c) for c in s["com_dh_m"]),
-            inertia_dh=tuple(float(c) for c in s["inertia_dh_kg_m2"]),
-            note=s.get("note", ""),
-        )
-    joints = []
-    for j in raw["joints"]:
-        revolute = j["type"] == "revolute"
-        seg = j.get("segment", "")
-        a = segments[seg].length if seg else float(j.get("dh_a_m", 0.0))
-        joints.append(
-            JointParams(
-                name=j["name"],
-                paper_symbol=j["paper_symbol"],
-                type=j["type"],
-                dh_parent=j["dh_parent"],
-                dh_theta=math.radians(j["dh_theta_deg"]),
-                dh_d=float(j["dh_d_m"]),
-                dh_a=a,
-                dh_alpha=math.radians(j["dh_alpha_deg"]),
-                segment=seg,
-                lower=_angle(j["lower_limit"], revolute),
-                upper=_angle(j["upper_limit"], revolute),
-                torque_lower=float(j["torque_lower"]),
-                torque_upper=float(j["torque_upper"]),
-            )
-        )
-    f = raw["foot"]
-    foot = FootParams(
-        ankle_z=float(f["ankle_z_m"]),
-        ball_z=float(f["ball_z_m"]),
-        heel_z=float(f["heel_z_m"]),
-        toe_z=float(f["toe_z_m"]),
-        ground_y=float(f["ground_y_m"]),
+def _segment(s: Mapping) -> SegmentParams:
+    """One ``[[segments]]`` row (Table 2)."""
+    return SegmentParams(name=s["name"], link=s["link"], length=float(s["length_m"]), mass=float(s["mass_kg"]),
+                         com_dh=_vec3(s["com_dh_m"]), inertia_dh=_vec3(s["inertia_dh_kg_m2"]), note=s.get("note", ""))
+
+
+def _joint(j: Mapping, segments: Mapping[str, SegmentParams]) -> JointParams:
+    """One ``[[joints]]`` row (Tables 1, 4, 5): degrees to rad; a joint carrying a segment has its length as DH a."""
+    revolute = j["type"] == "revolute"
+    seg = j.get("segment", "")
+    return JointParams(
+        name=j["name"], paper_symbol=j["paper_symbol"], type=j["type"], dh_parent=j["dh_parent"],
+        dh_theta=math.radians(j["dh_theta_deg"]), dh_d=float(j["dh_d_m"]),
+        dh_a=segments[seg].length if seg else float(j.get("dh_a_m", 0.0)), dh_alpha=math.radians(j["dh_alpha_deg"]),
+        segment=seg, lower=_angle(j["lower_limit"], revolute), upper=_angle(j["upper_limit"], revolute),
+        torque_lower=float(j["torque_lower"]), torque_upper=float(j["torque_upper"]),
     )
-    fat = raw["fatigue"]
-    fatigue = FatigueParams(
-        L_D=float(fat["L_D_per_s"]),
-        L_R=float(fat["L_R_per_s"]),
-        joints=MappingProxyType(
-            {
-                name: FatigueJointParams(F=float(v["F_per_s"]), R=float(v["R_per_s"]))
-                for name, v in fat["joints"].items()
-            }
-        ),
-    )
-    t = raw["task"]
-    task = TaskParams(
-        box_mass=float(t["box_mass_kg"]),
-        wrist_z=float(t["wrist_z_m"]),
-        wrist_y=float(t["wrist_y_m"]),
-        lower_body_reference=MappingProxyType(
-            {k: math.radians(v) for k, v in t["lower_body_reference_deg"].items()}
-        ),
+
+
+def _fatigue(fat: Mapping) -> FatigueParams:
+    """``[fatigue]``: Section 3.2 and Table 3."""
+    joints = {name: FatigueJointParams(F=float(v["F_per_s"]), R=float(v["R_per_s"])) for name, v in fat["joints"].items()}
+    return FatigueParams(L_D=float(fat["L_D_per_s"]), L_R=float(fat["L_R_per_s"]), joints=MappingProxyType(joints))
+
+
+def _task(t: Mapping, source: str) -> TaskParams:
+    """``[task]``: the box, the wrist and the lower-body ranges (degrees to rad), the initial state."""
+    return TaskParams(
+        box_mass=float(t["box_mass_kg"]), wrist_z=float(t["wrist_z_m"]), wrist_y=float(t["wrist_y_m"]),
+        lower_body_reference=MappingProxyType({k: math.radians(v) for k, v in t["lower_body_reference_deg"].items()}),
         lower_body_half_range=math.radians(t["lower_body_half_range_deg"]),
         coupled_failure_tolerance=float(t["coupled_failure_tolerance"]),
-        initial_MA=float(t["initial_MA"]),
-        initial_MR=float(t["initial_MR"]),
-        initial_MF=float(t["initial_MF"]),
+        initial_MA=float(t["initial_MA"]), initial_MR=float(t["initial_MR"]), initial_MF=float(t["initial_MF"]),
         **_box_size(t, source),
     )
-    d = raw["discretization"]
+
+
+def _discretization(d: Mapping, source: str) -> DiscretizationParams:
+    """``[discretization]`` (Section 4.2), its grid and control points within the limits."""
     disc = DiscretizationParams(
-        control_points=int(d["control_points"]),
-        spline_degree=int(d["spline_degree"]),
-        grid_points=int(d["grid_points"]),
-        initial_guess_MA=float(d["initial_guess_MA"]),
-        initial_guess_MR=float(d["initial_guess_MR"]),
-        initial_guess_MF=float(d["initial_guess_MF"]),
-        initial_guess_T=float(d["initial_guess_T_s"]),
+        control_points=int(d["control_points"]), spline_degree=int(d["spline_degree"]), grid_points=int(d["grid_points"]),
+        initial_guess_MA=float(d["initial_guess_MA"]), initial_guess_MR=float(d["initial_guess_MR"]),
+        initial_guess_MF=float(d["initial_guess_MF"]), initial_guess_T=float(d["initial_guess_T_s"]),
     )
     for key, value, hi in (("grid_points", disc.grid_points, MAX_GRID_POINTS), ("control_points", disc.control_points, MAX_CONTROL_POINTS)):
         if not 2 <= value <= hi:
             raise InputError(f"{source}: discretization.{key} must be in [2, {hi}], got {value}")
+    return disc
+
+
+def _parse(raw: dict, source: str) -> PaperParameters:
+    g = raw["gravity"]
+    segments = {s["name"]: _segment(s) for s in raw["segments"]}
     return PaperParameters(
-        gravity=gravity,
+        gravity=_vec3([float(g["acceleration_m_s2"]) * float(c) for c in g["direction"]]),
         stature=float(raw["subject"]["stature_m"]),
         body_mass_stated=float(raw["subject"]["body_mass_kg"]),
-        joints=tuple(joints),
+        joints=tuple(_joint(j, segments) for j in raw["joints"]),
         segments=MappingProxyType(segments),
-        foot=foot,
-        fatigue=fatigue,
-        task=task,
-        discretization=disc,
+        foot=FootParams(**{f.name: float(raw["foot"][f"{f.name}_m"]) for f in fields(FootParams)}),
+        fatigue=_fatigue(raw["fatigue"]),
+        task=_task(raw["task"], source),
+        discretization=_discretization(raw["discretization"], source),
         paper_results=MappingProxyType(dict(raw.get("paper_results", {}))),
         source_file=source,
     )

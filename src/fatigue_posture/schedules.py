@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 from collections.abc import Mapping, Sequence
 
 from .errors import InputError
 from .fatigue.timeline import MAX_CYCLES, LoadPhase
-from .limits import MAX_MASS_KG, MAX_PHASE_S, MIN_PHASE_S
+from .limits import MAX_PHASE_S, MIN_PHASE_S, box_mass_problem, is_finite_number
 
 __all__ = ["SchedulePhase", "Schedule", "work_rest", "POSTURE_CHOICES"]
 
@@ -57,7 +58,7 @@ class SchedulePhase:
     duration_s: float
     box_mass_kg: float | None = None
     wrist: tuple[float, float] | None = None
-    posture: object = "optimal"
+    posture: str | Mapping[str, float] = "optimal"
 
     def validate(self, where: str = "phase") -> None:
         """InputError with one line naming the bad field and what is valid."""
@@ -68,27 +69,19 @@ class SchedulePhase:
             if self.box_mass_kg is not None or self.wrist is not None or self.posture != "optimal":
                 raise InputError(f"{where}: a rest phase takes only a duration (the box is put down)")
             return
-        m = self.box_mass_kg
-        if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not 0 <= m <= MAX_MASS_KG):
-            raise InputError(f"{where}: box_mass_kg must be a number in [0, {MAX_MASS_KG:g}] kg, got {m!r}")
-        if self.wrist is not None:
-            w = self.wrist
-            if not (isinstance(w, (list, tuple)) and len(w) == 2 and all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in w)):
-                raise InputError(f"{where}: wrist must be (z, y) in m, two finite numbers, got {w!r}")
+        if self.box_mass_kg is not None and (problem := box_mass_problem(f"{where}: box_mass_kg", self.box_mass_kg)):
+            raise InputError(problem)
+        w = self.wrist
+        if w is not None and not (isinstance(w, (list, tuple)) and len(w) == 2 and all(is_finite_number(v) for v in w)):
+            raise InputError(f"{where}: wrist must be (z, y) in m, two finite numbers, got {w!r}")
         p = self.posture
-        if isinstance(p, str):
-            if p not in POSTURE_CHOICES:
-                raise InputError(f"{where}: posture must be 'optimal', 'shared' or joint angles (rad), got {p!r}")
-        elif isinstance(p, Mapping):
-            bad = [k for k, v in p.items() if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)]
-            if bad or not p:
-                raise InputError(f"{where}: posture angles must be finite numbers (rad), got {dict(p)!r}")
-        else:
+        if isinstance(p, Mapping) and (not p or not all(is_finite_number(v) for v in p.values())):
+            raise InputError(f"{where}: posture angles must be finite numbers (rad), got {dict(p)!r}")
+        if not isinstance(p, Mapping) and p not in POSTURE_CHOICES:
             raise InputError(f"{where}: posture must be 'optimal', 'shared' or joint angles (rad), got {p!r}")
 
     def to_dict(self) -> dict:
-        d = {"kind": self.kind, "duration_s": self.duration_s}
+        d: dict[str, object] = {"kind": self.kind, "duration_s": self.duration_s}
         if self.kind == "hold":
             d.update(box_mass_kg=self.box_mass_kg, wrist=list(self.wrist) if self.wrist is not None else None,
                      posture=self.posture if isinstance(self.posture, str) else dict(self.posture))
@@ -150,9 +143,10 @@ class Schedule:
 
 
 def work_rest(work_s: float, rest_s: float, cycles: int | None = None, *, box_mass_kg: float | None = None,
-              wrist: Sequence[float] | None = None, posture="optimal") -> Schedule:
+              wrist: Sequence[float] | None = None, posture: str | Mapping[str, float] = "optimal") -> Schedule:
     """The usual schedule: hold ``work_s`` s, rest ``rest_s`` s (0: a continuous hold), repeated."""
-    phases = [SchedulePhase("hold", _seconds("work_s", work_s), box_mass_kg, tuple(wrist) if wrist is not None else None, posture)]
+    zy = cast("tuple[float, float]", tuple(wrist)) if wrist is not None else None  # its length is validated below
+    phases = [SchedulePhase("hold", _seconds("work_s", work_s), box_mass_kg, zy, posture)]
     if rest_s != 0:
         phases.append(SchedulePhase("rest", _seconds("rest_s (0: a continuous hold)", rest_s)))
     s = Schedule(tuple(phases), cycles)

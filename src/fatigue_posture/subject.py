@@ -34,7 +34,7 @@ from dataclasses import replace
 from types import MappingProxyType
 
 from .errors import InputError
-from .params import PaperParameters, load_parameters
+from .params import JointParams, PaperParameters, SegmentParams, load_parameters
 
 __all__ = ["scale_factors", "scale_parameters", "DEFAULT_STRENGTH_SCALING", "STRENGTH_SCALINGS"]
 
@@ -42,7 +42,8 @@ DEFAULT_STRENGTH_SCALING = "mass_stature"
 STRENGTH_SCALINGS = ("mass_stature", "none")
 
 
-def scale_factors(params: PaperParameters, stature_m: float | None, body_mass_kg: float | None, strength_scaling: str = DEFAULT_STRENGTH_SCALING) -> dict:
+def scale_factors(params: PaperParameters, stature_m: float | None, body_mass_kg: float | None,
+                  strength_scaling: str = DEFAULT_STRENGTH_SCALING) -> dict[str, float]:
     """Scale factors of a subject relative to ``params`` (see the module docstring).
 
     Returns:
@@ -58,12 +59,8 @@ def scale_factors(params: PaperParameters, stature_m: float | None, body_mass_kg
     return {"length": s_l, "mass": s_m, "inertia": s_m * s_l * s_l, "strength": strength}
 
 
-def scale_parameters(
-    params: PaperParameters | None = None,
-    stature_m: float | None = None,
-    body_mass_kg: float | None = None,
-    strength_scaling: str = DEFAULT_STRENGTH_SCALING,
-) -> PaperParameters:
+def scale_parameters(params: PaperParameters | None = None, stature_m: float | None = None, body_mass_kg: float | None = None,
+                     strength_scaling: str = DEFAULT_STRENGTH_SCALING) -> PaperParameters:
     """A parameter set for a subject of ``stature_m`` and ``body_mass_kg`` (uniform scaling).
 
     Lengths ∝ stature, masses ∝ body mass, inertias ∝ mass·length², strengths
@@ -81,47 +78,29 @@ def scale_parameters(
     """
     params = params or load_parameters()
     f = scale_factors(params, stature_m, body_mass_kg, strength_scaling)
-    s_l, s_m, s_i, s_t = f["length"], f["mass"], f["inertia"], f["strength"]
+    s_l, s_m, s_t = f["length"], f["mass"], f["strength"]
     if s_l == 1.0 and s_m == 1.0 and s_t == 1.0:
         return params
-    segments = {
-        name: replace(
-            seg,
-            length=seg.length * s_l,
-            mass=seg.mass * s_m,
-            com_dh=tuple(c * s_l for c in seg.com_dh),
-            inertia_dh=tuple(i * s_i for i in seg.inertia_dh),
-        )
-        for name, seg in params.segments.items()
-    }
+    stature, mass = params.stature * s_l, params.segment_mass_total * s_m
+    return replace(
+        params, stature=stature, body_mass_stated=mass, joints=_scaled_joints(params, s_l, s_t),
+        segments=MappingProxyType({name: _scaled_segment(seg, s_l, s_m, f["inertia"]) for name, seg in params.segments.items()}),
+        foot=replace(params.foot, **{k: getattr(params.foot, k) * s_l for k in ("ankle_z", "ball_z", "heel_z", "toe_z")}),
+        source_file=f"{params.source_file} scaled to stature {stature:.4f} m, body mass {mass:.3f} kg (strength: {strength_scaling})",
+    )
+
+
+def _scaled_segment(seg: SegmentParams, s_l: float, s_m: float, s_i: float) -> SegmentParams:
+    """``seg`` with its length and COM × s_L, its mass × s_M, its inertia × s_I = s_M s_L²."""
+    x, y, z = (c * s_l for c in seg.com_dh)
+    ix, iy, iz = (i * s_i for i in seg.inertia_dh)
+    return replace(seg, length=seg.length * s_l, mass=seg.mass * s_m, com_dh=(x, y, z), inertia_dh=(ix, iy, iz))
+
+
+def _scaled_joints(params: PaperParameters, s_l: float, s_t: float) -> tuple[JointParams, ...]:
+    """The joints with their DH a and d × s_L and, but for the global ones (their limits are not strengths), torques × s_T."""
     joints = []
     for j in params.joints:
-        anatomical = j.name not in params.global_joint_names  # the global limits are not strengths
-        joints.append(
-            replace(
-                j,
-                dh_a=j.dh_a * s_l,
-                dh_d=j.dh_d * s_l,
-                torque_lower=j.torque_lower * (s_t if anatomical else 1.0),
-                torque_upper=j.torque_upper * (s_t if anatomical else 1.0),
-            )
-        )
-    foot = replace(
-        params.foot,
-        ankle_z=params.foot.ankle_z * s_l,
-        ball_z=params.foot.ball_z * s_l,
-        heel_z=params.foot.heel_z * s_l,
-        toe_z=params.foot.toe_z * s_l,
-    )
-    return replace(
-        params,
-        stature=params.stature * s_l,
-        body_mass_stated=params.segment_mass_total * s_m,
-        joints=tuple(joints),
-        segments=MappingProxyType(segments),
-        foot=foot,
-        source_file=(
-            f"{params.source_file} scaled to stature {params.stature * s_l:.4f} m, body mass "
-            f"{params.segment_mass_total * s_m:.3f} kg (strength: {strength_scaling})"
-        ),
-    )
+        t = 1.0 if j.name in params.global_joint_names else s_t
+        joints.append(replace(j, dh_a=j.dh_a * s_l, dh_d=j.dh_d * s_l, torque_lower=j.torque_lower * t, torque_upper=j.torque_upper * t))
+    return tuple(joints)

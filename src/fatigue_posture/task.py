@@ -21,18 +21,11 @@ from dataclasses import asdict, dataclass, field, replace
 from collections.abc import Mapping, Sequence
 
 from .errors import InputError
-from .limits import MAX_MASS_KG
+from .limits import MAX_MASS_KG, is_finite_number
 from .fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
 from .params import PaperParameters, load_parameters
 
-__all__ = [
-    "Task",
-    "PostureCheck",
-    "recheck_posture",
-    "resimulate",
-    "CO_FAILING_REL",
-    "CLEARANCE_TOL_M",
-]
+__all__ = ["Task", "PostureCheck", "recheck_posture", "resimulate", "CO_FAILING_REL", "CLEARANCE_TOL_M"]
 
 #: joints failing within this relative margin of the first are reported as failing together
 CO_FAILING_REL = 1e-4
@@ -86,18 +79,11 @@ class Task:
         """The paper's task from the parameter file; keyword overrides replace fields."""
         t = params.task
         base = cls(
-            box_mass=t.box_mass,
-            wrist_z=t.wrist_z,
-            wrist_y=t.wrist_y,
-            fatigue={n: {"F": v.F, "R": v.R} for n, v in params.fatigue.joints.items()},
-            L_D=params.fatigue.L_D,
-            L_R=params.fatigue.L_R,
-            initial_state=(t.initial_MR, t.initial_MA, t.initial_MF),
-            lower_body_reference=dict(t.lower_body_reference),
-            lower_body_half_range=t.lower_body_half_range,
-            support=(params.foot.heel_z, params.foot.toe_z),
-            coupled_failure_tolerance=t.coupled_failure_tolerance,
-            box_size_m=t.box_size,
+            box_mass=t.box_mass, wrist_z=t.wrist_z, wrist_y=t.wrist_y,
+            fatigue={n: {"F": v.F, "R": v.R} for n, v in params.fatigue.joints.items()}, L_D=params.fatigue.L_D, L_R=params.fatigue.L_R,
+            initial_state=(t.initial_MR, t.initial_MA, t.initial_MF), lower_body_reference=dict(t.lower_body_reference),
+            lower_body_half_range=t.lower_body_half_range, support=(params.foot.heel_z, params.foot.toe_z),
+            coupled_failure_tolerance=t.coupled_failure_tolerance, box_size_m=t.box_size,
         )
         return replace(base, **overrides) if overrides else base
 
@@ -120,11 +106,8 @@ class Task:
     def to_dict(self) -> dict:
         """Plain JSON-able dict (inverse: :meth:`from_dict`)."""
         d = asdict(self)
-        d["fatigue"] = {k: dict(v) for k, v in self.fatigue.items()}
-        d["lower_body_reference"] = dict(self.lower_body_reference)
-        d["initial_state"] = list(self.initial_state)
-        d["support"] = list(self.support)
-        d["box_size_m"] = list(self.box_size_m)
+        d.update(fatigue={k: dict(v) for k, v in self.fatigue.items()}, lower_body_reference=dict(self.lower_body_reference),
+                 initial_state=list(self.initial_state), support=list(self.support), box_size_m=list(self.box_size_m))
         return d
 
     @property
@@ -164,11 +147,7 @@ class Task:
         if not (self.L_D > 0 and self.L_R > 0):
             raise InputError(f"L_D and L_R must be > 0 1/s, got {self.L_D}, {self.L_R}")
         size = self.box_size_m
-        if not (
-            isinstance(size, (list, tuple))
-            and len(size) == 2
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in size)
-        ):
+        if not (isinstance(size, (list, tuple)) and len(size) == 2 and all(is_finite_number(v) and v >= 0 for v in size)):
             raise InputError(f"box size must be (depth, height) in m, two finite numbers >= 0, got {size!r}")
         if not self.support[0] < self.support[1]:
             raise InputError(f"support segment must have heel z < toe z, got {tuple(self.support)}")
@@ -233,14 +212,8 @@ class Task:
         missing = [j for j in joints if j not in self.fatigue]
         if missing:
             raise InputError(f"task has no fatigue parameters for {', '.join(missing)}")
-        values = {
-            "box_mass": self.box_mass,
-            "wrist": (self.wrist_z, self.wrist_y),
-            "box_size": tuple(self.box_size_m),
-            "L_D": self.L_D,
-            "L_R": self.L_R,
-            "initial_state": tuple(self.initial_state),
-        }
+        values = {"box_mass": self.box_mass, "wrist": (self.wrist_z, self.wrist_y), "box_size": tuple(self.box_size_m),
+                  "L_D": self.L_D, "L_R": self.L_R, "initial_state": tuple(self.initial_state)}
         for k in self.model.joint_parameters:
             values[k] = [self.fatigue[j][k] for j in joints]
         return values
@@ -278,13 +251,13 @@ class PostureCheck:
     """
 
     statics: object
-    target_load: dict
-    joint_endurance_s: dict
-    failure_condition: dict = field(default_factory=dict)
+    target_load: dict[str, float]
+    joint_endurance_s: dict[str, float]
+    failure_condition: dict[str, float] = field(default_factory=dict)
     endurance_s: float = math.inf
     failing_joint: str = ""
-    co_failing_joints: list = field(default_factory=list)
-    clearance_m: dict = field(default_factory=dict)
+    co_failing_joints: list[str] = field(default_factory=list)
+    clearance_m: dict[str, float] = field(default_factory=dict)
 
     @property
     def min_clearance_m(self) -> float:
@@ -300,12 +273,12 @@ class PostureCheck:
         """One phrase naming the body part the box overlaps and by how much ("" when clear)."""
         if self.clears_box:
             return ""
-        part = min(self.clearance_m, key=self.clearance_m.get)
+        part = min(self.clearance_m, key=self.clearance_m.__getitem__)
         return f"the box overlaps the {part} by {-self.clearance_m[part] * 1000:.1f} mm (box–body clearance)"
 
 
-def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None, joints: Sequence[str] | None = None, T: float | None = None,
-                    clearance: bool = True) -> PostureCheck:
+def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None, joints: Sequence[str] | None = None,
+                    T: float | None = None, clearance: bool = True) -> PostureCheck:
     """Re-evaluate posture ``q`` for ``task``: statics, Eq. 14, exact simulation of every fatigue joint, box clearance.
 
     Args:
@@ -320,9 +293,11 @@ def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None
     m = task.box_mass if box_mass is None else float(box_mass)
     st = statics.evaluate(q, m)
     lo, hi = model.torque_limits()
-    tl, jt, fc = {}, {}, {}
     from .fatigue.three_compartment import target_load
 
+    tl: dict[str, float] = {}
+    jt: dict[str, float] = {}
+    fc: dict[str, float] = {}
     for j in joints or task.fatigue_joints:
         k = model.index(j)
         tl[j] = float(target_load(st.torques[j], lo[k], hi[k]))
@@ -331,11 +306,9 @@ def recheck_posture(model, statics, task: Task, q, box_mass: float | None = None
         if T is not None and math.isfinite(T):
             fc[j] = float(sim.sample([T], continue_past_failure=True).RC[0] - tl[j])
     first = min(jt.values())
-    failing = min(jt, key=jt.get) if math.isfinite(first) else ""
-    co = sorted((j for j, t in jt.items() if t <= first * (1 + CO_FAILING_REL)), key=jt.get) if math.isfinite(first) else []
+    failing = min(jt, key=jt.__getitem__) if math.isfinite(first) else ""
+    co = sorted((j for j, t in jt.items() if t <= first * (1 + CO_FAILING_REL)), key=jt.__getitem__) if math.isfinite(first) else []
     wrist = st.frames[model.wrist_frame]
-    clearance = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if clearance else {}
-    return PostureCheck(
-        statics=st, target_load=tl, joint_endurance_s=jt, failure_condition=fc, endurance_s=first, failing_joint=failing,
-        co_failing_joints=co, clearance_m=clearance,
-    )
+    capsules = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if clearance else {}
+    return PostureCheck(statics=st, target_load=tl, joint_endurance_s=jt, failure_condition=fc, endurance_s=first, failing_joint=failing,
+                        co_failing_joints=co, clearance_m=capsules)

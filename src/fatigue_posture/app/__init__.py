@@ -18,8 +18,12 @@ from __future__ import annotations
 import importlib
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from ..errors import FatiguePostureError
+
+if TYPE_CHECKING:
+    import uvicorn
 
 __all__ = ["serve", "AppServer", "require_web", "APP_INSTALL_HINT", "DEFAULT_PORT"]
 
@@ -36,7 +40,7 @@ def require_web() -> None:
         raise FatiguePostureError(f"the app needs Starlette and uvicorn ({exc.name} is missing); install them: {APP_INSTALL_HINT}") from None
 
 
-def _server(host: str, port: int):
+def _server(host: str, port: int) -> uvicorn.Server:
     import uvicorn
 
     from .server import create_app
@@ -80,5 +84,5 @@ class AppServer:
     def __enter__(self) -> AppServer:
         return self.start()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()

@@ -22,16 +22,24 @@ runs every computation of a lane on one thread, so they stay built.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Any
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from functools import partial
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
 from ..io import encode_json
-from .requests import (APP_LIFT_INTERVALS, RequestError, case_spec, check_keys, integer, number, point, reach_grid)
+from .requests import APP_LIFT_INTERVALS, FATIGUE_KEYS, RequestError, case_spec, check_keys, integer, number, point, reach_grid
 
-__all__ = ["Computed", "Cancelled", "RUNNERS", "run", "run_hold", "run_workrest", "run_lift", "run_max_load", "run_simulate",
+if TYPE_CHECKING:
+    from ..task import Task
+
+__all__ = ["Computed", "Cancelled", "RUNNERS", "PAGE_KINDS", "run", "run_hold", "run_workrest", "run_lift", "run_max_load", "run_simulate",
            "reach_cells", "task_of"]
+
+
+#: ``cancelled()``: whether a newer request replaced this one (None: never)
+IsCancelled = Callable[[], bool] | None
 
 
 class Cancelled(Exception):
@@ -55,22 +63,22 @@ class Computed:
         return bool(getattr(self.result, "success", True))
 
 
-def _urdf(session) -> str:
+def _urdf(session: Any) -> str:
     return str(session.model.urdf_path)
 
 
-def _check(cancelled: Callable[[], bool] | None) -> None:
+def _check(cancelled: IsCancelled) -> None:
     if cancelled is not None and cancelled():
         raise Cancelled()
 
 
-def _progress(cancelled):
-    def progress(*_args):
+def _progress(cancelled: IsCancelled) -> Callable[..., None]:
+    def progress(*_args: Any) -> None:
         _check(cancelled)
     return progress
 
 
-def task_of(spec: Mapping):
+def task_of(spec: Mapping) -> tuple[Any, Task]:
     """(session, task) of a normalized case; the task checked as the CLI checks it (one line naming the field)."""
     from ..studies.spec import session_for_spec, task_from_spec
 
@@ -85,7 +93,7 @@ def task_of(spec: Mapping):
     return session, task
 
 
-def run_hold(body: Mapping, cancelled=None, *, kind: str = "hold") -> Computed:
+def run_hold(body: Mapping, cancelled: IsCancelled = None, *, kind: str = "hold") -> Computed:
     """The optimal posture and endurance (``solve``; ``strategy="switching"`` or kind "switching": postures in turn)."""
     from ..optimize.solve import solve
     from ..studies.spec import solver_options, strategy_options
@@ -96,17 +104,18 @@ def run_hold(body: Mapping, cancelled=None, *, kind: str = "hold") -> Computed:
     spec = case_spec(body)
     session, task = task_of(spec)
     problem = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
-    result = solve(problem, session.model, session.statics, task, progress=_progress(cancelled), **solver_options(spec))
+    single = solve(problem, session.model, session.statics, task, progress=_progress(cancelled), **solver_options(spec))
     options = strategy_options(spec)
-    if options is not None:
-        from ..optimize.strategy import solve_strategy
+    if options is None:
+        return Computed("hold", single, encode_json(single.to_dict()), dict(body), _urdf(session))
+    from ..optimize.strategy import solve_strategy
 
-        _check(cancelled)
-        result = solve_strategy(session, task, single=result, progress=_progress(cancelled), **options)
-    return Computed("hold" if options is None else "switching", result, encode_json(result.to_dict()), dict(body), _urdf(session))
+    _check(cancelled)
+    result = solve_strategy(session, task, single=single, progress=_progress(cancelled), **options)
+    return Computed("switching", result, encode_json(result.to_dict()), dict(body), _urdf(session))
 
 
-def run_workrest(body: Mapping, cancelled=None) -> Computed:
+def run_workrest(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """A hold–rest schedule on the whole body (``schedule``): work ``work_s``, rest ``rest_s``, ``cycles`` (None: until failure)."""
     from ..optimize.schedule import run_schedule
     from ..schedules import POSTURE_CHOICES, work_rest
@@ -136,7 +145,7 @@ _LIFT_FIELDS = (("box mass", "box_mass_kg"), ("pick", "pick"), ("place", "place"
                 ("rest time", "rest_s"), ("intervals", "intervals"), ("carry fraction", None), ("work duration", None))
 
 
-def run_lift(body: Mapping, cancelled=None) -> Computed:
+def run_lift(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """A repetitive lift (``lift``): the motion by optimal control, then its fatigue over cycles, with NIOSH."""
     from ..lifting import DEFAULT_CYCLE_S, DEFAULT_PICK, DEFAULT_PLACE, LiftTask
     from ..limits import MAX_LIFT_CYCLES, MAX_LIFT_INTERVALS
@@ -145,22 +154,18 @@ def run_lift(body: Mapping, cancelled=None) -> Computed:
     body = check_keys(body, "lift")
     if body.get("box_mass_kg") is None:
         raise RequestError("box_mass_kg (kg) is required for a lift", "box_mass_kg")
-    spec = case_spec({k: v for k, v in body.items() if k in ("subject", "fatigue_model", "r", "r_rule", "preset", "fatigue_parameters")})
+    spec = case_spec({k: v for k, v in body.items() if k in FATIGUE_KEYS})
     session, task = task_of(spec)
     replan = body.get("replan", False)
     if not isinstance(replan, bool):
         raise RequestError(f"replan must be true or false, got {replan!r}", "replan")
-    fields = {}
-    for key, default in (("pick", DEFAULT_PICK), ("place", DEFAULT_PLACE)):
-        fields[key] = point(body, key, default)
-    try:
-        lift = LiftTask(box_mass_kg=number(body, "box_mass_kg", unit="kg", gt=0.0),
-                        cycle_s=number(body, "cycle_s", unit="s", gt=0.0, default=DEFAULT_CYCLE_S),
-                        rest_s=number(body, "rest_s", unit="s", lo=0.0, default=0.0),
-                        intervals=integer(body, "intervals", lo=4, hi=MAX_LIFT_INTERVALS, default=APP_LIFT_INTERVALS),
-                        task=task, **fields)  # LiftTask checks its fields as it is made
-    except RequestError:
-        raise
+    pick, place = point(body, "pick", DEFAULT_PICK), point(body, "place", DEFAULT_PLACE)
+    mass = number(body, "box_mass_kg", unit="kg", gt=0.0, default=0.0)  # (given: checked above)
+    cycle_s = number(body, "cycle_s", unit="s", gt=0.0, default=DEFAULT_CYCLE_S)
+    rest_s = number(body, "rest_s", unit="s", lo=0.0, default=0.0)
+    intervals = integer(body, "intervals", lo=4, hi=MAX_LIFT_INTERVALS, default=APP_LIFT_INTERVALS)
+    try:  # LiftTask checks its fields as it is made
+        lift = LiftTask(box_mass_kg=mass, pick=pick, place=place, cycle_s=cycle_s, rest_s=rest_s, intervals=intervals, task=task)
     except InputError as exc:
         text = str(exc)
         field = next((k for words, k in _LIFT_FIELDS if text.startswith(words)), None)
@@ -174,7 +179,7 @@ def run_lift(body: Mapping, cancelled=None) -> Computed:
     return Computed("lift", result, result.to_json_dict(), dict(body), _urdf(session))
 
 
-def run_max_load(body: Mapping, cancelled=None) -> Computed:
+def run_max_load(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """The heaviest box (kg) held for ``endurance_s`` seconds at ``wrist`` (``max-load``): the CLI's list of one answer."""
     from ..optimize.maxload import max_load_curve
 
@@ -191,7 +196,7 @@ def run_max_load(body: Mapping, cancelled=None) -> Computed:
     return Computed("max_load", out[0], [encode_json(r.to_dict()) for r in out], dict(body), _urdf(session))
 
 
-def run_simulate(body: Mapping, cancelled=None) -> Computed:
+def run_simulate(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """One joint under a constant target load, exact 3CC (``simulate``; the CLI's JSON)."""
     from ..api import constant_load_run
 
@@ -209,16 +214,18 @@ def run_simulate(body: Mapping, cancelled=None) -> Computed:
     samples = integer(body, "samples", lo=2, hi=100_000, default=1001)
     t_end = number(body, "t_end_s", unit="s", gt=0.0)
     try:
-        _, _, record = constant_load_run(joint, tl, initial=initial, task=task, samples=samples, t_end_s=t_end)
+        _, _, record = constant_load_run(str(joint), tl, initial=initial, task=task, samples=samples, t_end_s=t_end)
     except InputError as exc:
         raise RequestError(str(exc), "initial") from None
     return Computed("simulate", record, encode_json(record), dict(body), _urdf(session))
 
 
+#: the page's tasks (``/app/run``): a hold, a switching strategy, a work–rest schedule, a lift
+PAGE_KINDS = ("hold", "switching", "workrest", "lift")
 #: task type → runner(body, cancelled) → Computed
-RUNNERS = {
+RUNNERS: dict[str, Callable[..., Computed]] = {
     "hold": run_hold,
-    "switching": lambda body, cancelled=None: run_hold(body, cancelled, kind="switching"),
+    "switching": partial(run_hold, kind="switching"),
     "workrest": run_workrest,
     "lift": run_lift,
     "max_load": run_max_load,
@@ -226,14 +233,14 @@ RUNNERS = {
 }
 
 
-def run(kind: str, body: Mapping, cancelled=None) -> Computed:
+def run(kind: str, body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """Run the request ``body`` of ``kind`` (a key of :data:`RUNNERS`)."""
     if kind not in RUNNERS:
-        raise RequestError(f"task must be one of {', '.join(k for k in RUNNERS if k not in ('max_load', 'simulate'))}, got {kind!r}", "task")
+        raise RequestError(f"task must be one of {', '.join(PAGE_KINDS)}, got {kind!r}", "task")
     return RUNNERS[kind](body, cancelled)
 
 
-def reach_cells(body: Mapping, cancelled=None, on_cell: Callable[[dict], None] | None = None) -> list[dict]:
+def reach_cells(body: Mapping, cancelled: IsCancelled = None, on_cell: Callable[[dict], None] | None = None) -> list[dict]:
     """The continuous-hold endurance at every wrist position of the reach grid (the task's box, subject and fatigue).
 
     Each cell is ``{"z", "y"}`` (m) with ``success``, ``endurance_s`` (s, ``"inf"``; ``None`` without an answer),
@@ -250,7 +257,7 @@ def reach_cells(body: Mapping, cancelled=None, on_cell: Callable[[dict], None] |
     cells = []
     for z, y in grid:
         _check(cancelled)
-        cell = {"z": z, "y": y}
+        cell: dict[str, Any] = {"z": z, "y": y}
         try:
             t = replace(task, wrist_z=z, wrist_y=y)
             t.validate()

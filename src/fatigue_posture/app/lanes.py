@@ -27,13 +27,15 @@ import queue
 import threading
 import time
 from collections import OrderedDict
-from concurrent.futures import Future
-from typing import Any
 from collections.abc import Callable
+from concurrent.futures import Future
+from multiprocessing.process import BaseProcess
+from typing import Any
 
+from ..errors import InputError
 from .engine import Cancelled
 
-__all__ = ["Lane", "ProcessLane", "Superseded", "Job"]
+__all__ = ["Lane", "ProcessLane", "Superseded", "Job", "error_of"]
 
 
 #: channels whose newest sequence number is remembered (the least recently used are forgotten)
@@ -42,6 +44,15 @@ MAX_CHANNELS = 1024
 
 class Superseded(Exception):
     """A newer request on the same channel replaced this one."""
+
+
+def error_of(exc: BaseException) -> dict:
+    """A failure as the app answers it: ``{"error": one line, "field" or "superseded", "status"}`` (422, 409 or 500)."""
+    if isinstance(exc, Superseded):
+        return {"error": "superseded by a newer request", "superseded": True, "status": 409}
+    if isinstance(exc, InputError):
+        return {"error": str(exc).splitlines()[0], "field": getattr(exc, "field", None), "status": 422}
+    return {"error": f"{type(exc).__name__}: {exc}".splitlines()[0], "field": None, "status": 500}
 
 
 class Job:
@@ -70,7 +81,7 @@ class Lane:
 
     def __init__(self, name: str = "quick"):
         self.name = name
-        self._queue: queue.Queue = queue.Queue()
+        self._queue: queue.Queue[Job | None] = queue.Queue()
         self._latest: dict[str, Job] = {}
         self._seqs: OrderedDict[str, int] = OrderedDict()  # the newest sequence number seen per channel
         self._lock = threading.Lock()
@@ -107,22 +118,27 @@ class Lane:
             job = self._queue.get()
             if job is None:
                 return
-            if job.cancelled():
-                job.future.set_exception(Superseded())
-            else:
-                try:
-                    out = job.fn(job.cancelled)
-                    if job.cancelled():  # superseded after its last progress check: still not the answer asked for
-                        raise Cancelled()
-                    job.future.set_result(out)
-                except Cancelled:
-                    job.future.set_exception(Superseded())
-                except BaseException as exc:  # handed to the request that asked (it answers 422 or 500)
-                    job.future.set_exception(exc)
+            self._run(job)
             if job.channel is not None:
                 with self._lock:
                     if self._latest.get(job.channel) is job:
                         del self._latest[job.channel]
+
+    @staticmethod
+    def _run(job: Job) -> None:
+        """Run a job, its answer or its failure set on its future (a superseded one: :class:`Superseded`)."""
+        if job.cancelled():
+            job.future.set_exception(Superseded())
+            return
+        try:
+            out = job.fn(job.cancelled)
+            if job.cancelled():  # superseded after its last progress check: still not the answer asked for
+                raise Cancelled()
+            job.future.set_result(out)
+        except Cancelled:
+            job.future.set_exception(Superseded())
+        except BaseException as exc:  # handed to the request that asked (it answers 422 or 500)
+            job.future.set_exception(exc)
 
     def close(self) -> None:
         self._queue.put(None)
@@ -133,7 +149,7 @@ class Lane:
 CANCEL_RING = 256
 
 
-def _worker(inbox, outbox, cancelled_ids) -> None:
+def _worker(inbox: Any, outbox: Any, cancelled_ids: Any) -> None:
     """The worker process's loop: ``(job_id, kind, body)`` in; ``("cell" | "done" | "error", job_id, ...)`` out.
 
     Ctrl-C in the terminal reaches the whole process group: the worker ignores it (the server stops it).
@@ -141,7 +157,6 @@ def _worker(inbox, outbox, cancelled_ids) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from ..errors import InputError
     from . import engine
 
     while True:
@@ -150,25 +165,26 @@ def _worker(inbox, outbox, cancelled_ids) -> None:
             return
         job_id, kind, body = msg
 
-        def cancelled(job_id=job_id) -> bool:
+        def cancelled(job_id: int = job_id) -> bool:
             return job_id in cancelled_ids[:]
+
+        def on_cell(cell: dict, job_id: int = job_id) -> None:
+            outbox.put(("cell", job_id, cell))
 
         try:
             if kind == "reach_map":
-                engine.reach_cells(body, cancelled, on_cell=lambda cell, job_id=job_id: outbox.put(("cell", job_id, cell)))
+                engine.reach_cells(body, cancelled, on_cell=on_cell)
                 outbox.put(("done", job_id, None))
             else:
                 c = engine.run(kind, body, cancelled)
                 outbox.put(("done", job_id, {"payload": c.payload, "urdf": c.urdf, "request": c.request}))
         except engine.Cancelled:
             outbox.put(("cancelled", job_id, None))
-        except InputError as exc:
-            outbox.put(("error", job_id, {"error": str(exc), "field": getattr(exc, "field", None), "status": 422}))
         except Exception as exc:  # noqa: BLE001 - reported to the page as one line
-            outbox.put(("error", job_id, {"error": f"{type(exc).__name__}: {exc}".splitlines()[0], "field": None, "status": 500}))
+            outbox.put(("error", job_id, error_of(exc)))
 
 
-def _stop(proc) -> None:
+def _stop(proc: BaseProcess | None) -> None:
     """Stop a worker process: SIGTERM, then SIGKILL (inside CasADi a SIGTERM may be recorded and not acted on)."""
     if proc is None or proc.pid is None:
         return
@@ -191,9 +207,8 @@ class ProcessLane:
         self.name = name
         self._ctx = mp.get_context("spawn")
         self._lock = threading.Lock()
-        self._proc = None
+        self._proc: BaseProcess | None = None
         self._handlers: dict[int, Callable[[str, Any], None]] = {}
-        self._running: int | None = None
         self._queued: list[int] = []
         self._channels: dict[str, int] = {}
         self._requests: dict[int, tuple[str, Any]] = {}
@@ -210,7 +225,7 @@ class ProcessLane:
         reader = threading.Thread(target=self._read, args=(self._proc, self._outbox), daemon=True)
         reader.start()
 
-    def _read(self, proc, outbox) -> None:
+    def _read(self, proc: BaseProcess, outbox: Any) -> None:
         while True:
             try:
                 kind, job_id, payload = outbox.get(timeout=0.5)
@@ -235,7 +250,7 @@ class ProcessLane:
         for ch in [c for c, j in self._channels.items() if j == job_id]:
             del self._channels[ch]
 
-    def _died(self, proc) -> None:
+    def _died(self, proc: BaseProcess) -> None:
         """The worker stopped without being told to (killed, out of memory): its jobs fail with one line."""
         with self._lock:
             if self._proc is not proc:  # terminated on purpose by :meth:`_restart`

@@ -18,12 +18,18 @@ from __future__ import annotations
 
 import base64
 import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from .engine import Computed
 
-__all__ = ["view_of", "scene_result_of", "meshcat_commands", "headline", "scene_dict"]
+if TYPE_CHECKING:
+    from ..results import SolveResult
+    from ..views.scene import Scene
+
+__all__ = ["view_of", "scene_result_of", "meshcat_commands", "headline", "scene_dict", "Presenter", "PRESENTERS"]
 
 #: samples of a curve (per phase for strategies and schedules)
 CURVE_SAMPLES = 120
@@ -32,15 +38,22 @@ PHASE_SAMPLES = 10
 CURVE_CYCLES = 40
 
 
-def _num(v):
+def _num(v: Any) -> Any:
+    """A finite number as is, infinity as ``"inf"``, anything else None."""
     return v if isinstance(v, (int, float)) and math.isfinite(v) else ("inf" if v == math.inf else None)
 
 
-def _pair(p) -> list[float]:
+def _pair(p: Any) -> list[float]:
+    """A point (z, y) as two floats, m."""
     return [float(p[0]), float(p[1])]
 
 
-def scene_dict(scene) -> dict:
+def _rounded(xs: Any) -> list[float]:
+    """A curve's values, 6 decimals."""
+    return [round(float(x), 6) for x in xs]
+
+
+def scene_dict(scene: Scene) -> dict:
     """A :class:`~fatigue_posture.views.scene.Scene` as JSON (m)."""
     return {
         "points": {k: _pair(v) for k, v in scene.points.items()},
@@ -57,26 +70,31 @@ def scene_dict(scene) -> dict:
     }
 
 
-def scene_result_of(c: Computed):
-    """The posture shown, as a :class:`~fatigue_posture.results.SolveResult` (None without an answer or posture)."""
-    if not c.success or c.kind in ("max_load", "simulate"):
-        return None
-    if c.kind == "hold":
-        return c.result
-    if c.kind == "switching":
-        from ..views.strategy_plots import phase_scene_result
+# ------------------------------------------------------------------ per kind: the posture shown
+def _hold_scene(c: Computed) -> SolveResult:
+    return c.result
 
-        return phase_scene_result(c.result, 0, c.urdf)
-    if c.kind == "workrest":
-        from ..views.schedule_viewer import hold_scene_result
 
-        return hold_scene_result(c.result, 0, c.urdf)
+def _switching_scene(c: Computed) -> SolveResult:
+    from ..views.strategy_plots import phase_scene_result
+
+    return phase_scene_result(c.result, 0, c.urdf)
+
+
+def _workrest_scene(c: Computed) -> SolveResult:
+    from ..views.schedule_viewer import hold_scene_result
+
+    return hold_scene_result(c.result, 0, c.urdf)
+
+
+def _lift_scene(c: Computed) -> SolveResult:
     from ..views.lift_viewer import pick_scene_result
 
     return pick_scene_result(c.result, c.urdf, first_cycle_loads=True)
 
 
-def _horizon(result) -> float:
+# ------------------------------------------------------------------ per kind: the fatigue curves
+def _horizon(result: Any) -> float:
     T = float(result.endurance_time_s)
     if math.isfinite(T) and T > 0:
         return T
@@ -84,51 +102,104 @@ def _horizon(result) -> float:
     return 1.1 * max(finite) if finite else 600.0
 
 
-def _series(t, h, tl) -> dict:
-    return {"t": [round(float(x), 6) for x in t], "RC": [round(float(x), 6) for x in h["RC"]],
-            "MF": [round(float(x), 6) for x in h["MF"]], "MA": [round(float(x), 6) for x in h["MA"]], "TL": tl}
+def _series(t: Any, h: Any, tl: Any) -> dict:
+    return {"t": _rounded(t), "RC": _rounded(h["RC"]), "MF": _rounded(h["MF"]), "MA": _rounded(h["MA"]), "TL": tl}
 
 
-def curves_of(c: Computed) -> dict | None:
-    """The fatigue curves of an answer (module docstring); None without one."""
-    if not c.success or c.kind in ("max_load", "simulate"):
-        return None
-    r = c.result
-    if c.kind == "hold":
-        from ..results import fatigue_histories
+def _hold_curves(r: Any) -> dict:
+    from ..results import fatigue_histories
 
-        T = _horizon(r)
-        hist = fatigue_histories(r, n=CURVE_SAMPLES, t_end=T)
-        joints = {j: _series(hist[j].t, {"RC": hist[j].RC, "MF": hist[j].MF, "MA": hist[j].MA}, float(r.target_load[j]))
-                  for j in r.target_load}
-        return {"x": "t", "t_end_s": T, "joints": joints}
-    if c.kind == "switching":
-        from ..views.strategy_plots import strategy_histories
+    T = _horizon(r)
+    hist = fatigue_histories(r, n=CURVE_SAMPLES, t_end=T)
+    joints = {j: _series(hist[j].t, {"RC": hist[j].RC, "MF": hist[j].MF, "MA": hist[j].MA}, float(r.target_load[j]))
+              for j in r.target_load}
+    return {"x": "t", "t_end_s": T, "joints": joints}
 
-        hist = strategy_histories(r, n_per_phase=PHASE_SAMPLES)
-        joints = {j: _series(h["t"], h, [round(float(x), 6) for x in h["TL"]]) for j, h in hist.items()}
-        return {"x": "t", "t_end_s": float(r.endurance_time_s), "joints": joints}
-    if c.kind == "workrest":
-        from ..fatigue.timeline import sample_timeline
-        from ..schedules import Schedule
-        from ..views.timeline_plots import joint_phases, shown_cycles
 
-        n = min(shown_cycles(r)[0], CURVE_CYCLES)
-        task = r.task
-        joints = {}
-        for j in r.joints:
-            t, MR, MA, MF, TL, _ = sample_timeline(joint_phases(r, j), task.joint_params(j), tuple(task.initial_state), n, PHASE_SAMPLES)
-            joints[j] = _series(t, {"RC": 1.0 - np.asarray(MF), "MF": MF, "MA": MA}, [round(float(x), 6) for x in TL])
-        return {"x": "t", "t_end_s": n * Schedule.from_dict(r.schedule).cycle_s, "joints": joints}
-    # lift: RC at the end of every cycle
+def _switching_curves(r: Any) -> dict:
+    from ..views.strategy_plots import strategy_histories
+
+    hist = strategy_histories(r, n_per_phase=PHASE_SAMPLES)
+    joints = {j: _series(h["t"], h, _rounded(h["TL"])) for j, h in hist.items()}
+    return {"x": "t", "t_end_s": float(r.endurance_time_s), "joints": joints}
+
+
+def _workrest_curves(r: Any) -> dict:
+    from ..fatigue.timeline import sample_timeline
+    from ..schedules import Schedule
+    from ..views.timeline_plots import joint_phases, shown_cycles
+
+    n = min(shown_cycles(r)[0], CURVE_CYCLES)
+    task = r.task
+    joints = {}
+    for j in r.joints:
+        t, MR, MA, MF, TL, _ = sample_timeline(joint_phases(r, j), task.joint_params(j), tuple(task.initial_state), n, PHASE_SAMPLES)
+        joints[j] = _series(t, {"RC": 1.0 - np.asarray(MF), "MF": MF, "MA": MA}, _rounded(TL))
+    return {"x": "t", "t_end_s": n * Schedule.from_dict(r.schedule).cycle_s, "joints": joints}
+
+
+def _lift_curves(r: Any) -> dict:
+    """RC at the end of every cycle."""
     cycles = r.cycles
     names = list(cycles[0]["RC_end"]) if cycles else []
-    joints = {j: {"cycle": [int(k["cycle"]) for k in cycles], "RC": [round(float(k["RC_end"][j]), 6) for k in cycles],
-                  "TL": [round(float(k["peak_TL"][j]), 6) for k in cycles]} for j in names}
+    joints = {j: {"cycle": [int(k["cycle"]) for k in cycles], "RC": _rounded(k["RC_end"][j] for k in cycles),
+                  "TL": _rounded(k["peak_TL"][j] for k in cycles)} for j in names}
     return {"x": "cycle", "cycles": len(cycles), "joints": joints}
 
 
-def _failing(r) -> list[str]:
+# ------------------------------------------------------------------ per kind: the counts and the lift's NIOSH
+def _workrest_view(r: Any) -> dict:
+    return {"cycles_to_failure": r.cycles_completed if r.failure_cycle is not None else ("inf" if r.holds_forever else None)}
+
+
+def _lift_view(r: Any) -> dict:
+    n = r.niosh or {}
+    task = n.get("task") or {}
+    return {"cycles_to_failure": r.cycles_to_failure if r.cycles_to_failure is not None else "inf",
+            "niosh": {"rwl_kg": _num(task.get("rwl_kg", n.get("rwl_kg"))),
+                      "lifting_index": _num(task.get("lifting_index", n.get("lifting_index"))), "at": task.get("at")}}
+
+
+def _simulate_headline(c: Computed) -> str:
+    r = c.result
+    T = r["endurance_time_s"]
+    return f"{r['joint']}: endurance {T:.2f} s at TL {r['target_load']:g}" if math.isfinite(T) else f"{r['joint']}: held forever"
+
+
+class Presenter(NamedTuple):
+    """How the page draws an answer of one kind; a kind without a ``scene`` is not drawn (its headline: its message)."""
+
+    scene: Callable[[Computed], SolveResult] | None = None  # the posture shown
+    curves: Callable[[Any], dict] | None = None  # the fatigue curves of the result
+    cycles: Callable[[Any], int | None] | None = None  # the headline's count of cycles
+    view: Callable[[Any], dict] | None = None  # the view's keys of its own
+    headline: Callable[[Computed], str] | None = None  # the headline, answer or not
+
+
+#: kind of :class:`~.engine.Computed` → how it is drawn
+PRESENTERS: dict[str, Presenter] = {
+    "hold": Presenter(_hold_scene, _hold_curves),
+    "switching": Presenter(_switching_scene, _switching_curves),
+    "workrest": Presenter(_workrest_scene, _workrest_curves, lambda r: r.cycles_completed, _workrest_view),
+    "lift": Presenter(_lift_scene, _lift_curves, lambda r: getattr(r, "cycles_to_failure", None), _lift_view),
+    "max_load": Presenter(),
+    "simulate": Presenter(headline=_simulate_headline),
+}
+
+
+def _drawn(c: Computed) -> Presenter | None:
+    """The presenter of an answer that is drawn (None: no answer, or a kind without a posture)."""
+    p = PRESENTERS[c.kind]
+    return p if c.success and p.scene is not None else None
+
+
+def scene_result_of(c: Computed) -> SolveResult | None:
+    """The posture shown, as a :class:`~fatigue_posture.results.SolveResult` (None without an answer or posture)."""
+    p = _drawn(c)
+    return p.scene(c) if p is not None and p.scene is not None else None
+
+
+def _failing(r: Any) -> list[str]:
     co = list(getattr(r, "co_failing_joints", None) or getattr(r, "failing_joints", None) or [])
     first = getattr(r, "failing_joint", None)
     return ([first] if first else []) + [j for j in co if j != first]
@@ -136,51 +207,40 @@ def _failing(r) -> list[str]:
 
 def headline(c: Computed) -> str:
     """One line: the answer's endurance and failing joints (or the reason there is none)."""
-    r = c.result
-    if c.kind == "simulate":
-        T = r["endurance_time_s"]
-        return f"{r['joint']}: endurance {T:.2f} s at TL {r['target_load']:g}" if math.isfinite(T) else f"{r['joint']}: held forever"
+    r, p = c.result, PRESENTERS[c.kind]
+    if p.headline is not None:
+        return p.headline(c)
     if not c.success:
         return f"no answer: {r.message}"
-    if c.kind == "max_load":
+    if p.scene is None:
         return r.message
     T = float(r.endurance_time_s)
     T_txt = f"{T:.2f} s" if math.isfinite(T) else ("never fails" if T == math.inf else "no failure within the cycles simulated")
-    fail = ", ".join(_failing(r)) or "none"
-    if c.kind in ("workrest", "lift"):
-        n = getattr(r, "cycles_to_failure", None) if c.kind == "lift" else r.cycles_completed
-        cyc = "" if n is None else f"{n} cycles, "
-        return f"{cyc}endurance {T_txt}, failing: {fail}"
-    return f"endurance {T_txt}, failing: {fail}"
+    n = p.cycles(r) if p.cycles is not None else None
+    cyc = "" if n is None else f"{n} cycles, "
+    return f"{cyc}endurance {T_txt}, failing: {', '.join(_failing(r)) or 'none'}"
 
 
 def view_of(c: Computed) -> dict:
     """The page's JSON of an answer (module docstring)."""
-    r = c.result
-    view = {"scene": None, "curves": None, "endurance_s": None, "failing_joints": [], "alternatives": [],
-            "cycles_to_failure": None, "niosh": None}
-    if not c.success or c.kind in ("max_load", "simulate"):
+    view: dict[str, Any] = {"scene": None, "curves": None, "endurance_s": None, "failing_joints": [], "alternatives": [],
+                            "cycles_to_failure": None, "niosh": None}
+    p = _drawn(c)
+    if p is None or p.scene is None:
         return view
-    sr = scene_result_of(c)
-    if sr is not None:
-        from ..views.scene import scene_of
+    from ..views.scene import scene_of
 
-        view["scene"] = scene_dict(scene_of(sr))
-    view["curves"] = curves_of(c)
+    r = c.result
+    view["scene"] = scene_dict(scene_of(p.scene(c)))
+    view["curves"] = p.curves(r) if p.curves is not None else None
     view["endurance_s"] = _num(float(r.endurance_time_s))
     view["failing_joints"] = _failing(r)
     view["alternatives"] = [
         {"label": a.get("label") or a.get("from") or f"alternative {k + 1}", "endurance_time_s": _num(float(a["endurance_time_s"])),
          "failing_joints": list(a.get("failing_joints", []))}
         for k, a in enumerate(getattr(r, "alternatives", None) or [])]
-    if c.kind == "workrest":
-        view["cycles_to_failure"] = r.cycles_completed if r.failure_cycle is not None else ("inf" if r.holds_forever else None)
-    if c.kind == "lift":
-        view["cycles_to_failure"] = r.cycles_to_failure if r.cycles_to_failure is not None else "inf"
-        n = r.niosh or {}
-        task = n.get("task") or {}
-        view["niosh"] = {"rwl_kg": _num(task.get("rwl_kg", n.get("rwl_kg"))), "lifting_index": _num(task.get("lifting_index", n.get("lifting_index"))),
-                         "at": task.get("at")}
+    if p.view is not None:
+        view.update(p.view(r))
     return view
 
 

@@ -21,6 +21,8 @@ from __future__ import annotations
 import html
 import math
 import re
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 from ..errors import InputError
 from ..results import SolveResult
@@ -36,15 +38,10 @@ from ..views.schedule_viewer import hold_scene_result, posture_roots
 from ..views.strategy_plots import plot_strategy, plot_strategy_postures
 from ..views.timeline_plots import model_label, plot_timeline, schedule_label
 
-__all__ = ["KINDS", "FIGURE_FORMATS", "figure_bytes", "report_html"]
+__all__ = ["KINDS", "FIGURE_FORMATS", "SECTIONS", "Section", "figure_bytes", "report_html"]
 
-#: the kinds of result a report is written for
-KINDS = ("hold", "switching", "workrest", "lift")
 #: the encodings of :func:`figure_bytes`
 FIGURE_FORMATS = ("png", "svg")
-#: result classes each kind accepts (a hold request with ``strategy="switching"`` gives a StrategyResult)
-_TYPES = {"hold": (SolveResult, StrategyResult), "switching": (StrategyResult,), "workrest": (ScheduleResult,), "lift": (LiftResult,)}
-_TITLES = {"hold": "Holding a box", "switching": "Switching strategy", "workrest": "Work–rest schedule", "lift": "Repetitive lift"}
 #: request key → what it is (units are read from the key, :func:`_unit`)
 _LABELS = {
     "box_mass_kg": "box mass", "wrist": "wrist (z forward, y up)", "pick": "pick (z, y)", "place": "place (z, y)",
@@ -67,36 +64,32 @@ figure svg { display: block; width: 100%; height: auto; max-height: 112mm; }
 """
 
 
+Figures = list[tuple[Any, str]]
+
+
 # ------------------------------------------------------------------ figures
-def _check_result(result) -> None:
-    if not isinstance(result, (SolveResult, StrategyResult, ScheduleResult, LiftResult)):
-        raise TypeError(f"expected a SolveResult, StrategyResult, ScheduleResult or LiftResult, got {type(result).__name__}")
+def _hold_postures(r: SolveResult) -> Figures:
+    return [(posture_figure(r), "The held posture, each fatigue joint's target load; other local optima dashed.")]
 
 
-def _one_line(text) -> str:
-    return " ".join(str(text).split())
+def _switching_postures(r: StrategyResult) -> Figures:
+    return [(plot_strategy_postures(r), "The postures held in turn, each joint's target load (TL).")]
 
 
-def _fatigue_figure(result):
-    """The result's fatigue figure (a matplotlib ``Figure``) from the views the command line uses."""
-    draw = {SolveResult: plot_fatigue, StrategyResult: plot_strategy, ScheduleResult: plot_timeline, LiftResult: plot_lift_cycles}
-    return draw[type(result)](result)
+def _lift_postures(r: LiftResult) -> Figures:
+    """The first cycle's motion."""
+    return [(plot_lift_cycle(r), "The first cycle: joint angles, torques and target loads; the carry shaded.")]
 
 
-def _posture_figures(result) -> list[tuple[object, str]]:
-    """(figure, caption) of the posture(s) or, for a lift, the first cycle's motion."""
-    if isinstance(result, SolveResult):
-        return [(posture_figure(result), "The held posture, each fatigue joint's target load; other local optima dashed.")]
-    if isinstance(result, StrategyResult):
-        return [(plot_strategy_postures(result), "The postures held in turn, each joint's target load (TL).")]
-    if isinstance(result, LiftResult):
-        return [(plot_lift_cycle(result), "The first cycle: joint angles, torques and target loads; the carry shaded.")]
-    out, first = [], {}
-    for k, root in enumerate(posture_roots(result)):
+def _workrest_postures(r: ScheduleResult) -> Figures:
+    """Each distinct hold posture once."""
+    out: Figures = []
+    first: dict[Any, int] = {}
+    for k, root in enumerate(posture_roots(r)):
         first.setdefault(root, k)
-    for k in first.values():  # each distinct hold posture once
-        hold = result.holds[k]
-        fig = posture_figure(hold_scene_result(result, k))
+    for k in first.values():
+        hold = r.holds[k]
+        fig = posture_figure(hold_scene_result(r, k))
         z, y = (float(v) for v in hold["wrist"])
         fig.axes[0].set_title(f"Hold phase {hold['phase']} posture ({hold.get('posture')}): box {float(hold['box_mass_kg']):g} kg, "
                               f"wrist ({z:g}, {y:g}) m", fontsize=11)
@@ -104,7 +97,7 @@ def _posture_figures(result) -> list[tuple[object, str]]:
     return out
 
 
-def _encode(fig, fmt: str) -> bytes:
+def _encode(fig: Any, fmt: str) -> bytes:
     """``fig`` as ``fmt`` bytes in memory (reproducible), the figure cleared afterwards."""
     try:
         return encode_figure(fig, fmt)
@@ -112,34 +105,13 @@ def _encode(fig, fmt: str) -> bytes:
         fig.clear()
 
 
-def figure_bytes(result, fmt: str) -> bytes:
-    """The main (fatigue) figure of a result, encoded in memory.
-
-    Args:
-        result: a SolveResult (hold), StrategyResult (switching), ScheduleResult (work–rest) or LiftResult (lift).
-        fmt: ``"png"`` or ``"svg"`` (:data:`FIGURE_FORMATS`).
-
-    Returns:
-        The PNG or SVG file's bytes.
-
-    Raises:
-        InputError: a format other than png or svg, or a result that is not an answer ("no answer to plot: <message>").
-        TypeError: ``result`` is none of the four result classes.
-    """
-    if not isinstance(fmt, str) or fmt not in FIGURE_FORMATS:
-        raise InputError(f"figure format must be one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
-    _check_result(result)
-    if not result.success:
-        raise InputError(f"no answer to plot: {_one_line(result.message)}")
-    return _encode(_fatigue_figure(result), fmt)
-
-
 def _inline_svg(fig, k: int) -> str:
     """``fig`` as ``<svg>`` for the page, without XML prolog and metadata; ids prefixed ``f<k>-``, repeats (the views'
     gids) suffixed ``-<n>``: references keep the first, and matplotlib's referenced ids are hashes of their content."""
     text = _encode(fig, "svg").decode("utf-8")
     text = re.sub(r"<metadata>.*?</metadata>\s*", "", text[text.index("<svg"):], flags=re.S)
-    p, seen = f"f{k}-", {}
+    p = f"f{k}-"
+    seen: dict[str, int] = {}
 
     def unique(m) -> str:
         n = seen[m.group(2)] = seen.get(m.group(2), 0) + 1
@@ -171,6 +143,11 @@ def _seconds(t) -> str:
 
 def _joints(names) -> str:
     return ", ".join(str(n) for n in names) if names else "none"
+
+
+def _co_failing(r: Any) -> list[str]:
+    """The joints failing together at the endurance time (the first alone when none is recorded with it)."""
+    return list(r.co_failing_joints or ([r.failing_joint] if r.failing_joint else []))
 
 
 def _table(head: list[str], rows: list[list]) -> str:
@@ -217,13 +194,8 @@ def _inputs_table(inputs: dict) -> str:
     return _table(["input", "key", "value", "unit"], rows)
 
 
-def _task_line(result) -> str:
-    """The task as solved (inputs, not answers): box, wrist or pick/place, fatigue model."""
-    if isinstance(result, LiftResult):
-        i = result.inputs
-        (pz, py), (qz, qy) = i["pick_m"], i["place_m"]
-        return (f"box {i['box_mass_kg']:g} kg from ({pz:g}, {py:g}) m to ({qz:g}, {qy:g}) m, {i['cycle_s']:g} s cycles, "
-                f"{i['rest_s']:g} s rest, fatigue model {i.get('fatigue_model')}")
+def _task_line(result: Any) -> str:
+    """The task as solved (inputs, not answers): box, wrist, fatigue model."""
     task = result.inputs.get("task", {}) if isinstance(result.inputs, dict) else {}
     if not isinstance(task, dict) or "box_mass" not in task:
         return ""
@@ -231,37 +203,50 @@ def _task_line(result) -> str:
             f"fatigue model {task.get('fatigue_model', '3cc')}")
 
 
+def _lift_task_line(result: LiftResult) -> str:
+    """The lift as solved: box, pick and place, cycle, rest, fatigue model."""
+    i = result.inputs
+    (pz, py), (qz, qy) = i["pick_m"], i["place_m"]
+    return (f"box {i['box_mass_kg']:g} kg from ({pz:g}, {py:g}) m to ({qz:g}, {qy:g}) m, {i['cycle_s']:g} s cycles, "
+            f"{i['rest_s']:g} s rest, fatigue model {i.get('fatigue_model')}")
+
+
 # ------------------------------------------------------------------ per kind
-def _solver_line(result) -> str:
-    s = result.solver if isinstance(getattr(result, "solver", None), dict) else {}
-    if isinstance(result, SolveResult):
-        rel = result.relative_resimulation_error
-        agree = f"; the exact re-simulation agrees within {rel:.1e} (relative)" if math.isfinite(rel) else ""
-        return f"The solver converged ({s.get('status')}, {s.get('iterations')} iterations){agree}."
-    if isinstance(result, StrategyResult):
-        return (f"The solver converged ({s.get('status')}); the solve_ivp re-simulation gives "
-                f"{_seconds(result.resimulated_endurance_time_s)}.")
-    if isinstance(result, ScheduleResult):
-        return "Every hold's posture converged (feasible, re-checked) and the timeline was simulated exactly."
+def _solver(result: Any) -> dict:
+    return result.solver if isinstance(getattr(result, "solver", None), dict) else {}
+
+
+def _hold_solver_line(r: SolveResult) -> str:
+    s, rel = _solver(r), r.relative_resimulation_error
+    agree = f"; the exact re-simulation agrees within {rel:.1e} (relative)" if math.isfinite(rel) else ""
+    return f"The solver converged ({s.get('status')}, {s.get('iterations')} iterations){agree}."
+
+
+def _switching_solver_line(r: StrategyResult) -> str:
+    return (f"The solver converged ({_solver(r).get('status')}); the solve_ivp re-simulation gives "
+            f"{_seconds(r.resimulated_endurance_time_s)}.")
+
+
+def _workrest_solver_line(r: ScheduleResult) -> str:
+    return "Every hold's posture converged (feasible, re-checked) and the timeline was simulated exactly."
+
+
+def _lift_solver_line(r: LiftResult) -> str:
+    s = _solver(r)
     return (f"The solver converged ({s.get('status')}, {s.get('iterations')} iterations) and the motion passed the "
-            f"10× re-check (dynamics residual {float(result.dynamics_residual_max):.2g} N·m).")
+            f"10× re-check (dynamics residual {float(r.dynamics_residual_max):.2g} N·m).")
 
 
-def _alternatives(result) -> str:
+def _alternatives(result: Any, head: list[str], row: Callable[[int, dict], list]) -> str:
+    """The table of the search's other local optima (``row(k, alternative)``), or a sentence that there is none."""
     alts = [a for a in (result.alternatives or []) if isinstance(a, dict)]
     if not alts:
         return "<p>The global search found no other distinct local optimum.</p>"
-    if isinstance(result, SolveResult):
-        rows = [[a.get("label", f"alternative {k + 1}"), _seconds(a.get("endurance_time_s")), _joints(a.get("failing_joints"))]
-                for k, a in enumerate(alts)]
-        return _table(["alternative (dashed in the posture figure)", "endurance", "failing joints"], rows)
-    rows = [[a.get("from", f"alternative {k + 1}"), len(a.get("q", [])), _seconds(a.get("endurance_time_s")),
-             _joints(a.get("failing_joints"))] for k, a in enumerate(alts)]
-    return _table(["alternative strategy (from)", "phases", "endurance", "failing joints"], rows)
+    return _table(head, [row(k, a) for k, a in enumerate(alts)])
 
 
 def _hold_html(r: SolveResult) -> str:
-    co = r.co_failing_joints or ([r.failing_joint] if r.failing_joint else [])
+    co = _co_failing(r)
     rows = [[j, f"{tl:.3f}", _seconds(r.joint_endurance_s.get(j)), fmt_failure_condition(r.failure_condition.get(j, math.nan))]
             for j, tl in r.target_load.items()]
     s = r.search or {}
@@ -270,7 +255,10 @@ def _hold_html(r: SolveResult) -> str:
     return (f"<p><b>Endurance: {_e(_seconds(r.endurance_time_s))}</b> (re-simulated {_e(_seconds(r.resimulated_endurance_time_s))});"
             f" <b>failing joints: {_e(_joints(co))}</b>.</p>"
             + _table(["fatigue joint", "target load TL", "endurance", "RC(T) − TL"], rows)
-            + f"<h2>Alternatives of the global search</h2>{cover}{_alternatives(r)}")
+            + f"<h2>Alternatives of the global search</h2>{cover}"
+            + _alternatives(r, ["alternative (dashed in the posture figure)", "endurance", "failing joints"],
+                            lambda k, a: [a.get("label", f"alternative {k + 1}"), _seconds(a.get("endurance_time_s")),
+                                          _joints(a.get("failing_joints"))]))
 
 
 def _switching_html(r: StrategyResult) -> str:
@@ -281,11 +269,14 @@ def _switching_html(r: StrategyResult) -> str:
             f" The best single posture holds {_e(_seconds(r.single_posture_endurance_s))}: gain {r.gain_s:+.2f} s"
             f" ({r.gain_percent:+.2f} %); switches take {r.transition_s:g} s.</p>"
             + _table(["phase", "start (s)", "end", *[f"TL {j}" for j in joints]], rows)
-            + f"<h2>Alternatives of the search</h2>{_alternatives(r)}")
+            + "<h2>Alternatives of the search</h2>"
+            + _alternatives(r, ["alternative strategy (from)", "phases", "endurance", "failing joints"],
+                            lambda k, a: [a.get("from", f"alternative {k + 1}"), len(a.get("q", [])), _seconds(a.get("endurance_time_s")),
+                                          _joints(a.get("failing_joints"))]))
 
 
 def _workrest_html(r: ScheduleResult) -> str:
-    co = r.co_failing_joints or ([r.failing_joint] if r.failing_joint else [])
+    co = _co_failing(r)
     if r.holds_forever:
         outcome = "<b>Cycles to failure: none — the schedule holds forever</b> (its periodic state keeps RC above TL)."
     elif r.failing_joint:
@@ -334,7 +325,7 @@ def _lift_html(r: LiftResult) -> str:
     rows = []
     for where, part in (("origin", n), ("destination", n.get("destination"))):
         m = part.get("multipliers") if isinstance(part, dict) else None
-        if isinstance(m, dict):
+        if isinstance(part, dict) and isinstance(m, dict):
             rows.append([where, _number(part.get("rwl_kg")), _number(part.get("lifting_index"))]
                         + [_number(m.get(k), ".3f") for k in ("HM", "VM", "DM", "AM", "FM", "CM")])
     side = _table(["this model (the paper's subject, mean time to one joint's failure)", "NIOSH (Waters et al. 1993, screening)"],
@@ -345,22 +336,79 @@ def _lift_html(r: LiftResult) -> str:
             + _table(["NIOSH at", "RWL (kg)", "LI", "HM", "VM", "DM", "AM", "FM", "CM"], rows))
 
 
-_BODIES = {SolveResult: _hold_html, StrategyResult: _switching_html, ScheduleResult: _workrest_html, LiftResult: _lift_html}
+class Section(NamedTuple):
+    """What a report shows of one kind of result."""
+
+    result: type  # the result class
+    title: str
+    solver_line: Callable[[Any], str]  # how the answer was reached
+    body: Callable[[Any], str]  # the numbers (HTML)
+    postures: Callable[[Any], Figures]  # the posture or motion figures
+    fatigue_figure: Callable[[Any], Any]  # the main figure (:func:`figure_bytes`)
+    fatigue_caption: str
+    also: tuple[type, ...] = ()  # other result classes its requests give (a hold with ``strategy="switching"``)
+    task_line: Callable[[Any], str] = _task_line  # the task as solved
 
 
-def _figures_html(result) -> str:
-    figs = _posture_figures(result)
-    figs.append((_fatigue_figure(result), {
-        SolveResult: "Fatigue over the hold (exact 3CC): M_R, M_A, M_F, RC and TL per joint; failures marked.",
-        StrategyResult: "Each joint's compartments along the strategy, the phases shaded, the TL steps.",
-        ScheduleResult: "Each joint's compartments over the schedule, rests shaded, the body's failure marked.",
-        LiftResult: "Residual capacity RC and fatigued M_F at the end of every cycle (fixed and re-planned motion).",
-    }[type(result)]))
+#: report kind → its section
+SECTIONS = {
+    "hold": Section(SolveResult, "Holding a box", _hold_solver_line, _hold_html, _hold_postures, plot_fatigue,
+                    "Fatigue over the hold (exact 3CC): M_R, M_A, M_F, RC and TL per joint; failures marked.", (StrategyResult,)),
+    "switching": Section(StrategyResult, "Switching strategy", _switching_solver_line, _switching_html, _switching_postures,
+                         plot_strategy, "Each joint's compartments along the strategy, the phases shaded, the TL steps."),
+    "workrest": Section(ScheduleResult, "Work–rest schedule", _workrest_solver_line, _workrest_html, _workrest_postures,
+                        plot_timeline, "Each joint's compartments over the schedule, rests shaded, the body's failure marked."),
+    "lift": Section(LiftResult, "Repetitive lift", _lift_solver_line, _lift_html, _lift_postures, plot_lift_cycles,
+                    "Residual capacity RC and fatigued M_F at the end of every cycle (fixed and re-planned motion).",
+                    task_line=_lift_task_line),
+}
+#: the kinds of result a report is written for
+KINDS = tuple(SECTIONS)
+
+
+def _section(result: Any) -> Section:
+    """The section of the result's class; a TypeError for any other object."""
+    for s in SECTIONS.values():
+        if type(result) is s.result:
+            return s
+    names = [s.result.__name__ for s in SECTIONS.values()]
+    raise TypeError(f"expected a {', '.join(names[:-1])} or {names[-1]}, got {type(result).__name__}")
+
+
+def _one_line(text: Any) -> str:
+    return " ".join(str(text).split())
+
+
+def figure_bytes(result: Any, fmt: str) -> bytes:
+    """The main (fatigue) figure of a result, encoded in memory.
+
+    Args:
+        result: a SolveResult (hold), StrategyResult (switching), ScheduleResult (work–rest) or LiftResult (lift).
+        fmt: ``"png"`` or ``"svg"`` (:data:`FIGURE_FORMATS`).
+
+    Returns:
+        The PNG or SVG file's bytes.
+
+    Raises:
+        InputError: a format other than png or svg, or a result that is not an answer ("no answer to plot: <message>").
+        TypeError: ``result`` is none of the four result classes.
+    """
+    if not isinstance(fmt, str) or fmt not in FIGURE_FORMATS:
+        raise InputError(f"figure format must be one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
+    section = _section(result)
+    if not result.success:
+        raise InputError(f"no answer to plot: {_one_line(result.message)}")
+    return _encode(section.fatigue_figure(result), fmt)
+
+
+def _figures_html(result: Any) -> str:
+    section = _section(result)
+    figs = section.postures(result) + [(section.fatigue_figure(result), section.fatigue_caption)]
     items = "".join(f"<figure>{_inline_svg(fig, k)}<figcaption>{_e(cap)}</figcaption></figure>" for k, (fig, cap) in enumerate(figs))
     return f'<div class="figs">{items}</div>'
 
 
-def report_html(result, *, kind: str, inputs: dict) -> str:
+def report_html(result: Any, *, kind: str, inputs: dict) -> str:
     """One self-contained, printable HTML page of a result (module docstring).
 
     Args:
@@ -378,13 +426,13 @@ def report_html(result, *, kind: str, inputs: dict) -> str:
     """
     if kind not in KINDS:
         raise InputError(f"report kind must be one of {', '.join(KINDS)}, got {kind!r}")
-    _check_result(result)
-    if not isinstance(result, _TYPES[kind]):
-        raise InputError(f"a {kind} report needs a {' or '.join(t.__name__ for t in _TYPES[kind])}, got {type(result).__name__}")
+    section, accepted = _section(result), (SECTIONS[kind].result, *SECTIONS[kind].also)
+    if type(result) not in accepted:  # (the exact class: :func:`_section`)
+        raise InputError(f"a {kind} report needs a {' or '.join(t.__name__ for t in accepted)}, got {type(result).__name__}")
     if not isinstance(inputs, dict):
         raise InputError(f"inputs must be a dict of the request's keys, got {type(inputs).__name__}")
-    title = f"fatigue-posture report: {_TITLES[kind]}"
-    task = _task_line(result)
+    title = f"fatigue-posture report: {SECTIONS[kind].title}"
+    task = section.task_line(result)
     parts = [f"<h1>{_e(title)}</h1>", "<h2>Inputs</h2>", _inputs_table(inputs)]
     if task:
         parts.append(f"<p>As solved: {_e(task)}.</p>")
@@ -393,7 +441,7 @@ def report_html(result, *, kind: str, inputs: dict) -> str:
                   "<p>The solver did not reach an answer (not converged, infeasible or not confirmed by the exact re-check): "
                   "no figures and no numbers are shown, the last iterate is not an optimum.</p>"]
     else:
-        parts += ["<h2>Result</h2>", f'<p class="ok">{_e(_solver_line(result))}</p>', f"<p>{_e(_one_line(result.message))}</p>",
-                  _BODIES[type(result)](result), "<h2>Figures</h2>", _figures_html(result)]
+        parts += ["<h2>Result</h2>", f'<p class="ok">{_e(section.solver_line(result))}</p>', f"<p>{_e(_one_line(result.message))}</p>",
+                  section.body(result), "<h2>Figures</h2>", _figures_html(result)]
     return (f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n<title>{_e(title)}</title>\n'
             f"<style>{_STYLE}</style>\n</head>\n<body>\n" + "\n".join(parts) + "\n</body>\n</html>\n")

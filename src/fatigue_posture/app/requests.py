@@ -28,25 +28,25 @@ Keys (SI units):
 from __future__ import annotations
 
 import math
-import re
-from pathlib import Path
-from typing import Any
 from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, overload
 
 from ..errors import InputError
 
-__all__ = ["RequestError", "KINDS", "case_spec", "check_keys", "number", "point", "integer", "reach_grid",
+__all__ = ["RequestError", "KINDS", "FATIGUE_KEYS", "case_spec", "check_keys", "number", "point", "integer", "reach_grid",
            "DEFAULT_REACH_GRID", "MAX_REACH_CELLS", "APP_LIFT_INTERVALS"]
 
-_FATIGUE = ("subject", "fatigue_model", "r", "r_rule", "preset", "fatigue_parameters")
-_HOLD = ("box_mass_kg", "wrist", "search_points", "seed") + _FATIGUE
+#: the keys of the subject and the fatigue model, every kind's
+FATIGUE_KEYS = ("subject", "fatigue_model", "r", "r_rule", "preset", "fatigue_parameters")
+_HOLD = ("box_mass_kg", "wrist", "search_points", "seed") + FATIGUE_KEYS
 #: the keys each kind of request takes
 KINDS = {
     "hold": _HOLD + ("strategy", "phases", "transition_s"),
     "switching": _HOLD + ("phases", "transition_s"),
     "workrest": _HOLD + ("work_s", "rest_s", "cycles", "posture"),
-    "lift": ("box_mass_kg", "pick", "place", "cycle_s", "rest_s", "replan", "replan_every", "max_cycles", "intervals") + _FATIGUE,
-    "max_load": ("endurance_s", "wrist") + _FATIGUE,
+    "lift": ("box_mass_kg", "pick", "place", "cycle_s", "rest_s", "replan", "replan_every", "max_cycles", "intervals") + FATIGUE_KEYS,
+    "max_load": ("endurance_s", "wrist") + FATIGUE_KEYS,
     "simulate": ("joint", "target_load", "initial", "samples", "t_end_s", "fatigue_model", "r", "r_rule", "preset"),
     "reach_map": _HOLD + ("grid",),
 }
@@ -56,23 +56,23 @@ APP_LIFT_INTERVALS = 8
 DEFAULT_REACH_GRID = {"z": (0.1, 0.8, 15), "y": (0.5, 1.6, 12)}
 MAX_REACH_CELLS = 2500
 
-#: file key (as the experiment checks name it) → request key
-_RENAMES = (
-    ("task.box_mass_kg", "box_mass_kg"),
-    ("task.wrist_z_m", "wrist"),
-    ("task.wrist_y_m", "wrist"),
-    ("fatigue.model", "fatigue_model"),
-    ("fatigue.r_rule", "r_rule"),
-    ("fatigue.preset", "preset"),
-    ("fatigue.r", "r"),
-    ("fatigue.joints", "fatigue_parameters"),
-    ("fatigue", "fatigue_model"),
-    ("solver.strategy", "strategy"),
-    ("solver.phases", "phases"),
-    ("solver.transition_s", "transition_s"),
-    ("solver.search_points", "search_points"),
-    ("solver.seed", "seed"),
-)
+#: file key (as the experiment checks name it: a FieldError's ``field``) → request key
+_KEYS = {
+    "task.box_mass_kg": "box_mass_kg",
+    "task.wrist_z_m": "wrist",
+    "task.wrist_y_m": "wrist",
+    "fatigue.model": "fatigue_model",
+    "fatigue.r_rule": "r_rule",
+    "fatigue.preset": "preset",
+    "fatigue.r": "r",
+    "fatigue.joints": "fatigue_parameters",
+    "fatigue": "fatigue_model",
+    "solver.strategy": "strategy",
+    "solver.phases": "phases",
+    "solver.transition_s": "transition_s",
+    "solver.search_points": "search_points",
+    "solver.seed": "seed",
+}
 #: the experiment files' wording of other keys inside a message → the request's
 _WORDING = (('[solver] strategy = ', 'strategy = '), ('needs model = ', 'needs fatigue_model = '), ("[fatigue.joints.", "[fatigue_parameters."))
 
@@ -85,24 +85,26 @@ class RequestError(InputError):
         self.field = field
 
 
-def _field_of(message: str) -> tuple[str, str | None]:
-    """An experiment check's message with its file key renamed to the request's, and that key."""
+def _renamed(exc: InputError) -> RequestError:
+    """An experiment check's error with its file key renamed to the request's, and that key as the field.
+
+    The file key is the :class:`~fatigue_posture.fields.FieldError`'s ``field`` (else the message's first word);
+    its longest prefix in :data:`_KEYS` names the request key (``fatigue.joints.elbow.F_per_s`` → ``fatigue_parameters``).
+    """
+    message = str(exc)
     for old, new in _WORDING:
         message = message.replace(old, new)
-    for file_key, key in _RENAMES:
-        m = re.match(rf"{re.escape(file_key)}((?:\.[A-Za-z_]+)*)(:|\s)", message)
-        if m:
-            rest = message[len(file_key):]
-            if key == "fatigue_parameters" and m.group(1):
-                return f"fatigue_parameters{rest}", "fatigue_parameters"
-            return f"{key}{rest}", key
-    m = re.match(r"(subject)(\.[a-z_]+)?", message)
-    if m:
-        return message, m.group(0)
-    return message, None
+    where = getattr(exc, "field", None) or message.partition(" ")[0].rstrip(":")
+    if where == "subject" or where.startswith("subject."):
+        return RequestError(message, where)
+    parts = where.split(".")
+    file_key = next((k for k in (".".join(parts[:n]) for n in range(len(parts), 0, -1)) if k in _KEYS), None)
+    if file_key is None or not message.startswith(file_key):
+        return RequestError(message, None)
+    return RequestError(_KEYS[file_key] + message[len(file_key):], _KEYS[file_key])
 
 
-def _finite(v) -> bool:
+def _finite(v: Any) -> bool:
     """A JSON number that is a finite float (a 400-digit integer is not: it has no float)."""
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         return False
@@ -112,7 +114,7 @@ def _finite(v) -> bool:
         return False
 
 
-def _shown(v, limit: int = 60) -> str:
+def _shown(v: Any, limit: int = 60) -> str:
     """``repr(v)`` cut to ``limit`` characters (a message stays one short line)."""
     try:
         text = repr(v)
@@ -134,7 +136,7 @@ def check_keys(body: Any, kind: str) -> dict:
     return dict(body)
 
 
-def _no_huge_integer(where: str, value, field: str) -> None:
+def _no_huge_integer(where: str, value: Any, field: str) -> None:
     """Refuse an integer no float can hold (a 400-digit number), naming where it is."""
     if isinstance(value, int) and not isinstance(value, bool):
         try:
@@ -149,8 +151,14 @@ def _no_huge_integer(where: str, value, field: str) -> None:
             _no_huge_integer(f"{where}[{i}]", v, field)
 
 
+@overload
+def number(body: Mapping, key: str, *, unit: str, lo: float | None = ..., hi: float | None = ..., gt: float | None = ...,
+           default: float) -> float: ...
+@overload
+def number(body: Mapping, key: str, *, unit: str, lo: float | None = ..., hi: float | None = ..., gt: float | None = ...,
+           default: None = ...) -> float | None: ...
 def number(body: Mapping, key: str, *, unit: str, lo: float | None = None, hi: float | None = None, gt: float | None = None,
-           default=None) -> float | None:
+           default: float | None = None) -> float | None:
     """``body[key]`` as a finite float within the bounds (``default`` when absent or null)."""
     v = body.get(key)
     if v is None:
@@ -166,7 +174,11 @@ def number(body: Mapping, key: str, *, unit: str, lo: float | None = None, hi: f
     return v
 
 
-def integer(body: Mapping, key: str, *, lo: int, hi: int, default=None) -> int | None:
+@overload
+def integer(body: Mapping, key: str, *, lo: int, hi: int, default: int) -> int: ...
+@overload
+def integer(body: Mapping, key: str, *, lo: int, hi: int, default: None = ...) -> int | None: ...
+def integer(body: Mapping, key: str, *, lo: int, hi: int, default: int | None = None) -> int | None:
     """``body[key]`` as an int in [lo, hi] (``default`` when absent or null)."""
     v = body.get(key)
     if v is None:
@@ -178,7 +190,11 @@ def integer(body: Mapping, key: str, *, lo: int, hi: int, default=None) -> int |
     return int(v)
 
 
-def point(body: Mapping, key: str, default=None) -> tuple[float, float] | None:
+@overload
+def point(body: Mapping, key: str, default: tuple[float, float]) -> tuple[float, float]: ...
+@overload
+def point(body: Mapping, key: str, default: None = ...) -> tuple[float, float] | None: ...
+def point(body: Mapping, key: str, default: tuple[float, float] | None = None) -> tuple[float, float] | None:
     """``body[key]`` as (z, y), m: two finite numbers."""
     v = body.get(key)
     if v is None:
@@ -218,8 +234,7 @@ def case_spec(body: Mapping, *, with_wrist: bool = True) -> dict:
     try:
         return normalize_case(raw, Path.cwd())
     except InputError as exc:
-        message, field = _field_of(str(exc))
-        raise RequestError(message, field) from None
+        raise _renamed(exc) from None
 
 
 def reach_grid(body: Mapping) -> list[tuple[float, float]]:

@@ -10,6 +10,9 @@ Routes (JSON bodies, SI units; infinity is the string ``"inf"``):
   ``/api/schedule``, ``/api/lift``; the reach map ``POST /api/reach-map`` →
   ``{"job", "total"}``, ``GET /api/jobs/{job}?since=k``, ``DELETE /api/jobs/{job}``;
   ``GET /api/health``.
+* Every registered analysis (:mod:`fatigue_posture.analyses`) whose route is not
+  one of those: ``POST /api/<route>``, its request's fields in, ``{"kind",
+  "success", "message", "result"}`` out.
 * The page's own: ``POST /app/run`` (``{"task", "request"}`` → the answer and
   what to draw of it, :func:`.present.view_of`), ``POST /app/scene`` (the 3D
   scene's meshcat commands), ``GET /app/export/{key}/result.json|figure.png|figure.svg|report.html``.
@@ -30,17 +33,29 @@ import json
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from ..errors import InputError
 from ..io import decode_json, encode_json
 from . import engine
-from .lanes import Lane, ProcessLane, Superseded
+from .lanes import Lane, ProcessLane, Superseded, error_of
 from .requests import RequestError, case_spec, check_keys, reach_grid
 
-__all__ = ["create_app", "AppState", "STATIC_DIR", "meshcat_script_path", "result_key"]
+if TYPE_CHECKING:
+    from starlette.applications import Starlette
+    from starlette.requests import Request
+    from starlette.responses import Response
+    from starlette.routing import BaseRoute
 
+    from ..analyses import Analysis
+
+__all__ = ["create_app", "routes", "AppState", "STATIC_DIR", "API_ROUTES", "meshcat_script_path", "result_key"]
+
+Endpoint = Callable[["Request"], Awaitable["Response"]]
 STATIC_DIR = Path(__file__).parent / "static"
+#: the JSON API's routes of the app's own requests: ``/api/<path>`` → task of :data:`.engine.RUNNERS`
+API_ROUTES = {"solve": "hold", "max-load": "max_load", "simulate": "simulate", "schedule": "workrest", "lift": "lift"}
 #: answers kept for the 3D scene and the exports (least recently used dropped)
 KEEP_RESULTS = 64
 #: reach-map jobs kept (finished ones dropped first, :meth:`AppState.keep_job`)
@@ -67,10 +82,11 @@ class ReachJob:
     def __init__(self, job_id: int, total: int):
         self.id, self.total = job_id, total
         self.cells: list[dict] = []
-        self.state, self.error = "running", None
+        self.state: str = "running"
+        self.error: str | None = None
         self.lock = threading.Lock()
 
-    def on_message(self, kind: str, payload) -> None:
+    def on_message(self, kind: str, payload: Any) -> None:
         with self.lock:
             if kind == "cell":
                 self.cells.append(payload)
@@ -90,7 +106,7 @@ class ReachJob:
 class AppState:
     """The server's lanes and kept answers (one per application)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.quick = Lane("quick")
         self.views = Lane("views")  # what the page draws of an answer
         self.scenes = Lane("scenes")  # the 3D scenes, figures and reports: meshcat and matplotlib off the quick lanes
@@ -122,7 +138,7 @@ class AppState:
         """Keep a reach-map job; past :data:`KEEP_JOBS`, finished ones go first, and a running one dropped is cancelled."""
         with self.lock:
             self.jobs[job.id] = job
-            drop = []
+            drop: list[int] = []
             while len(self.jobs) - len(drop) > KEEP_JOBS:
                 done = [j for j, v in self.jobs.items() if v.state != "running" and j not in drop]
                 drop.append(done[0] if done else next(j for j in self.jobs if j not in drop))
@@ -144,23 +160,22 @@ class AppState:
 
 
 # ------------------------------------------------------------------ helpers
-def _json(payload, status: int = 200):
+def _json(payload: Any, status: int = 200) -> Response:
     from starlette.responses import Response
 
     return Response(json.dumps(encode_json(payload), allow_nan=False), status_code=status, media_type="application/json")
 
 
-def _error(exc: BaseException):
-    if isinstance(exc, Superseded):
-        return _json({"error": "superseded by a newer request", "superseded": True}, 409)
-    if isinstance(exc, InputError):
-        return _json({"error": str(exc).splitlines()[0], "field": getattr(exc, "field", None)}, 422)
-    return _json({"error": f"{type(exc).__name__}: {exc}".splitlines()[0], "field": None}, 500)
+def _error(exc: BaseException) -> Response:
+    """A failure as one line of JSON (:func:`.lanes.error_of`)."""
+    payload = error_of(exc)
+    status = payload.pop("status")
+    return _json(payload, status)
 
 
-def _guarded(endpoint):
+def _guarded(endpoint: Endpoint) -> Endpoint:
     """``endpoint`` with every failure answered as one line of JSON (:func:`_error`)."""
-    async def guarded(request):
+    async def guarded(request: Request) -> Response:
         try:
             return await endpoint(request)
         except (KeyboardInterrupt, SystemExit, asyncio.CancelledError):
@@ -170,11 +185,11 @@ def _guarded(endpoint):
     return guarded
 
 
-def _no_constant(name: str):
+def _no_constant(name: str) -> NoReturn:
     raise ValueError(f"{name} is not a JSON number")
 
 
-async def _body(request) -> dict:
+async def _body(request: Request) -> Any:
     raw = await request.body()
     try:
         return json.loads(raw or b"{}", parse_constant=_no_constant)
@@ -184,200 +199,231 @@ async def _body(request) -> dict:
         raise RequestError("the request body is nested too deeply to be a request") from None
 
 
-def _seq(request) -> int | None:
+def _state(request: Request) -> AppState:
+    return request.app.state.fp
+
+
+def _channel(request: Request) -> str | None:
+    return request.headers.get("x-channel")
+
+
+def _seq(request: Request) -> int | None:
     """The page's request number (header ``X-Seq``), None if absent or not a whole number."""
     v = request.headers.get("x-seq", "")
     return int(v) if v.isdigit() and len(v) < 18 else None
 
 
-async def _quick(state: AppState, request, fn):
-    job = state.quick.submit(fn, request.headers.get("x-channel"), _seq(request))
-    return await asyncio.wrap_future(job.future)
+async def _on(lane: Lane, fn: Callable[[Callable[[], bool]], Any], channel: str | None = None, seq: int | None = None) -> Any:
+    """``fn(cancelled)`` run on ``lane``, awaited."""
+    return await asyncio.wrap_future(lane.submit(fn, channel, seq).future)
 
 
-async def _in_process(lane: ProcessLane, kind: str, body, channel: str | None) -> dict:
+async def _quick(request: Request, fn: Callable[[Callable[[], bool]], Any]) -> Any:
+    return await _on(_state(request).quick, fn, _channel(request), _seq(request))
+
+
+async def _in_process(lane: ProcessLane, kind: str, body: Any, channel: str | None) -> dict:
     loop = asyncio.get_running_loop()
-    fut = loop.create_future()
+    fut: asyncio.Future[dict] = loop.create_future()
 
-    def on_message(msg: str, payload) -> None:
-        def settle():
+    def on_message(msg: str, payload: Any) -> None:
+        def settle() -> None:
             if fut.done():
                 return
             if msg == "done":
                 fut.set_result(payload)
-            elif msg == "cancelled":
+            elif msg == "cancelled" or payload.get("status") == 409:
                 fut.set_exception(Superseded())
+            elif payload.get("status") == 422:
+                fut.set_exception(RequestError(payload["error"], payload.get("field")))
             else:
-                exc = RequestError(payload["error"], payload.get("field")) if payload.get("status") == 422 else RuntimeError(payload["error"])
-                fut.set_exception(Superseded() if payload.get("status") == 409 else exc)
+                fut.set_exception(RuntimeError(payload["error"]))
         loop.call_soon_threadsafe(settle)
 
     lane.submit(kind, body, on_message, channel)
     return await fut
 
 
-def _lift_computed(done: dict) -> engine.Computed:
+async def _lift(request: Request, body: Any) -> engine.Computed:
+    """A lift, run in the lift lane's worker process."""
     from ..results.lift import LiftResult
 
+    if not isinstance(body, dict):
+        check_keys(body, "lift")
+    done = await _in_process(_state(request).lift, "lift", body, _channel(request))
     result = LiftResult.from_json_dict(decode_json(done["payload"]), source="lift")
     return engine.Computed("lift", result, done["payload"], done["request"], done["urdf"])
 
 
-async def _compute(state: AppState, request, task: str, body) -> engine.Computed:
-    """Run a page or API request of ``task`` on its lane."""
-    if task == "lift":
-        if not isinstance(body, dict):
-            check_keys(body, "lift")
-        done = await _in_process(state.lift, "lift", body, request.headers.get("x-channel"))
-        return _lift_computed(done)
-    state.lift.cancel_channel(request.headers.get("x-channel"))  # the page moved on from a lift
-    return await _quick(state, request, lambda cancelled: engine.run(task, body, cancelled))
-
-
-def _page_answer(state: AppState, task: str, c: engine.Computed, elapsed_ms: float, channel: str | None = None) -> dict:
+def _page_answer(state: AppState, task: str, c: engine.Computed, t0: float, channel: str | None = None) -> dict:
+    """The page's answer: the result, what to draw of it (:func:`.present.view_of`) and its exports; kept for those."""
     from .present import headline, view_of
 
+    elapsed_ms = 1000.0 * (time.perf_counter() - t0)
     key = result_key(task, c.request)
     state.keep(key, c, channel)
-    r = c.result
-    ok = c.success
     exports = {f: f"/app/export/{key}/{n}" for f, n in (("json", "result.json"), ("png", "figure.png"), ("svg", "figure.svg"),
-                                                        ("report", "report.html"))} if ok else {}
-    return {"kind": c.kind, "key": key, "success": ok, "message": getattr(r, "message", ""), "headline": headline(c),
+                                                        ("report", "report.html"))} if c.success else {}
+    return {"kind": c.kind, "key": key, "success": c.success, "message": getattr(c.result, "message", ""), "headline": headline(c),
             "elapsed_ms": elapsed_ms, "result": c.payload, "view": view_of(c), "exports": exports}
 
 
+# ------------------------------------------------------------------ the endpoints
+@_guarded
+async def index(request: Request) -> Response:
+    from starlette.responses import HTMLResponse
+
+    return HTMLResponse((STATIC_DIR / "index.html").read_text(encoding="utf-8"))
+
+
+@_guarded
+async def meshcat_js(request: Request) -> Response:
+    from starlette.responses import FileResponse
+
+    return FileResponse(meshcat_script_path(), media_type="application/javascript")
+
+
+@_guarded
+async def health(request: Request) -> Response:
+    from .. import __version__
+
+    return _json({"ok": True, "version": __version__})
+
+
+def api(task: str) -> Endpoint:
+    """``POST /api/…`` of a task of :data:`.engine.RUNNERS`: the CLI's JSON (a lift from its worker process)."""
+    @_guarded
+    async def endpoint(request: Request) -> Response:
+        body = await _body(request)
+        if task == "lift":
+            return _json((await _lift(request, body)).payload)
+        _state(request).lift.cancel_channel(_channel(request))  # the page moved on from a lift
+        c = await _quick(request, lambda cancelled: engine.run(task, body, cancelled))
+        return _json(c.payload)
+    return endpoint
+
+
+def analysis_api(entry: Analysis) -> Endpoint:
+    """``POST /api/<route>`` of a registered analysis: its request's fields in (checked), its result's JSON out."""
+    @_guarded
+    async def endpoint(request: Request) -> Response:
+        from starlette.concurrency import run_in_threadpool
+
+        checked = entry.request.from_mapping(await _body(request))  # a FieldError is a 422 naming the field
+        result = await run_in_threadpool(entry.run, checked, None, None)
+        return _json({"kind": entry.kind, "success": result.success, "message": getattr(result, "message", ""),
+                      "result": result.to_json_dict()})
+    return endpoint
+
+
+@_guarded
+async def page_run(request: Request) -> Response:
+    """``POST /app/run``: ``{"task", "request"}`` → the page's answer (:func:`_page_answer`)."""
+    body = await _body(request)
+    if not isinstance(body, dict) or set(body) - {"task", "request"}:
+        raise RequestError('the page request is {"task": …, "request": {…}}')
+    task = body.get("task", "hold")
+    if task not in engine.PAGE_KINDS:
+        raise RequestError(f"task must be one of {', '.join(engine.PAGE_KINDS)}, got {task!r}", "task")
+    t0, req, state, channel = time.perf_counter(), body.get("request", {}), _state(request), _channel(request)
+    if task == "lift":  # the lift comes back from its worker process; its view is drawn here
+        c = await _lift(request, req)
+        return _json(await _on(state.views, lambda cancelled: _page_answer(state, task, c, t0, channel)))
+    state.lift.cancel_channel(channel)  # the page moved on from a lift
+
+    def job(cancelled: Callable[[], bool]) -> dict:  # solved and drawn in one job of the quick lane: no second hop
+        return _page_answer(state, task, engine.run(task, req, cancelled), t0, channel)
+    return _json(await _quick(request, job))
+
+
+@_guarded
+async def page_scene(request: Request) -> Response:
+    from .present import meshcat_commands
+
+    body = await _body(request)
+    c = _state(request).kept(str(body.get("key")) if isinstance(body, dict) else "")
+    return _json({"commands": await _on(_state(request).scenes, lambda cancelled: meshcat_commands(c), _channel(request))})
+
+
+@_guarded
+async def export(request: Request) -> Response:
+    """``GET /app/export/{key}/{name}``: a kept answer's JSON, figure (PNG, SVG) or report."""
+    from starlette.responses import HTMLResponse, Response
+
+    from .report import figure_bytes, report_html
+
+    key, name = request.path_params["key"], request.path_params["name"]
+    if name not in _EXPORTS:
+        raise RequestError(f"unknown export {name!r}; valid: {', '.join(sorted(_EXPORTS))}")
+    state = _state(request)
+    c = state.kept(key)
+    if name == "result.json":
+        return Response(json.dumps(c.payload, indent=2) + "\n", media_type="application/json",
+                        headers={"Content-Disposition": 'attachment; filename="result.json"'})
+    if name == "report.html":
+        return HTMLResponse(await _on(state.scenes, lambda cancelled: report_html(c.result, kind=c.kind, inputs=c.request)))
+    fmt = name.rsplit(".", 1)[1]
+    data = await _on(state.scenes, lambda cancelled: figure_bytes(c.result, fmt))
+    media = "image/png" if fmt == "png" else "image/svg+xml"
+    return Response(data, media_type=media, headers={"Content-Disposition": f'attachment; filename="figure.{fmt}"'})
+
+
+@_guarded
+async def reach_start(request: Request) -> Response:
+    body = await _body(request)
+    check_keys(body, "reach_map")
+    total = len(reach_grid(body))
+    case_spec({k: v for k, v in body.items() if k not in ("grid", "wrist")}, with_wrist=False)  # bad values: 422 now
+    state = _state(request)
+    job = ReachJob(0, total)  # exists before its first cell can arrive
+    job.id = state.reach.submit("reach_map", body, job.on_message, _channel(request))
+    state.keep_job(job)
+    return _json({"job": job.id, "total": total})
+
+
+def _job(request: Request) -> ReachJob:
+    state = _state(request)
+    try:
+        job_id = int(request.path_params["job"])
+    except ValueError:
+        job_id = -1
+    with state.lock:
+        job = state.jobs.get(job_id)
+    if job is None:
+        raise RequestError(f"no reach-map job {request.path_params['job']!r} on this server", "job")
+    return job
+
+
+@_guarded
+async def job_get(request: Request) -> Response:
+    job = _job(request)
+    since = request.query_params.get("since", "0")
+    if not since.isdigit():
+        raise RequestError(f"since must be a whole number of cells, got {since!r}", "since")
+    return _json(job.to_dict(int(since)))
+
+
+@_guarded
+async def job_delete(request: Request) -> Response:
+    job = _job(request)
+    _state(request).reach.cancel(job.id)
+    return _json(job.to_dict(len(job.cells)))
+
+
 # ------------------------------------------------------------------ the application
-def create_app(state: AppState | None = None):
-    """The Starlette application (``state``: its lanes; a new :class:`AppState` by default)."""
-    from starlette.applications import Starlette
-    from starlette.responses import FileResponse, HTMLResponse, Response
+def routes() -> list[BaseRoute]:
+    """The routes (module docstring); every registered analysis without one of these gets ``POST /api/<route>``."""
     from starlette.routing import Mount, Route
     from starlette.staticfiles import StaticFiles
 
-    state = state or AppState()
+    from ..analyses import analyses
 
-    @_guarded
-    async def index(request):
-        return HTMLResponse((STATIC_DIR / "index.html").read_text(encoding="utf-8"))
-
-    @_guarded
-    async def meshcat_js(request):
-        return FileResponse(meshcat_script_path(), media_type="application/javascript")
-
-    def api(task: str):
-        @_guarded
-        async def endpoint(request):
-            body = await _body(request)
-            c = await _compute(state, request, task, body)
-            return _json(c.payload)
-        return endpoint
-
-    @_guarded
-    async def health(request):
-        from .. import __version__
-
-        return _json({"ok": True, "version": __version__})
-
-    @_guarded
-    async def page_run(request):
-        body = await _body(request)
-        if not isinstance(body, dict) or set(body) - {"task", "request"}:
-            raise RequestError('the page request is {"task": …, "request": {…}}')
-        task = body.get("task", "hold")
-        if task not in ("hold", "switching", "workrest", "lift"):
-            raise RequestError(f"task must be one of hold, switching, workrest, lift, got {task!r}", "task")
-        t0 = time.perf_counter()
-        req = body.get("request", {})
-        channel = request.headers.get("x-channel")
-        if task == "lift":  # the lift comes back from its worker process; its view is drawn here
-            c = await _compute(state, request, task, req)
-            answer = await asyncio.wrap_future(state.views.submit(
-                lambda cancelled: _page_answer(state, task, c, 1000.0 * (time.perf_counter() - t0), channel)).future)
-        else:  # solved and drawn in one job of the quick lane: no second hop between threads
-            state.lift.cancel_channel(channel)  # the page moved on from a lift
-
-            def job(cancelled):
-                c = engine.run(task, req, cancelled)
-                return _page_answer(state, task, c, 1000.0 * (time.perf_counter() - t0), channel)
-            answer = await _quick(state, request, job)
-        return _json(answer)
-
-    @_guarded
-    async def page_scene(request):
-        from .present import meshcat_commands
-
-        body = await _body(request)
-        c = state.kept(str(body.get("key")) if isinstance(body, dict) else "")
-        job = state.scenes.submit(lambda cancelled: meshcat_commands(c), request.headers.get("x-channel"))
-        return _json({"commands": await asyncio.wrap_future(job.future)})
-
-    @_guarded
-    async def export(request):
-        from .report import figure_bytes, report_html
-
-        key, name = request.path_params["key"], request.path_params["name"]
-        if name not in _EXPORTS:
-            raise RequestError(f"unknown export {name!r}; valid: {', '.join(sorted(_EXPORTS))}")
-        c = state.kept(key)
-        if name == "result.json":
-            return Response(json.dumps(c.payload, indent=2) + "\n", media_type="application/json",
-                            headers={"Content-Disposition": 'attachment; filename="result.json"'})
-        if name == "report.html":
-            html = await asyncio.wrap_future(state.scenes.submit(
-                lambda cancelled: report_html(c.result, kind=c.kind, inputs=c.request)).future)
-            return HTMLResponse(html)
-        fmt = name.rsplit(".", 1)[1]
-        data = await asyncio.wrap_future(state.scenes.submit(lambda cancelled: figure_bytes(c.result, fmt)).future)
-        media = "image/png" if fmt == "png" else "image/svg+xml"
-        return Response(data, media_type=media, headers={"Content-Disposition": f'attachment; filename="figure.{fmt}"'})
-
-    @_guarded
-    async def reach_start(request):
-        body = await _body(request)
-        check_keys(body, "reach_map")
-        total = len(reach_grid(body))
-        case_spec({k: v for k, v in body.items() if k not in ("grid", "wrist")}, with_wrist=False)  # bad values: 422 now
-        job = ReachJob(0, total)  # exists before its first cell can arrive
-        job.id = state.reach.submit("reach_map", body, job.on_message, request.headers.get("x-channel"))
-        state.keep_job(job)
-        return _json({"job": job.id, "total": total})
-
-    def _job(request) -> ReachJob:
-        try:
-            job_id = int(request.path_params["job"])
-        except ValueError:
-            job_id = -1
-        with state.lock:
-            job = state.jobs.get(job_id)
-        if job is None:
-            raise RequestError(f"no reach-map job {request.path_params['job']!r} on this server", "job")
-        return job
-
-    @_guarded
-    async def job_get(request):
-        job = _job(request)
-        since = request.query_params.get("since", "0")
-        if not since.isdigit():
-            raise RequestError(f"since must be a whole number of cells, got {since!r}", "since")
-        return _json(job.to_dict(int(since)))
-
-    @_guarded
-    async def job_delete(request):
-        job = _job(request)
-        state.reach.cancel(job.id)
-        return _json(job.to_dict(len(job.cells)))
-
-    routes = [
+    out: list[BaseRoute] = [
         Route("/", index),
         Route("/static/meshcat/main.min.js", meshcat_js),
         Mount("/static/app", StaticFiles(directory=STATIC_DIR), name="static"),
         Route("/api/health", health),
-        Route("/api/solve", api("hold"), methods=["POST"]),
-        Route("/api/max-load", api("max_load"), methods=["POST"]),
-        Route("/api/simulate", api("simulate"), methods=["POST"]),
-        Route("/api/schedule", api("workrest"), methods=["POST"]),
-        Route("/api/lift", api("lift"), methods=["POST"]),
+        *(Route(f"/api/{path}", api(task), methods=["POST"]) for path, task in API_ROUTES.items()),
         Route("/api/reach-map", reach_start, methods=["POST"]),
         Route("/api/jobs/{job}", job_get, methods=["GET"]),
         Route("/api/jobs/{job}", job_delete, methods=["DELETE"]),
@@ -385,11 +431,23 @@ def create_app(state: AppState | None = None):
         Route("/app/scene", page_scene, methods=["POST"]),
         Route("/app/export/{key}/{name}", export, methods=["GET"]),
     ]
-    @contextlib.asynccontextmanager
-    async def lifespan(app):
-        yield
-        state.close()
+    taken = {getattr(r, "path", None) for r in out}
+    out += [Route(f"/api/{a.route_name}", analysis_api(a), methods=["POST"]) for a in analyses().values()
+            if f"/api/{a.route_name}" not in taken]
+    return out
 
-    app = Starlette(routes=routes, lifespan=lifespan)
-    app.state.fp = state
+
+def create_app(state: AppState | None = None) -> Starlette:
+    """The Starlette application (``state``: its lanes; a new :class:`AppState` by default)."""
+    from starlette.applications import Starlette
+
+    fp = state or AppState()
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: Starlette) -> AsyncIterator[None]:
+        yield
+        fp.close()
+
+    app = Starlette(routes=routes(), lifespan=lifespan)
+    app.state.fp = fp
     return app

@@ -63,31 +63,15 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-__all__ = [
-    "Capsule",
-    "body_capsules",
-    "sample_spacing",
-    "rectangle_signed_distance",
-    "segment_rectangle_clearance",
-    "capsule_clearance",
-    "ARM_JOINTS",
-    "DEFAULT_AXES",
-    "DEFAULT_RADIUS_M",
-    "SAMPLING_ERROR_M",
-]
+__all__ = ["Capsule", "body_capsules", "sample_spacing", "rectangle_signed_distance", "segment_rectangle_clearance",
+           "capsule_clearance", "ARM_JOINTS", "DEFAULT_AXES", "DEFAULT_RADIUS_M", "SAMPLING_ERROR_M"]
 
 #: joints whose links (and everything below them) hold the box and are excluded
 ARM_JOINTS = ("shoulder", "elbow")
 #: capsule axis (named points) of a body link that has no primitive geometry
-DEFAULT_AXES: Mapping[str, tuple[str, str]] = MappingProxyType(
-    {
-        "trunk": ("pelvis", "shoulder"),
-        "thigh": ("hip", "knee"),
-        "shank": ("knee", "ankle"),
-        "hind_foot": ("ankle", "ball"),
-        "fore_foot": ("ball", "toe"),
-    }
-)
+DEFAULT_AXES: Mapping[str, tuple[str, str]] = MappingProxyType({
+    "trunk": ("pelvis", "shoulder"), "thigh": ("hip", "knee"), "shank": ("knee", "ankle"), "hind_foot": ("ankle", "ball"),
+    "fore_foot": ("ball", "toe")})
 #: radius of a capsule without geometry, m (about half a limb's thickness)
 DEFAULT_RADIUS_M = 0.05
 #: largest penetration the sampling allows (near a box corner), m
@@ -163,7 +147,8 @@ def _point_in_joint(pm: pin.Model, frame_id: int, joint: int) -> np.ndarray | No
 
 
 def _xyz(v) -> tuple[float, float, float]:
-    return tuple(round(float(c), 12) + 0.0 for c in v)  # drops float noise like 5e-17
+    x, y, z = (round(float(c), 12) + 0.0 for c in v)  # drops float noise like 5e-17
+    return x, y, z
 
 
 def body_capsules(model) -> tuple[Capsule, ...]:

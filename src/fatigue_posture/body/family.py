@@ -48,13 +48,8 @@ FAMILY_COORDINATES = ("knee", "ankle", "trunk")
 
 # link vectors (from frame, to frame) of the chain, all read from the model
 _LINKS = {
-    "pelvis_hip": ("pelvis", "hip"),
-    "thigh": ("hip", "knee"),
-    "shank": ("knee", "ankle"),
-    "foot": ("ankle", "ball"),
-    "toes": ("ball", "toe"),
-    "trunk": ("pelvis", "shoulder"),
-    "upper_arm": ("shoulder", "elbow"),
+    "pelvis_hip": ("pelvis", "hip"), "thigh": ("hip", "knee"), "shank": ("knee", "ankle"), "foot": ("ankle", "ball"),
+    "toes": ("ball", "toe"), "trunk": ("pelvis", "shoulder"), "upper_arm": ("shoulder", "elbow"),
     "forearm": ("elbow", "wrist"),
 }
 _JOINTS = ("spine", "shoulder", "elbow", "hip", "knee", "ankle", "mtp")
@@ -208,13 +203,28 @@ class PostureFamily:
             is inside ``lo``, ``hi`` (configuration order, the task's posture bounds).
         """
         U = np.atleast_2d(np.asarray(U, float))
-        n = U.shape[1]
         ix = self.index
-        nq = self.model.nq
-        q = np.zeros((nq, n))
-        ok = np.ones(n, bool)
+        q = np.zeros((self.model.nq, U.shape[1]))
         q[ix["knee"]], q[ix["ankle"]] = U[0], U[1]
-        trunk = U[2]
+        ok = self._resolve_redundancy(q, U[2], lo, hi)
+        Lm = self.links["toes"]
+        toe_flat = 0.0 if abs(_wrap(Lm.c)) < np.pi / 2 else np.pi
+        q[ix["mtp"]] = _wrap(toe_flat - Lm.c - Lm.d @ q) / Lm.d[ix["mtp"]]
+        # pelvis from the ankle point: pelvis = ankle − (pelvis→hip + thigh + shank)
+        legs = self._vector("pelvis_hip", q) + self._vector("thigh", q) + self._vector("shank", q)
+        pelvis = np.asarray(self._ankle_target, float)[:, None] - legs
+        i1, i2 = ix[GLOBAL_JOINTS[0]], ix[GLOBAL_JOINTS[1]]
+        q[[i1, i2], :] = np.linalg.solve(self._pelvis_a, pelvis - self._pelvis0[:, None])
+        return self._arm(q, pelvis + self._vector("trunk", q), wrist, lo, hi, ok)
+
+    def _resolve_redundancy(self, q: np.ndarray, trunk: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Set q3 (nearest 0), q4 and q7 in ``q`` (which holds the knee and ankle): trunk flexion ``trunk``, hind foot level.
+
+        Returns the (N,) flags: q4 and q7 can be inside their bounds.
+        """
+        ix = self.index
+        n = q.shape[1]
+        ok = np.ones(n, bool)
         k3 = ix[GLOBAL_JOINTS[2]]
         # q4(q3), q7(q3) affine: q4 = a4 + b4 q3, q7 = a7 + b7 q3
         Lt, Lf = self.links["trunk"], self.links["foot"]
@@ -235,16 +245,12 @@ class PostureFamily:
         q[k3] = q3
         q[ix["spine"]] = a4 + b4 * q3
         q[ix["hip"]] = a7 + b7 * q3
-        Lm = self.links["toes"]
-        toe_flat = 0.0 if abs(_wrap(Lm.c)) < np.pi / 2 else np.pi
-        q[ix["mtp"]] = _wrap(toe_flat - Lm.c - Lm.d @ q) / Lm.d[ix["mtp"]]
-        # pelvis from the ankle point: pelvis = ankle − (pelvis→hip + thigh + shank)
-        legs = self._vector("pelvis_hip", q) + self._vector("thigh", q) + self._vector("shank", q)
-        pelvis = np.asarray(self._ankle_target, float)[:, None] - legs
-        i1, i2 = ix[GLOBAL_JOINTS[0]], ix[GLOBAL_JOINTS[1]]
-        q[[i1, i2], :] = np.linalg.solve(self._pelvis_a, pelvis - self._pelvis0[:, None])
-        # the arm: two-link inverse kinematics from the shoulder to the wrist
-        shoulder = pelvis + self._vector("trunk", q)
+        return ok
+
+    def _arm(self, q: np.ndarray, shoulder: np.ndarray, wrist, lo: np.ndarray, hi: np.ndarray,
+             ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The two elbow branches of the two-link inverse kinematics from ``shoulder`` to the wrist: ``(Q, valid)``."""
+        ix = self.index
         D = np.asarray(wrist, float).reshape(2, 1) - shoulder
         dist = np.hypot(D[0], D[1])
         L1, L2 = self.links["upper_arm"].length, self.links["forearm"].length
@@ -252,7 +258,7 @@ class PostureFamily:
         reach = np.abs(cos_g) <= 1.0
         gamma0 = np.arccos(np.clip(cos_g, -1.0, 1.0))
         Qb = np.repeat(q[None], 2, axis=0)
-        valid = np.zeros((2, n), bool)
+        valid = np.zeros((2, q.shape[1]), bool)
         Lu, Lr = self.links["upper_arm"], self.links["forearm"]
         ku, ke = ix["shoulder"], ix["elbow"]
         for b, gamma in enumerate((gamma0, -gamma0)):

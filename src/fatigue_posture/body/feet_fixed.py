@@ -88,7 +88,7 @@ class FeetFixed:
         self.model = model
         ns = len(self.free)
         s, sd, sdd = (ca.SX.sym(v, ns) for v in ("s", "sd", "sdd"))
-        value = {n: s[k] for k, n in enumerate(self.free)}
+        value: dict[str, ca.SX | float] = {n: s[k] for k, n in enumerate(self.free)}
         value.update({n: ca.SX(float(v)) for n, v in self.held.items()})
         for j in (ankle, mtp):  # the foot's and the toe's angles kept at the flat reference
             others = [n for n in supports[j] if n in sign and n != j]
@@ -157,4 +157,5 @@ class FeetFixed:
 
     def evaluate(self, s, sd, sdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Numeric ``(q, q̇, q̈)`` (configuration order) of free-joint values, rates and accelerations."""
-        return tuple(np.asarray(v).ravel() for v in self.configuration(s, sd, sdd))
+        q, qd, qdd = (np.asarray(v).ravel() for v in self.configuration(s, sd, sdd))
+        return q, qd, qdd

@@ -47,15 +47,73 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from .model import GLOBAL_JOINTS, PLANE_AXES, HumanModel
-from .statics import (configuration_in_pinocchio_order, frame_placement, ground_wrench_basis, joint_placements,
-                      pinocchio_casadi_available)
+from .model import PLANE_AXES, HumanModel
+from .statics import configuration_in_pinocchio_order, frame_placement, ground_reaction, joint_placements, resolve_backend
 
 __all__ = ["InverseDynamics", "build_inverse_dynamics"]
 
 
 def _cross(a, b):
     return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+class _Motion:
+    """Forward pass: world angular velocity ``omega``, angular and linear acceleration of every joint origin."""
+
+    def __init__(self, pm, pos, axes, revolute, vel: ca.SX, acc: ca.SX):
+        zero = ca.SX.zeros(3)
+        self.pos = pos
+        omega, alpha, lin_acc = [zero] * pm.njoints, [zero] * pm.njoints, [zero] * pm.njoints
+        for i in range(1, pm.njoints):
+            p, iv = pm.parents[i], pm.joints[i].idx_v
+            r = pos[i] - pos[p]
+            s, v_i, a_i = axes[i], vel[iv], acc[iv]
+            a_o = lin_acc[p] + _cross(alpha[p], r) + _cross(omega[p], _cross(omega[p], r))
+            if revolute[i]:
+                omega[i] = omega[p] + s * v_i
+                alpha[i] = alpha[p] + _cross(omega[p], s * v_i) + s * a_i
+                lin_acc[i] = a_o
+            else:
+                omega[i], alpha[i] = omega[p], alpha[p]
+                lin_acc[i] = a_o + 2 * _cross(omega[p], s * v_i) + s * a_i
+        self.omega, self.alpha, self.lin_acc = omega, alpha, lin_acc
+
+    def point_acc(self, j: int, point: ca.SX) -> ca.SX:
+        """World acceleration of a point moving with joint ``j``."""
+        r = point - self.pos[j]
+        return self.lin_acc[j] + _cross(self.alpha[j], r) + _cross(self.omega[j], _cross(self.omega[j], r))
+
+
+def _free_torques(model: HumanModel, rot, pos, axes, revolute, motion: _Motion, m_box: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Backward pass: ``(tau_free, a_wrist)``, the generalized forces (project order) and the wrist's acceleration."""
+    pm = model.pin_model
+    g = ca.SX(model.gravity)
+    zero = ca.SX.zeros(3)
+    force, moment = [zero] * pm.njoints, [zero] * pm.njoints  # about each joint origin
+    for i in range(1, pm.njoints):
+        inertia = pm.inertias[i]
+        if inertia.mass == 0.0:
+            continue
+        rc = rot[i] @ ca.SX(inertia.lever)
+        f = inertia.mass * (motion.point_acc(i, pos[i] + rc) - g)
+        i_world = rot[i] @ ca.SX(np.asarray(inertia.inertia)) @ rot[i].T
+        n_c = i_world @ motion.alpha[i] + _cross(motion.omega[i], i_world @ motion.omega[i])
+        force[i] = f
+        moment[i] = n_c + _cross(rc, f)
+    jw = pm.frames[model.frame_ids[model.wrist_frame]].parentJoint
+    _, p_wrist = frame_placement(pm, rot, pos, model.frame_ids[model.wrist_frame])
+    a_wrist = motion.point_acc(jw, p_wrist)
+    f_box = m_box * (a_wrist - g)
+    force[jw] = force[jw] + f_box
+    moment[jw] = moment[jw] + _cross(p_wrist - pos[jw], f_box)
+    for i in range(pm.njoints - 1, 0, -1):  # Pinocchio numbers children after their parents
+        p = pm.parents[i]
+        if p > 0:
+            force[p] = force[p] + force[i]
+            moment[p] = moment[p] + moment[i] + _cross(pos[i] - pos[p], force[i])
+    tau_pin = [ca.dot(axes[i], moment[i] if revolute[i] else force[i]) for i in range(1, pm.njoints)]
+    by_q = {pm.joints[i].idx_q: tau_pin[i - 1] for i in range(1, pm.njoints)}
+    return ca.vertcat(*[by_q[iq] for iq in model.idx_q]), a_wrist
 
 
 class InverseDynamics:
@@ -70,10 +128,7 @@ class InverseDynamics:
     """
 
     def __init__(self, model: HumanModel, backend: str = "auto"):
-        if backend not in ("auto", "native", "pinocchio-casadi"):
-            raise InputError(f"backend must be auto, native or pinocchio-casadi (got {backend!r})")
-        if backend == "auto":
-            backend = "pinocchio-casadi" if pinocchio_casadi_available() else "native"
+        backend = resolve_backend(backend)
         pm = model.pin_model
         if pm.nq != pm.nv:
             raise InputError("inverse dynamics needs 1-DOF joints only (nq = nv)")
@@ -82,68 +137,14 @@ class InverseDynamics:
         q, qd, qdd = (ca.SX.sym(name, n) for name in ("q", "qd", "qdd"))
         m_box = ca.SX.sym("m")
         rot, pos, axes, revolute = joint_placements(pm, configuration_in_pinocchio_order(model, q), backend)
-        vel = configuration_in_pinocchio_order(model, qd)
-        acc = configuration_in_pinocchio_order(model, qdd)
-        g = ca.SX(model.gravity)
-        zero = ca.SX.zeros(3)
-        omega, alpha, lin_acc = [zero] * pm.njoints, [zero] * pm.njoints, [zero] * pm.njoints
-        for i in range(1, pm.njoints):
-            p, iv = pm.parents[i], pm.joints[i].idx_v
-            r = pos[i] - pos[p]
-            s, v_i, a_i = axes[i], vel[iv], acc[iv]
-            a_o = lin_acc[p] + _cross(alpha[p], r) + _cross(omega[p], _cross(omega[p], r))
-            if revolute[i]:
-                omega[i] = omega[p] + s * v_i
-                alpha[i] = alpha[p] + _cross(omega[p], s * v_i) + s * a_i
-                lin_acc[i] = a_o
-            else:
-                omega[i], alpha[i] = omega[p], alpha[p]
-                lin_acc[i] = a_o + 2 * _cross(omega[p], s * v_i) + s * a_i
-
-        def point_acc(j, point):
-            r = point - pos[j]
-            return lin_acc[j] + _cross(alpha[j], r) + _cross(omega[j], _cross(omega[j], r))
-
-        force, moment = [zero] * pm.njoints, [zero] * pm.njoints  # about each joint origin
-        for i in range(1, pm.njoints):
-            inertia = pm.inertias[i]
-            if inertia.mass == 0.0:
-                continue
-            rc = rot[i] @ ca.SX(inertia.lever)
-            f = inertia.mass * (point_acc(i, pos[i] + rc) - g)
-            i_world = rot[i] @ ca.SX(np.asarray(inertia.inertia)) @ rot[i].T
-            n_c = i_world @ alpha[i] + _cross(omega[i], i_world @ omega[i])
-            force[i] = f
-            moment[i] = n_c + _cross(rc, f)
-        jw = pm.frames[model.frame_ids[model.wrist_frame]].parentJoint
-        _, p_wrist = frame_placement(pm, rot, pos, model.frame_ids[model.wrist_frame])
-        a_wrist = point_acc(jw, p_wrist)
-        f_box = m_box * (a_wrist - g)
-        force[jw] = force[jw] + f_box
-        moment[jw] = moment[jw] + _cross(p_wrist - pos[jw], f_box)
-        for i in range(pm.njoints - 1, 0, -1):  # Pinocchio numbers children after their parents
-            p = pm.parents[i]
-            if p > 0:
-                force[p] = force[p] + force[i]
-                moment[p] = moment[p] + moment[i] + _cross(pos[i] - pos[p], force[i])
-        tau_pin = [ca.dot(axes[i], moment[i] if revolute[i] else force[i]) for i in range(1, pm.njoints)]
-        by_q = {pm.joints[i].idx_q: tau_pin[i - 1] for i in range(1, pm.njoints)}
-        tau_free = ca.vertcat(*[by_q[iq] for iq in model.idx_q])
-
-        _, p_c = frame_placement(pm, rot, pos, model.frame_ids[model.contact_frame])
-        basis = ground_wrench_basis(model, q, p_c, axes, revolute)
-        glob = [model.index(name) for name in GLOBAL_JOINTS]
-        wrench = ca.solve(basis[glob, :], tau_free[glob])
-        tau = tau_free - basis @ wrench
+        motion = _Motion(pm, pos, axes, revolute, configuration_in_pinocchio_order(model, qd),
+                         configuration_in_pinocchio_order(model, qdd))
+        tau_free, a_wrist = _free_torques(model, rot, pos, axes, revolute, motion, m_box)
+        tau, wrench, zmp = ground_reaction(model, q, rot, pos, axes, revolute, tau_free)
         z_ax, y_ax = PLANE_AXES
-        zmp = p_c[z_ax] - (wrench[2] + (p_c[y_ax] - model.params.foot.ground_y) * wrench[0]) / wrench[1]
         self.inverse_dynamics = ca.Function(
-            "inverse_dynamics",
-            [q, qd, qdd, m_box],
-            [tau, wrench, zmp, tau_free, ca.vertcat(a_wrist[z_ax], a_wrist[y_ax])],
-            ["q", "qd", "qdd", "m"],
-            ["tau", "grf", "zmp_z", "tau_free", "wrist_acc"],
-        )
+            "inverse_dynamics", [q, qd, qdd, m_box], [tau, wrench, zmp, tau_free, ca.vertcat(a_wrist[z_ax], a_wrist[y_ax])],
+            ["q", "qd", "qdd", "m"], ["tau", "grf", "zmp_z", "tau_free", "wrist_acc"])
 
     def torques(self, q, qd, qdd, box_mass: float) -> np.ndarray:
         """Numeric joint torques with the ground reaction (N·m / N, configuration order)."""

@@ -31,28 +31,17 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 import pinocchio as pin
 
 from ..errors import InputError
 from ..params import PaperParameters, load_parameters
 
-__all__ = [
-    "HumanModel",
-    "load_model",
-    "read_urdf",
-    "build_pinocchio_model",
-    "captured_native_stderr",
-    "MAX_URDF_BYTES",
-    "default_urdf_path",
-    "POINT_FRAMES",
-    "SEGMENT_LINKS",
-    "GLOBAL_JOINTS",
-    "PLANE_AXES",
-    "LATERAL_AXIS",
-]
+__all__ = ["HumanModel", "load_model", "read_urdf", "build_pinocchio_model", "captured_native_stderr", "MAX_URDF_BYTES",
+           "default_urdf_path", "POINT_FRAMES", "SEGMENT_LINKS", "GLOBAL_JOINTS", "PLANE_AXES", "LATERAL_AXIS"]
 
 #: Indices of the sagittal-plane coordinates (z forward, y up) in a 3-vector (x, y, z).
 PLANE_AXES = (2, 1)
@@ -61,31 +50,13 @@ LATERAL_AXIS = 0
 #: The three global (floating) joints balanced by the ground reaction.
 GLOBAL_JOINTS = ("global_forward", "global_up", "global_rotation")
 #: Named points reported by the statics, in this order: name → Pinocchio frame type.
-POINT_FRAMES: Mapping[str, str] = MappingProxyType(
-    {
-        "pelvis": "BODY",
-        "shoulder": "JOINT",
-        "elbow": "JOINT",
-        "wrist": "BODY",
-        "hip": "JOINT",
-        "knee": "JOINT",
-        "ankle": "BODY",
-        "ball": "BODY",
-        "toe": "BODY",
-        "heel": "BODY",
-    }
-)
+POINT_FRAMES: Mapping[str, str] = MappingProxyType({
+    "pelvis": "BODY", "shoulder": "JOINT", "elbow": "JOINT", "wrist": "BODY", "hip": "JOINT", "knee": "JOINT",
+    "ankle": "BODY", "ball": "BODY", "toe": "BODY", "heel": "BODY"})
 #: Absolute segment angles reported for posture comparison: segment → URDF link.
-SEGMENT_LINKS: Mapping[str, str] = MappingProxyType(
-    {
-        "trunk": "trunk",
-        "upper_arm": "upper_arm",
-        "forearm": "forearm",
-        "thigh": "thigh",
-        "shank": "shank",
-        "foot": "hind_foot",
-    }
-)
+SEGMENT_LINKS: Mapping[str, str] = MappingProxyType({
+    "trunk": "trunk", "upper_arm": "upper_arm", "forearm": "forearm", "thigh": "thigh", "shank": "shank",
+    "foot": "hind_foot"})
 
 #: largest URDF file read, bytes (the bundled model is 9 kB; a robot's URDF a few hundred kB)
 MAX_URDF_BYTES = 32 * 1024 * 1024
@@ -163,32 +134,31 @@ class HumanModel:
         except KeyError:
             raise InputError(f"unknown joint {joint!r}; valid: {', '.join(self.joint_names)}") from None
 
-    def to_pinocchio(self, q: Sequence[float]) -> np.ndarray:
+    def to_pinocchio(self, q: ArrayLike) -> np.ndarray:
         """Configuration in project order → Pinocchio order."""
-        q = np.asarray(q, dtype=float)
         out = np.zeros(self.pin_model.nq)
-        out[list(self.idx_q)] = q
+        out[list(self.idx_q)] = np.asarray(q, dtype=float)
         return out
 
-    def from_pinocchio(self, q_pin: Sequence[float]) -> np.ndarray:
+    def from_pinocchio(self, q_pin: ArrayLike) -> np.ndarray:
         """Configuration in Pinocchio order → project order."""
         return np.asarray(q_pin, dtype=float)[list(self.idx_q)]
 
-    def q_dict(self, q: Sequence[float]) -> dict[str, float]:
+    def q_dict(self, q: Iterable[float]) -> dict[str, float]:
         """Joint name → value (m or rad)."""
         return {name: float(v) for name, v in zip(self.joint_names, q)}
 
+    def _bounds(self, lower: str, upper: str) -> tuple[np.ndarray, np.ndarray]:
+        joints = [self.params.joint(n) for n in self.joint_names]
+        return np.array([getattr(j, lower) for j in joints]), np.array([getattr(j, upper) for j in joints])
+
     def limits(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint limits (Table 4) in configuration order, rad or m."""
-        lo = np.array([self.params.joint(n).lower for n in self.joint_names])
-        hi = np.array([self.params.joint(n).upper for n in self.joint_names])
-        return lo, hi
+        return self._bounds("lower", "upper")
 
     def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """Torque limits (Table 5) in configuration order, N·m or N."""
-        lo = np.array([self.params.joint(n).torque_lower for n in self.joint_names])
-        hi = np.array([self.params.joint(n).torque_upper for n in self.joint_names])
-        return lo, hi
+        return self._bounds("torque_lower", "torque_upper")
 
 
 def _frame_id(model: pin.Model, name: str, kind: str) -> int:
@@ -320,13 +290,6 @@ def load_model(urdf_path: str | Path | None = None, params: PaperParameters | No
         raise InputError(f"URDF {path.name} has joints not in the parameter file: {', '.join(extra)}")
     frame_ids = {n: _frame_id(model, n, kind) for n, kind in POINT_FRAMES.items()}
     seg_ids = {s: _frame_id(model, link, "BODY") for s, link in SEGMENT_LINKS.items()}
-    return HumanModel(
-        pin_model=model,
-        urdf_path=path,
-        params=params,
-        joint_names=tuple(names),
-        idx_q=tuple(idx_q),
-        frame_ids=MappingProxyType(frame_ids),
-        segment_frame_ids=MappingProxyType(seg_ids),
-        _index=MappingProxyType({n: i for i, n in enumerate(names)}),
-    )
+    return HumanModel(pin_model=model, urdf_path=path, params=params, joint_names=tuple(names), idx_q=tuple(idx_q),
+                      frame_ids=MappingProxyType(frame_ids), segment_frame_ids=MappingProxyType(seg_ids),
+                      _index=MappingProxyType({n: i for i, n in enumerate(names)}))

@@ -34,13 +34,15 @@ from collections.abc import Mapping, Sequence
 import casadi as ca
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ..errors import InputError
 from .clearance import Capsule, body_capsules, capsule_clearance, rectangle_signed_distance
 from .model import GLOBAL_JOINTS, LATERAL_AXIS, PLANE_AXES, SEGMENT_LINKS, HumanModel
 
 __all__ = ["Statics", "StaticsResult", "build_statics", "feet_on_ground_posture", "pinocchio_casadi_available",
-           "joint_placements", "frame_placement", "ground_wrench_basis", "configuration_in_pinocchio_order"]
+           "joint_placements", "frame_placement", "ground_wrench_basis", "ground_reaction", "resolve_backend",
+           "configuration_in_pinocchio_order"]
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 
@@ -64,21 +66,13 @@ def _joint_motion(jmodel, q: ca.SX) -> tuple[ca.SX, ca.SX, np.ndarray, bool]:
     """Rotation, translation, local axis and revolute flag of a 1-DOF joint."""
     short = jmodel.shortname()
     kind = short.replace("JointModel", "")
-    if kind in ("RX", "RY", "RZ"):
+    if kind in ("RX", "RY", "RZ", "PX", "PY", "PZ"):
         axis = np.eye(3)[_AXES[kind[1]]]
-        revolute = True
-    elif kind in ("PX", "PY", "PZ"):
-        axis = np.eye(3)[_AXES[kind[1]]]
-        revolute = False
-    elif kind == "RevoluteUnaligned":
+    elif kind in ("RevoluteUnaligned", "PrismaticUnaligned"):
         axis = np.asarray(jmodel.extract().axis, dtype=float)
-        revolute = True
-    elif kind == "PrismaticUnaligned":
-        axis = np.asarray(jmodel.extract().axis, dtype=float)
-        revolute = False
     else:
         raise InputError(f"unsupported joint type {short}: only 1-DOF revolute or prismatic joints")
-    if revolute:
+    if kind[0] == "R":  # revolute
         return _rotation(axis, q), ca.SX.zeros(3), axis, True
     return ca.SX.eye(3), ca.SX(axis) * q, axis, False
 
@@ -168,6 +162,53 @@ def ground_wrench_basis(model: HumanModel, q: ca.SX, p_c: ca.SX, axes, revolute)
     return ca.horzcat(jac_lin[z_ax, :].T, jac_lin[y_ax, :].T, jac_ang[LATERAL_AXIS, :].T)
 
 
+def resolve_backend(backend: str) -> str:
+    """``backend`` checked; ``"auto"`` is ``"pinocchio-casadi"`` when it is importable, else ``"native"``."""
+    if backend not in ("auto", "native", "pinocchio-casadi"):
+        raise InputError(f"backend must be auto, native or pinocchio-casadi (got {backend!r})")
+    if backend == "auto":
+        return "pinocchio-casadi" if pinocchio_casadi_available() else "native"
+    return backend
+
+
+def ground_reaction(model: HumanModel, q: ca.SX, rot, pos, axes, revolute, tau_free: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(tau, wrench, zmp_z)``: the torques with the ground wrench that zeroes the global joints' generalized forces.
+
+    ``wrench = (f_z, f_y, M_x)`` on the contact frame (force at its origin, moment about x),
+    ``tau = tau_free − B wrench`` (:func:`ground_wrench_basis`) and the centre of pressure
+    ``z_zmp = z_c − (M_x + (y_c − y_ground) f_z)/f_y`` (module docstring).
+    """
+    _, p_c = frame_placement(model.pin_model, rot, pos, model.frame_ids[model.contact_frame])
+    basis = ground_wrench_basis(model, q, p_c, axes, revolute)  # n × 3
+    glob = [model.index(name) for name in GLOBAL_JOINTS]
+    wrench = ca.solve(basis[glob, :], tau_free[glob])
+    tau = tau_free - basis @ wrench
+    fz, fy, moment = wrench[0], wrench[1], wrench[2]
+    z_ax, y_ax = PLANE_AXES
+    zmp = p_c[z_ax] - (moment + (p_c[y_ax] - model.params.foot.ground_y) * fz) / fy
+    return tau, wrench, zmp
+
+
+def _potential_forces(model: HumanModel, q: ca.SX, m_box: ca.SX, rot, pos) -> tuple[ca.SX, ca.SX, float]:
+    """``(tau_free, com, body_mass)``: ``∂V/∂q`` of the links' and the box's weight, their COM, the links' mass (kg)."""
+    pm = model.pin_model
+    g = ca.SX(model.gravity)
+    body_mass = 0.0
+    weighted = ca.SX.zeros(3)
+    potential = ca.SX(0)
+    for i in range(1, pm.njoints):
+        inertia = pm.inertias[i]
+        if inertia.mass == 0.0:
+            continue
+        c = pos[i] + rot[i] @ ca.SX(inertia.lever)
+        body_mass += inertia.mass
+        weighted += inertia.mass * c
+        potential -= inertia.mass * ca.dot(g, c)
+    _, p_wrist = frame_placement(pm, rot, pos, model.frame_ids[model.wrist_frame])
+    potential -= m_box * ca.dot(g, p_wrist)
+    return ca.gradient(potential, q), (weighted + m_box * p_wrist) / (body_mass + m_box), body_mass
+
+
 @dataclass(frozen=True)
 class StaticsResult:
     """Numeric statics of one posture (SI units).
@@ -224,61 +265,39 @@ class Statics:
     """
 
     def __init__(self, model: HumanModel, backend: str = "auto"):
-        if backend not in ("auto", "native", "pinocchio-casadi"):
-            raise InputError(f"backend must be auto, native or pinocchio-casadi (got {backend!r})")
-        if backend == "auto":
-            backend = "pinocchio-casadi" if pinocchio_casadi_available() else "native"
+        backend = resolve_backend(backend)
         self.model = model
         self.backend = backend
-        pm = model.pin_model
-        n = model.nq
-        q = ca.SX.sym("q", n)
+        q = ca.SX.sym("q", model.nq)
         m_box = ca.SX.sym("m")
-        q_pin = configuration_in_pinocchio_order(model, q)
-        rot, pos, axes, revolute = joint_placements(pm, q_pin, backend)
-
-        def frame_pose(fid: int):
-            return frame_placement(pm, rot, pos, fid)
-
-        g = ca.SX(model.gravity)
-        body_mass = 0.0
-        weighted = ca.SX.zeros(3)
-        potential = ca.SX(0)
-        for i in range(1, pm.njoints):
-            inertia = pm.inertias[i]
-            if inertia.mass == 0.0:
-                continue
-            c = pos[i] + rot[i] @ ca.SX(inertia.lever)
-            body_mass += inertia.mass
-            weighted += inertia.mass * c
-            potential -= inertia.mass * ca.dot(g, c)
-        _, p_wrist = frame_pose(model.frame_ids[model.wrist_frame])
-        potential -= m_box * ca.dot(g, p_wrist)
-        tau_free = ca.gradient(potential, q)
-        com = (weighted + m_box * p_wrist) / (body_mass + m_box)
-
-        # ground wrench on the contact frame: force (fz, fy) at its origin, moment about x
-        cid = model.frame_ids[model.contact_frame]
-        _, p_c = frame_pose(cid)
-        basis = ground_wrench_basis(model, q, p_c, axes, revolute)  # n × 3
+        rot, pos, axes, revolute = joint_placements(model.pin_model, configuration_in_pinocchio_order(model, q), backend)
+        tau_free, com, body_mass = _potential_forces(model, q, m_box, rot, pos)
+        tau, wrench, zmp = ground_reaction(model, q, rot, pos, axes, revolute, tau_free)
         z_ax, y_ax = PLANE_AXES
-        glob = [model.index(name) for name in GLOBAL_JOINTS]
-        a = basis[glob, :]
-        wrench = ca.solve(a, tau_free[glob])
-        tau = tau_free - basis @ wrench
-        fz, fy, moment = wrench[0], wrench[1], wrench[2]
-        ground_y = model.params.foot.ground_y
-        zmp = p_c[z_ax] - (moment + (p_c[y_ax] - ground_y) * fz) / fy
+        self.body_mass = float(body_mass)
+        self.statics = ca.Function("statics", [q, m_box], [tau, wrench, zmp, ca.vertcat(com[z_ax], com[y_ax]), tau_free],
+                                   ["q", "m"], ["tau", "grf", "zmp_z", "com", "tau_free"])
+        self._points(model, q, rot, pos)
+        self._clearance(model, q, rot, pos)
 
-        frame_names = tuple(model.frame_ids)
-        pts = [frame_pose(model.frame_ids[name])[1] for name in frame_names]
+    def _points(self, model: HumanModel, q: ca.SX, rot, pos) -> None:
+        """``frames`` (the named points) and ``segment_angles`` (absolute, about +x)."""
+        pm = model.pin_model
+        z_ax, y_ax = PLANE_AXES
+        self.frame_names = tuple(model.frame_ids)
+        pts = [frame_placement(pm, rot, pos, model.frame_ids[name])[1] for name in self.frame_names]
         p_mat = ca.horzcat(*[ca.vertcat(p[z_ax], p[y_ax]) for p in pts])
-        seg_names = tuple(SEGMENT_LINKS)
+        self.segment_names = tuple(SEGMENT_LINKS)
         angles = []
-        for s in seg_names:
-            r, _ = frame_pose(model.segment_frame_ids[s])
+        for s in self.segment_names:
+            r, _ = frame_placement(pm, rot, pos, model.segment_frame_ids[s])
             angles.append(ca.atan2(r[2, 1], r[1, 1]))
+        self.frames = ca.Function("frames", [q], [p_mat], ["q"], ["p"])
+        self.segment_angles = ca.Function("segment_angles", [q], [ca.vertcat(*angles)], ["q"], ["theta"])
 
+    def _clearance(self, model: HumanModel, q: ca.SX, rot, pos) -> None:
+        """``body_points`` on the capsule axes and their ``clearance`` from the box (:mod:`.clearance`)."""
+        z_ax, y_ax = PLANE_AXES
         capsules = body_capsules(model)
         cols, radii, entries = [], [], []
         for cap in capsules:
@@ -296,30 +315,15 @@ class Statics:
             clear = rectangle_signed_distance(
                 body_pts[0, :].T - box_c[0], body_pts[1, :].T - box_c[1], 0.5 * box_s[0], 0.5 * box_s[1]
             ) - ca.SX(np.array(radii))
-
         self.capsules: tuple[Capsule, ...] = capsules
         self.clearance_entries = tuple(entries)
         self.clearance_radii = np.array(radii)
         self.body_points = ca.Function("body_points", [q], [body_pts], ["q"], ["p"])
-        self.clearance = ca.Function(
-            "clearance", [q, box_c, box_s], [clear], ["q", "box_center", "box_size"], ["clearance"]
-        )
-        self.frame_names = frame_names
-        self.segment_names = seg_names
-        self.body_mass = float(body_mass)
-        self.statics = ca.Function(
-            "statics",
-            [q, m_box],
-            [tau, wrench, zmp, ca.vertcat(com[z_ax], com[y_ax]), tau_free],
-            ["q", "m"],
-            ["tau", "grf", "zmp_z", "com", "tau_free"],
-        )
-        self.frames = ca.Function("frames", [q], [p_mat], ["q"], ["p"])
-        self.segment_angles = ca.Function("segment_angles", [q], [ca.vertcat(*angles)], ["q"], ["theta"])
+        self.clearance = ca.Function("clearance", [q, box_c, box_s], [clear], ["q", "box_center", "box_size"], ["clearance"])
 
-    def evaluate(self, q: Sequence[float], box_mass: float) -> StaticsResult:
+    def evaluate(self, q_in: ArrayLike, box_mass: float) -> StaticsResult:
         """Numeric statics of posture ``q`` (configuration order) with a box of ``box_mass`` kg."""
-        q = np.asarray(q, dtype=float).reshape(-1)
+        q = np.asarray(q_in, dtype=float).reshape(-1)
         if q.shape != (self.model.nq,):
             raise InputError(f"q must have {self.model.nq} values, got {q.size}")
         tau, grf, zmp, com, tau_free = (np.asarray(v).reshape(-1) for v in self.statics(q, box_mass))
@@ -339,10 +343,9 @@ class Statics:
         )
 
 
-    def box_clearance(self, q: Sequence[float], box_center: Sequence[float], box_size: Sequence[float]) -> dict[str, float]:
+    def box_clearance(self, q: ArrayLike, box_center: Sequence[float], box_size: Sequence[float]) -> dict[str, float]:
         """Capsule → exact clearance from the box (m, negative: overlap), by numeric Pinocchio (the re-check)."""
-        q = np.asarray(q, dtype=float).reshape(-1)
-        return capsule_clearance(self.model, self.capsules, q, box_center, box_size)
+        return capsule_clearance(self.model, self.capsules, np.asarray(q, dtype=float).reshape(-1), box_center, box_size)
 
 
 def build_statics(model: HumanModel, backend: str = "auto") -> Statics:

@@ -36,34 +36,16 @@ import yourdfpy
 
 from ..params import PaperParameters, load_parameters
 
-__all__ = [
-    "build_urdf",
-    "urdf_string",
-    "write_urdf",
-    "dh_zero_pose_frames",
-    "link_inertial",
-    "ROBOT_NAME",
-]
+__all__ = ["build_urdf", "urdf_string", "write_urdf", "dh_zero_pose_frames", "link_inertial", "ROBOT_NAME"]
 
 ROBOT_NAME = "human2d_10dof"
 
 #: URDF link carried by each joint (for the three global joints: virtual links).
-_GLOBAL_LINKS = {
-    "global_forward": "forward_slider",
-    "global_up": "up_slider",
-    "global_rotation": "pelvis",
-}
+_GLOBAL_LINKS = {"global_forward": "forward_slider", "global_up": "up_slider", "global_rotation": "pelvis"}
 #: Visual radius (m) by segment. Drawn, and the radius of the segment's capsule in the
 #: body–box clearance constraint (:mod:`fatigue_posture.body.clearance`).
-_VISUAL_RADIUS = {
-    "spine": 0.12,
-    "humerus": 0.045,
-    "radius_ulna": 0.04,
-    "femur": 0.075,
-    "tibia_fibula": 0.055,
-    "metatarsals": 0.035,
-    "phalanges": 0.03,
-}
+_VISUAL_RADIUS = {"spine": 0.12, "humerus": 0.045, "radius_ulna": 0.04, "femur": 0.075, "tibia_fibula": 0.055,
+                  "metatarsals": 0.035, "phalanges": 0.03}
 _HEAD_RADIUS_M = 0.11  # drawn, and a sphere of the clearance constraint
 _DIGITS = 12  # rounding of exported numbers (removes float noise like 0.38699999999999996)
 
@@ -131,6 +113,11 @@ def _origin(xyz=(0.0, 0.0, 0.0), rot: np.ndarray | None = None) -> np.ndarray:
     return t
 
 
+def _visual(name: str, material: str, origin: np.ndarray, geometry: yourdfpy.Geometry, rgba) -> yourdfpy.Visual:
+    return yourdfpy.Visual(name=name, origin=origin, geometry=geometry,
+                           material=yourdfpy.Material(name=material, color=yourdfpy.Color(rgba=np.array(rgba, float))))
+
+
 def _cylinder_visual(name: str, start: np.ndarray, end: np.ndarray, radius: float, rgba) -> yourdfpy.Visual:
     """A cylinder from ``start`` to ``end`` (link frame); URDF cylinders lie along z."""
     axis = end - start
@@ -138,12 +125,48 @@ def _cylinder_visual(name: str, start: np.ndarray, end: np.ndarray, radius: floa
     u = axis / length
     # rotation taking +z to u, for u in the (y, z) plane: a rotation about x
     angle = math.atan2(-u[1], u[2])
-    return yourdfpy.Visual(
-        name=name,
-        origin=_origin((start + end) / 2, _rx(angle) if abs(angle) > 0 else None),
-        geometry=yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=radius, length=round(length, _DIGITS))),
-        material=yourdfpy.Material(name=f"{name}_material", color=yourdfpy.Color(rgba=np.array(rgba, float))),
+    return _visual(name, f"{name}_material", _origin((start + end) / 2, _rx(angle) if abs(angle) > 0 else None),
+                   yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=radius, length=round(length, _DIGITS))), rgba)
+
+
+_BODY_RGBA = (0.85, 0.65, 0.5, 1.0)
+_BOX_RGBA = (0.6, 0.4, 0.2, 1.0)
+
+
+def _joint(params: PaperParameters, frames: dict[str, np.ndarray], link_of: dict[str, str], j) -> yourdfpy.Joint:
+    """The URDF joint of parameter-file joint ``j``, at the proximal end of its link."""
+    parent_link = "world" if j.dh_parent == "world" else link_of[j.dh_parent]
+    # origin of this joint = proximal end of its link = origin of the parent DH frame,
+    # expressed in the parent link frame (world-aligned, at the parent's proximal end)
+    p_proximal = frames[j.dh_parent][:3, 3]
+    p_parent_origin = np.zeros(3)
+    if j.dh_parent != "world":
+        p_parent_origin = frames[params.joint(j.dh_parent).dh_parent][:3, 3]
+    # joint axis = DH z axis of the parent frame, in world = link axes at q = 0
+    axis = _round(frames[j.dh_parent][:3, 2])
+    return yourdfpy.Joint(
+        name=j.name, type=j.type, parent=parent_link, child=link_of[j.name], origin=_origin(p_proximal - p_parent_origin),
+        axis=axis,
+        limit=yourdfpy.Limit(effort=max(abs(j.torque_lower), abs(j.torque_upper)), velocity=10.0,
+                             lower=round(j.lower, _DIGITS), upper=round(j.upper, _DIGITS)),
     )
+
+
+def _link(params: PaperParameters, frames: dict[str, np.ndarray], name: str, j) -> yourdfpy.Link:
+    """The URDF link moved by ``j``: Table 2's inertial (:func:`link_inertial`), a cylinder, and the head on the spine."""
+    link = yourdfpy.Link(name=name)
+    if not j.segment:
+        return link
+    seg = params.segments[j.segment]
+    com, mass, inertia = link_inertial(params, j.name)
+    link.inertial = yourdfpy.Inertial(origin=_origin(com), mass=mass, inertia=_round(inertia))
+    tip = frames[j.name][:3, 3] - frames[j.dh_parent][:3, 3]
+    link.visuals.append(_cylinder_visual(f"{link.name}_visual", np.zeros(3), tip, _VISUAL_RADIUS[seg.name], _BODY_RGBA))
+    if seg.name == "spine":
+        head = tip + np.array([0.0, _HEAD_RADIUS_M * 1.1, 0.0])
+        sphere = yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=_HEAD_RADIUS_M))
+        link.visuals.append(_visual("head_visual", "head_material", _origin(head), sphere, _BODY_RGBA))
+    return link
 
 
 def build_urdf(params: PaperParameters | None = None) -> yourdfpy.URDF:
@@ -158,55 +181,11 @@ def build_urdf(params: PaperParameters | None = None) -> yourdfpy.URDF:
     params = params or load_parameters()
     frames = dh_zero_pose_frames(params)
     link_of = {j.name: (_GLOBAL_LINKS.get(j.name) or params.segments[j.segment].link) for j in params.joints}
-    body_rgba = (0.85, 0.65, 0.5, 1.0)
     links = [yourdfpy.Link(name="world")]
     joints = []
     for j in params.joints:
-        parent_link = "world" if j.dh_parent == "world" else link_of[j.dh_parent]
-        # origin of this joint = proximal end of its link = origin of the parent DH frame,
-        # expressed in the parent link frame (world-aligned, at the parent's proximal end)
-        p_proximal = frames[j.dh_parent][:3, 3]
-        p_parent_origin = np.zeros(3)
-        if j.dh_parent != "world":
-            p_parent_origin = frames[params.joint(j.dh_parent).dh_parent][:3, 3]
-        # joint axis = DH z axis of the parent frame, in world = link axes at q = 0
-        axis = _round(frames[j.dh_parent][:3, 2])
-        joints.append(
-            yourdfpy.Joint(
-                name=j.name,
-                type=j.type,
-                parent=parent_link,
-                child=link_of[j.name],
-                origin=_origin(p_proximal - p_parent_origin),
-                axis=axis,
-                limit=yourdfpy.Limit(
-                    effort=max(abs(j.torque_lower), abs(j.torque_upper)),
-                    velocity=10.0,
-                    lower=round(j.lower, _DIGITS),
-                    upper=round(j.upper, _DIGITS),
-                ),
-            )
-        )
-        link = yourdfpy.Link(name=link_of[j.name])
-        if j.segment:
-            seg = params.segments[j.segment]
-            com, mass, inertia = link_inertial(params, j.name)
-            link.inertial = yourdfpy.Inertial(origin=_origin(com), mass=mass, inertia=_round(inertia))
-            tip = frames[j.name][:3, 3] - p_proximal
-            link.visuals.append(
-                _cylinder_visual(f"{link.name}_visual", np.zeros(3), tip, _VISUAL_RADIUS[seg.name], body_rgba)
-            )
-            if seg.name == "spine":
-                head = tip + np.array([0.0, _HEAD_RADIUS_M * 1.1, 0.0])
-                link.visuals.append(
-                    yourdfpy.Visual(
-                        name="head_visual",
-                        origin=_origin(head),
-                        geometry=yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=_HEAD_RADIUS_M)),
-                        material=yourdfpy.Material(name="head_material", color=yourdfpy.Color(rgba=np.array(body_rgba))),
-                    )
-                )
-        links.append(link)
+        joints.append(_joint(params, frames, link_of, j))
+        links.append(_link(params, frames, link_of[j.name], j))
 
     def point(name: str, parent_joint: str, xyz) -> yourdfpy.Link:
         links.append(yourdfpy.Link(name=name))
@@ -227,14 +206,8 @@ def build_urdf(params: PaperParameters | None = None) -> yourdfpy.URDF:
     point("heel", "ankle", (0.0, 0.0, foot.heel_z - foot.ankle_z))
     # the box size of the parameter file's task (x lateral, y up, z forward); the mass is a task input
     box_size = (params.task.box_width, params.task.box_height, params.task.box_depth)
-    wrist.visuals.append(
-        yourdfpy.Visual(
-            name="box_visual",
-            origin=_origin(),
-            geometry=yourdfpy.Geometry(box=yourdfpy.Box(size=_round(box_size))),
-            material=yourdfpy.Material(name="box_material", color=yourdfpy.Color(rgba=np.array((0.6, 0.4, 0.2, 1.0)))),
-        )
-    )
+    box = yourdfpy.Geometry(box=yourdfpy.Box(size=_round(box_size)))
+    wrist.visuals.append(_visual("box_visual", "box_material", _origin(), box, _BOX_RGBA))
     robot = yourdfpy.Robot(name=ROBOT_NAME, links=links, joints=joints)
     return yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
 

@@ -17,6 +17,7 @@ import re
 import sys
 from pathlib import Path
 from collections.abc import Sequence
+from typing import Any
 
 from ..errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OUTPUT, FatiguePostureError, InputError, Terminated
 
@@ -38,7 +39,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _verbosity() -> argparse.ArgumentParser:
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     group = common.add_mutually_exclusive_group()
     group.add_argument("--quiet", "-q", action="store_true", help="print results and errors only (no progress, no logs)")
     group.add_argument("--verbose", "-v", action="store_true", help="print more detail (every start, every file)")
@@ -49,18 +50,26 @@ def _json_option(p, what: str) -> None:
     p.add_argument("--json", metavar="PATH", help=f"write {what} as JSON (SI units); '-' writes it to stdout")
 
 
+#: the help of every --urdf option
+URDF_HELP = "URDF of the human model (default: the bundled paper model)"
+#: the hand-written subcommands, in --help order (each registered analysis without one gets its own: :mod:`.analysis`)
+_SUBCOMMANDS = ("torques", "simulate", "schedule", "solve", "plot", "show", "run", "max_load")
+
+
+def _box_help(P: Any) -> str:
+    box = f"{P.task.box_depth:g} {P.task.box_height:g}"
+    return (f"box depth (forward) and height, m, kept clear of the body; the hands hold it by its sides at"
+            f" mid-height; 0 0 = a point (default: {box})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of every subcommand (defaults shown in ``--help`` come from the parameter file)."""
     from .. import __version__
-    from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS
     from ..params import load_parameters
-
-    from .strategy import DEFAULT_PHASES, STRATEGY_CHOICES
-    from ..limits import MAX_PHASES, MAX_TRANSITION_S
-    from .workrest import add_fatigue_model_options
+    from .app import add_app_parser
+    from .lift import add_lift_parser
 
     P = load_parameters()
-    wrist = f"{P.task.wrist_z:g} {P.task.wrist_y:g}"
     common = _verbosity()
     parser = _Parser(
         prog="fatigue-posture",
@@ -69,8 +78,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"fatigue-posture {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    urdf_help = "URDF of the human model (default: the bundled paper model)"
+    for name in _SUBCOMMANDS:
+        globals()[f"_add_{name}"](sub, common, P)
+    add_lift_parser(sub, common, URDF_HELP)
+    add_app_parser(sub, common)
+    _add_registered(sub, common)
+    return parser
 
+
+def _add_torques(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``torques`` subcommand."""
     t = sub.add_parser("torques", parents=[common], help="joint torques, ground reaction and ZMP of a held posture",
                        description="Statics of a held posture: joint torques with the foot–ground balance, frames, ZMP.")
     joints = " ".join(j.name for j in P.joints)
@@ -79,8 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
                    " each within its joint limits (Table 4)")
     t.add_argument("--box-mass", type=float, default=0.0, metavar="KG", help="box mass held at the wrist, kg (default: 0)")
     _json_option(t, "the statics")
-    t.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)
+    t.add_argument("--urdf", type=Path, metavar="PATH", help=URDF_HELP)
     t.set_defaults(func="hold:cmd_torques")
+
+
+def _add_simulate(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``simulate`` subcommand."""
+    from .workrest import add_fatigue_model_options
 
     f = sub.add_parser("simulate", parents=[common],
                        help="one joint under a constant target load, or through hold–rest cycles (exact 3CC / 3CC-r)",
@@ -104,6 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--plot", type=Path, metavar="PNG", help="plot the compartments, RC and TL (.png, .svg or .pdf)")
     f.set_defaults(func="hold:cmd_simulate")
 
+
+def _add_schedule(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``schedule`` subcommand."""
+    from .workrest import add_fatigue_model_options
+
     w = sub.add_parser("schedule", parents=[common],
                        help="a work–rest schedule on the whole body: cycles to failure, failing joint, fatigue at the end (exact)",
                        description="Run the [timeline] of an experiment file (hold and rest phases, repeated): each hold's posture"
@@ -122,14 +149,19 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", type=Path, metavar="DIR", help="write schedule.json, the plots and viewer.html into DIR (created)")
     w.set_defaults(func="workrest:cmd_schedule")
 
+
+def _add_solve(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``solve`` subcommand."""
+    from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_PHASES, MAX_SEARCH_POINTS, MAX_STARTS, MAX_TRANSITION_S
+    from .strategy import DEFAULT_PHASES, STRATEGY_CHOICES
+    from .workrest import add_fatigue_model_options
+    wrist = f"{P.task.wrist_z:g} {P.task.wrist_y:g}"
+
     s = sub.add_parser("solve", parents=[common], help="optimal posture and endurance time of a box-carrying task (default: the paper's case)",
                        description="Maximize the endurance time of holding a box (paper Section 4); prints the Table 6/7 analogues.")
     s.add_argument("--box-mass", type=float, metavar="KG", help=f"box mass, kg, 0 … {MAX_MASS_KG:g} (default: the paper's {P.task.box_mass:g})")
     s.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
-    box = f"{P.task.box_depth:g} {P.task.box_height:g}"
-    box_help = (f"box depth (forward) and height, m, kept clear of the body; the hands hold it by its sides at"
-                f" mid-height; 0 0 = a point (default: {box})")
-    s.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=box_help)
+    s.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=_box_help(P))
     s.add_argument("--formulation", choices=("paper", "converged"), default="converged",
                    help="paper: B-spline collocation as in the paper; converged: exact 3CC reduction (default)")
     s.add_argument("--strategy", choices=STRATEGY_CHOICES, default="single",
@@ -155,9 +187,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, metavar="DIR", help="write result.json, the plots (PNG, SVG) and viewer.html into DIR (created)")
     s.add_argument("--allow-failure", action="store_true", help="exit 0 and write files even if the solve did not converge")
     add_fatigue_model_options(s)
-    s.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)
+    s.add_argument("--urdf", type=Path, metavar="PATH", help=URDF_HELP)
     s.set_defaults(func="hold:cmd_solve")
 
+
+def _add_plot(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``plot`` subcommand."""
     p = sub.add_parser("plot", parents=[common], help="plots of a result: fatigue curves (Figs. 4–8), posture (Fig. 3), summary",
                        description="Write fatigue.png/.svg, fatigue_<joint>.png, posture.png/.svg and summary.png for a result JSON.")
     p.add_argument("result", type=Path, metavar="RESULT.json", help="a result written by 'solve --json' or 'solve --out'")
@@ -165,6 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-failure", action="store_true", help="plot an unconverged result (titled NOT CONVERGED)")
     p.set_defaults(func="hold:cmd_plot")
 
+
+def _add_show(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``show`` subcommand."""
     v = sub.add_parser("show", parents=[common], help="open a result in the Meshcat viewer (browser)",
                        description="Serve the posture and the fatigue animation with Meshcat on http://127.0.0.1:7000/static/ "
                        "(or the next free port) until interrupted.")
@@ -178,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--urdf", type=Path, metavar="PATH", help="URDF of the result's model if its stored path is not on this machine")
     v.set_defaults(func="hold:cmd_show")
 
+
+def _add_run(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``run`` subcommand."""
     r = sub.add_parser("run", parents=[common], help="run an experiment file: one task, sweeps, max load, uncertainty (see examples/reference.toml)",
                        description="Run the studies of an experiment TOML file; sweeps append to OUT/sweep.csv as cases finish "
                        "and resume when run again.")
@@ -190,12 +231,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start the tables afresh (replacing those of an edited or another experiment in --out) instead of resuming them")
     r.set_defaults(func="studies:cmd_run")
 
+
+def _add_max_load(sub: Any, common: argparse.ArgumentParser, P: Any) -> None:
+    """The ``max-load`` subcommand."""
+    from .workrest import add_fatigue_model_options
+    wrist = f"{P.task.wrist_z:g} {P.task.wrist_y:g}"
+
     m = sub.add_parser("max-load", parents=[common], help="largest box mass (kg) that can be held for a required time, and the posture",
                        description="Maximum acceptable load: maximize the box mass subject to the posture constraints and the exact "
                        "3CC failure margins at the required endurance time.")
     m.add_argument("--endurance", type=float, nargs="+", required=True, metavar="S", help="required endurance time(s), s")
     m.add_argument("--wrist", type=float, nargs=2, metavar=("Z", "Y"), help=f"wrist position forward and up, m (default: {wrist})")
-    m.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=box_help)
+    m.add_argument("--box-size", type=float, nargs=2, metavar=("DEPTH", "HEIGHT"), help=_box_help(P))
     m.add_argument("--search", choices=("global", "local"), default="global",
                    help="global: grid over the held postures, then polish of the distinct candidates (default); local: multi-start only")
     m.add_argument("--starts", type=int, metavar="N",
@@ -204,18 +251,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cross-check by bisection on the box mass (kg) with the global endurance solver (independent of the max-load NLP)")
     _json_option(m, "the answers (kg, rad, s)")
     m.add_argument("--plot", type=Path, metavar="PNG", help="plot maximum mass (kg) against required endurance (s)")
-    m.add_argument("--urdf", type=Path, metavar="PATH", help=urdf_help)
+    m.add_argument("--urdf", type=Path, metavar="PATH", help=URDF_HELP)
     m.add_argument("--keep-failures", action="store_true", help="write --json/--plot even when a required time has no answer")
     add_fatigue_model_options(m)
     m.set_defaults(func="studies:cmd_max_load")
 
-    from .lift import add_lift_parser
 
-    add_lift_parser(sub, common, urdf_help)
-    from .app import add_app_parser
+def _add_registered(sub, common: argparse.ArgumentParser) -> None:
+    """A subcommand for every registered analysis that has no hand-written one (:mod:`.analysis`)."""
+    from ..analyses import analyses
+    from .analysis import add_analysis_parser
 
-    add_app_parser(sub, common)
-    return parser
+    for analysis in analyses().values():
+        if analysis.cli_handler is None:
+            add_analysis_parser(sub, common, analysis)
 
 
 def _error(text: str) -> None:

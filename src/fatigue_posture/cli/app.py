@@ -10,13 +10,16 @@ This module imports only the standard library at start-up.
 
 from __future__ import annotations
 
-from ..errors import EXIT_OK, Terminated
-from .output import Console, bad_input
+import argparse
+from typing import Any
+
+from ..errors import EXIT_OK
+from .output import Console, bad_input, ctrl_c_ends
 
 __all__ = ["add_app_parser", "cmd_app"]
 
 
-def add_app_parser(sub, common) -> None:
+def add_app_parser(sub: Any, common: argparse.ArgumentParser) -> None:
     """The ``app`` subcommand's options."""
     from ..app import DEFAULT_PORT
 
@@ -31,6 +34,7 @@ def add_app_parser(sub, common) -> None:
 
 
 def _check_port(host: str, port: int) -> None:
+    """``--port`` in 1 … 65535, ``--host`` an address of this machine, and the port free there (bound, then released)."""
     import socket
 
     if not 1 <= port <= 65535:
@@ -48,7 +52,8 @@ def _check_port(host: str, port: int) -> None:
             raise bad_input(f"cannot serve on {host}:{port}: {exc.strerror} (choose another --port)") from None
 
 
-def cmd_app(args) -> int:
+def cmd_app(args: argparse.Namespace) -> int:
+    """Serve the what-if app until Ctrl-C (exit 0)."""
     from ..app import require_web, serve
     from ..views.server import LOOPBACK_HOSTS
 
@@ -63,13 +68,7 @@ def cmd_app(args) -> int:
         import webbrowser
 
         webbrowser.open(url)
-    try:
+    with ctrl_c_ends():  # a signal is re-raised: exit 128 + N
         serve(args.host, args.port)
-    except KeyboardInterrupt as exc:
-        if isinstance(exc, Terminated):
-            raise
-        from ..interrupts import acknowledge
-
-        acknowledge()
     con.log("stopped")
     return EXIT_OK

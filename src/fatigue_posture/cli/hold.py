@@ -2,35 +2,28 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import time
+from collections.abc import Mapping
+from typing import Any
 
 from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError
-from .output import Console, bad_input, check_json_target, finite, fmt_deg
+from .output import (Console, bad_input, check_box_masses, check_count, check_json_target, check_out_dir, check_output_path, ctrl_c_ends,
+                     finite, fmt_deg, option_name, polish_progress, report, write_out_dir)
 
-__all__ = ["cmd_torques", "cmd_simulate", "cmd_solve", "cmd_plot", "cmd_show", "box_size_override"]
-
-
-def _check_dir(path, option: str = "--out") -> None:
-    from ..io import check_output_dir
-
-    if path is not None:
-        check_output_dir(path, option)
-
-
-def _check_file(path, option: str, image: bool = False) -> None:
-    from ..io import check_output_file
-
-    if path is not None:
-        check_output_file(path, option, image=image)
+__all__ = ["cmd_torques", "cmd_simulate", "cmd_solve", "cmd_plot", "cmd_show", "box_size_override", "certificate_line",
+           "resolve_starts"]
 
 
 # ---------------------------------------------------------------- torques
 #: ``torques --q``: a value may lie this far outside its joint limit (rad or m), so limits typed to 4 decimals pass
 Q_LIMIT_SLACK = 1e-4
+#: the keys of the ``torques --json`` file, each an attribute of the statics result
+_STATICS_KEYS = ("torques", "frames", "zmp_z_m", "ground_reaction", "segment_angles_rad", "com", "q", "box_mass_kg")
 
 
-def _check_posture_values(model, q) -> None:
+def _check_posture_values(model: Any, q: list[float]) -> None:
     """``--q`` within the model's joint limits (Table 4, the URDF's ``<limit>``): revolute in rad, translations in m."""
     lo, hi = model.limits()
     for name, v, a, b in zip(model.joint_names, q, lo, hi):
@@ -39,8 +32,8 @@ def _check_posture_values(model, q) -> None:
             raise bad_input(f"--q {name} = {v:g} {unit} is outside its joint limits [{a:.4f}, {b:.4f}] {unit} (Table 4)")
 
 
-def cmd_torques(args) -> int:
-    from ..limits import MAX_MASS_KG
+def cmd_torques(args: argparse.Namespace) -> int:
+    """``torques --q Q… [--box-mass KG]``: joint torques, ground reaction and ZMP of a held posture."""
     from ..optimize.session import session_for
 
     con = Console(args)
@@ -51,9 +44,7 @@ def cmd_torques(args) -> int:
         raise bad_input(f"--q takes {model.nq} values in the order {' '.join(model.joint_names)} (m, rad); got {len(args.q)}")
     finite("--q", args.q)
     _check_posture_values(model, args.q)
-    finite("--box-mass", [args.box_mass])
-    if not 0 <= args.box_mass <= MAX_MASS_KG:
-        raise bad_input(f"--box-mass must be in [0, {MAX_MASS_KG:g}] kg (the max-load bound), got {args.box_mass:g}")
+    check_box_masses("--box-mass", [args.box_mass], note=" (the max-load bound)")
     result = session.statics.evaluate(args.q, args.box_mass)
     lo, hi = model.torque_limits()
     con.result(f"{'joint':<16} {'q':>10}     {'torque':>11}  {'Table 5 range':>18}")
@@ -66,23 +57,14 @@ def cmd_torques(args) -> int:
     con.result(f"ground reaction: fz = {grf['fz']:.2f} N, fy = {grf['fy']:.2f} N, moment = {grf['moment']:.2f} N·m (about x at the ankle)")
     con.result(f"ZMP z = {result.zmp_z_m:.4f} m; combined COM (z, y) = ({result.com['z']:.4f}, {result.com['y']:.4f}) m")
     if args.json:
-        payload = {
-            "torques": result.torques,
-            "frames": result.frames,
-            "zmp_z_m": result.zmp_z_m,
-            "ground_reaction": result.ground_reaction,
-            "segment_angles_rad": result.segment_angles_rad,
-            "com": result.com,
-            "q": result.q,
-            "box_mass_kg": result.box_mass_kg,
-            "units": {"torques": "N·m (revolute), N (prismatic)", "frames": "m", "angles": "rad"},
-        }
-        con.write_json(args.json, payload)
+        units = {"torques": "N·m (revolute), N (prismatic)", "frames": "m", "angles": "rad"}
+        con.write_json(args.json, {**{k: getattr(result, k) for k in _STATICS_KEYS}, "units": units})
     return EXIT_OK
 
 
 # ---------------------------------------------------------------- simulate
-def cmd_simulate(args) -> int:
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``simulate --joint J --target-load TL``: one joint under a constant load (with ``--work-s``: hold–rest cycles)."""
     from ..params import load_parameters
     from ..task import Task
     from .workrest import cmd_simulate_timeline, fatigue_task
@@ -97,10 +79,9 @@ def cmd_simulate(args) -> int:
         raise bad_input(f"--target-load must be a fraction of strength in (0, 1], got {tl}")
     if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0):
         raise bad_input(f"--t-end must be a positive number of seconds, got {args.t_end}")
-    if not 2 <= args.samples <= 1_000_000:
-        raise bad_input(f"--samples must be >= 2 and <= 1000000, got {args.samples}")
+    check_count("--samples", args.samples, 2, 1_000_000)
     check_json_target(args.json)
-    _check_file(args.plot, "--plot", image=True)
+    check_output_path(args.plot, "--plot", image=True)
     task = fatigue_task(args, Task.from_params(params))
     if args.work_s is not None:
         if args.t_end is not None:
@@ -108,7 +89,7 @@ def cmd_simulate(args) -> int:
         return cmd_simulate_timeline(args, con, task, params)
     for name in ("rest_s", "cycles", "recover"):
         if getattr(args, name) is not None:
-            raise bad_input(f"--{name.replace('_', '-')} needs --work-s (a work–rest cycle)")
+            raise bad_input(f"{option_name(name)} needs --work-s (a work–rest cycle)")
     if args.duty_cycle:
         raise bad_input("--duty-cycle needs --work-s and --rest-s (a work–rest cycle)")
     from ..api import constant_load_run
@@ -132,96 +113,82 @@ def cmd_simulate(args) -> int:
 
 
 # ---------------------------------------------------------------- solve
-def _print_tables(con: Console, result, paper) -> None:
+def _paper_cell(paper: Mapping[str, Any] | None, key: str, j: str, width: int, text: Any) -> str:
+    """The paper's value of joint ``j`` in table ``key`` as one more column (blank if it has none; nothing off the paper's case)."""
+    if not paper:
+        return ""
+    v = paper[key].get(j)
+    return f" {'' if v is None else text(v):>{width}}"
+
+
+def _print_tables(con: Console, result: Any, paper: Mapping[str, Any] | None) -> None:
     """The Table 6 and Table 7 analogues; the paper's columns when the task is the paper's (``paper``)."""
-    angles = paper["angles_rad"] if paper else {}
-    torques = paper["torques_N_m"] if paper else {}
-    fail = paper["failure_condition"] if paper else {}
     con.result()
-    head = f"Table 6 analogue ({result.formulation} formulation)" + ("   ours vs paper" if paper else "")
-    con.result(head)
-    if paper:
-        con.result(f"{'joint':<10} {'angle (deg)':>12} {'paper':>8} {'torque (N·m)':>13} {'paper':>8} {'TL':>7}")
-    else:
-        con.result(f"{'joint':<10} {'angle (deg)':>12} {'torque (N·m)':>13} {'TL':>7}")
+    con.result(f"Table 6 analogue ({result.formulation} formulation)" + ("   ours vs paper" if paper else ""))
+    ref = f" {'paper':>8}" if paper else ""
+    con.result(f"{'joint':<10} {'angle (deg)':>12}{ref} {'torque (N·m)':>13}{ref} {'TL':>7}")
     for j in result.target_load:
-        if paper:
-            pa = f"{fmt_deg(angles[j]):>8}" if j in angles else f"{'':>8}"
-            pt = f"{torques[j]:>8.1f}" if j in torques else f"{'':>8}"
-            con.result(f"{j:<10} {fmt_deg(result.q[j]):>12} {pa} {result.torques[j]:>13.1f} {pt} {result.target_load[j]:>7.3f}")
-        else:
-            con.result(f"{j:<10} {fmt_deg(result.q[j]):>12} {result.torques[j]:>13.1f} {result.target_load[j]:>7.3f}")
+        pa, pt = _paper_cell(paper, "angles_rad", j, 8, fmt_deg), _paper_cell(paper, "torques_N_m", j, 8, lambda v: f"{v:.1f}")
+        con.result(f"{j:<10} {fmt_deg(result.q[j]):>12}{pa} {result.torques[j]:>13.1f}{pt} {result.target_load[j]:>7.3f}")
     con.result()
     con.result("Table 7 analogue: failure condition RC(T) − TL(T), exact re-simulation at the optimizer's T")
     con.result(f"{'joint':<10} {'ours':>10}" + (f" {'paper':>10}" if paper else "") + f" {'endurance (s)':>14}")
     for j in sorted(result.failure_condition, key=result.failure_condition.get):
-        ref = (f" {fail[j]:>10.6f}" if j in fail else f" {'':>10}") if paper else ""
+        ref = _paper_cell(paper, "failure_condition", j, 10, lambda v: f"{v:.6f}")
         con.result(f"{j:<10} {result.failure_condition[j]:>10.6f}{ref} {result.joint_endurance_s[j]:>14.3f}")
     con.result()
     paper_T = f"; paper: {paper['endurance_time_s']} s" if paper else ""
-    con.result(
-        f"endurance time T = {result.endurance_time_s:.3f} s (optimizer), {result.resimulated_endurance_time_s:.3f} s"
-        f" (exact re-simulation){paper_T}"
-    )
+    con.result(f"endurance time T = {result.endurance_time_s:.3f} s (optimizer), {result.resimulated_endurance_time_s:.3f} s"
+               f" (exact re-simulation){paper_T}")
     together = [j for j in result.co_failing_joints if j != result.failing_joint]
     also = f" (within 0.01 %: {', '.join(together)})" if together else ""
     first = result.failing_joint or "none (every fatigue joint holds forever)"
     con.result(f"first to fail: {first}{also}; ZMP z = {result.zmp_z_m:.4f} m")
     s = result.solver
     con.result(f"solver: {s['status']}, {s['iterations']} iterations, {s['wall_time_s']:.3f} s wall time (kept polish)")
-    line = certificate_line(result.search, "endurance")
+    line = certificate_line(result.search)
     if line:
         con.result(line)
     for k, alt in enumerate(result.alternatives, 1):
-        con.result(f"alternative {k}: {alt['label']}: {alt['endurance_time_s']:.3f} s"
-                   f" ({(alt['endurance_time_s'] / result.endurance_time_s - 1) * 100:+.1f} %)" if math.isfinite(result.endurance_time_s)
-                   else f"alternative {k}: {alt['label']}: {alt['endurance_time_s']:.3f} s")
+        T = alt["endurance_time_s"]
+        gain = f" ({(T / result.endurance_time_s - 1) * 100:+.1f} %)" if math.isfinite(result.endurance_time_s) else ""
+        con.result(f"alternative {k}: {alt['label']}: {T:.3f} s{gain}")
 
 
-def resolve_starts(args, local_default: int) -> None:
+def resolve_starts(args: argparse.Namespace, local_default: int) -> None:
     """``--starts``: its default for ``--search`` (0 global, ``local_default`` local), checked against the limits."""
     from ..limits import MAX_STARTS
 
     if args.starts is None:
         args.starts = 0 if args.search == "global" else local_default
-    low = 1 if args.search == "local" else 0
-    if not low <= args.starts <= MAX_STARTS:
-        raise bad_input(f"--starts must be >= {low} and <= {MAX_STARTS} with --search {args.search}, got {args.starts}")
+    check_count("--starts", args.starts, 1 if args.search == "local" else 0, MAX_STARTS, f" with --search {args.search}")
 
 
-def certificate_line(search: dict, what: str) -> str:
+def certificate_line(search: dict) -> str:
     """One line: how the global search covered the postures (empty for a plain multi-start)."""
     if not search:
         return ""
     res = search.get("grid_resolution_deg")
     grid = f"grid {'×'.join(map(str, search.get('grid_shape', [])))} at {res:g} deg" if res else search.get("method", "")
-    if what == "endurance":
-        best = search.get("grid_best_endurance_s")
-        gap = f", best grid posture {best:.3f} s" if isinstance(best, float) and math.isfinite(best) else ""
-    else:
-        best = search.get("grid_best_mass_kg")
-        gap = f", best grid posture {best:.3f} kg" if isinstance(best, float) and math.isfinite(best) else ""
+    best = search.get("grid_best_endurance_s")
+    gap = f", best grid posture {best:.3f} s" if isinstance(best, float) and math.isfinite(best) else ""
     return (f"search: {search.get('method')}, {search.get('postures_evaluated', 0)} postures evaluated ({grid}),"
             f" {search.get('candidates_polished', 0)} candidates polished{gap}; held-forever check"
             f" {search.get('held_forever_check', 'n/a')}")
 
 
-def _task_from_args(args):
+def _task_from_args(args: argparse.Namespace) -> Any:
     """The paper's task with --box-mass and --wrist (checked here so the message names the option)."""
     from ..api import paper_task
 
-    from ..limits import MAX_MASS_KG
-
     if args.box_mass is not None:
-        finite("--box-mass", [args.box_mass])
-        if not 0 <= args.box_mass <= MAX_MASS_KG:
-            raise bad_input(f"--box-mass must be in [0, {MAX_MASS_KG:g}] kg, got {args.box_mass:g}")
+        check_box_masses("--box-mass", [args.box_mass])
     if args.wrist is not None:
         finite("--wrist", args.wrist)
     return paper_task(args.box_mass, args.wrist, urdf=args.urdf, **box_size_override(args))
 
 
-def box_size_override(args) -> dict:
+def box_size_override(args: argparse.Namespace) -> dict:
     """``--box-size DEPTH HEIGHT`` (m, >= 0) as a :class:`~fatigue_posture.task.Task` override."""
     size = getattr(args, "box_size", None)
     if size is None:
@@ -232,34 +199,33 @@ def box_size_override(args) -> dict:
     return {"box_size_m": (float(size[0]), float(size[1]))}
 
 
-def cmd_solve(args) -> int:
-    from ..api import solve
-    from ..optimize.session import session_for
+def _check_solve_options(args: argparse.Namespace) -> None:
+    """``solve``'s search, discretization and strategy options and its outputs, checked before computing."""
     from ..limits import LOCAL_DEFAULT_STARTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_SEARCH_POINTS
+    from .strategy import check_strategy_options
 
-    con = Console(args)
     resolve_starts(args, LOCAL_DEFAULT_STARTS)
-    if not 8 <= args.search_points <= MAX_SEARCH_POINTS:
-        raise bad_input(f"--search-points must be >= 8 and <= {MAX_SEARCH_POINTS}, got {args.search_points}")
+    check_count("--search-points", args.search_points, 8, MAX_SEARCH_POINTS)
     if args.seed < 0:
         raise bad_input(f"--seed must be >= 0, got {args.seed}")
-    for opt, hi in (("grid_points", MAX_GRID_POINTS), ("control_points", MAX_CONTROL_POINTS)):
-        v = getattr(args, opt)
-        if v is not None and not 4 <= v <= hi:
-            raise bad_input(f"--{opt.replace('_', '-')} must be >= 4 and <= {hi}, got {v}")
+    check_count("--grid-points", args.grid_points, 4, MAX_GRID_POINTS)
+    check_count("--control-points", args.control_points, 4, MAX_CONTROL_POINTS)
     if args.formulation == "converged" and (args.grid_points is not None or args.control_points is not None):
         raise bad_input("--grid-points and --control-points apply to --formulation paper only")
-    from .strategy import check_strategy_options, cmd_solve_strategy
-
     check_strategy_options(args)  # --strategy, --phases, --transition-s
     check_json_target(args.json)
-    _check_dir(args.out)
-    if args.out is not None:
-        from ..io import check_output_claim
+    check_out_dir(args.out, "solve")  # an experiment's or another kind of run's folder is refused up front
 
-        check_output_claim(args.out, "solve")  # an experiment's or another kind of run's folder is refused up front
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    """``solve``: the posture held longest (one posture, or ``--strategy switching``); the Table 6 and 7 analogues."""
+    from ..api import solve
+    from ..optimize.session import session_for
+    from .strategy import cmd_solve_strategy
     from .workrest import fatigue_task
 
+    con = Console(args)
+    _check_solve_options(args)
     task = fatigue_task(args, _task_from_args(args))
     if args.strategy == "switching":
         return cmd_solve_strategy(args, con, task)
@@ -269,57 +235,39 @@ def cmd_solve(args) -> int:
     how = "a global search, then polish" if args.search == "global" else f"{args.starts} start(s)"
     extra = f" and {args.starts} extra start(s)" if args.search == "global" and args.starts else ""
     con.log(f"solving the {args.formulation} formulation ({problem.nx} variables) by {how}{extra}")
-
-    def progress(k, n, summary):
-        con.log(f"  polish {k + 1}/{n} ({summary['start']}): {summary['status']}, T = {summary['T']:.3f} s,"
-                f" {summary['iterations']} iterations", level=2)
-
     result = solve(task=task, formulation=args.formulation, starts=args.starts, seed=args.seed, urdf=args.urdf,
-                   grid_points=args.grid_points, control_points=args.control_points, progress=progress,
+                   grid_points=args.grid_points, control_points=args.control_points, progress=polish_progress(con, "polish"),
                    search=args.search, search_points=args.search_points)
-    if not result.success:
-        con.no_answer(result.message)
-        if not args.allow_failure:
-            return EXIT_NO_ANSWER
-        con.log("--allow-failure: the numbers below are the solver's last iterate, NOT an optimum")
     paper = session.params.paper_results if (args.urdf is None and task.is_paper_case(session.params)) else None
-    _print_tables(con, result, paper)
-    if args.out:
-        _write_outputs(con, args, result)
-    if args.json:
-        con.write_json(args.json, result.to_dict())
-    return EXIT_OK
+    return report(con, args, result, lambda c, r: _print_tables(c, r, paper), _write_outputs,
+                  result.to_dict, "the numbers below are the solver's last iterate, NOT an optimum")
 
 
-def _write_outputs(con: Console, args, result) -> None:
+def _write_outputs(con: Console, args: argparse.Namespace, result: Any) -> None:
     """``--out DIR``: result.json, the plots and the offline viewer page (DIR created with its parents)."""
-    from ..io import claim_output_dir
-    from ..views.plots import write_plots
     from ..views.offline_page import write_static_html
+    from ..views.plots import write_plots
 
-    out = claim_output_dir(args.out, "solve")
-    con.log(f"writing result.json, the plots and viewer.html to {out}/ ...")
-    paths = [result.save(out / "result.json")]
-    paths += write_plots(result, out, allow_failure=args.allow_failure)
-    paths.append(write_static_html(result, out / "viewer.html"))
-    for p in paths:
-        con.log(f"wrote {p}", level=2)
-    con.log(f"wrote {len(paths)} files to {out}/ (result.json, plots, viewer.html)")
+    def write(out: Any) -> list:
+        paths = [result.save(out / "result.json")]
+        paths += write_plots(result, out, allow_failure=args.allow_failure)
+        return [*paths, write_static_html(result, out / "viewer.html")]
+
+    write_out_dir(con, args.out, "solve", "result.json", write, " (result.json, plots, viewer.html)")
 
 
 # ---------------------------------------------------------------- plot / show
-def _load_solve_result(path):
+def _load_solve_result(path: Any) -> Any:
     """A checked result of ``solve`` (:func:`fatigue_posture.results.load_result`, formulations from the solver's
     list): a :class:`~fatigue_posture.results.SolveResult` or a switching strategy's result."""
     from ..optimize.endurance import FORMULATIONS
     from ..results import SolveResult, load_result
+    from ..results.lift import LiftResult
     from ..results.strategy import StrategyResult
 
     result = load_result(path, formulations=FORMULATIONS)
     if isinstance(result, StrategyResult):
         return result
-    from ..results.lift import LiftResult
-
     if isinstance(result, LiftResult):
         raise InputError(f"{path} is a lift result; its plots and viewer.html are written by 'lift --out DIR'")
     if not isinstance(result, SolveResult):
@@ -327,30 +275,32 @@ def _load_solve_result(path):
     return result
 
 
-def _strategy_figures(result, allow_failure: bool):
-    """The drawing of a strategy result for ``plot``: refused when it is not an answer (unless ``--allow-failure``)."""
+def _check_strategy_answer(result: Any, allow_failure: bool, verb: str) -> None:
+    """A strategy result that is not an answer is refused (unless ``--allow-failure``), and one without phases always."""
     if not result.success and not allow_failure:
-        raise InputError(f"the strategy is not an answer ({result.message}); --allow-failure draws it anyway")
+        raise InputError(f"the strategy is not an answer ({result.message}); --allow-failure {verb} it anyway")
     if not result.phases:
         raise InputError(f"the strategy has no phases to draw ({result.message})")
-    from ..views.strategy_plots import write_strategy_plots
-
-    return lambda out: write_strategy_plots(result, out)
 
 
-def cmd_plot(args) -> int:
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``plot RESULT.json --out DIR``: the figures of a result, all written or none (a DIR it created is removed)."""
     import shutil
     from pathlib import Path
 
-    from ..io import MARKER_NAME, check_output_claim, claim_output_dir
+    from ..io import MARKER_NAME, claim_output_dir
     from ..views.plots import write_plots
 
     con = Console(args)
-    _check_dir(args.out)
-    check_output_claim(args.out, "plot", compatible=("solve",))
+    check_out_dir(args.out, "plot", compatible=("solve",))
     result = _load_solve_result(args.result)
-    draw = (_strategy_figures(result, args.allow_failure) if getattr(result, "strategy", None)
-            else lambda out: write_plots(result, out, allow_failure=args.allow_failure))
+    if getattr(result, "strategy", None):
+        from ..views.strategy_plots import write_strategy_plots
+
+        _check_strategy_answer(result, args.allow_failure, "draws")
+        draw = lambda out: write_strategy_plots(result, out)
+    else:
+        draw = lambda out: write_plots(result, out, allow_failure=args.allow_failure)
     con.log(f"drawing the figures of {args.result} ...")
     out = Path(args.out)
     created = not out.exists()
@@ -371,20 +321,19 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
-def cmd_show(args) -> int:
+def cmd_show(args: argparse.Namespace) -> int:
     """Serve the viewer until Ctrl-C (exit 0), a signal (:class:`~fatigue_posture.errors.Terminated`,
     re-raised: exit 128 + N) or the server's end (exit 1); the server is stopped in ``finally``, whatever ends the wait."""
-    from ..errors import Terminated
     from ..views.figure import check_plottable
-    from ..views.server import LOOPBACK_HOSTS, serve
     from ..views.offline_page import write_static_html
+    from ..views.server import LOOPBACK_HOSTS, serve
 
     con = Console(args)
     if args.no_serve and not args.html:
         raise bad_input("--no-serve needs --html PATH (otherwise there is nothing to do)")
     if args.port is not None and not 1 <= args.port <= 65535:
         raise bad_input(f"--port must be in [1, 65535], got {args.port}")
-    _check_file(args.html, "--html")
+    check_output_path(args.html, "--html")
     if args.result is not None:
         result = _load_solve_result(args.result)
         if getattr(result, "strategy", None):
@@ -404,18 +353,13 @@ def cmd_show(args) -> int:
         con.warn(f"--host {args.host}: the viewer page is reachable from other machines on the network")
     viewer = None
     try:
-        viewer, url = serve(result, open_browser=args.open, urdf=args.urdf, host=args.host, port=args.port)
-        con.result(f"Meshcat viewer: {url}  (Ctrl-C to stop)")
-        while viewer.running:
-            time.sleep(0.2)
-        con.no_answer("the meshcat server stopped")
-        return EXIT_NO_ANSWER
-    except KeyboardInterrupt as exc:
-        if isinstance(exc, Terminated):
-            raise  # SIGTERM/SIGHUP: the server is stopped below, the CLI exits 128 + N
-        from ..interrupts import acknowledge
-
-        acknowledge()  # Ctrl-C is how this command ends: not an interruption to report
+        with ctrl_c_ends():
+            viewer, url = serve(result, open_browser=args.open, urdf=args.urdf, host=args.host, port=args.port)
+            con.result(f"Meshcat viewer: {url}  (Ctrl-C to stop)")
+            while viewer.running:
+                time.sleep(0.2)
+            con.no_answer("the meshcat server stopped")
+            return EXIT_NO_ANSWER
         con.log("stopped")
         return EXIT_OK
     finally:
@@ -423,12 +367,11 @@ def cmd_show(args) -> int:
             viewer.close()
 
 
-def _show_strategy(con: Console, args, result) -> int:
+def _show_strategy(con: Console, args: argparse.Namespace, result: Any) -> int:
     """``show STRATEGY.json --html PATH``: the strategy's offline page (the live viewer shows one posture)."""
     if not args.html:
         raise bad_input(f"{args.result} is a switching strategy: it opens as an offline page, add --html PATH")
-    if not result.success and not args.allow_failure:
-        raise InputError(f"the strategy is not an answer ({result.message}); --allow-failure shows it anyway")
+    _check_strategy_answer(result, args.allow_failure, "shows")
     from ..views.strategy_viewer import write_strategy_html
 
     write_strategy_html(result, args.html, urdf=args.urdf)

@@ -13,13 +13,16 @@ This module imports only the standard library at start-up.
 
 from __future__ import annotations
 
-from ..errors import EXIT_NO_ANSWER, EXIT_OK
-from .output import Console, bad_input, check_json_target, finite
+import argparse
+from pathlib import Path
+from typing import Any
+
+from .output import Console, bad_input, check_json_target, check_out_dir, finite, option_name, report, write_out_dir
 
 __all__ = ["add_lift_parser", "cmd_lift", "print_lift"]
 
 
-def add_lift_parser(sub, common, urdf_help: str) -> None:
+def add_lift_parser(sub: Any, common: argparse.ArgumentParser, urdf_help: str) -> None:
     """The ``lift`` subcommand's options."""
     from ..lifting import COUPLINGS, DEFAULT_CYCLE_S, DEFAULT_INTERVALS, DEFAULT_PICK, DEFAULT_PLACE
     from ..limits import MAX_LIFT_CYCLES, MAX_LIFT_INTERVALS, MAX_MASS_KG
@@ -60,89 +63,77 @@ def add_lift_parser(sub, common, urdf_help: str) -> None:
     lf.set_defaults(func="lift:cmd_lift")
 
 
-def _lift_from_args(args):
-    from pathlib import Path
+#: LiftTask's message prefixes (its fields) and the options that set them
+_LIFT_FIELDS = (("box mass", "--box-mass"), ("cycle time", "--cycle-s"), ("rest time", "--rest-s"), ("carry fraction", "--carry-fraction"),
+                ("intervals", "--intervals"), ("work duration", "--work-hours"), ("pick", "--pick"), ("place", "--place"))
 
-    from ..api import paper_task
-    from ..lifting import DEFAULT_PICK, DEFAULT_PLACE, LiftTask
+
+def _check_replan_options(args: argparse.Namespace) -> None:
+    """``--replan-every``, ``--max-cycles``, ``--replan-cycles``: cycle counts in 1 … MAX_LIFT_CYCLES, the re-plan ones with --replan."""
     from ..limits import MAX_LIFT_CYCLES
-    from .workrest import fatigue_task
 
-    finite("--box-mass", [args.box_mass])
-    finite("--cycle-s", [args.cycle_s])
-    finite("--rest-s", [args.rest_s])
-    for opt in ("pick", "place"):
-        if getattr(args, opt) is not None:
-            finite(f"--{opt}", getattr(args, opt))
-    if args.replan_every < 1 or args.replan_every > MAX_LIFT_CYCLES:
-        raise bad_input(f"--replan-every must be an integer in 1 … {MAX_LIFT_CYCLES}, got {args.replan_every}")
-    if args.replan_every != 1 and not args.replan:
-        raise bad_input("--replan-every applies to --replan only")
-    for opt in ("max_cycles", "replan_cycles"):
+    for opt, unset in (("replan_every", 1), ("max_cycles", None), ("replan_cycles", None)):
         v = getattr(args, opt)
         if v is not None and not 1 <= v <= MAX_LIFT_CYCLES:
-            raise bad_input(f"--{opt.replace('_', '-')} must be an integer in 1 … {MAX_LIFT_CYCLES}, got {v}")
-    if args.replan_cycles is not None and not args.replan:
-        raise bad_input("--replan-cycles applies to --replan only")
-    urdf = Path(args.urdf) if args.urdf else None
-    task = fatigue_task(args, paper_task(urdf=urdf))
+            raise bad_input(f"{option_name(opt)} must be an integer in 1 … {MAX_LIFT_CYCLES}, got {v}")
+        if opt != "max_cycles" and v != unset and not args.replan:
+            raise bad_input(f"{option_name(opt)} applies to --replan only")
+
+
+def _lift_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~fatigue_posture.lifting.LiftTask` of the options (LiftTask's messages name the option)."""
+    from ..api import paper_task
+    from ..lifting import DEFAULT_PICK, DEFAULT_PLACE, LiftTask
+    from .workrest import fatigue_task
+
+    for opt in ("box_mass", "cycle_s", "rest_s", "pick", "place"):
+        v = getattr(args, opt)
+        if v is not None:
+            finite(option_name(opt), v if isinstance(v, list) else [v])
+    _check_replan_options(args)
+    task = fatigue_task(args, paper_task(urdf=_urdf(args)))
     try:
-        return LiftTask(box_mass_kg=args.box_mass, pick=tuple(args.pick or DEFAULT_PICK), place=tuple(args.place or DEFAULT_PLACE),
+        return LiftTask(box_mass_kg=args.box_mass, pick=tuple(args.pick) if args.pick else DEFAULT_PICK,
+                        place=tuple(args.place) if args.place else DEFAULT_PLACE,
                         cycle_s=args.cycle_s, rest_s=args.rest_s, carry_fraction=args.carry_fraction, intervals=args.intervals,
                         work_hours=args.work_hours, coupling=args.coupling, task=task)
     except ValueError as exc:  # the option names for LiftTask's messages
         text = str(exc)
-        for field, opt in (("box mass", "--box-mass"), ("cycle time", "--cycle-s"), ("rest time", "--rest-s"),
-                           ("carry fraction", "--carry-fraction"), ("intervals", "--intervals"), ("work duration", "--work-hours"),
-                           ("pick", "--pick"), ("place", "--place")):
-            if text.startswith(field):
-                text = f"{opt}: {text}"
-                break
-        raise bad_input(text) from None
+        named = next((option for field, option in _LIFT_FIELDS if text.startswith(field)), None)
+        raise bad_input(f"{named}: {text}" if named else text) from None
 
 
-def cmd_lift(args) -> int:
-    from pathlib import Path
+def _urdf(args: argparse.Namespace) -> Path | None:
+    """``--urdf`` as a path (``None``: the bundled model)."""
+    return Path(args.urdf) if args.urdf else None
 
+
+def cmd_lift(args: argparse.Namespace) -> int:
+    """``lift --box-mass KG …``: one lift cycle by optimal control, repeated until a joint fails; NIOSH alongside."""
     con = Console(args)
     lift = _lift_from_args(args)
     check_json_target(args.json)
-    if args.out is not None:
-        from ..io import check_output_claim, check_output_dir
-
-        check_output_dir(Path(args.out), "--out")
-        check_output_claim(Path(args.out), "lift")
+    check_out_dir(args.out, "lift")
     from ..api import lift as run_lift
 
     con.log(f"solving the lift: {lift.box_mass_kg:g} kg from ({lift.pick[0]:g}, {lift.pick[1]:g}) m to ({lift.place[0]:g},"
             f" {lift.place[1]:g}) m, cycle {lift.cycle_s:g} s + rest {lift.rest_s:g} s, {lift.intervals} intervals per phase"
             " (building the NLP takes several seconds the first time)")
 
-    def progress(c, n, summary):
+    def progress(c: int, n: int, summary: dict) -> None:
         rc = ", ".join(f"{j} {v:.3f}" for j, v in summary["RC"].items())
         con.log(f"  re-planned cycle {c}: RC {rc}", level=2)
 
     result = run_lift(lift=lift, replan=args.replan, replan_every=args.replan_every, max_cycles=args.max_cycles,
-                      replan_cycles=args.replan_cycles,
-                      urdf=Path(args.urdf) if args.urdf else None, progress=progress)
-    if not result.success:
-        con.no_answer(result.message)
-        if not args.allow_failure:
-            return EXIT_NO_ANSWER
-        con.log("--allow-failure: the motion below is NOT an answer")
-    print_lift(con, result)
-    if args.out:
-        _write_outputs(con, Path(args.out), result, args.urdf)
-    if args.json:
-        con.write_json(args.json, result.to_json_dict())
-    return EXIT_OK
+                      replan_cycles=args.replan_cycles, urdf=_urdf(args), progress=progress)
+    return report(con, args, result, print_lift, _write_outputs, result.to_json_dict, "the motion below is NOT an answer")
 
 
-def _cycles(n, forever: bool) -> str:
+def _cycles(n: int | None, forever: bool) -> str:
     return "never fails (periodic state sustainable)" if forever else ("none within the cycles simulated" if n is None else f"{n}")
 
 
-def print_lift(con: Console, result) -> None:
+def print_lift(con: Console, result: Any) -> None:
     """Solver, re-check, peak target loads, cycles to failure (fixed and re-planned), NIOSH."""
     s, c = result.solver, result.fine_check
     con.result()
@@ -182,17 +173,14 @@ def print_lift(con: Console, result) -> None:
     con.result(result.message)
 
 
-def _write_outputs(con: Console, out, result, urdf) -> None:
-    from ..io import claim_output_dir
+def _write_outputs(con: Console, args: argparse.Namespace, result: Any) -> None:
+    """``--out DIR``: lift.json, the lift's plots and viewer.html (DIR claimed as a lift folder, created)."""
     from ..views.lift_plots import write_lift_plots
     from ..views.lift_viewer import write_lift_html
 
-    out = claim_output_dir(out, "lift")
-    con.log(f"writing lift.json, the plots and viewer.html to {out}/ ...")
-    paths = [result.save(out / "lift.json")]
-    paths += write_lift_plots(result, out, urdf=urdf)
-    paths.append(write_lift_html(result, out / "viewer.html", urdf=urdf))
-    for p in paths:
-        con.log(f"wrote {p}", level=2)
-    con.log(f"wrote {len(paths)} files to {out}/")
+    def write(out: Path) -> list:
+        paths = [result.save(out / "lift.json")]
+        paths += write_lift_plots(result, out, urdf=args.urdf)
+        return [*paths, write_lift_html(result, out / "viewer.html", urdf=args.urdf)]
 
+    write_out_dir(con, Path(args.out), "lift", "lift.json", write)

@@ -1,4 +1,4 @@
-"""What every subcommand shares: where text goes, output checks, JSON to a file or stdout, degrees.
+"""What every subcommand shares: where text goes, option and output checks, JSON to a file or stdout, the report of a result.
 
 * Results go to stdout; progress, logs and "wrote FILE" lines go to stderr;
   ``--quiet`` silences logs and progress, ``--verbose`` adds detail. With
@@ -10,13 +10,18 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
-from ..errors import InputError
+from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError, Terminated
 
-__all__ = ["Console", "STDOUT", "check_json_target", "finite", "fmt_deg", "bad_input"]
+__all__ = ["Console", "STDOUT", "bad_input", "check_box_masses", "check_count", "check_json_target", "check_out_dir", "check_output_path",
+           "ctrl_c_ends", "finite", "fmt_deg", "option_name", "polish_progress", "report", "seconds", "seconds_cell", "write_out_dir"]
 
 #: the ``--json`` value meaning standard output
 STDOUT = "-"
@@ -27,11 +32,35 @@ def bad_input(message: str) -> InputError:
     return InputError(message)
 
 
-def finite(name: str, values) -> None:
+def option_name(attr: str) -> str:
+    """The option of an ``args`` attribute: ``"max_cycles"`` → ``"--max-cycles"``."""
+    return "--" + attr.replace("_", "-")
+
+
+def finite(name: str, values: Iterable[float]) -> None:
     """Every value of option ``name`` must be a finite number."""
     for v in values:
         if not math.isfinite(v):
             raise bad_input(f"{name}: every value must be a finite number, got {v}")
+
+
+def check_count(option: str, value: int | None, lo: int, hi: int, note: str = "") -> None:
+    """An integer option in [lo, hi] (``None``: not given): "``option`` must be >= lo and <= hi``note``, got …"."""
+    if value is not None and not lo <= value <= hi:
+        raise bad_input(f"{option} must be >= {lo} and <= {hi}{note}, got {value}")
+
+
+def check_box_masses(option: str, masses: Sequence[float], *, every: bool = False, note: str = "") -> None:
+    """Box masses, kg, in [0, :data:`~fatigue_posture.limits.MAX_MASS_KG`] (the max-load NLP's bound): NaN and infinity refused as
+    not finite, then "``option`` must be in [0, …] kg``note``"; ``every`` (a list): "``option``: every mass must be in …", NaN too."""
+    from ..limits import MAX_MASS_KG
+
+    if not every:
+        finite(option, masses)
+    what = f"{option}: every mass" if every else option
+    for m in masses:
+        if not (math.isfinite(m) and 0 <= m <= MAX_MASS_KG):
+            raise bad_input(f"{what} must be in [0, {MAX_MASS_KG:g}] kg{note}, got {m:g}")
 
 
 def fmt_deg(rad: float) -> str:
@@ -39,21 +68,27 @@ def fmt_deg(rad: float) -> str:
     return f"{math.degrees(rad):.1f}"
 
 
+def seconds(t: float) -> str:
+    """A time for a sentence: s with 3 decimals, or "held forever" (``inf``)."""
+    return f"{t:.3f} s" if math.isfinite(t) else ("held forever" if t > 0 else f"{t} s")
+
+
+def seconds_cell(t: float) -> str:
+    """A time for a table cell: s with 3 decimals, or "forever" (``inf``)."""
+    return f"{t:.3f}" if math.isfinite(t) else ("forever" if t > 0 else str(t))
+
+
 class Console:
     """Where a subcommand's text goes (module docstring)."""
 
-    def __init__(self, args):
+    def __init__(self, args: argparse.Namespace) -> None:
         self.quiet = bool(getattr(args, "quiet", False))
         self.verbose = bool(getattr(args, "verbose", False))
         self.json_to_stdout = str(getattr(args, "json", None) or "") == STDOUT
 
-    @property
-    def results_stream(self):
-        return sys.stderr if self.json_to_stdout else sys.stdout
-
     def result(self, text: str = "") -> None:
         """A line of the results (stdout, or stderr when stdout carries the JSON)."""
-        print(text, file=self.results_stream, flush=True)
+        print(text, file=sys.stderr if self.json_to_stdout else sys.stdout, flush=True)
 
     def log(self, text: str, level: int = 1) -> None:
         """A log line on stderr: level 1 unless --quiet, level 2 only with --verbose."""
@@ -73,7 +108,7 @@ class Console:
         """Whether progress bars are shown."""
         return not self.quiet
 
-    def write_json(self, target, payload) -> None:
+    def write_json(self, target: str | Path, payload: Any) -> None:
         """Write ``payload`` as JSON to the file ``target`` (atomically) or to stdout for ``-``."""
         from ..io import json_text, write_json
 
@@ -85,10 +120,85 @@ class Console:
         self.log(f"wrote {target}")
 
 
-def check_json_target(target, option: str = "--json") -> None:
+# ---------------------------------------------------------------- outputs checked before computing
+def check_json_target(target: str | Path | None, option: str = "--json") -> None:
     """Check a ``--json`` value before computing: ``-`` or a writable file path."""
-    from ..io import check_output_file
-
     if target is None or str(target) == STDOUT:
         return
-    check_output_file(Path(target), option)
+    check_output_path(target, option)
+
+
+def check_output_path(path: str | Path | None, option: str, image: bool = False) -> None:
+    """Check an output file option (``--plot``, ``--html``) before computing; ``None``: not given."""
+    from ..io import check_output_file
+
+    if path is not None:
+        check_output_file(Path(path), option, image=image)
+
+
+def check_out_dir(path: str | Path | None, kind: str | None, compatible: tuple[str, ...] = ()) -> None:
+    """Check ``--out DIR`` before computing: creatable, and (``kind``) not another kind of run's folder."""
+    from ..io import check_output_claim, check_output_dir
+
+    if path is not None:
+        check_output_dir(Path(path), "--out")
+        if kind is not None:
+            check_output_claim(Path(path), kind, compatible=compatible)
+
+
+# ---------------------------------------------------------------- the report of a result
+def polish_progress(con: Console, *stages: str) -> Callable[[int, int, dict], None]:
+    """A solver's progress callback: one ``--verbose`` line per run; after the last run of a stage, the next stage's name."""
+    names = list(stages)
+
+    def progress(k: int, n: int, summary: dict) -> None:
+        con.log(f"  {names[0]} {k + 1}/{n} ({summary['start']}): {summary['status']}, T = {summary['T']:.3f} s,"
+                f" {summary['iterations']} iterations", level=2)
+        if k + 1 == n and len(names) > 1:
+            names.pop(0)
+
+    return progress
+
+
+def report(con: Console, args: argparse.Namespace, result: Any, show: Callable[[Console, Any], None],
+           write_dir: Callable[[Console, argparse.Namespace, Any], None], payload: Callable[[], Any], not_an_answer: str) -> int:
+    """The end of ``solve`` and ``lift``: the printed result, ``--out``, ``--json``, the exit code. A result that is not an
+    answer is one line on stderr and exit 1, unless ``--allow-failure``: then a log line (``not_an_answer``) and all that anyway."""
+    if not result.success:
+        con.no_answer(result.message)
+        if not args.allow_failure:
+            return EXIT_NO_ANSWER
+        con.log(f"--allow-failure: {not_an_answer}")
+    show(con, result)
+    if args.out:
+        write_dir(con, args, result)
+    if args.json:
+        con.write_json(args.json, payload())
+    return EXIT_OK
+
+
+def write_out_dir(con: Console, out: str | Path, kind: str, first: str, write: Callable[[Path], list], summary: str = "") -> None:
+    """``--out DIR``: DIR claimed for a run of ``kind`` (created); ``write(DIR)`` writes the files and lists them. Logged:
+    "writing ``first``, the plots and viewer.html to DIR/ ...", each file (``--verbose``), their number (``summary`` after)."""
+    from ..io import claim_output_dir
+
+    out = claim_output_dir(out, kind)
+    con.log(f"writing {first}, the plots and viewer.html to {out}/ ...")
+    paths = write(out)
+    for p in paths:
+        con.log(f"wrote {p}", level=2)
+    con.log(f"wrote {len(paths)} files to {out}/{summary}")
+
+
+@contextmanager
+def ctrl_c_ends() -> Iterator[None]:
+    """A serving command ends with Ctrl-C: acknowledged, not an interruption to report (exit 0). A signal
+    (:class:`~fatigue_posture.errors.Terminated`: SIGTERM, SIGHUP) is re-raised: the CLI exits 128 + N after the clean-ups."""
+    try:
+        yield
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, Terminated):
+            raise
+        from ..interrupts import acknowledge
+
+        acknowledge()

@@ -15,10 +15,11 @@ its constants in ``--help`` without the numerical stack.
 
 from __future__ import annotations
 
+import argparse
 import math
+from typing import Any
 
-from ..errors import EXIT_NO_ANSWER, EXIT_OK
-from .output import Console, bad_input, finite
+from .output import Console, bad_input, check_count, finite, polish_progress, report, seconds, seconds_cell, write_out_dir
 
 __all__ = ["STRATEGY_CHOICES", "DEFAULT_PHASES", "check_strategy_options",
            "cmd_solve_strategy", "print_strategy"]
@@ -30,7 +31,7 @@ STRATEGY_CHOICES = ("single", "switching")
 DEFAULT_PHASES = 2
 
 
-def check_strategy_options(args) -> None:
+def check_strategy_options(args: argparse.Namespace) -> None:
     """``--strategy``, ``--phases`` (K), ``--transition-s`` (s), checked up front; sets the switching defaults."""
     if args.strategy != "switching":
         given = [name for name, v in (("--phases", args.phases), ("--transition-s", args.transition_s)) if v is not None]
@@ -47,8 +48,7 @@ def check_strategy_options(args) -> None:
                         f" --search {args.search} is for a single posture")
     if args.phases is None:
         args.phases = DEFAULT_PHASES
-    if not 1 <= args.phases <= MAX_PHASES:
-        raise bad_input(f"--phases must be >= 1 and <= {MAX_PHASES}, got {args.phases}")
+    check_count("--phases", args.phases, 1, MAX_PHASES)
     if args.transition_s is None:
         args.transition_s = 0.0
     finite("--transition-s", [args.transition_s])
@@ -56,47 +56,21 @@ def check_strategy_options(args) -> None:
         raise bad_input(f"--transition-s must be in [0, {MAX_TRANSITION_S:g}] s, got {args.transition_s:g}")
 
 
-def cmd_solve_strategy(args, con: Console, task) -> int:
+def cmd_solve_strategy(args: argparse.Namespace, con: Console, task: Any) -> int:
     """The switching strategy of ``task`` (options checked by :func:`check_strategy_options`); the exit code."""
     from ..api import solve
 
     K, trans = args.phases, args.transition_s
     switches = f"{trans:g} s transitions" if trans > 0 and K > 1 else "instantaneous switches"
     con.log(f"solving the switching strategy: {K} phase{'s' if K > 1 else ''}, {switches}; first the single posture (global search, then polish)")
-
-    stage = ["polish"]  # the single posture's polishes, then the switching NLP's runs
-
-    def progress(k, n, summary):
-        con.log(f"  {stage[0]} {k + 1}/{n} ({summary['start']}): {summary['status']}, T = {summary['T']:.3f} s,"
-                f" {summary['iterations']} iterations", level=2)
-        if k + 1 == n:
-            stage[0] = "switching run"
-
+    # the single posture's polishes, then the switching NLP's runs
     result = solve(task=task, urdf=args.urdf, strategy="switching", phases=K, transition_s=trans, starts=args.starts,
-                   seed=args.seed, search_points=args.search_points, progress=progress)
-    if not result.success:
-        con.no_answer(result.message)
-        if not args.allow_failure:
-            return EXIT_NO_ANSWER
-        con.log("--allow-failure: the numbers below are NOT an answer")
-    print_strategy(con, result)
-    if args.out:
-        _write_outputs(con, args, result)
-    if args.json:
-        con.write_json(args.json, result.to_dict())
-    return EXIT_OK
+                   seed=args.seed, search_points=args.search_points, progress=polish_progress(con, "polish", "switching run"))
+    return report(con, args, result, print_strategy, _write_outputs, result.to_dict,
+                  "the numbers below are NOT an answer")
 
 
-def _s(t: float) -> str:
-    """A time for a table cell: s with 3 decimals, or "forever"."""
-    return f"{t:.3f}" if math.isfinite(t) else ("forever" if t > 0 else str(t))
-
-
-def _seconds(t: float) -> str:
-    return f"{t:.3f} s" if math.isfinite(t) else ("held forever" if t > 0 else f"{t} s")
-
-
-def print_strategy(con: Console, result) -> None:
+def print_strategy(con: Console, result: Any) -> None:
     """The phases (k, start s, duration s, TL of every fatigue joint), the endurance, the gain and the failing joints."""
     con.result()
     if not result.phases:
@@ -109,7 +83,7 @@ def print_strategy(con: Console, result) -> None:
     con.result(f"Switching strategy: {len(result.phases)} phase{'s' if len(result.phases) > 1 else ''}, {how}; target load TL per fatigue joint (fraction of strength)")
     con.result(f"{'k':>3} {'start (s)':>10} {'duration (s)':>13}" + "".join(f" {'TL ' + j:>11}" for j in joints))
     for k, ph in enumerate(result.phases):
-        con.result(f"{k + 1:>3} {ph['start_s']:>10.3f} {_s(ph['duration_s']):>13}"
+        con.result(f"{k + 1:>3} {ph['start_s']:>10.3f} {seconds_cell(ph['duration_s']):>13}"
                    + "".join(f" {ph['target_load'][j]:>11.3f}" for j in joints))
         if k < len(trans):
             tr = trans[k]
@@ -122,11 +96,11 @@ def print_strategy(con: Console, result) -> None:
     for k, ph in enumerate(result.phases):
         con.result(f"{'q' + str(k + 1):>3}" + "".join(f" {math.degrees(ph['q'][n]):>9.1f}" for n in angles))
     con.result()
-    con.result(f"endurance time T = {_seconds(result.endurance_time_s)} (exact piecewise 3CC),"
-               f" {_seconds(result.resimulated_endurance_time_s)} (solve_ivp re-simulation)")
+    con.result(f"endurance time T = {seconds(result.endurance_time_s)} (exact piecewise 3CC),"
+               f" {seconds(result.resimulated_endurance_time_s)} (solve_ivp re-simulation)")
     gain = (f"gain {result.gain_s:+.3f} s ({result.gain_percent:+.2f} %)" if math.isfinite(result.gain_s)
             else f"gain {result.gain_s} s")
-    con.result(f"single posture: {_seconds(result.single_posture_endurance_s)}; {gain}")
+    con.result(f"single posture: {seconds(result.single_posture_endurance_s)}; {gain}")
     inertia = result.inertia or {}
     if inertia:
         verdict = "quasi-static" if inertia["quasi_static"] else "NOT quasi-static (inertial torques >= 1 % of the static ones)"
@@ -142,20 +116,17 @@ def print_strategy(con: Console, result) -> None:
     con.result(result.message)
 
 
-def _write_outputs(con: Console, args, result) -> None:
+def _write_outputs(con: Console, args: argparse.Namespace, result: Any) -> None:
     """``--out DIR``: result.json, the strategy plots and viewer.html (DIR claimed as a solve folder, created)."""
-    from ..io import claim_output_dir
     from ..views.strategy_plots import write_strategy_plots
     from ..views.strategy_viewer import write_strategy_html
 
-    out = claim_output_dir(args.out, "solve")
-    con.log(f"writing result.json, the plots and viewer.html to {out}/ ...")
-    paths = [result.save(out / "result.json")]
-    if result.phases:
+    def write(out: Any) -> list:
+        paths = [result.save(out / "result.json")]
+        if not result.phases:
+            con.log("no phases to draw: result.json only")
+            return paths
         paths += write_strategy_plots(result, out, urdf=args.urdf)
-        paths.append(write_strategy_html(result, out / "viewer.html", urdf=args.urdf))
-    else:
-        con.log("no phases to draw: result.json only")
-    for p in paths:
-        con.log(f"wrote {p}", level=2)
-    con.log(f"wrote {len(paths)} files to {out}/")
+        return [*paths, write_strategy_html(result, out / "viewer.html", urdf=args.urdf)]
+
+    write_out_dir(con, args.out, "solve", "result.json", write)

@@ -2,28 +2,27 @@
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 
 from ..errors import EXIT_NO_ANSWER, EXIT_OK
-from .output import Console, bad_input, check_json_target, finite, fmt_deg
+from .output import Console, bad_input, check_count, check_json_target, check_out_dir, check_output_path, finite, fmt_deg
 
 __all__ = ["cmd_run", "cmd_max_load"]
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     """``run EXPERIMENT.toml``: exit 0 done; 1 some study has no valid answer, or the workers (or a case's environment) failed mid-run; 2 bad input (nothing written); 3 a file could not be written; 130 interrupted."""
-    from ..io import check_output_dir
     from ..studies.engine import MAX_WORKERS
     from ..studies.load import load_experiment
     from ..studies.run import default_out_dir, run_experiment
 
     con = Console(args)
     exp = load_experiment(args.experiment)
-    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
-        raise bad_input(f"--workers must be >= 1 and <= {MAX_WORKERS}, got {args.workers}")
+    check_count("--workers", args.workers, 1, MAX_WORKERS)
     out = Path(args.out) if args.out is not None else default_out_dir(args.experiment)
-    check_output_dir(out)
+    check_out_dir(out, None)
     t0 = time.perf_counter()
     outcome = run_experiment(exp, out, scheduler=args.scheduler, workers=args.workers, progress=con.progress(),
                              plots=not args.no_plots, restart=getattr(args, "restart", False))
@@ -53,7 +52,7 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
-def cmd_max_load(args) -> int:
+def cmd_max_load(args: argparse.Namespace) -> int:
     """``max-load --endurance S [S …]``: one line per required time with an answer (stdout), one per time without (stderr).
 
     When some required time has no answer, the JSON and the plot are not
@@ -62,9 +61,9 @@ def cmd_max_load(args) -> int:
     answer found; 1 some required time has no answer; 2 bad input.
     """
     from ..api import max_load, paper_task
-    from .hold import box_size_override, resolve_starts
-    from ..io import check_output_file
     from ..studies.engine import progress_bar
+    from .hold import box_size_override, resolve_starts
+    from .workrest import fatigue_task
 
     con = Console(args)
     values = list(args.endurance)
@@ -76,19 +75,17 @@ def cmd_max_load(args) -> int:
         finite("--wrist", args.wrist)
     resolve_starts(args, 1)
     check_json_target(args.json)
-    if args.plot:
-        check_output_file(args.plot, "--plot", image=True)
-    from .workrest import fatigue_task
-
+    check_output_path(args.plot, "--plot", image=True)
     task = fatigue_task(args, paper_task(urdf=args.urdf, **box_size_override(args)))
     bar = None
     try:
         bar = progress_bar(len(values), label="max load") if con.progress() and len(values) > 1 else None
-        results = max_load(values, tuple(args.wrist) if args.wrist else None, task=task, starts=args.starts, check=args.check,
-                           urdf=args.urdf, progress=bar, search=args.search)
+        found = max_load(values, tuple(args.wrist) if args.wrist else None, task=task, starts=args.starts, check=args.check,
+                         urdf=args.urdf, progress=bar, search=args.search)
     finally:
         if bar is not None:
             bar.close()
+    results = found if isinstance(found, list) else [found]  # a list of times gives a list
     for r in results:
         where = f"T = {r.required_endurance_s:g} s, wrist ({r.wrist_z_m:g}, {r.wrist_y_m:g}) m"
         if not r.success:

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import math
+from typing import Any
 
 from ..errors import EXIT_NO_ANSWER, EXIT_OK
-from .output import Console, bad_input, check_json_target
+from .output import Console, bad_input, check_box_masses, check_json_target, check_out_dir
 
-__all__ = ["add_fatigue_model_options", "fatigue_task", "cmd_simulate_timeline", "cmd_schedule"]
+__all__ = ["add_fatigue_model_options", "fatigue_task", "check_recover", "cmd_simulate_timeline", "cmd_schedule"]
 
 
-def add_fatigue_model_options(p) -> None:
+def add_fatigue_model_options(p: argparse.ArgumentParser) -> None:
     """``--fatigue-model``, ``--r``, ``--r-rule``, ``--fatigue-preset`` (shared by simulate and schedule)."""
     from ..fatigue.presets import presets
     from ..fatigue.three_compartment import R_RULES
@@ -25,7 +27,7 @@ def add_fatigue_model_options(p) -> None:
                    help=f"named F, R (1/s) and r set, each value sourced, replacing the joints' values it covers: {', '.join(presets())}")
 
 
-def fatigue_task(args, task):
+def fatigue_task(args: argparse.Namespace, task: Any) -> Any:
     """``task`` with the command line's fatigue model options applied (unchanged when none is given)."""
     if args.r is not None and not (math.isfinite(args.r) and args.r > 0):
         raise bad_input(f"--r must be a finite number > 0, got {args.r}")
@@ -36,7 +38,7 @@ def fatigue_task(args, task):
     return task.with_fatigue(args.fatigue_model, args.r_rule, args.r, args.fatigue_preset)
 
 
-def _model_line(task, joint: str) -> str:
+def _model_line(task: Any, joint: str) -> str:
     p = task.joint_params(joint)
     if task.model.family == "3cc":
         return f"3CC (F = {p.F:g}, R = {p.R:g} 1/s)"
@@ -53,7 +55,7 @@ def duty_cycle_line(D: float, period: float, why: str) -> str:
             f" limited by {why})")
 
 
-def _outcome(jt) -> str:
+def _outcome(jt: Any) -> str:
     if jt.holds_forever:
         n = f"{jt.cycles} cycles completed; " if jt.cycles else ""
         return f"{n}holds forever (the periodic steady state keeps RC above TL, margin {jt.orbit.margin:.4g})"
@@ -63,14 +65,15 @@ def _outcome(jt) -> str:
             f" at {jt.endurance_time_s:.6g} s")
 
 
-def cmd_simulate_timeline(args, con: Console, task, params) -> int:
-    """``simulate --work-s S [--rest-s S] [--cycles N]``: one joint through hold–rest cycles, exact."""
-    from ..fatigue.three_compartment import initial_state
-    from ..fatigue.timeline import MAX_CYCLES, sample_timeline, simulate_timeline
-    from ..fatigue.workrest import minimum_rest, sustainable_duty_cycle
-    from ..results.schedule import joint_record
-    from ..schedules import work_rest
+def check_recover(fraction: float | None) -> None:
+    """``--recover``: a fraction of full strength in (0, 1) (``None``: not given)."""
+    if fraction is not None and not (math.isfinite(fraction) and 0 < fraction < 1):
+        raise bad_input(f"--recover must be a fraction of full strength in (0, 1), got {fraction}")
 
+
+def _check_timeline_options(args: argparse.Namespace) -> float:
+    """``--work-s``, ``--rest-s`` (s), ``--duty-cycle``, ``--cycles``, ``--recover``, checked; the rest, s (0 when not given)."""
+    from ..fatigue.timeline import MAX_CYCLES
     from ..limits import MAX_PHASE_S, MIN_PHASE_S
 
     rest = 0.0 if args.rest_s is None else args.rest_s
@@ -82,8 +85,60 @@ def cmd_simulate_timeline(args, con: Console, task, params) -> int:
         raise bad_input("--duty-cycle needs a rest (--rest-s > 0): the period is work + rest")
     if args.cycles is not None and not 1 <= args.cycles <= MAX_CYCLES:
         raise bad_input(f"--cycles must be an integer in 1 … {MAX_CYCLES} (omit it: until failure), got {args.cycles}")
-    if args.recover is not None and not (math.isfinite(args.recover) and 0 < args.recover < 1):
-        raise bad_input(f"--recover must be a fraction of full strength in (0, 1), got {args.recover}")
+    check_recover(args.recover)
+    return rest
+
+
+def _timeline_answers(con: Console, args: argparse.Namespace, jt: Any, p: Any, state0: Any, period: float, ended: bool) -> dict:
+    """``--duty-cycle`` and ``--recover``: printed, and their entries of the JSON."""
+    from ..fatigue.workrest import minimum_rest, sustainable_duty_cycle
+
+    answers: dict = {}
+    if args.duty_cycle:
+        dc = sustainable_duty_cycle(args.target_load, period, p, state0)
+        why = {"orbit": "the periodic steady state", "transient": "the start-up from the initial state"}.get(dc.limited_by, "")
+        con.result(f"  {duty_cycle_line(dc.duty_cycle, dc.period_s, why)}")
+        answers["sustainable_duty_cycle"] = {"duty_cycle": dc.duty_cycle, "period_s": dc.period_s, "hold_s": dc.hold_s,
+                                             "rest_s": dc.rest_s, "limited_by": dc.limited_by}
+    if args.recover is not None:
+        after = "the end" if ended else "a cycle at the periodic steady state (it never fails)"
+        s = minimum_rest(jt.final_state, args.recover, p)
+        con.result(f"  rest to recover RC >= {args.recover:g} after {after}: {s:.4f} s")
+        answers["minimum_rest"] = {"fraction": args.recover, "rest_s": s, "after": after}
+    return answers
+
+
+def _timeline_files(con: Console, args: argparse.Namespace, payload: dict, phases: Any, p: Any, state0: Any, jt: Any) -> None:
+    """``--json`` (the payload with the sampled timeline) and ``--plot``: at most 200 cycles sampled."""
+    from ..fatigue.timeline import sample_timeline
+
+    if not (args.json or args.plot):
+        return
+    n = min((jt.failure_cycle if jt.failed else args.cycles or jt.failure_cycle) or 3, 200)
+    t, MR, MA, MF, TL, failure = sample_timeline(phases, p, state0, n, n_per_phase=max(2, min(200, args.samples // 10)))
+    if args.json:
+        payload.update({"samples_cycles": n, "t": t.tolist(), "MR": MR.tolist(), "MA": MA.tolist(), "MF": MF.tolist(),
+                        "TL": TL.tolist(),
+                        "units": {"t": "s", "endurance_time_s": "s", "MR": "fraction", "MA": "fraction", "MF": "fraction",
+                                  "TL": "fraction", "work_s": "s", "rest_s": "s"}})
+        con.write_json(args.json, payload)
+    if args.plot and t.size < 2:
+        con.warn(f"no plot written to {args.plot}: the load fails at t = 0 s, there is no timeline to draw")
+    elif args.plot:
+        from ..views.timeline_plots import plot_joint_timeline
+
+        plot_joint_timeline(t, MR, MA, MF, TL, failure, args.joint, f"{args.joint}: {_outcome(jt)}", args.plot)
+        con.log(f"wrote {args.plot}")
+
+
+def cmd_simulate_timeline(args: argparse.Namespace, con: Console, task: Any, params: Any) -> int:
+    """``simulate --work-s S [--rest-s S] [--cycles N]``: one joint through hold–rest cycles, exact."""
+    from ..fatigue.three_compartment import initial_state
+    from ..fatigue.timeline import simulate_timeline
+    from ..results.schedule import joint_record
+    from ..schedules import work_rest
+
+    rest = _check_timeline_options(args)
     sched = work_rest(args.work_s, rest, args.cycles)
     phases = sched.load_phases({0: args.target_load})
     p = task.joint_params(args.joint)
@@ -107,40 +162,13 @@ def cmd_simulate_timeline(args, con: Console, task, params) -> int:
         "initial": args.initial, "model": task.model.family, "r_rule": task.model.options.get("r_rule"),
         "F": p.F, "R": p.R, **rec, "failing_joint": args.joint if jt.failed else None,
     }
-    if args.duty_cycle:
-        dc = sustainable_duty_cycle(args.target_load, sched.cycle_s, p, state0)
-        why = {"orbit": "the periodic steady state", "transient": "the start-up from the initial state"}.get(dc.limited_by, "")
-        con.result(f"  {duty_cycle_line(dc.duty_cycle, dc.period_s, why)}")
-        payload["sustainable_duty_cycle"] = {"duty_cycle": dc.duty_cycle, "period_s": dc.period_s, "hold_s": dc.hold_s,
-                                             "rest_s": dc.rest_s, "limited_by": dc.limited_by}
-    if args.recover is not None:
-        after = "the end" if fs is not None else "a cycle at the periodic steady state (it never fails)"
-        s = minimum_rest(jt.final_state, args.recover, p)
-        con.result(f"  rest to recover RC >= {args.recover:g} after {after}: {s:.4f} s")
-        payload["minimum_rest"] = {"fraction": args.recover, "rest_s": s, "after": after}
-    if args.json or args.plot:
-        n = jt.failure_cycle if jt.failed else (args.cycles or (jt.failure_cycle or 3))
-        n = min(n, 200)
-        t, MR, MA, MF, TL, failure = sample_timeline(phases, p, state0, n, n_per_phase=max(2, min(200, args.samples // 10)))
-    if args.json:
-        payload.update({"samples_cycles": n, "t": t.tolist(), "MR": MR.tolist(), "MA": MA.tolist(), "MF": MF.tolist(),
-                        "TL": TL.tolist(),
-                        "units": {"t": "s", "endurance_time_s": "s", "MR": "fraction", "MA": "fraction", "MF": "fraction",
-                                  "TL": "fraction", "work_s": "s", "rest_s": "s"}})
-        con.write_json(args.json, payload)
-    if args.plot and t.size < 2:
-        con.warn(f"no plot written to {args.plot}: the load fails at t = 0 s, there is no timeline to draw")
-    elif args.plot:
-        from ..views.timeline_plots import plot_joint_timeline
-
-        plot_joint_timeline(t, MR, MA, MF, TL, failure, args.joint, f"{args.joint}: {_outcome(jt)}", args.plot)
-        con.log(f"wrote {args.plot}")
+    payload.update(_timeline_answers(con, args, jt, p, state0, sched.cycle_s, fs is not None))
+    _timeline_files(con, args, payload, phases, p, state0, jt)
     return EXIT_OK
 
 
-def cmd_schedule(args) -> int:
+def cmd_schedule(args: argparse.Namespace) -> int:
     """``schedule EXPERIMENT.toml``: the experiment's [timeline] on the whole body."""
-    from ..io import check_output_claim, check_output_dir
     from ..limits import MAX_SEARCH_POINTS
     from ..studies.load import load_experiment
     from ..studies.schedule_study import run_schedule_study
@@ -148,22 +176,14 @@ def cmd_schedule(args) -> int:
 
     con = Console(args)
     check_json_target(args.json)
-    if args.out is not None:
-        check_output_dir(args.out, "--out")
-        check_output_claim(args.out, "schedule")
+    check_out_dir(args.out, "schedule")
     exp = load_experiment(args.experiment)
     if exp.timeline is None:
         raise bad_input(f"{args.experiment}: no [timeline] table; add [[timeline.phase]] tables (see examples/work_rest.toml)")
-    if args.recover is not None and not (math.isfinite(args.recover) and 0 < args.recover < 1):
-        raise bad_input(f"--recover must be a fraction of full strength in (0, 1), got {args.recover}")
+    check_recover(args.recover)
     if args.search_points is not None and not 8 <= args.search_points <= MAX_SEARCH_POINTS:
         raise bad_input(f"--search-points must be in 8 … {MAX_SEARCH_POINTS}, got {args.search_points}")
-    if args.box_mass_curve is not None:
-        from ..limits import MAX_MASS_KG
-
-        for m in args.box_mass_curve:
-            if not (math.isfinite(m) and 0 <= m <= MAX_MASS_KG):
-                raise bad_input(f"--box-mass-curve: every mass must be in [0, {MAX_MASS_KG:g}] kg, got {m:g}")
+    check_box_masses("--box-mass-curve", args.box_mass_curve or [], every=True)
     task = fatigue_task(args, exp.task())
     session = session_for_spec(exp.base)
     log = (lambda text: con.log(f"  {text}")) if con.progress() else None
@@ -183,7 +203,8 @@ def cmd_schedule(args) -> int:
     return EXIT_OK
 
 
-def _print_schedule(con: Console, res) -> None:
+def _print_schedule(con: Console, res: Any) -> None:
+    """The schedule, its outcome, each hold's loads, every joint's cycles and end state, the search and the answers."""
     s = res.schedule
     phases = ", ".join(f"{p['kind']} {p['duration_s']:g} s" for p in s["phases"])
     rule = f", rule {res.r_rule}" if res.r_rule else ""
@@ -218,7 +239,9 @@ def _print_schedule(con: Console, res) -> None:
                    f" ({mr['limiting_joint']})")
 
 
-def _write_schedule_dir(con: Console, out, res, curve) -> None:
+def _write_schedule_dir(con: Console, out: Any, res: Any, curve: Any) -> None:
+    """``--out DIR``: schedule.json, the timeline plots (the duty-cycle one for one hold and one rest, the box-mass one with
+    ``--box-mass-curve``) and viewer.html."""
     from ..io import claim_output_dir
 
     out = claim_output_dir(out, "schedule")
@@ -226,13 +249,12 @@ def _write_schedule_dir(con: Console, out, res, curve) -> None:
     from ..views.schedule_viewer import write_schedule_html
 
     paths = [res.save(out / "schedule.json")]
-    tp.plot_timeline(res, out / "timeline.png")
-    paths.append(out / "timeline.png")
-    if len(res.holds) == 1 and len([p for p in res.schedule["phases"] if p["kind"] == "rest"]) <= 1:
-        tp.plot_cycles_vs_duty_cycle(res, out / "cycles_vs_duty_cycle.png")
-        paths.append(out / "cycles_vs_duty_cycle.png")
-    if curve:
-        tp.plot_cycles_vs_box_mass(curve, out / "cycles_vs_box_mass.png")
-        paths.append(out / "cycles_vs_box_mass.png")
+    one_cycle = len(res.holds) == 1 and len([p for p in res.schedule["phases"] if p["kind"] == "rest"]) <= 1
+    for name, plot, data, wanted in (("timeline.png", tp.plot_timeline, res, True),
+                                     ("cycles_vs_duty_cycle.png", tp.plot_cycles_vs_duty_cycle, res, one_cycle),
+                                     ("cycles_vs_box_mass.png", tp.plot_cycles_vs_box_mass, curve, bool(curve))):
+        if wanted:
+            plot(data, out / name)
+            paths.append(out / name)
     paths.append(write_schedule_html(res, out / "viewer.html"))
     con.log(f"wrote {len(paths)} files to {out}/")

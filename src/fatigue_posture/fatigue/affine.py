@@ -150,7 +150,7 @@ class Signal:
         period = math.pi / self.l2
         s = phase / self.l2
         s -= math.floor(s / period) * period  # first zero in [0, period)
-        out = []
+        out: list[float] = []
         while s < s_max and len(out) < 100_000:
             if s > 0.0:
                 out.append(s)

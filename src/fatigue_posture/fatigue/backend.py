@@ -31,6 +31,11 @@ class _Numpy:
         return np.where(cond, a, b)
 
     @staticmethod
+    def arrays(*xs):
+        """The arguments as float arrays."""
+        return tuple(np.asarray(x, dtype=float) for x in xs)
+
+    @staticmethod
     def finish(x):
         """Scalars back to float (numpy operations return 0-d arrays)."""
         a = np.asarray(x, dtype=float)
@@ -46,6 +51,10 @@ class _Casadi:
         self.exp, self.log, self.sqrt = ca.exp, ca.log, ca.sqrt
         self.fmax, self.fmin = ca.fmax, ca.fmin
         self.where = ca.if_else
+
+    @staticmethod
+    def arrays(*xs):
+        return xs
 
     @staticmethod
     def finish(x):

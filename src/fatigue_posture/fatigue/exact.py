@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 
@@ -35,14 +35,8 @@ from .three_compartment import (
     validate_target_load,
 )
 
-__all__ = [
-    "Trajectory",
-    "ConstantLoadResult",
-    "simulate_constant_load",
-    "endurance_time",
-    "joint_endurance_times",
-    "MAX_SEGMENTS",
-]
+__all__ = ["segment_groups", "Trajectory", "ConstantLoadResult", "simulate_constant_load", "endurance_time",
+           "joint_endurance_times", "MAX_SEGMENTS"]
 
 #: most regime segments followed in one simulation (defensive bound)
 MAX_SEGMENTS = 10_000
@@ -57,7 +51,7 @@ class _Segment:
         self.regime, self.t0, self.t1, self.ma, self.mf = regime, t0, t1, ma, mf
 
 
-def _regime_system(regime: Regime, TL: float, p: ThreeCompartmentParams):
+def _regime_system(regime: Regime, TL: float, p: ThreeCompartmentParams) -> tuple[float, float, float, float, float, float]:
     """``(a11, a12, a21, a22, b1, b2)`` of ``(M_A, M_F)' = A (M_A, M_F) + b`` in ``regime``."""
     R = recovery_rate(p, TL, regime == Regime.RELAX)  # 3CC-r: r·R while resting
     if regime == Regime.RELAX:  # Eq. 9 + 13, Eq. 10
@@ -80,7 +74,10 @@ def _classify(ma: float, mf: float, TL: float, p: ThreeCompartmentParams) -> Reg
     return Regime.EXHAUSTED if leaves_downward(ma, mf, TL, p) else Regime.DEVELOP
 
 
-def _next_segment(regime: Regime, t0: float, ma0: float, mf0: float, TL: float, p: ThreeCompartmentParams):
+_Next = tuple[_Segment, Regime | None, float, float]
+
+
+def _next_segment(regime: Regime, t0: float, ma0: float, mf0: float, TL: float, p: ThreeCompartmentParams) -> _Next:
     """Solve one regime exactly from ``(t0, M_A, M_F)``: ``(segment, next_regime, ma1, mf1)``."""
     sa, sf = affine_solution(*_regime_system(regime, TL, p), ma0, mf0)
     if regime == Regime.RELAX and TL <= 0.0:  # rest: M_A decays to 0 and never reaches TL; nothing can fail
@@ -89,13 +86,12 @@ def _next_segment(regime: Regime, t0: float, ma0: float, mf0: float, TL: float, 
         # M_A(s) = a∞ + (a0 - a∞) e^{-k s}, a∞ = L_R TL/k < TL: crosses TL at s = ln((a0-a∞)/(TL-a∞))/k
         k = p.L_R + p.F
         a_inf = p.L_R * TL / k
-        s = math.log((ma0 - a_inf) / (TL - a_inf)) / k if ma0 > TL else 0.0
-        mf1 = sf(s)
-        ma1 = TL
+        s_sw = math.log((ma0 - a_inf) / (TL - a_inf)) / k if ma0 > TL else 0.0
+        mf1 = sf(s_sw)
         nxt = _classify(math.nextafter(TL, -math.inf), mf1, TL, p)  # M_A' = -F TL < 0 here
         if nxt == Regime.EXHAUSTED:
             mf1 = 1.0 - TL
-        return _Segment(regime, t0, t0 + s, sa, sf), nxt, ma1, mf1
+        return _Segment(regime, t0, t0 + s_sw, sa, sf), nxt, TL, mf1
     if regime == Regime.DEVELOP:
         # failure: M_F(s) - (1 - TL) becomes positive (M_A stays below TL in regime 11)
         s = first_up_crossing(sf.combine(sa, 1.0, 0.0, -(1.0 - TL)))
@@ -109,9 +105,17 @@ def _next_segment(regime: Regime, t0: float, ma0: float, mf0: float, TL: float, 
     return _Segment(regime, t0, t0 + s, sa, sf), nxt, sa(s), 1.0 - TL
 
 
-# ---------------------------------------------------------------------------
-# Results
-# ---------------------------------------------------------------------------
+# -------- Results -----------------------------------------------------
+
+
+def segment_groups(starts: np.ndarray, t: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
+    """``(i, sel)`` for every segment ``i`` (ascending ``starts``) holding some of the times ``t``; ``sel`` selects them.
+
+    A time before the first start belongs to the first segment, one past the last start to the last.
+    """
+    idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1)
+    for i in np.unique(idx):
+        yield int(i), idx == i
 
 
 @dataclass(frozen=True)
@@ -147,29 +151,31 @@ class ConstantLoadResult:
         self.initial_state = state0
         _, ma, mf = state0
         self._segments: list[_Segment] = []
-        self._pending = (_classify(ma, mf, TL, params), 0.0, ma, mf)
+        regime = _classify(ma, mf, TL, params)
+        self._pending: tuple[Regime, float, float, float] | None = (regime, 0.0, ma, mf)
         self.failed_at_start = (1.0 - mf) - TL < -BOUNDARY_TOL
         self.endurance_time_s = math.inf
         self.holds_forever = False
-        if self._pending[0] == Regime.EXHAUSTED:
+        if regime == Regime.EXHAUSTED:
             self.endurance_time_s = 0.0
             return
-        while self._pending is not None:
-            regime_before = self._pending[0]
-            self._step()
-            nxt = self._pending[0] if self._pending is not None else None
-            if nxt == Regime.EXHAUSTED and regime_before != Regime.EXHAUSTED:
+        while (nxt := self._step()) is not None:
+            if nxt == Regime.EXHAUSTED and regime != Regime.EXHAUSTED:
                 self.endurance_time_s = self._segments[-1].t1
                 return
+            regime = nxt
         self.holds_forever = True
 
-    def _step(self) -> None:
+    def _step(self) -> Regime | None:
+        """Solve the pending segment; the regime that follows it (``None``: the last segment)."""
         if len(self._segments) >= MAX_SEGMENTS:  # pragma: no cover - defensive
             raise RuntimeError("too many regime switches")
+        assert self._pending is not None  # stepped only while a segment is pending
         regime, t0, ma, mf = self._pending
         seg, nxt, ma1, mf1 = _next_segment(regime, t0, ma, mf, self.target_load, self.params)
         self._segments.append(seg)
         self._pending = None if nxt is None else (nxt, seg.t1, ma1, mf1)
+        return nxt
 
     def _extend_to(self, t: float) -> None:
         while self._pending is not None and (not self._segments or self._segments[-1].t1 < t):
@@ -211,13 +217,10 @@ class ConstantLoadResult:
                 "pass continue_past_failure=True to follow regime 12"
             )
         self._extend_to(t_max)
-        starts = np.array([s.t0 for s in self._segments])
-        idx = np.clip(np.searchsorted(starts, tt, side="right") - 1, 0, len(self._segments) - 1)
         ma = np.empty_like(tt)
         mf = np.empty_like(tt)
-        for i in np.unique(idx):
+        for i, sel in segment_groups(np.array([s.t0 for s in self._segments]), tt):
             seg = self._segments[i]
-            sel = idx == i
             s = tt[sel] - seg.t0
             ma[sel] = seg.ma.array(s)
             mf[sel] = seg.mf.array(s)
@@ -246,23 +249,14 @@ class ConstantLoadResult:
         )
 
 
-def simulate_constant_load(
-    TL: float,
-    params: ThreeCompartmentParams | str,
-    initial: InitialSpec = "active",
-    *,
-    parameters: PaperParameters | None = None,
-) -> ConstantLoadResult:
+def simulate_constant_load(TL: float, params: ThreeCompartmentParams | str, initial: InitialSpec = "active", *,
+                           parameters: PaperParameters | None = None) -> ConstantLoadResult:
     """Exact 3CC solution (Eq. 8–13) for a constant target load from any state.
 
     With ``x = (M_A, M_F)`` and ``M_R = 1 - M_A - M_F`` every regime is affine.
-    Regimes 13 (``L = L_R``) and 11 (``L = L_D``) are triangular::
-
-        M_A(s) = a∞ + (a0 - a∞) e^{-k s},       k = L + F,  a∞ = L·TL/k
-        M_F(s) = f∞ + c1 e^{-k s} + c2 e^{-R s}, f∞ = F a∞/R,
-                 c1 = F (a0 - a∞)/(R - k),       c2 = MF0 - f∞ - c1
-
-    (``s`` = time since the regime was entered). Regime 13 is left when
+    Regimes 13 (``L = L_R``) and 11 (``L = L_D``) are triangular, with the closed
+    forms of :func:`~.three_compartment.constant_load_state` (``k = L + F``,
+    ``a∞ = L·TL/k``, ``f∞ = F a∞/R``; ``s`` = time since the regime was entered). Regime 13 is left when
     ``M_A = TL``, at ``s = ln((a0 - a∞)/(TL - a∞))/k`` (``a∞ < TL``), into
     regime 11 (or directly 12 if ``M_R = 0`` there). In regime 11 ``M_A``
     moves monotonically to ``a∞ < TL`` so only failure (``M_F = 1 - TL``) can
@@ -293,13 +287,8 @@ def simulate_constant_load(
     return ConstantLoadResult(tl, p, state0)
 
 
-def endurance_time(
-    TL: float,
-    params: ThreeCompartmentParams | str,
-    initial: InitialSpec = "active",
-    *,
-    parameters: PaperParameters | None = None,
-) -> float:
+def endurance_time(TL: float, params: ThreeCompartmentParams | str, initial: InitialSpec = "active", *,
+                   parameters: PaperParameters | None = None) -> float:
     """Endurance time (s) for a constant target load: first time ``RC < TL``.
 
     Returns ``math.inf`` if the load can be held forever (never a placeholder
@@ -308,11 +297,8 @@ def endurance_time(
     return simulate_constant_load(TL, params, initial, parameters=parameters).endurance_time_s
 
 
-def joint_endurance_times(
-    torques_N_m: Mapping[str, float],
-    parameters: PaperParameters | None = None,
-    initial: InitialSpec = "active",
-) -> dict[str, tuple[float, float]]:
+def joint_endurance_times(torques_N_m: Mapping[str, float], parameters: PaperParameters | None = None,
+                          initial: InitialSpec = "active") -> dict[str, tuple[float, float]]:
     """Target load (Eq. 14) and endurance time of every joint for constant torques.
 
     Args:

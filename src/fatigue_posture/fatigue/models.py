@@ -29,16 +29,8 @@ from ..errors import InputError
 from .backend import is_casadi
 from .three_compartment import R_RULES, ThreeCompartmentParams, failure_margin, infinite_endurance_threshold
 
-__all__ = [
-    "FatigueModel",
-    "ThreeCompartmentModel",
-    "RestRecoveryModel",
-    "FATIGUE_MODELS",
-    "get_fatigue_model",
-    "DEFAULT_FATIGUE_MODEL",
-    "DEFAULT_R",
-    "model_name",
-]
+__all__ = ["FatigueModel", "ThreeCompartmentModel", "RestRecoveryModel", "FATIGUE_MODELS", "get_fatigue_model",
+           "DEFAULT_FATIGUE_MODEL", "DEFAULT_R", "model_name"]
 
 
 class FatigueModel(ABC):
@@ -49,14 +41,12 @@ class FatigueModel(ABC):
         title: one line for messages and plots.
         joint_parameters: per-joint parameter names (rates in 1/s unless said).
         shared_parameters: parameter names shared by every joint.
-        state_names: the compartments, in state order.
     """
 
-    name: ClassVar[str]
-    title: ClassVar[str]
-    joint_parameters: ClassVar[tuple[str, ...]]
+    name: str
+    title: str
+    joint_parameters: tuple[str, ...]
     shared_parameters: ClassVar[tuple[str, ...]]
-    state_names: ClassVar[tuple[str, ...]] = ("MR", "MA", "MF")
 
     def params(self, joint: str, values: Mapping, shared: Mapping):
         """The parameter object of one joint: numeric values give a checked record, symbols a namespace."""
@@ -101,7 +91,7 @@ class ThreeCompartmentModel(FatigueModel):
 
     name = "3cc"
     title = "three-compartment controller (3CC), Eq. 8–14"
-    joint_parameters = ("F", "R")
+    joint_parameters: tuple[str, ...] = ("F", "R")
     shared_parameters = ("L_D", "L_R")
 
     def numeric_params(self, joint, values):

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..errors import InputError
 from ..params import PaperParameters
-from .exact import MAX_SEGMENTS, Trajectory
+from .exact import MAX_SEGMENTS, Trajectory, segment_groups
 from .three_compartment import (
     BOUNDARY_TOL,
     InitialSpec,
@@ -91,18 +91,15 @@ class TimeVaryingResult:
         """Dense-output interpolation (solver order) at times ``t`` within the simulated span."""
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         y = np.empty((3, tt.size))
-        starts = np.array([d[0] for d in self._dense])
-        idx = np.clip(np.searchsorted(starts, tt, side="right") - 1, 0, len(self._dense) - 1)
-        for i in np.unique(idx):
+        for i, sel in segment_groups(np.array([d[0] for d in self._dense]), tt):
             t0, t1, sol = self._dense[i]
-            sel = idx == i
             if np.any(tt[sel] > t1 + 1e-9 * max(1.0, t1)):
                 raise InputError(f"sample time beyond the simulated span [0, {self.t[-1]:g}] s")
             y[:, sel] = sol(np.clip(tt[sel], t0, t1)) if t1 > t0 else np.repeat(sol(t0)[:, None], sel.sum(), 1)
         return Trajectory(t=tt, MR=y[0], MA=y[1], MF=y[2])
 
 
-def _regime_rhs(regime: Regime, TL_fn, p: ThreeCompartmentParams):
+def _regime_rhs(regime: Regime, TL_fn: Callable[[float], float], p: ThreeCompartmentParams) -> Callable:
     F, L_D, L_R = p.F, p.L_D, p.L_R
     relaxing = regime == Regime.RELAX
 
@@ -121,7 +118,7 @@ def _regime_rhs(regime: Regime, TL_fn, p: ThreeCompartmentParams):
     return rhs
 
 
-def _event(fun, direction: int, t_start: float, terminal: bool = True):
+class _Event:
     """A ``solve_ivp`` event for ``fun`` that ignores a zero at the segment start.
 
     A segment often starts *on* a switching surface (``fun = 0`` up to
@@ -132,33 +129,207 @@ def _event(fun, direction: int, t_start: float, terminal: bool = True):
     (``-direction``; the regime was chosen so that this is the actual sign),
     so only a genuine later crossing is located (to within that window).
     """
-    window = 1e-8 * max(1.0, abs(t_start))
 
-    def ev(t, y):
-        if t - t_start <= window:
-            return -direction * 1e-300
-        return fun(t, y)
+    def __init__(self, fun: Callable, direction: int, t_start: float, terminal: bool = True):
+        self.fun, self.direction, self.t_start, self.terminal = fun, direction, t_start, terminal
+        self.window = 1e-8 * max(1.0, abs(t_start))
 
-    ev.direction = direction
-    ev.terminal = terminal
-    return ev
+    def __call__(self, t, y):
+        if t - self.t_start <= self.window:
+            return -self.direction * 1e-300
+        return self.fun(t, y)
 
 
-def simulate_time_varying(
-    target_load_fn: Callable[[float], float],
-    params: ThreeCompartmentParams | str,
-    initial: InitialSpec = "active",
-    *,
-    t_end: float,
-    parameters: PaperParameters | None = None,
-    stop_at_failure: bool = True,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    method: str = "DOP853",
-    max_step: float = math.inf,
-    smoothing: float = 0.0,
-    breakpoints=(),
-) -> TimeVaryingResult:
+def _ma_gap(tl_fn: Callable[[float], float]) -> Callable:
+    """The switching function ``M_A - TL(t)``."""
+
+    def g(t, y):
+        tl = tl_fn(t)
+        # at rest (TL = 0) M_A >= 0 decays towards 0 and cannot cross TL; its rounding-level
+        # undershoot is no switch (it made the relaxation chatter between Eq. 13 and Eq. 11)
+        return y[1] - tl if tl > 0.0 else 1.0
+
+    return g
+
+
+def _rc_gap(tl_fn: Callable[[float], float]) -> Callable:
+    """The failure function ``RC - TL(t)``."""
+    return lambda t, y: y[0] + y[1] - tl_fn(t)
+
+
+def _regime_events(regime: Regime, t: float, tl_fn: Callable[[float], float]) -> list[tuple[_Event, str]]:
+    """The terminal events of ``regime`` from ``t``, tagged ``"ma"`` (``M_A = TL``) or ``"rc"`` (``RC = TL``)."""
+    gm, gr = _ma_gap(tl_fn), _rc_gap(tl_fn)
+    if regime == Regime.RELAX:
+        return [(_Event(gm, -1, t), "ma")]
+    if regime == Regime.DEVELOP:
+        return [(_Event(gm, +1, t), "ma"), (_Event(gr, -1, t), "rc")]
+    return [(_Event(gr, +1, t), "rc"), (_Event(gm, +1, t), "ma")]
+
+
+class _Run:
+    """One :func:`simulate_time_varying` integration: the checked load, its pieces and the output gathered so far."""
+
+    def __init__(self, target_load_fn: Callable[[float], float], p: ThreeCompartmentParams, y0: np.ndarray, t_end: float,
+                 breakpoints, stop_at_failure: bool, solver_kw: dict):
+        self.fn, self.p, self.y0, self.t_end = target_load_fn, p, y0, t_end
+        self.stop_at_failure, self.kw = stop_at_failure, solver_kw
+        self.stops = sorted({float(b) for b in breakpoints if 0.0 < float(b) < t_end})
+        # RC(0) < TL(0), same test as the exact solver
+        self.failed_at_start = bool((1.0 - y0[2]) - self.TL(0.0) < -BOUNDARY_TOL)
+        self.ts: list[np.ndarray] = [np.array([0.0])]
+        self.ys: list[np.ndarray] = [y0[:, None]]
+        self.dense: list[tuple] = []
+        self.switches: list[float] = []
+        self.switch_regimes: list[tuple[Regime, Regime]] = []
+        self.regimes: list[Regime] = []
+        self.endurance: float | None = 0.0 if self.failed_at_start else None
+
+    def TL(self, t: float) -> float:
+        v = float(self.fn(t))
+        if not (math.isfinite(v) and v >= 0.0):
+            raise InputError(f"target load must be a finite fraction >= 0, got TL({t:g}) = {v!r}")
+        return v
+
+    def piece(self, t0: float) -> tuple[float, Callable[[float], float]]:
+        """End of the piece starting at ``t0`` and ``TL`` read inside it only."""
+        i = next((k for k, b in enumerate(self.stops) if b > t0), None)
+        if i is None:
+            return self.t_end, self.TL
+        end = self.stops[i]
+        last = math.nextafter(end, -math.inf)
+        return end, (lambda t: self.TL(min(t, last)))
+
+    def classify(self, t: float, y, below: bool = False) -> Regime:
+        """Regime at (t, y); ``below``: M_A is known to be leaving TL downwards."""
+        mr, ma, mf = y
+        TL, p = self.TL, self.p
+        tl = TL(t)
+        h = 1e-7 * max(1.0, t)
+        dtl = (TL(t + h) - tl) / h
+        if not below:
+            if ma > tl:
+                return Regime.RELAX
+            if ma == tl and -p.F * tl - dtl >= 0.0:  # C = 0 on the boundary: M_A' = -F TL
+                return Regime.RELAX
+        g = mr + ma - tl
+        if g > BOUNDARY_TOL:
+            return Regime.DEVELOP
+        if g < -BOUNDARY_TOL:
+            return Regime.EXHAUSTED
+        h2 = 1e-4 * max(1.0, t)
+        d2tl = (TL(t + 2 * h2) - 2 * TL(t + h2) + tl) / h2**2
+        return Regime.EXHAUSTED if leaves_downward(ma, mf, tl, p, dtl, d2tl) else Regime.DEVELOP
+
+    def keep(self, sol, t0: float) -> None:
+        """Keep the samples of ``sol`` after its start ``t0`` and its dense output."""
+        self.ts.append(sol.t[1:])
+        self.ys.append(sol.y[:, 1:])
+        self.dense.append((t0, float(sol.t[-1]), sol.sol))
+
+    def smoothed(self, smoothing: float) -> TimeVaryingResult:
+        """The smoothed ``C`` of :func:`activation_drive` integrated as one smooth system (failure event only)."""
+        if self.failed_at_start and self.stop_at_failure:
+            self.dense.append((0.0, 0.0, lambda t: self.y0))
+            return self.result()
+
+        def rhs_s(t, y):
+            return list(derivatives(y[0], y[1], y[2], self.TL(t), self.p, smoothing))
+
+        ev = _Event(_rc_gap(self.TL), -1, 0.0, terminal=self.stop_at_failure)
+        sol = solve_ivp(rhs_s, (0.0, self.t_end), self.y0, events=[ev], **self.kw)
+        self.keep(sol, 0.0)
+        if self.endurance is None and len(sol.t_events[0]):
+            self.endurance = float(sol.t_events[0][0])
+        return self.result()
+
+    def by_regime(self) -> TimeVaryingResult:
+        """Regime by regime, restarting at every event and breakpoint (see :func:`simulate_time_varying`)."""
+        t, y = 0.0, self.y0
+        regime = self.classify(t, y)
+        if regime == Regime.EXHAUSTED and self.endurance is None:  # on the RC = TL boundary, falling
+            self.endurance = 0.0
+        if self.endurance is not None and self.stop_at_failure:  # failed at t = 0
+            self.dense.append((0.0, 0.0, lambda tq, y0=self.y0: y0))
+            return self.result()
+        for _ in range(MAX_SEGMENTS + 4 * len(self.stops)):  # each breakpoint restarts a segment
+            t_stop, tl_piece = self.piece(t)
+            events = _regime_events(regime, t, tl_piece)
+            sol = self.integrate(regime, t, y, t_stop, tl_piece, events)
+            if sol.status != 1:
+                if t_stop >= self.t_end:
+                    break
+                # a breakpoint: the load jumps; restart in the regime of the new load
+                t, y = t_stop, sol.y[:, -1].copy()
+                y[0] = 1.0 - y[1] - y[2]
+                new = self.classify(t, y)
+            else:
+                t, y, new = self.after_event(regime, sol, events)
+            if new != regime or sol.status == 1:
+                self.switches.append(t)
+                self.switch_regimes.append((regime, new))
+            if new == Regime.EXHAUSTED and self.endurance is None:
+                self.endurance = t
+                if self.stop_at_failure:
+                    break
+            regime = new
+            if t >= self.t_end:
+                break
+        else:  # pragma: no cover
+            raise RuntimeError("too many regime switches")
+        return self.result()
+
+    def integrate(self, regime: Regime, t: float, y, t_stop: float, tl_piece, events):
+        """Integrate ``regime`` from ``(t, y)`` to its first event or ``t_stop``; keep the output, return the solution."""
+        rhs = _regime_rhs(regime, tl_piece, self.p)
+        evs = [e for e, _ in events]
+        sol = solve_ivp(rhs, (t, t_stop), y, events=evs, **self.kw)
+        if not sol.success:  # pragma: no cover
+            raise RuntimeError(f"solve_ivp failed: {sol.message}")
+        self.regimes.append(regime)
+        if sol.status == 1:
+            # The event was located on the step's interpolant, which is less accurate
+            # than the step itself: redo the last step in >= 16 substeps and relocate.
+            t_prev, y_prev, t_ev = float(sol.t[-2]), sol.y[:, -2], float(sol.t[-1])
+            h = t_ev - t_prev
+            if h > 0.0:
+                kw2 = dict(self.kw, max_step=min(self.kw["max_step"], h / 16.0))
+                sol2 = solve_ivp(rhs, (t_prev, min(t_stop, t_ev + h)), y_prev, events=evs, **kw2)
+                if sol2.success and sol2.status == 1:
+                    self.ts.append(sol.t[1:-1])
+                    self.ys.append(sol.y[:, 1:-1])
+                    self.dense.append((t, t_prev, sol.sol))
+                    sol = sol2
+                    t = t_prev
+        self.keep(sol, t)
+        return sol
+
+    def after_event(self, regime: Regime, sol, events) -> tuple[float, np.ndarray, Regime]:
+        """``(t, y, new regime)`` at the first event that fired."""
+        fired = ((float(sol.t_events[i][0]), tag, sol.y_events[i][0]) for i, (_, tag) in enumerate(events) if len(sol.t_events[i]))
+        t, tag, y = min(fired, key=lambda e: e[0])
+        if regime == Regime.RELAX:
+            return t, y, self.classify(t, y, below=True)
+        if regime == Regime.DEVELOP:
+            return t, y, Regime.RELAX if tag == "ma" else Regime.EXHAUSTED
+        return t, y, Regime.DEVELOP if tag == "rc" else Regime.RELAX
+
+    def result(self) -> TimeVaryingResult:
+        t = np.concatenate(self.ts)
+        y = np.concatenate(self.ys, axis=1)
+        return TimeVaryingResult(
+            t=t, MR=y[0], MA=y[1], MF=y[2], TL=np.array([self.TL(v) for v in t]),
+            endurance_time_s=self.endurance, failed=self.endurance is not None, failed_at_start=self.failed_at_start,
+            horizon_s=float(self.t_end), switch_times=tuple(self.switches), switch_regimes=tuple(self.switch_regimes),
+            regimes=tuple(self.regimes), _dense=tuple(self.dense),
+        )
+
+
+def simulate_time_varying(target_load_fn: Callable[[float], float], params: ThreeCompartmentParams | str,
+                          initial: InitialSpec = "active", *, t_end: float, parameters: PaperParameters | None = None,
+                          stop_at_failure: bool = True, rtol: float = 1e-10, atol: float = 1e-12, method: str = "DOP853",
+                          max_step: float = math.inf, smoothing: float = 0.0,
+                          breakpoints: Iterable[float] = ()) -> TimeVaryingResult:
     """Integrate Eq. 8–13 for a time-varying target load ``TL(t)`` with ``solve_ivp``.
 
     The integration is done regime by regime: in each regime the right-hand
@@ -196,161 +367,6 @@ def simulate_time_varying(
     y0[0] = 1.0 - y0[1] - y0[2]  # as in the exact solver: the sum is exactly one
     if not (math.isfinite(t_end) and t_end > 0.0):
         raise InputError(f"t_end must be a finite positive time in s, got {t_end!r}")
-
-    def TL(t: float) -> float:
-        v = float(target_load_fn(t))
-        if not (math.isfinite(v) and v >= 0.0):
-            raise InputError(f"target load must be a finite fraction >= 0, got TL({t:g}) = {v!r}")
-        return v
-
-    stops = sorted({float(b) for b in breakpoints if 0.0 < float(b) < t_end})
-
-    def piece(t0: float):
-        """End of the piece starting at ``t0`` and ``TL`` read inside it only."""
-        i = next((k for k, b in enumerate(stops) if b > t0), None)
-        if i is None:
-            return t_end, TL
-        end = stops[i]
-        last = math.nextafter(end, -math.inf)
-        return end, (lambda t: TL(min(t, last)))
-
-    def g_ma(t, y, tl_fn=TL):
-        tl = tl_fn(t)
-        # at rest (TL = 0) M_A >= 0 decays towards 0 and cannot cross TL; its rounding-level
-        # undershoot is no switch (it made the relaxation chatter between Eq. 13 and Eq. 11)
-        return y[1] - tl if tl > 0.0 else 1.0
-
-    def g_rc(t, y, tl_fn=TL):
-        return y[0] + y[1] - tl_fn(t)
-
-    tl0 = TL(0.0)
-    failed_at_start = bool((1.0 - y0[2]) - tl0 < -BOUNDARY_TOL)  # RC(0) < TL(0), same test as the exact solver
-    ts, ys, dense = [np.array([0.0])], [y0[:, None]], []
-    switches: list[float] = []
-    switch_regimes: list[tuple[Regime, Regime]] = []
-    regimes: list[Regime] = []
-    endurance = 0.0 if failed_at_start else None
     kw = dict(method=method, rtol=rtol, atol=atol, dense_output=True, max_step=max_step)
-
-    if smoothing > 0.0:
-        def rhs_s(t, y):
-            return list(derivatives(y[0], y[1], y[2], TL(t), p, smoothing))
-
-        ev = _event(g_rc, -1, 0.0, terminal=stop_at_failure)
-        if not (failed_at_start and stop_at_failure):
-            sol = solve_ivp(rhs_s, (0.0, t_end), y0, events=[ev], **kw)
-            ts.append(sol.t[1:])
-            ys.append(sol.y[:, 1:])
-            dense.append((0.0, float(sol.t[-1]), sol.sol))
-            if endurance is None and len(sol.t_events[0]):
-                endurance = float(sol.t_events[0][0])
-        else:
-            dense.append((0.0, 0.0, lambda t: y0))
-        return _tv_result(ts, ys, dense, TL, endurance, failed_at_start, t_end, switches, switch_regimes, regimes)
-
-    def classify(t, y, below: bool = False) -> Regime:
-        """Regime at (t, y); ``below``: M_A is known to be leaving TL downwards."""
-        mr, ma, mf = y
-        tl = TL(t)
-        h = 1e-7 * max(1.0, t)
-        dtl = (TL(t + h) - tl) / h
-        if not below:
-            if ma > tl:
-                return Regime.RELAX
-            if ma == tl and -p.F * tl - dtl >= 0.0:  # C = 0 on the boundary: M_A' = -F TL
-                return Regime.RELAX
-        g = mr + ma - tl
-        if g > BOUNDARY_TOL:
-            return Regime.DEVELOP
-        if g < -BOUNDARY_TOL:
-            return Regime.EXHAUSTED
-        h2 = 1e-4 * max(1.0, t)
-        d2tl = (TL(t + 2 * h2) - 2 * TL(t + h2) + tl) / h2**2
-        return Regime.EXHAUSTED if leaves_downward(ma, mf, tl, p, dtl, d2tl) else Regime.DEVELOP
-
-    t, y = 0.0, y0
-    regime = classify(t, y)
-    if regime == Regime.EXHAUSTED and endurance is None:  # on the RC = TL boundary, falling
-        endurance = 0.0
-        if stop_at_failure:
-            dense.append((0.0, 0.0, lambda tq, y0=y0: y0))
-            return _tv_result(ts, ys, dense, TL, endurance, failed_at_start, t_end, switches, switch_regimes, regimes)
-    if failed_at_start and stop_at_failure:
-        dense.append((0.0, 0.0, lambda tq, y0=y0: y0))
-        return _tv_result(ts, ys, dense, TL, endurance, failed_at_start, t_end, switches, switch_regimes, regimes)
-    for _ in range(MAX_SEGMENTS + 4 * len(stops)):  # each breakpoint restarts a segment
-        t_stop, tl_piece = piece(t)
-        gm = lambda tt, yy, f=tl_piece: g_ma(tt, yy, f)  # noqa: E731
-        gr = lambda tt, yy, f=tl_piece: g_rc(tt, yy, f)  # noqa: E731
-        if regime == Regime.RELAX:
-            events = [(_event(gm, -1, t), "ma")]
-        elif regime == Regime.DEVELOP:
-            events = [(_event(gm, +1, t), "ma"), (_event(gr, -1, t), "rc")]
-        else:
-            events = [(_event(gr, +1, t), "rc"), (_event(gm, +1, t), "ma")]
-        rhs = _regime_rhs(regime, tl_piece, p)
-        evs = [e for e, _ in events]
-        sol = solve_ivp(rhs, (t, t_stop), y, events=evs, **kw)
-        if not sol.success:  # pragma: no cover
-            raise RuntimeError(f"solve_ivp failed: {sol.message}")
-        regimes.append(regime)
-        if sol.status == 1:
-            # The event was located on the step's interpolant, which is less accurate
-            # than the step itself: redo the last step in >= 16 substeps and relocate.
-            t_prev, y_prev, t_ev = float(sol.t[-2]), sol.y[:, -2], float(sol.t[-1])
-            h = t_ev - t_prev
-            if h > 0.0:
-                kw2 = dict(kw, max_step=min(max_step, h / 16.0))
-                sol2 = solve_ivp(rhs, (t_prev, min(t_stop, t_ev + h)), y_prev, events=evs, **kw2)
-                if sol2.success and sol2.status == 1:
-                    ts.append(sol.t[1:-1])
-                    ys.append(sol.y[:, 1:-1])
-                    dense.append((t, t_prev, sol.sol))
-                    sol = sol2
-                    t = t_prev
-        ts.append(sol.t[1:])
-        ys.append(sol.y[:, 1:])
-        dense.append((t, float(sol.t[-1]), sol.sol))
-        if sol.status != 1:
-            if t_stop >= t_end:
-                break
-            # a breakpoint: the load jumps; restart in the regime of the new load
-            t, y = t_stop, sol.y[:, -1].copy()
-            y[0] = 1.0 - y[1] - y[2]
-            new = classify(t, y)
-        else:
-            fired = min(
-                ((float(sol.t_events[i][0]), tag, sol.y_events[i][0]) for i, (_, tag) in enumerate(events) if len(sol.t_events[i])),
-                key=lambda e: e[0],
-            )
-            t, tag, y = fired
-            if regime == Regime.RELAX:
-                new = classify(t, y, below=True)
-            elif regime == Regime.DEVELOP:
-                new = Regime.RELAX if tag == "ma" else Regime.EXHAUSTED
-            else:
-                new = Regime.DEVELOP if tag == "rc" else Regime.RELAX
-        if new != regime or sol.status == 1:
-            switches.append(t)
-            switch_regimes.append((regime, new))
-        if new == Regime.EXHAUSTED and endurance is None:
-            endurance = t
-            if stop_at_failure:
-                break
-        regime = new
-        if t >= t_end:
-            break
-    else:  # pragma: no cover
-        raise RuntimeError("too many regime switches")
-    return _tv_result(ts, ys, dense, TL, endurance, failed_at_start, t_end, switches, switch_regimes, regimes)
-
-
-def _tv_result(ts, ys, dense, TL, endurance, failed_at_start, t_end, switches, switch_regimes, regimes):
-    t = np.concatenate(ts)
-    y = np.concatenate(ys, axis=1)
-    return TimeVaryingResult(
-        t=t, MR=y[0], MA=y[1], MF=y[2], TL=np.array([TL(v) for v in t]),
-        endurance_time_s=endurance, failed=endurance is not None, failed_at_start=failed_at_start,
-        horizon_s=float(t_end), switch_times=tuple(switches), switch_regimes=tuple(switch_regimes),
-        regimes=tuple(regimes), _dense=tuple(dense),
-    )
+    run = _Run(target_load_fn, p, y0, t_end, breakpoints, stop_at_failure, kw)
+    return run.smoothed(smoothing) if smoothing > 0.0 else run.by_regime()

@@ -22,7 +22,7 @@ import numpy as np
 
 from .ode import simulate_time_varying
 from .phases import step_phase
-from .three_compartment import ThreeCompartmentParams
+from .three_compartment import ThreeCompartmentParams, full_state
 
 __all__ = ["SequenceOutcome", "hold_sequence", "resimulate_sequence", "sequence_boundaries"]
 
@@ -65,13 +65,13 @@ def hold_sequence(loads: Sequence[float], durations: Sequence[float], p: ThreeCo
         raise ValueError(f"{len(loads)} loads need {len(loads) - 1} or {len(loads)} durations, got {len(durations)}")
     ma, mf = float(initial[1]), float(initial[2])
     t = 0.0
-    states, margins = [(1.0 - ma - mf, ma, mf)], []
+    states, margins = [full_state(ma, mf)], []
     for k, tl in enumerate(loads):
         d = float(durations[k]) if k < len(durations) else math.inf
         step = step_phase(ma, mf, float(tl), d, p)
         ma, mf = step.ma, step.mf
         margins.append(step.margin)
-        states.append((1.0 - ma - mf, ma, mf))
+        states.append(full_state(ma, mf))
         if step.failed_at is not None:
             return SequenceOutcome(t + step.failed_at, k, tuple(states), tuple(margins))
         t += d
@@ -85,11 +85,11 @@ def resimulate_sequence(loads: Sequence[float], durations: Sequence[float], p: T
     ``TL`` is right-continuous at the phase boundaries, which are the
     integrator's breakpoints; after the given durations the last load holds.
     """
-    loads = np.asarray(loads, float)
-    bounds = sequence_boundaries(durations)[: len(loads) - 1]
+    tl_of = np.asarray(loads, float)
+    bounds = sequence_boundaries(durations)[: len(tl_of) - 1]
 
     def tl(t):
-        return float(loads[int(np.searchsorted(bounds, t, side="right"))])
+        return float(tl_of[int(np.searchsorted(bounds, t, side="right"))])
 
     breaks = tuple(float(b) for b in bounds if 0.0 < b < t_end)
     return simulate_time_varying(tl, p, tuple(initial), t_end=t_end, breakpoints=breaks)

@@ -39,8 +39,8 @@ from ..errors import InputError
 from ..io import encode_json
 from ..limits import MAX_PHASE_S, MIN_PHASE_S
 from .ode import simulate_time_varying
-from .three_compartment import ThreeCompartmentParams, initial_state
-from .timeline import MA_SETTLED, MAX_CYCLES, JointTimeline, LoadPhase, cycle_pass, simulate_timeline, state_at
+from .three_compartment import ThreeCompartmentParams, full_state, initial_state
+from .timeline import MAX_CYCLES, JointTimeline, LoadPhase, cycle_pass, settling_cycles, simulate_timeline, state_at
 
 __all__ = ["CycleFailure", "CycleStep", "JointCycle", "CycleRecord", "RepetitionOutcome", "Resimulation", "cycle_phases",
            "step_cycle", "repeat_cycles", "resimulate_cycles", "DEFAULT_RECORD_CYCLES", "TIE_REL"]
@@ -99,7 +99,7 @@ def _inputs(durations, loads, params, initial, rest_s):
         phases[j] = cycle_phases(durations, loads[j], rest_s, joint=j)
         spec = initial[j] if isinstance(initial, Mapping) else initial
         _, ma, mf = initial_state(tuple(spec) if isinstance(spec, np.ndarray) else spec)
-        states[j] = (1.0 - ma - mf, ma, mf)
+        states[j] = full_state(ma, mf)
     return dict(params), phases, states
 
 
@@ -176,7 +176,7 @@ def step_cycle(states, durations: Sequence[float], loads: Mapping[str, Sequence[
     new, fails, margins = {}, {}, {}
     for j, p in params.items():
         ma, mf, failure, margins[j], _ = cycle_pass(start[j][1], start[j][2], phases[j], p)
-        new[j] = (1.0 - ma - mf, ma, mf)
+        new[j] = full_state(ma, mf)
         fails[j] = None if failure is None else CycleFailure(
             failure[0], math.fsum(ph.duration_s for ph in phases[j][: failure[0]]) + failure[1])
     return CycleStep(states=new, failures=fails, peak_load={j: max(ph.target_load for ph in phases[j]) for j in params},
@@ -280,17 +280,14 @@ class RepetitionOutcome:
 def _cycle_ends(phases, p, start, orbit, count: int) -> list:
     """``(M_R, M_A, M_F)`` at the end of cycles 1 … ``count``, none of which fails.
 
-    Exact passes until ``M_A`` has settled on the orbit's (``|M_A − M_A*| <= MA_SETTLED``, the timeline's test),
-    then ``M_F,k = M_F* + α^k (M_F,s − M_F*)`` ``k`` cycles after the settled one: once ``M_A``'s trajectory
-    repeats, a cycle maps ``M_F`` affinely (``α·M_F + β``), so this is exact, not an approximation.
+    Exact passes until ``M_A`` has settled on the orbit's (:func:`~fatigue_posture.fatigue.timeline.settling_cycles`),
+    then ``M_F,k = M_F* + α^k (M_F,s − M_F*)`` ``k`` cycles after the settled one (``orbit.mf_after``).
     """
     _, ma, mf = start
-    out = []
-    while len(out) < count and abs(ma - orbit.ma) > MA_SETTLED:
-        ma, mf = cycle_pass(ma, mf, phases, p, detect=False)[:2]
-        out.append((1.0 - ma - mf, ma, mf))
-    mfs = (orbit.mf + orbit.alpha**k * (mf - orbit.mf) for k in range(1, count - len(out) + 1))
-    return out + [(1.0 - orbit.ma - m, orbit.ma, m) for m in mfs]
+    settling = settling_cycles(ma, mf, phases, p, orbit, count)
+    mf = settling[-1][1] if settling else mf
+    return ([full_state(a, f) for a, f in settling]
+            + [full_state(orbit.ma, orbit.mf_after(mf, k)) for k in range(1, count - len(settling) + 1)])
 
 
 def repeat_cycles(durations: Sequence[float], loads: Mapping[str, Sequence[float]],
@@ -321,21 +318,23 @@ def repeat_cycles(durations: Sequence[float], loads: Mapping[str, Sequence[float
     timelines = {j: simulate_timeline(phases[j], params[j], start[j], max_cycles) for j in params}
     t_fail, failing = _first({j: jt.endurance_time_s for j, jt in timelines.items()})
     first = timelines[failing[0]] if failing else None
-    failed = bool(first and (max_cycles is None or first.failure_cycle <= max_cycles))
+    fail_cycle = first.failure_cycle if first else None
+    failed = fail_cycle is not None and (max_cycles is None or fail_cycle <= max_cycles)
+    last = fail_cycle - 1 if fail_cycle is not None and failed else (max_cycles or record_cycles)  # the last whole cycle
     peak = {j: max(ph.target_load for ph in phases[j]) for j in params}
-    count = min(record_cycles, first.failure_cycle - 1 if failed else (max_cycles or record_cycles))
+    count = min(record_cycles, last)
     ends = {j: _cycle_ends(phases[j], params[j], start[j], timelines[j].orbit, count) for j in params}
     records = [CycleRecord(n, n * cycle_s, False, {j: JointCycle(peak[j], ends[j][n - 1]) for j in params})
                for n in range(1, count + 1)]
     if failed:
         at = {j: timelines[j].final_state if j in failing else state_at(phases[j], params[j], start[j], t_fail) for j in params}
-        records.append(CycleRecord(first.failure_cycle, t_fail, True, {j: JointCycle(peak[j], at[j], j in failing) for j in params}))
+        records.append(CycleRecord(last + 1, t_fail, True, {j: JointCycle(peak[j], at[j], j in failing) for j in params}))
     return RepetitionOutcome(
         lift_s=math.fsum(ph.duration_s for ph in cycle if ph.kind == "hold"), rest_s=_rest(rest_s), cycle_s=cycle_s,
         max_cycles=max_cycles, initial=start, timelines=timelines, holds_forever=not failing,
-        failure_cycle=first.failure_cycle if first else None, failure_interval=first.failure_phase if first else None,
+        failure_cycle=fail_cycle, failure_interval=first.failure_phase if first else None,
         failing_joints=failing, endurance_time_s=t_fail, failed=failed,
-        cycles_to_failure=first.failure_cycle - 1 if failed else None, records=tuple(records))
+        cycles_to_failure=last if failed else None, records=tuple(records))
 
 
 @dataclass(frozen=True)
@@ -357,7 +356,7 @@ class Resimulation:
 def _clean(ma: float, mf: float) -> State:
     """A solver state as a valid triple: rounding-level negatives (> −1e-12) set to 0, ``M_R = 1 − M_A − M_F``."""
     ma, mf = (0.0 if -1e-12 < v < 0.0 else float(v) for v in (ma, mf))
-    return (1.0 - ma - mf, ma, mf)
+    return full_state(ma, mf)
 
 
 def resimulate_cycles(durations: Sequence[float], loads: Mapping[str, Sequence[float]],
@@ -388,12 +387,13 @@ def resimulate_cycles(durations: Sequence[float], loads: Mapping[str, Sequence[f
         def TL(t, ends=ends, tl=tl):
             return float(tl[min(int(np.searchsorted(ends, t, side="right")), tl.size - 1)])
 
-        state, states, fail = start[j], [], (None, None, None)
+        state, states = start[j], []
+        fail: tuple[float | None, int | None, State | None] = (None, None, None)
         for n in range(1, cycles + 1):
             sim = simulate_time_varying(TL, p, state, t_end=cycle_s, breakpoints=stops, rtol=rtol, atol=atol)
-            if sim.failed:
-                at = sim.sample(sim.endurance_time_s)
-                fail = ((n - 1) * cycle_s + sim.endurance_time_s, n, _clean(at.MA[0], at.MF[0]))
+            if (t_f := sim.endurance_time_s) is not None:  # failed
+                at = sim.sample(t_f)
+                fail = ((n - 1) * cycle_s + t_f, n, _clean(at.MA[0], at.MF[0]))
                 break
             states.append(state := _clean(sim.MA[-1], sim.MF[-1]))
         out[j] = Resimulation(tuple(states), *fail)

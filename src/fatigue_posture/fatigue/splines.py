@@ -43,19 +43,9 @@ from ..params import PaperParameters, load_parameters
 from .backend import is_casadi
 from .three_compartment import ThreeCompartmentParams, activation_drive, initial_state
 
-__all__ = [
-    "clamped_uniform_knots",
-    "basis_matrix",
-    "grid_fractions",
-    "values",
-    "time_derivative",
-    "fit_control_points",
-    "fatigue_constraint_function",
-    "joint_constraint_expressions",
-    "multi_joint_constraint_function",
-    "coupled_failure_product",
-    "coupled_failure_constraint",
-]
+__all__ = ["clamped_uniform_knots", "basis_matrix", "grid_fractions", "values", "time_derivative", "fit_control_points",
+           "fatigue_constraint_function", "joint_constraint_expressions", "multi_joint_constraint_function",
+           "coupled_failure_product", "coupled_failure_constraint"]
 
 
 def clamped_uniform_knots(n_control: int, degree: int = 3) -> np.ndarray:
@@ -274,19 +264,31 @@ def joint_constraint_expressions(P_R, P_A, P_F, T, TL, fp, m, deg, fr, init, smo
 _OUTPUTS = ("ode_R", "ode_A", "ode_F", "unity", "rc", "initial", "failure")
 
 
-def fatigue_constraint_function(
-    params: ThreeCompartmentParams,
-    *,
-    n_control: int | None = None,
-    degree: int | None = None,
-    fractions=None,
-    tl_per_point: bool = False,
-    initial="active",
-    parameters: PaperParameters | None = None,
-    smoothing: float = 0.0,
-    symbolic: str = "SX",
-    name: str | None = None,
-):
+_INPUTS = ("PR", "PA", "PF", "T", "TL")
+
+
+def _symbols(n_control, degree, fractions, tl_per_point: bool, initial, parameters, symbolic: str, joints: int | None):
+    """The checked discretization and the NLP symbols: ``(m, deg, fr, init, [PR, PA, PF, T, TL])``.
+
+    ``joints``: ``None`` for one joint (``m×1`` control points, ``TL`` one column), else ``J`` columns.
+    """
+    import casadi as ca
+
+    p, m, deg, fr = _resolve(n_control, degree, fractions, parameters)
+    if tl_per_point and not np.isclose(fr[-1], 1.0):
+        raise InputError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
+    init = initial_state(initial, p)
+    S = getattr(ca, symbolic)
+    cols = () if joints is None else (joints,)
+    PR, PA, PF, T = S.sym("PR", m, *cols), S.sym("PA", m, *cols), S.sym("PF", m, *cols), S.sym("T")
+    TL = S.sym("TL", fr.size if tl_per_point else 1, *cols)
+    return m, deg, fr, init, [PR, PA, PF, T, TL]
+
+
+def fatigue_constraint_function(params: ThreeCompartmentParams, *, n_control: int | None = None,
+                                degree: int | None = None, fractions=None, tl_per_point: bool = False, initial="active",
+                                parameters: PaperParameters | None = None, smoothing: float = 0.0, symbolic: str = "SX",
+                                name: str | None = None):
     """The fatigue constraints of one joint as a named ``casadi.Function``.
 
     Inputs: ``PR``, ``PA``, ``PF`` (``m×1`` control points, Eq. 20–22), ``T``
@@ -324,36 +326,17 @@ def fatigue_constraint_function(
     """
     import casadi as ca
 
-    p, m, deg, fr = _resolve(n_control, degree, fractions, parameters)
-    if tl_per_point and not np.isclose(fr[-1], 1.0):
-        raise InputError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
-    init = initial_state(initial, p)
-    S = getattr(ca, symbolic)
-    PR, PA, PF, T = S.sym("PR", m), S.sym("PA", m), S.sym("PF", m), S.sym("T")
-    TL = S.sym("TL", fr.size if tl_per_point else 1)
+    m, deg, fr, init, sym = _symbols(n_control, degree, fractions, tl_per_point, initial, parameters, symbolic, None)
+    PR, PA, PF, T, TL = sym
     out = joint_constraint_expressions(PR, PA, PF, T, TL, params, m, deg, fr, init, smoothing)
-    return ca.Function(
-        name or f"fatigue_{params.joint or 'joint'}",
-        [PR, PA, PF, T, TL],
-        [out[k] for k in _OUTPUTS],
-        ["PR", "PA", "PF", "T", "TL"],
-        list(_OUTPUTS),
-    )
+    return ca.Function(name or f"fatigue_{params.joint or 'joint'}", sym, [out[k] for k in _OUTPUTS], list(_INPUTS),
+                       list(_OUTPUTS))
 
 
-def multi_joint_constraint_function(
-    joint_params: Sequence[ThreeCompartmentParams],
-    *,
-    n_control: int | None = None,
-    degree: int | None = None,
-    fractions=None,
-    tl_per_point: bool = False,
-    initial="active",
-    parameters: PaperParameters | None = None,
-    smoothing: float = 0.0,
-    symbolic: str = "SX",
-    name: str = "fatigue_constraints",
-):
+def multi_joint_constraint_function(joint_params: Sequence[ThreeCompartmentParams], *, n_control: int | None = None,
+                                    degree: int | None = None, fractions=None, tl_per_point: bool = False, initial="active",
+                                    parameters: PaperParameters | None = None, smoothing: float = 0.0, symbolic: str = "SX",
+                                    name: str = "fatigue_constraints"):
     """The fatigue constraints of ``J`` joints at once, plus the coupled failure of Eq. 39.
 
     Inputs: ``PR``, ``PA``, ``PF`` (``m×J``, one column per joint in the order
@@ -366,24 +349,17 @@ def multi_joint_constraint_function(
     """
     import casadi as ca
 
-    p, m, deg, fr = _resolve(n_control, degree, fractions, parameters)
-    if tl_per_point and not np.isclose(fr[-1], 1.0):
-        raise InputError("with tl_per_point the last fraction must be 1.0 so that TL(T) is defined")
-    init = initial_state(initial, p)
     J = len(joint_params)
-    S = getattr(ca, symbolic)
-    PR, PA, PF, T = S.sym("PR", m, J), S.sym("PA", m, J), S.sym("PF", m, J), S.sym("T")
-    TL = S.sym("TL", fr.size if tl_per_point else 1, J)
-    cols = {k: [] for k in _OUTPUTS}
+    m, deg, fr, init, sym = _symbols(n_control, degree, fractions, tl_per_point, initial, parameters, symbolic, J)
+    PR, PA, PF, T, TL = sym
+    cols: dict[str, list] = {k: [] for k in _OUTPUTS}
     for j, fp in enumerate(joint_params):
         o = joint_constraint_expressions(PR[:, j], PA[:, j], PF[:, j], T, TL[:, j], fp, m, deg, fr, init, smoothing)
         for k in _OUTPUTS:
             cols[k].append(o[k])
     outs = [ca.horzcat(*cols[k]) for k in _OUTPUTS]
     coupled = coupled_failure_product(cols["failure"])
-    return ca.Function(
-        name, [PR, PA, PF, T, TL], outs + [coupled], ["PR", "PA", "PF", "T", "TL"], list(_OUTPUTS) + ["coupled"]
-    )
+    return ca.Function(name, sym, outs + [coupled], list(_INPUTS), list(_OUTPUTS) + ["coupled"])
 
 
 def coupled_failure_product(failure_values):

@@ -43,28 +43,10 @@ from ..errors import InputError
 from ..params import PaperParameters, load_parameters
 from .backend import backend_of, is_casadi
 
-__all__ = [
-    "Regime",
-    "ThreeCompartmentParams",
-    "InitialSpec",
-    "target_load",
-    "joint_target_load",
-    "activation_drive",
-    "derivatives",
-    "steady_state",
-    "infinite_endurance_threshold",
-    "failure_margin", "constant_load_state",
-    "initial_state",
-    "validate_target_load",
-    "SUM_TOL",
-    "TL_FLOOR",
-    "BOUNDARY_TOL",
-    "joint_params",
-    "leaves_downward",
-    "R_RULES",
-    "R_THRESHOLD",
-    "recovery_rate",
-]
+__all__ = ["Regime", "ThreeCompartmentParams", "InitialSpec", "target_load", "joint_target_load", "activation_drive",
+           "derivatives", "steady_state", "infinite_endurance_threshold", "failure_margin", "constant_load_state",
+           "initial_state", "full_state", "validate_target_load", "is_real", "SUM_TOL", "TL_FLOOR", "BOUNDARY_TOL",
+           "joint_params", "leaves_downward", "R_RULES", "R_THRESHOLD", "recovery_rate"]
 
 InitialSpec = str | Sequence[float]
 
@@ -88,9 +70,12 @@ class Regime(IntEnum):
     RELAX = 13  #: Eq. 13, ``C = L_R (TL - M_A) <= 0``: excess M_A relaxes into M_R
 
 
-# ---------------------------------------------------------------------------
-# Eq. 14: target load
-# ---------------------------------------------------------------------------
+def is_real(x) -> bool:
+    """``x`` is a finite ``int`` or ``float`` (a ``bool`` is not a number here)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+# -------- Eq. 14: target load -----------------------------------------
 
 
 def _check_torque_limits(torque_lower: float, torque_upper: float) -> None:
@@ -119,10 +104,7 @@ def target_load(tau, torque_lower: float, torque_upper: float):
     """
     _check_torque_limits(torque_lower, torque_upper)
     xp = backend_of(tau)
-    if xp.name == "numpy":
-        import numpy as np
-
-        tau = np.asarray(tau, dtype=float)
+    (tau,) = xp.arrays(tau)
     return xp.finish(xp.where(tau >= 0, tau / torque_upper, tau / torque_lower))
 
 
@@ -146,9 +128,7 @@ def validate_target_load(TL) -> float:
     return tl
 
 
-# ---------------------------------------------------------------------------
-# Parameters of one joint (Table 3 + Section 3.2)
-# ---------------------------------------------------------------------------
+# -------- Parameters of one joint (Table 3 + Section 3.2) -------------
 
 
 @dataclass(frozen=True)
@@ -179,7 +159,7 @@ class ThreeCompartmentParams:
     def __post_init__(self) -> None:
         for name in ("F", "R", "L_D", "L_R", "r"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0.0):
+            if not (is_real(v) and v > 0.0):
                 what = "the 3CC-r rest multiplier r must be a finite number > 0" if name == "r" else (
                     f"3CC parameter {name} must be a finite positive rate in 1/s")
                 raise InputError(f"{what}, got {v!r}")
@@ -190,24 +170,10 @@ class ThreeCompartmentParams:
                 f"3CC-r threshold rule: {self.joint or 'the joint'}'s endurance limit "
                 f"{infinite_endurance_threshold(self):.4g} is not above TL = {R_THRESHOLD:g}; use the rest rule")
 
-    @property
-    def rest_R(self) -> float:
-        """Recovery rate while resting, ``r·R`` (1/s)."""
-        return self.r * self.R
-
     @classmethod
-    def from_parameters(
-        cls,
-        joint: str,
-        parameters: PaperParameters | None = None,
-        *,
-        F: float | None = None,
-        R: float | None = None,
-        L_D: float | None = None,
-        L_R: float | None = None,
-        r: float = 1.0,
-        r_rule: str = "rest",
-    ) -> ThreeCompartmentParams:
+    def from_parameters(cls, joint: str, parameters: PaperParameters | None = None, *, F: float | None = None,
+                        R: float | None = None, L_D: float | None = None, L_R: float | None = None, r: float = 1.0,
+                        r_rule: str = "rest") -> ThreeCompartmentParams:
         """The parameters of ``joint`` from the parameter file (Table 3, Section 3.2).
 
         Any of ``F``, ``R``, ``L_D``, ``L_R`` given overrides the file; ``r``
@@ -220,28 +186,28 @@ class ThreeCompartmentParams:
                 fatigue parameters and ``F``/``R`` are missing.
         """
         p = parameters or load_parameters()
-        table = p.fatigue.joints
-        if joint not in table:
-            if joint not in p.joint_names:
-                raise InputError(
-                    f"unknown joint {joint!r}; joints with fatigue parameters: {', '.join(table)}; "
-                    f"all joints: {', '.join(p.joint_names)}"
-                )
-            if F is None or R is None:
-                raise InputError(
-                    f"joint {joint!r} has no fatigue parameters in {p.source_file or 'the parameter file'} "
-                    f"(Table 3 covers: {', '.join(table)}); pass both F and R (1/s) to use it"
-                )
-        row = table.get(joint)
-        return cls(
-            F=float(F if F is not None else row.F),
-            R=float(R if R is not None else row.R),
-            L_D=float(L_D if L_D is not None else p.fatigue.L_D),
-            L_R=float(L_R if L_R is not None else p.fatigue.L_R),
-            joint=joint,
-            r=float(r),
-            r_rule=r_rule,
-        )
+        F, R = _table3_rates(joint, p, F, R)
+        return cls(F=F, R=R, L_D=float(L_D if L_D is not None else p.fatigue.L_D),
+                   L_R=float(L_R if L_R is not None else p.fatigue.L_R), joint=joint, r=float(r), r_rule=r_rule)
+
+
+def _table3_rates(joint: str, p: PaperParameters, F: float | None, R: float | None) -> tuple[float, float]:
+    """``(F, R)`` of ``joint`` (1/s): the given values, else Table 3's; InputError for an unknown joint or a missing rate."""
+    table = p.fatigue.joints
+    row = table.get(joint)
+    if row is None:
+        if joint not in p.joint_names:
+            raise InputError(
+                f"unknown joint {joint!r}; joints with fatigue parameters: {', '.join(table)}; "
+                f"all joints: {', '.join(p.joint_names)}"
+            )
+        if F is None or R is None:
+            raise InputError(
+                f"joint {joint!r} has no fatigue parameters in {p.source_file or 'the parameter file'} "
+                f"(Table 3 covers: {', '.join(table)}); pass both F and R (1/s) to use it"
+            )
+        return float(F), float(R)
+    return float(F if F is not None else row.F), float(R if R is not None else row.R)
 
 
 def joint_params(params: ThreeCompartmentParams | str, parameters: PaperParameters | None = None) -> ThreeCompartmentParams:
@@ -308,9 +274,7 @@ def recovery_rate(p, TL, relaxing):
     return backend_of(TL, r, p.R).where(TL <= limit, p.R * r, p.R)
 
 
-# ---------------------------------------------------------------------------
-# Eq. 8–13 pointwise
-# ---------------------------------------------------------------------------
+# -------- Eq. 8–13 pointwise ------------------------------------------
 
 
 def _smooth_max(a, b, eps, xp):
@@ -341,10 +305,7 @@ def activation_drive(MR, MA, TL, p, smoothing: float = 0.0):
         smoothing: ``eps`` (fraction), 0 for exact switching.
     """
     xp = backend_of(MR, MA, TL)
-    if xp.name == "numpy":
-        import numpy as np
-
-        MR, MA, TL = (np.asarray(v, dtype=float) for v in (MR, MA, TL))
+    MR, MA, TL = xp.arrays(MR, MA, TL)
     D = TL - MA
     if smoothing > 0.0:
         c = p.L_R * _smooth_min(D, 0.0, smoothing, xp) + p.L_D * _smooth_min(
@@ -359,10 +320,7 @@ def derivatives(MR, MA, MF, TL, p, smoothing: float = 0.0):
     """Right-hand side of Eq. 8–10: ``(dM_R/dt, dM_A/dt, dM_F/dt)`` in 1/s; they sum to zero."""
     C = activation_drive(MR, MA, TL, p, smoothing)
     xp = backend_of(MR, MA, MF, TL)
-    if xp.name == "numpy":
-        import numpy as np
-
-        MA, MF = np.asarray(MA, dtype=float), np.asarray(MF, dtype=float)
+    MA, MF = xp.arrays(MA, MF)
     R = recovery_rate(p, TL, MA >= TL)  # 3CC-r: r·R while resting (R for the plain 3CC)
     return tuple(xp.finish(v) for v in (-C + R * MF, C - p.F * MA, p.F * MA - R * MF))
 
@@ -459,9 +417,7 @@ def _closed_form(T, TL, p, initial, xp):
     return xp.where(T < t_s, ma_13_T, ma_11_T), mf_T
 
 
-# ---------------------------------------------------------------------------
-# Initial states
-# ---------------------------------------------------------------------------
+# -------- Initial states ----------------------------------------------
 
 
 def _validate_state(state: Sequence[float]) -> tuple[float, float, float]:
@@ -476,6 +432,11 @@ def _validate_state(state: Sequence[float]) -> tuple[float, float, float]:
     if abs(s - 1.0) > SUM_TOL:
         raise InputError(f"initial compartments must sum to 1 within {SUM_TOL:g} (Eq. 34), got MR+MA+MF = {s!r}")
     return mr, ma, mf
+
+
+def full_state(ma: float, mf: float) -> tuple[float, float, float]:
+    """``(M_R, M_A, M_F)`` of an ``(M_A, M_F)`` state, ``M_R = 1 − M_A − M_F`` (Eq. 34)."""
+    return (1.0 - ma - mf, ma, mf)
 
 
 def initial_state(initial: InitialSpec = "active", parameters: PaperParameters | None = None) -> tuple[float, float, float]:

@@ -30,25 +30,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from ..errors import InputError
 from ..limits import MAX_PHASE_S, MIN_PHASE_S
 from .phases import step_phase
-from .three_compartment import ThreeCompartmentParams
+from .three_compartment import ThreeCompartmentParams, full_state, is_real
 
-__all__ = [
-    "LoadPhase",
-    "PeriodicOrbit",
-    "JointTimeline",
-    "periodic_orbit",
-    "simulate_timeline",
-    "cycle_pass",
-    "sample_timeline",
-    "state_at",
-    "MAX_CYCLES",
-    "MA_SETTLED",
-]
+__all__ = ["LoadPhase", "PeriodicOrbit", "JointTimeline", "periodic_orbit", "simulate_timeline", "cycle_pass",
+           "settling_cycles", "sample_timeline", "state_at", "MAX_CYCLES", "MA_SETTLED"]
 
 #: most cycles a timeline may ask for (an 8-hour shift of 1 s cycles is 28 800)
 MAX_CYCLES = 10_000_000
@@ -73,9 +63,9 @@ class LoadPhase:
 
     def __post_init__(self) -> None:
         d, tl = self.duration_s, self.target_load
-        if isinstance(d, bool) or not (isinstance(d, (int, float)) and MIN_PHASE_S <= d <= MAX_PHASE_S):
+        if not (is_real(d) and MIN_PHASE_S <= d <= MAX_PHASE_S):
             raise InputError(f"phase duration must be a number of seconds in [{MIN_PHASE_S:g}, {MAX_PHASE_S:g}], got {d!r}")
-        if isinstance(tl, bool) or not (isinstance(tl, (int, float)) and math.isfinite(tl) and tl >= 0.0):
+        if not (is_real(tl) and tl >= 0.0):
             raise InputError(f"phase target load must be a finite fraction >= 0, got {tl!r}")
         if self.kind not in ("hold", "rest"):
             raise InputError(f"phase kind must be 'hold' or 'rest', got {self.kind!r}")
@@ -133,7 +123,26 @@ class PeriodicOrbit:
     @property
     def state(self) -> tuple[float, float, float]:
         """``(M_R*, M_A*, M_F*)`` at the cycle start."""
-        return (1.0 - self.ma - self.mf, self.ma, self.mf)
+        return full_state(self.ma, self.mf)
+
+    def mf_after(self, mf: float, k: int) -> float:
+        """``M_F`` ``k`` cycles after a cycle start at ``M_A*`` with ``M_F = mf``: ``M_F* + α^k (mf − M_F*)``."""
+        return self.mf + self.alpha**k * (mf - self.mf)
+
+
+def settling_cycles(ma: float, mf: float, phases: Sequence[LoadPhase], p: ThreeCompartmentParams, orbit: PeriodicOrbit,
+                    limit: int) -> list[tuple[float, float]]:
+    """``(M_A, M_F)`` at the ends of the exact cycles (at most ``limit``) until ``M_A`` has settled on the orbit's.
+
+    Settled: ``|M_A − M_A*| <= MA_SETTLED``, the test of :func:`simulate_timeline`. From then on
+    :meth:`PeriodicOrbit.mf_after` is exact, not an approximation: once ``M_A``'s trajectory repeats, a cycle
+    maps ``M_F`` affinely (``α·M_F + β``).
+    """
+    out: list[tuple[float, float]] = []
+    while len(out) < limit and abs(ma - orbit.ma) > MA_SETTLED:
+        ma, mf = cycle_pass(ma, mf, phases, p, detect=False)[:2]
+        out.append((ma, mf))
+    return out
 
 
 def _settle_ma(ma: float, phases, p) -> float:
@@ -213,16 +222,91 @@ class JointTimeline:
     exact_cycles: int
 
 
-def _state(ma: float, mf: float) -> tuple[float, float, float]:
-    return (1.0 - ma - mf, ma, mf)
+class _Shift:
+    """The fixed inputs of one :func:`simulate_timeline`, its outcomes and the count of exact cycles stepped."""
+
+    def __init__(self, phases: tuple[LoadPhase, ...], p: ThreeCompartmentParams, cycles: int | None, orbit: PeriodicOrbit):
+        self.phases, self.p, self.cycles, self.orbit = phases, p, cycles, orbit
+        self.cycle_s = math.fsum(ph.duration_s for ph in phases)
+        self.offsets = [math.fsum(ph.duration_s for ph in phases[:i]) for i in range(len(phases))]
+        self.exact = 0
+
+    def step(self, ma: float, mf: float):
+        """One exact cycle (:func:`cycle_pass`), counted."""
+        self.exact += 1
+        return cycle_pass(ma, mf, self.phases, self.p)
+
+    def failure_at(self, n: int, failure, fail_state, end_state) -> JointTimeline:
+        """The timeline failing in cycle ``n`` at ``failure = (phase, s)`` in ``fail_state`` (``end_state``: after the shift)."""
+        i, s = failure
+        completed = n - 1
+        within = self.cycles is None or n <= self.cycles
+        return JointTimeline(
+            joint=self.p.joint, cycles=self.cycles, cycle_s=self.cycle_s,
+            cycles_completed=completed if within else self.cycles, failed=within, holds_forever=False,
+            failure_cycle=n, failure_phase=i, endurance_time_s=completed * self.cycle_s + self.offsets[i] + s,
+            final_state=full_state(*fail_state) if within else full_state(*end_state), orbit=self.orbit,
+            exact_cycles=self.exact,
+        )
+
+    def forever(self, end_state) -> JointTimeline:
+        """The timeline holding forever; ``end_state``: ``(M_A, M_F)`` after the shift (``None``: until failure)."""
+        return JointTimeline(
+            joint=self.p.joint, cycles=self.cycles, cycle_s=self.cycle_s, cycles_completed=self.cycles,
+            failed=False, holds_forever=True, failure_cycle=None, failure_phase=None, endurance_time_s=math.inf,
+            final_state=self.orbit.state if end_state is None else full_state(*end_state), orbit=self.orbit,
+            exact_cycles=self.exact,
+        )
+
+    def settle(self, ma: float, mf: float):
+        """Exact cycles until ``M_A`` has settled (usually one or two).
+
+        Returns:
+            ``(n, ma, mf, end_state, failed)``: cycles stepped, the state after them, ``(M_A, M_F)`` after the
+            shift if it ended among them, and the failing timeline if one of them failed (else ``None``).
+        """
+        n, end_state = 0, (ma, mf)
+        while True:
+            ma1, mf1, failure, _, _ = self.step(ma, mf)
+            n += 1
+            if failure is not None:
+                return n, ma, mf, end_state, self.failure_at(n, failure, (ma1, mf1), end_state)
+            ma, mf = ma1, mf1
+            if self.cycles is not None and n == self.cycles:
+                end_state = (ma, mf)
+            if abs(ma - self.orbit.ma) <= MA_SETTLED:
+                return n, ma, mf, end_state, None
+            if n >= MAX_CYCLES:  # pragma: no cover - M_A settles within a few cycles
+                raise InputError("the timeline's active fraction did not settle; use longer phases")
+
+    def first_failing(self, mf_after: Callable[[int], float]):
+        """Bisection for the first ``k`` whose cycle from ``(M_A*, mf_after(k))`` fails: ``(k, that cycle's pass)``.
+
+        The settled cycle (``k = -1``) passed; ``α^k → 0`` makes the cycle the orbit's, which fails, so the
+        doubling ends.
+        """
+        failing = {}  # k → the exact failing cycle, kept from the probes
+
+        def fails(k: int) -> bool:
+            out = self.step(self.orbit.ma, mf_after(k))
+            if out[2] is not None:
+                failing[k] = out
+            return out[2] is not None
+
+        lo, hi = -1, 1
+        while not fails(hi):
+            lo, hi = hi, 2 * hi
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if fails(mid):
+                hi = mid
+            else:
+                lo = mid
+        return hi, failing[hi]
 
 
-def simulate_timeline(
-    phases: Sequence[LoadPhase],
-    p: ThreeCompartmentParams,
-    initial: tuple[float, float, float],
-    cycles: int | None = None,
-) -> JointTimeline:
+def simulate_timeline(phases: Sequence[LoadPhase], p: ThreeCompartmentParams, initial: tuple[float, float, float],
+                      cycles: int | None = None) -> JointTimeline:
     """Exact state of one joint through ``cycles`` repetitions of ``phases`` (``None``: until failure).
 
     Cycles are stepped exactly until ``M_A`` has settled on its periodic
@@ -242,96 +326,27 @@ def simulate_timeline(
     phases = _check_phases(phases)
     if cycles is not None and not (isinstance(cycles, int) and not isinstance(cycles, bool) and 1 <= cycles <= MAX_CYCLES):
         raise InputError(f"cycles must be an integer in 1 … {MAX_CYCLES}, got {cycles!r}")
-    cycle_s = math.fsum(ph.duration_s for ph in phases)
-    offsets = [math.fsum(ph.duration_s for ph in phases[:i]) for i in range(len(phases))]
     _, ma, mf = (float(v) for v in initial)
-    orbit = periodic_orbit(phases, p, ma)
-
-    def failure_at(n: int, failure) -> JointTimeline:
-        i, s = failure
-        completed = n - 1
-        within = cycles is None or n <= cycles
-        return JointTimeline(
-            joint=p.joint, cycles=cycles, cycle_s=cycle_s,
-            cycles_completed=completed if within else cycles, failed=within, holds_forever=False,
-            failure_cycle=n, failure_phase=i, endurance_time_s=completed * cycle_s + offsets[i] + s,
-            final_state=_state(*fail_state) if within else _state(*end_state), orbit=orbit, exact_cycles=exact,
-        )
-
-    def forever(final) -> JointTimeline:
-        return JointTimeline(
-            joint=p.joint, cycles=cycles, cycle_s=cycle_s, cycles_completed=cycles,
-            failed=False, holds_forever=True, failure_cycle=None, failure_phase=None, endurance_time_s=math.inf,
-            final_state=final, orbit=orbit, exact_cycles=exact,
-        )
-
-    n, exact = 0, 0
-    end_state = (ma, mf)
-    fail_state = None
-    # 1. exact cycles until M_A has settled (usually one or two)
-    while True:
-        ma1, mf1, failure, _, _ = cycle_pass(ma, mf, phases, p)
-        n, exact = n + 1, exact + 1
-        if failure is not None:
-            fail_state = (ma1, mf1)
-            return failure_at(n, failure)
-        ma, mf = ma1, mf1
-        if cycles is not None and n == cycles:
-            end_state = (ma, mf)
-        if abs(ma - orbit.ma) <= MA_SETTLED:
-            break
-        if n >= MAX_CYCLES:  # pragma: no cover - M_A settles within a few cycles
-            raise InputError("the timeline's active fraction did not settle; use longer phases")
-
-    alpha, mf_star = orbit.alpha, orbit.mf
+    shift = _Shift(phases, p, cycles, periodic_orbit(phases, p, ma))
+    orbit = shift.orbit
+    n, ma, mf, end_state, failed = shift.settle(ma, mf)  # 1. exact cycles until M_A has settled
+    if failed is not None:
+        return failed
 
     def mf_after(k: int) -> float:
         """``M_F`` at the start of cycle ``n + k + 1`` (k cycles after the settled state)."""
-        return mf_star + alpha**k * (mf - mf_star)
+        return orbit.mf_after(mf, k)
 
-    def state_after_shift():
-        if cycles is None:
-            return None
-        if cycles <= n:
-            return end_state
-        return (orbit.ma, mf_after(cycles - n))
-
-    # 2. falling towards the orbit: the next cycle is the worst one
-    if mf >= mf_star:
-        ma1, mf1, failure, _, _ = cycle_pass(ma, mf, phases, p)
-        exact += 1
+    shift_end = None if cycles is None else end_state if cycles <= n else (orbit.ma, mf_after(cycles - n))
+    if mf >= orbit.mf:  # 2. falling towards the orbit: the next cycle is the worst one
+        ma1, mf1, failure, _, _ = shift.step(ma, mf)
         if failure is None:
-            return forever(_state(*state_after_shift()) if cycles is not None else orbit.state)
-        fail_state = (ma1, mf1)
-        end_state = state_after_shift() or (ma, mf)
-        return failure_at(n + 1, failure)
-    # 3. rising towards the orbit: it holds forever iff the orbit does
-    if orbit.sustainable:
-        return forever(_state(*state_after_shift()) if cycles is not None else orbit.state)
-
-    failing = {}  # k → the exact failing cycle, kept from the probes
-
-    def fails(k: int) -> bool:
-        nonlocal exact
-        exact += 1
-        out = cycle_pass(orbit.ma, mf_after(k), phases, p)
-        if out[2] is not None:
-            failing[k] = out
-        return out[2] is not None
-
-    lo, hi = -1, 1  # cycle n+lo+1 passes (the settled one did), find the first failing k
-    while not fails(hi):  # ends: α^k → 0 makes the cycle the orbit's, which fails
-        lo, hi = hi, 2 * hi
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if fails(mid):
-            hi = mid
-        else:
-            lo = mid
-    ma1, mf1, failure, _, _ = failing[hi]
-    fail_state = (ma1, mf1)
-    end_state = state_after_shift() or fail_state
-    return failure_at(n + hi + 1, failure)
+            return shift.forever(shift_end)
+        return shift.failure_at(n + 1, failure, (ma1, mf1), shift_end or (ma, mf))
+    if orbit.sustainable:  # 3. rising towards the orbit: it holds forever iff the orbit does
+        return shift.forever(shift_end)
+    k, (ma1, mf1, failure, _, _) = shift.first_failing(mf_after)
+    return shift.failure_at(n + k + 1, failure, (ma1, mf1), shift_end or (ma1, mf1))
 
 
 def sample_timeline(phases: Sequence[LoadPhase], p: ThreeCompartmentParams, initial, cycles: int, n_per_phase: int = 40):
@@ -351,26 +366,24 @@ def sample_timeline(phases: Sequence[LoadPhase], p: ThreeCompartmentParams, init
     phases = _check_phases(phases)
     _, ma, mf = (float(v) for v in initial)
     ts, ys, tls = [], [], []
-    t0 = 0.0
-    for _ in range(int(cycles)):
-        for ph in phases:
-            sim = ConstantLoadResult(ph.target_load, p, (1.0 - ma - mf, ma, mf))
-            end = min(ph.duration_s, sim.endurance_time_s)
-            s = np.unique(np.concatenate([np.linspace(0.0, end, n_per_phase), [x for x in sim.switch_times if x <= end]]))
-            tr = sim.sample(s)
-            ts.append(t0 + s)
-            ys.append(np.vstack([tr.MR, tr.MA, tr.MF]))
-            tls.append(np.full(s.size, ph.target_load))
-            if sim.endurance_time_s <= ph.duration_s:
-                t = np.concatenate(ts)
-                y = np.concatenate(ys, axis=1)
-                return t, y[0], y[1], y[2], np.concatenate(tls), t0 + sim.endurance_time_s
-            st = step_phase(ma, mf, ph.target_load, ph.duration_s, p)
-            ma, mf = st.ma, st.mf
-            t0 += ph.duration_s
+    t0, failure = 0.0, None
+    for ph in (ph for _ in range(int(cycles)) for ph in phases):
+        sim = ConstantLoadResult(ph.target_load, p, full_state(ma, mf))
+        end = min(ph.duration_s, sim.endurance_time_s)
+        s = np.unique(np.concatenate([np.linspace(0.0, end, n_per_phase), [x for x in sim.switch_times if x <= end]]))
+        tr = sim.sample(s)
+        ts.append(t0 + s)
+        ys.append(np.vstack([tr.MR, tr.MA, tr.MF]))
+        tls.append(np.full(s.size, ph.target_load))
+        if sim.endurance_time_s <= ph.duration_s:
+            failure = t0 + sim.endurance_time_s
+            break
+        st = step_phase(ma, mf, ph.target_load, ph.duration_s, p)
+        ma, mf = st.ma, st.mf
+        t0 += ph.duration_s
     t = np.concatenate(ts)
     y = np.concatenate(ys, axis=1)
-    return t, y[0], y[1], y[2], np.concatenate(tls), None
+    return t, y[0], y[1], y[2], np.concatenate(tls), failure
 
 
 def state_at(phases: Sequence[LoadPhase], p: ThreeCompartmentParams, initial, t: float) -> tuple[float, float, float]:
@@ -387,13 +400,11 @@ def state_at(phases: Sequence[LoadPhase], p: ThreeCompartmentParams, initial, t:
     n_target = int(t // cycle_s)
     _, ma, mf = (float(v) for v in initial)
     orbit = periodic_orbit(phases, p, ma)
-    n = 0
-    while n < n_target and abs(ma - orbit.ma) > MA_SETTLED:
-        ma, mf = cycle_pass(ma, mf, phases, p, detect=False)[:2]
-        n += 1
-    if n < n_target:
-        mf = orbit.mf + orbit.alpha ** (n_target - n) * (mf - orbit.mf)
-        ma = orbit.ma
+    settling = settling_cycles(ma, mf, phases, p, orbit, n_target)
+    if settling:
+        ma, mf = settling[-1]
+    if len(settling) < n_target:
+        ma, mf = orbit.ma, orbit.mf_after(mf, n_target - len(settling))
     s = t - n_target * cycle_s
     for ph in phases:
         if s <= 0.0:
@@ -401,4 +412,4 @@ def state_at(phases: Sequence[LoadPhase], p: ThreeCompartmentParams, initial, t:
         st = step_phase(ma, mf, ph.target_load, min(ph.duration_s, s), p, detect=False)
         ma, mf = st.ma, st.mf
         s -= ph.duration_s
-    return _state(ma, mf)
+    return full_state(ma, mf)

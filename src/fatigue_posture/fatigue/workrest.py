@@ -22,7 +22,7 @@ from ..errors import InputError
 from ..limits import MIN_PHASE_S
 from .affine import affine_solution, brent_root
 from .exact import ConstantLoadResult
-from .three_compartment import ThreeCompartmentParams, recovery_rate
+from .three_compartment import ThreeCompartmentParams, is_real, recovery_rate
 from .timeline import LoadPhase, periodic_orbit, simulate_timeline
 
 __all__ = ["DutyCycle", "sustainable_duty_cycle", "minimum_rest", "DUTY_TOL"]
@@ -75,9 +75,9 @@ def sustainable_duty_cycle(TL: float, period_s: float, p: ThreeCompartmentParams
         period_s: cycle period, s (> 0).
         p: the joint's parameters. initial: ``(M_R, M_A, M_F)`` at ``t = 0``.
     """
-    if isinstance(TL, bool) or not (isinstance(TL, (int, float)) and math.isfinite(TL) and 0.0 < TL <= 1.0):
+    if not (is_real(TL) and 0.0 < TL <= 1.0):
         raise InputError(f"target load must be a fraction in (0, 1], got {TL!r}")
-    if isinstance(period_s, bool) or not (isinstance(period_s, (int, float)) and math.isfinite(period_s) and period_s > 0.0):
+    if not (is_real(period_s) and period_s > 0.0):
         raise InputError(f"cycle period must be a finite number of seconds > 0, got {period_s!r}")
     initial = tuple(float(v) for v in initial)
 
@@ -123,7 +123,7 @@ def minimum_rest(state, fraction: float, p: ThreeCompartmentParams) -> float:
     Returns:
         The rest in s (0 if the capacity is already there and stays).
     """
-    if isinstance(fraction, bool) or not (isinstance(fraction, (int, float)) and math.isfinite(fraction) and 0.0 < fraction < 1.0):
+    if not (is_real(fraction) and 0.0 < fraction < 1.0):
         raise InputError(f"capacity to recover must be a fraction in (0, 1), got {fraction!r}")
     _, ma, mf = (float(v) for v in state)
     k = p.L_R + p.F

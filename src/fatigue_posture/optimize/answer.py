@@ -13,6 +13,7 @@ constraint that could not be met.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from ..task import recheck_posture
 from .endurance import EnduranceProblem
 from .feasibility import build_feasibility_stages, diagnose
 from .nlp import NLPRun
+from .posture import checked_statics, posture_bounds
 
 __all__ = ["make_result", "start_summary", "best_run", "discretization_error"]
 
@@ -34,19 +36,13 @@ def discretization_error(T: float, resim_T: float) -> float:
     return abs(T - resim_T) / resim_T
 
 
-def start_summary(k, run: NLPRun, T: float) -> dict:
-    return {
-        "start": k,
-        "status": run.status,
-        "success": run.feasible_optimum,
-        "iterations": run.iterations,
-        "wall_time_s": run.wall_time_s,
-        "T": T,
-        "max_violation": run.max_violation,
-    }
+def start_summary(k: int | str, run: NLPRun, T: float) -> dict:
+    """One start's record in a result's ``starts``: IPOPT's verdict, the effort, T (s) and the largest violation."""
+    return {"start": k, "status": run.status, "success": run.feasible_optimum, "iterations": run.iterations,
+            "wall_time_s": run.wall_time_s, "T": T, "max_violation": run.max_violation}
 
 
-def best_run(runs):
+def best_run(runs: Sequence[tuple]) -> tuple:
     """The kept (summary, run) pair: the largest converged T, else the smallest violation."""
     good = [r for r in runs if r[0]["success"]]
     if good:
@@ -57,95 +53,74 @@ def best_run(runs):
     return min(runs, key=lambda r: r[0]["max_violation"])
 
 
-def make_result(problem: EnduranceProblem, model, statics, task, summary, x, viol, starts) -> SolveResult:
+def make_result(problem: EnduranceProblem, model, statics, task, summary: dict, x, viol: dict, starts: list) -> SolveResult:
     """The re-checked :class:`SolveResult` of solution ``x`` (summary: the kept run; starts: every run's summary)."""
     q_vec, T = problem.q_and_T(x)
-    lbx, ubx, _, _ = problem.bounds_for(model, task)
-    qs = problem.x.slice("q")
-    q_vec = np.clip(q_vec, lbx[qs], ubx[qs])  # IPOPT may end 1e-8 outside a bound (bound_relax_factor); the answer is inside
+    q_vec = np.clip(q_vec, *posture_bounds(model, task))  # IPOPT may end 1e-8 outside a bound (bound_relax_factor); the answer is inside
     check = recheck_posture(model, statics, task, q_vec, joints=problem.fatigue_joints, T=T)
-    st = check.statics
+    st = checked_statics(check)
     resim_T = check.endurance_s
     at_bound = T >= problem.T_bounds[1] * (1 - 1e-6)
     if at_bound and math.isinf(resim_T):
         T = math.inf  # the optimizer stopped at its T bound; the exact simulation holds forever
-    failing, co_failing = check.failing_joint, check.co_failing_joints
     fc = dict(check.failure_condition)
-    fc_opt = dict(fc)
-    spline = {}
-    if problem.formulation == "paper":
-        m = problem.spline["control_points"]
-        n = len(problem.fatigue_joints)
-        P = problem.x.unpack(x)["P"].reshape((m, 3 * n), order="F")
-        for i, j in enumerate(problem.fatigue_joints):
-            fc_opt[j] = float(P[-1, i] + P[-1, n + i] - check.target_load[j])
-            spline[j] = {"MR": P[:, i].tolist(), "MA": P[:, n + i].tolist(), "MF": P[:, 2 * n + i].tolist()}
-        spline["_grid"] = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in problem.spline.items()}
-    success = summary["success"]
-    together = f" (together with {', '.join(co_failing[1:])})" if len(co_failing) > 1 else ""
-    if success and math.isinf(T):
-        message = "converged: the load can be held forever (every fatigue joint stays below its endurance limit)"
-    elif success and at_bound:
-        success = False
-        message = (
-            f"not an answer: T reached its upper bound {problem.T_bounds[1]:g} s but the exact re-simulation"
-            f" fails at {resim_T:.3f} s"
-        )
-    elif success:
-        message = (
-            f"converged ({summary['status']}): T = {T:.3f} s, re-simulated {resim_T:.3f} s, "
-            f"{failing} fails first{together}"
-        )
-    else:
+    fc_opt, spline = _paper_spline(problem, x, check, fc) if problem.formulation == "paper" else (dict(fc), {})
+    success, message = _verdict(problem, summary, T, resim_T, at_bound, check)
+    if not success and not summary["success"]:
         if not problem.feasibility_stages:
             problem.feasibility_stages.extend(build_feasibility_stages(model, statics))
         message = diagnose(problem, problem.feasibility_stages, model, statics, task, x, viol, len(starts), summary["status"])
-    if success and not check.clears_box:  # the exact capsule–rectangle check vetoes the sampled constraint
-        success = False
-        message = f"not an answer: {check.clearance_message()}"
-    if success and problem.formulation == "converged" and math.isfinite(T):
+    inputs = {"task": task.to_dict(), "problem": dict(problem.builder_args), "starts": len(starts), "urdf": str(model.urdf_path),
+              "search": {"method": "local"}}
+    return SolveResult(
+        formulation=problem.formulation, success=success, message=message, endurance_time_s=T, resimulated_endurance_time_s=resim_T,
+        failing_joint=check.failing_joint, co_failing_joints=check.co_failing_joints, joint_endurance_s=check.joint_endurance_s,
+        q=st.q, segment_angles_rad=st.segment_angles_rad, torques=st.torques, target_load=check.target_load,
+        failure_condition=fc, failure_condition_optimizer=fc_opt, zmp_z_m=st.zmp_z_m, ground_reaction=st.ground_reaction,
+        frames=st.frames, com=st.com, solver={k: summary[k] for k in ("status", "success", "iterations", "wall_time_s")},
+        starts=starts, inputs=inputs, spline=dict(spline),
+    )
+
+
+def _paper_spline(problem: EnduranceProblem, x, check, fc: dict) -> tuple[dict, dict]:
+    """The paper formulation's failure condition as the optimizer sees it (RC(T) − TL from the last control points) and its splines."""
+    fc_opt = dict(fc)
+    spline: dict = {}
+    m = problem.spline["control_points"]
+    n = len(problem.fatigue_joints)
+    P = problem.x.unpack(x)["P"].reshape((m, 3 * n), order="F")
+    for i, j in enumerate(problem.fatigue_joints):
+        fc_opt[j] = float(P[-1, i] + P[-1, n + i] - check.target_load[j])
+        spline[j] = {"MR": P[:, i].tolist(), "MA": P[:, n + i].tolist(), "MF": P[:, 2 * n + i].tolist()}
+    spline["_grid"] = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in problem.spline.items()}
+    return fc_opt, spline
+
+
+def _verdict(problem: EnduranceProblem, summary: dict, T: float, resim_T: float, at_bound: bool, check) -> tuple[bool, str]:
+    """``(success, message)`` of a kept run re-checked exactly (module docstring); "" for a failed run (diagnosed by the caller)."""
+    success = summary["success"]
+    co_failing = check.co_failing_joints
+    together = f" (together with {', '.join(co_failing[1:])})" if len(co_failing) > 1 else ""
+    if not success:
+        return False, ""
+    if math.isinf(T):
+        message = "converged: the load can be held forever (every fatigue joint stays below its endurance limit)"
+    elif at_bound:
+        return False, (f"not an answer: T reached its upper bound {problem.T_bounds[1]:g} s but the exact re-simulation"
+                       f" fails at {resim_T:.3f} s")
+    else:
+        message = (f"converged ({summary['status']}): T = {T:.3f} s, re-simulated {resim_T:.3f} s,"
+                   f" {check.failing_joint} fails first{together}")
+    if not check.clears_box:  # the exact capsule–rectangle check vetoes the sampled constraint
+        return False, f"not an answer: {check.clearance_message()}"
+    if problem.formulation == "converged" and math.isfinite(T):
         if abs(T - resim_T) > RESIM_REL_TOL * resim_T:
-            success = False
-            message = (
-                f"not an answer: the exact re-simulation ({resim_T:.4g} s) disagrees with the optimizer's"
-                f" T = {T:.4g} s by more than {RESIM_REL_TOL:.0%}"
-            )
-    elif success and problem.formulation == "paper" and discretization_error(T, resim_T) > RESIM_REL_TOL:
-        success = False
-        message = (
+            return False, (f"not an answer: the exact re-simulation ({resim_T:.4g} s) disagrees with the optimizer's"
+                           f" T = {T:.4g} s by more than {RESIM_REL_TOL:.0%}")
+    elif problem.formulation == "paper" and discretization_error(T, resim_T) > RESIM_REL_TOL:
+        return False, (
             f"not an answer: discretization error {discretization_error(T, resim_T):.1%} (the optimizer's T = {T:.4g} s,"
             f" the exact re-simulation of its posture {resim_T:.4g} s; more than {RESIM_REL_TOL:.0%}); try more"
             " --grid-points and --control-points, or --formulation converged"
         )
-    solver = {k: summary[k] for k in ("status", "success", "iterations", "wall_time_s")}
-    inputs = {
-        "task": task.to_dict(),
-        "problem": dict(problem.builder_args),
-        "starts": len(starts),
-        "urdf": str(model.urdf_path),
-        "search": {"method": "local"},
-    }
-    return SolveResult(
-        formulation=problem.formulation,
-        success=success,
-        message=message,
-        endurance_time_s=T,
-        resimulated_endurance_time_s=resim_T,
-        failing_joint=failing,
-        co_failing_joints=co_failing,
-        joint_endurance_s=check.joint_endurance_s,
-        q=st.q,
-        segment_angles_rad=st.segment_angles_rad,
-        torques=st.torques,
-        target_load=check.target_load,
-        failure_condition=fc,
-        failure_condition_optimizer=fc_opt,
-        zmp_z_m=st.zmp_z_m,
-        ground_reaction=st.ground_reaction,
-        frames=st.frames,
-        com=st.com,
-        solver=solver,
-        starts=starts,
-        inputs=inputs,
-        spline=dict(spline),
-    )
+    return True, message

@@ -23,7 +23,8 @@ from ..body.family import PostureFamily
 from ..interrupts import signals_kept
 from ..task import Task, resimulate
 
-__all__ = ["batched", "family_of", "endurance_tables", "endurance_of", "endurance_table", "required_load", "CHUNK", "CLEAR_CHUNK"]
+__all__ = ["batched", "family_of", "same_posture", "endurance_tables", "endurance_of", "endurance_table", "required_load",
+           "CHUNK", "CLEAR_CHUNK"]
 
 #: postures per batched call
 CHUNK = 512
@@ -163,3 +164,10 @@ def family_of(statics) -> PostureFamily | None:
     """The posture family of the statics' model (None: no family; measured on first use)."""
     batched(statics)
     return _BATCHED[id(statics)][2]
+
+
+def same_posture(family: PostureFamily | None, a: np.ndarray, b: np.ndarray) -> bool:
+    """Two postures are one optimum: within 2e-3 (rad, m) in the family coordinates, or in q without a family."""
+    if family is not None:
+        return float(np.max(np.abs(family.coordinates(a) - family.coordinates(b)))) < 2e-3
+    return float(np.max(np.abs(a - b))) < 2e-3

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -45,25 +46,15 @@ from ..body.model import HumanModel
 from ..errors import InputError
 from ..limits import MAX_CONTROL_POINTS, MAX_GRID_POINTS
 from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
-from ..fatigue.three_compartment import target_load
-from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
-from .posture import TASK_BLOCKS, posture_constraints, regularization
+from .nlp import BuiltNLP, Layout, check_fatigue_model, ipopt_options, solver_fields, task_parameter_layout
+from .posture import TASK_BLOCKS, fatigue_joints_of, joint_target_loads, posture_constraints, regularization
 
-__all__ = [
-    "EnduranceProblem",
-    "build_problem",
-    "build_forever_problem",
-    "FORMULATIONS",
-    "T_BOUNDS_S",
-    "MAX_GRID_POINTS",
-    "MAX_CONTROL_POINTS",
-    "joint_fatigue_symbols",
-]
+__all__ = ["EnduranceProblem", "build_problem", "build_forever_problem", "FORMULATIONS", "T_BOUNDS_S", "MAX_GRID_POINTS",
+           "MAX_CONTROL_POINTS", "joint_fatigue_symbols", "initial_state_symbols"]
 
 FORMULATIONS = ("paper", "converged")
 #: range of the endurance time T, s (a light box is held forever: the upper bound then binds)
 T_BOUNDS_S = (1e-2, 1e5)
-
 
 
 @dataclass
@@ -106,8 +97,7 @@ class EnduranceProblem(BuiltNLP):
 
     def parameters(self, task) -> np.ndarray:
         """The NLP parameter vector of ``task``."""
-        if task.fatigue_model != self.fatigue_model:
-            raise InputError(f"the problem was built for the {self.fatigue_model} fatigue model, the task uses {task.fatigue_model}")
+        check_fatigue_model(self.fatigue_model, task)
         return self.p.pack(task.nlp_values(self.fatigue_joints))
 
 
@@ -117,24 +107,29 @@ def joint_fatigue_symbols(fatigue_model, P: Mapping, joints: Sequence[str]) -> l
     return [fatigue_model.params(j, {k: P[k][i] for k in fatigue_model.joint_parameters}, shared) for i, j in enumerate(joints)]
 
 
-def _initial(P) -> tuple:
+def initial_state_symbols(P: Mapping) -> tuple:
+    """The initial compartments (M_R, M_A, M_F) of the symbolic parameter block ``P["initial_state"]``."""
     s = P["initial_state"]
     return (s[0], s[1], s[2])
 
 
+class _Part(NamedTuple):
+    """What a formulation adds to the posture part: its variables, constraint groups, bounds and objective."""
+
+    x_layout: Layout
+    x: ca.SX
+    groups: list
+    lbx_extra: list
+    ubx_extra: list
+    objective: ca.SX
+    spline: dict
+
+
 def build_problem(
-    model: HumanModel,
-    statics,
-    formulation: str = "converged",
-    fatigue_joints: Sequence[str] | None = None,
-    grid_points: int | None = None,
-    control_points: int | None = None,
-    ipopt_options_override: Mapping[str, object] | None = None,
-    regularization_weight: float = 1e-6,
-    T_scale: float = 10.0,
-    bounded_control_points: bool = True,
-    fatigue_model: str = DEFAULT_FATIGUE_MODEL,
-    clearance: bool = True,
+    model: HumanModel, statics, formulation: str = "converged", fatigue_joints: Sequence[str] | None = None,
+    grid_points: int | None = None, control_points: int | None = None, ipopt_options_override: Mapping[str, object] | None = None,
+    regularization_weight: float = 1e-6, T_scale: float = 10.0, bounded_control_points: bool = True,
+    fatigue_model: str = DEFAULT_FATIGUE_MODEL, clearance: bool = True,
 ) -> EnduranceProblem:
     """Build the NLP of one formulation (see the module docstring).
 
@@ -164,114 +159,104 @@ def build_problem(
     if formulation == "converged" and (grid_points is not None or control_points is not None):
         raise InputError("grid points and control points apply to the paper formulation only (--formulation paper)")
     fm = get_fatigue_model(fatigue_model)
-    joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(model.params.fatigue.joints)
+    joints = fatigue_joints_of(model, fatigue_joints)
     for j in joints:
         model.index(j)
-    n = len(joints)
-    nq = model.nq
-    p_layout = task_parameter_layout(fm, n, first=TASK_BLOCKS)
+    p_layout = task_parameter_layout(fm, len(joints), first=TASK_BLOCKS)
     par, P = p_layout.symbols("p")
-    m, wz, wy = P["box_mass"], P["wrist"][0], P["wrist"][1]
     jp = joint_fatigue_symbols(fm, P, joints)
-    initial = _initial(P)
-    lo_t, hi_t = model.torque_limits()
-
-    q = ca.SX.sym("q", nq)
-    tau, groups = posture_constraints(model, statics, q, m, wz, wy, P["box_size"], clearance=clearance)
-    TL = [target_load(tau[model.index(j)], lo_t[model.index(j)], hi_t[model.index(j)]) for j in joints]
-    spline_info: dict = {}
-    log_T = formulation == "converged"
-    lo_T, hi_T = T_BOUNDS_S
-    if log_T:
-        # design variable ln T: endurance spans 1e-2 … 1e5 s (a light box is held
-        # forever), and max ln T has the same maximizer as max T, well scaled
-        s_T = ca.SX.sym("lnT")
-        T = ca.exp(s_T)
-        x_layout = Layout.of(("q", nq), ("log_T", 1))
-        x = ca.vertcat(q, s_T)
-        margins = ca.vertcat(*[fm.failure_margin(T, TL[i], jp[i], initial) for i in range(n)])
-        groups.append(("failure_margin", margins, 0.0, np.inf, "residual capacity ≥ target load until T (Eq. 35, 39)", joints))
-        lbx_extra, ubx_extra = [math.log(lo_T)], [math.log(hi_T)]
-        objective = -s_T
+    q = ca.SX.sym("q", model.nq)
+    tau, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1], P["box_size"], clearance=clearance)
+    TL = joint_target_loads(model, tau, joints)
+    if formulation == "converged":
+        part = _converged_part(fm, q, TL, jp, initial_state_symbols(P), joints)
     else:
-        from ..fatigue import splines
-
-        disc = model.params.discretization
-        mcp = disc.control_points if control_points is None else control_points
-        ngrid = disc.grid_points if grid_points is None else grid_points
-        for what, v, hi in (("grid points", ngrid, MAX_GRID_POINTS), ("control points", mcp, MAX_CONTROL_POINTS)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= hi:
-                raise InputError(f"{what} must be an integer in [1, {hi}] (paper formulation), got {v!r}")
-        if ngrid < 2 or mcp < disc.spline_degree + 1:
-            raise InputError(
-                f"the paper formulation needs >= 2 grid points and >= {disc.spline_degree + 1} control points"
-                f" (got {ngrid} and {mcp})"
-            )
-        if mcp < ngrid + 2:
-            # per joint: 3m unknowns, m (unity) + 2 (initial) + 2·ngrid (Eq. 31–32) equalities
-            raise InputError(
-                f"control points ({mcp}) must be at least grid points + 2 ({ngrid + 2}): with fewer, the compartment"
-                " equations outnumber the spline's degrees of freedom"
-            )
-        T = ca.SX.sym("T")
-        Pc = ca.SX.sym("P", mcp, 3 * n)  # columns: MR_1..MR_n, MA_1..MA_n, MF_1..MF_n
-        x_layout = Layout.of(("q", nq), ("P", mcp * 3 * n), ("T", 1))
-        x = ca.vertcat(q, ca.vec(Pc), T)
-        fractions = np.linspace(0.0, 1.0, ngrid)
-        res_r, res_a, unity, rc, init, final = [], [], [], [], [], []
-        for i in range(n):
-            e = splines.joint_constraint_expressions(
-                Pc[:, i], Pc[:, n + i], Pc[:, 2 * n + i], T, TL[i], jp[i], mcp, disc.spline_degree, fractions, initial
-            )
-            res_r.append(e["ode_R"])  # Eq. 31 at the grid points (C of Eq. 11–13, exact switching)
-            res_a.append(e["ode_A"])  # Eq. 32 (Eq. 33 follows from these and unity)
-            unity.append(e["unity"])  # Eq. 34 on the control points
-            rc.append(e["rc"])  # Eq. 35 at the grid points
-            init.append(e["initial"][:2])  # Eq. 40–41 (Eq. 42 by unity)
-            final.append(e["failure"])  # RC(T) − TL(T): M(T) = last control point
-        groups += [
-            ("compartment_R", ca.vertcat(*res_r), 0.0, 0.0, "resting compartment equation (Eq. 31)"),
-            ("compartment_A", ca.vertcat(*res_a), 0.0, 0.0, "active compartment equation (Eq. 32)"),
-            ("unity", ca.vertcat(*unity), 0.0, 0.0, "unit summation (Eq. 34)"),
-            ("residual_capacity", ca.vertcat(*rc), 0.0, np.inf, "residual capacity ≥ target load (Eq. 35)"),
-            ("initial_state", ca.vertcat(*init), 0.0, 0.0, "initial compartments (Eq. 40–42)"),
-            ("coupled_failure", splines.coupled_failure_product(final), 0.0, 0.0, "coupled failure (Eq. 39)"),
-        ]
-        lbx_extra = [0.0 if bounded_control_points else -np.inf] * (mcp * 3 * n) + [lo_T]
-        ubx_extra = [1.0 if bounded_control_points else np.inf] * (mcp * 3 * n) + [hi_T]
-        spline_info = {"control_points": mcp, "grid_points": ngrid, "degree": disc.spline_degree, "fractions": fractions}
-        objective = -T / T_scale
-    g, lbg, ubg, index = stack_groups(groups)
-    f = objective + regularization(model, q, regularization_weight)
-    solver = ca.nlpsol(f"posture_{formulation}", "ipopt", {"x": x, "p": par, "f": f, "g": g}, ipopt_options(ipopt_options_override))
+        part = _paper_part(model, q, TL, jp, initial_state_symbols(P), grid_points, control_points, bounded_control_points, T_scale)
+    f = part.objective + regularization(model, q, regularization_weight)
     q_lo, q_hi = model.limits()
+    fields = solver_fields(f"posture_{formulation}", part.x, par, f, groups + part.groups, ipopt_options(ipopt_options_override))
     return EnduranceProblem(
-        name=formulation,
-        solver=solver,
-        x=x_layout,
-        p=p_layout,
-        lbx=np.concatenate([q_lo, lbx_extra]),
-        ubx=np.concatenate([q_hi, ubx_extra]),
-        lbg=lbg,
-        ubg=ubg,
-        groups=index,
-        fatigue_joints=joints,
-        g_function=ca.Function("g", [x, par], [g], ["x", "p"], ["g"]),
-        formulation=formulation,
-        fatigue_model=fm.name,
-        log_T=log_T,
-        spline=spline_info,
-        clearance=clearance,
+        name=formulation, x=part.x_layout, p=p_layout, lbx=np.concatenate([q_lo, part.lbx_extra]),
+        ubx=np.concatenate([q_hi, part.ubx_extra]), fatigue_joints=joints, **fields, formulation=formulation,
+        fatigue_model=fm.name, log_T=formulation == "converged", spline=part.spline, clearance=clearance,
         builder_args={
-            "formulation": formulation,
-            "fatigue_model": fm.name,
-            "fatigue_joints": list(joints),
-            "grid_points": spline_info.get("grid_points"),
-            "control_points": spline_info.get("control_points"),
-            "regularization": regularization_weight,
-            "bounded_control_points": bounded_control_points,
+            "formulation": formulation, "fatigue_model": fm.name, "fatigue_joints": list(joints),
+            "grid_points": part.spline.get("grid_points"), "control_points": part.spline.get("control_points"),
+            "regularization": regularization_weight, "bounded_control_points": bounded_control_points,
         },
     )
+
+
+def _converged_part(fm, q, TL: list, jp: list, initial: tuple, joints: tuple[str, ...]) -> _Part:
+    """The converged formulation over (q, ln T): one exact failure margin per joint (module docstring)."""
+    # design variable ln T: endurance spans 1e-2 … 1e5 s (a light box is held
+    # forever), and max ln T has the same maximizer as max T, well scaled
+    lo_T, hi_T = T_BOUNDS_S
+    s_T = ca.SX.sym("lnT")
+    T = ca.exp(s_T)
+    margins = ca.vertcat(*[fm.failure_margin(T, TL[i], jp[i], initial) for i in range(len(joints))])
+    groups = [("failure_margin", margins, 0.0, np.inf, "residual capacity ≥ target load until T (Eq. 35, 39)", joints)]
+    return _Part(Layout.of(("q", q.shape[0]), ("log_T", 1)), ca.vertcat(q, s_T), groups, [math.log(lo_T)], [math.log(hi_T)], -s_T, {})
+
+
+def _paper_discretization(model: HumanModel, grid_points: int | None, control_points: int | None) -> tuple[int, int]:
+    """The paper formulation's control points and grid points (defaults: the parameter file's), checked."""
+    disc = model.params.discretization
+    mcp = disc.control_points if control_points is None else control_points
+    ngrid = disc.grid_points if grid_points is None else grid_points
+    for what, v, hi in (("grid points", ngrid, MAX_GRID_POINTS), ("control points", mcp, MAX_CONTROL_POINTS)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= hi:
+            raise InputError(f"{what} must be an integer in [1, {hi}] (paper formulation), got {v!r}")
+    if ngrid < 2 or mcp < disc.spline_degree + 1:
+        raise InputError(
+            f"the paper formulation needs >= 2 grid points and >= {disc.spline_degree + 1} control points"
+            f" (got {ngrid} and {mcp})"
+        )
+    if mcp < ngrid + 2:
+        # per joint: 3m unknowns, m (unity) + 2 (initial) + 2·ngrid (Eq. 31–32) equalities
+        raise InputError(
+            f"control points ({mcp}) must be at least grid points + 2 ({ngrid + 2}): with fewer, the compartment"
+            " equations outnumber the spline's degrees of freedom"
+        )
+    return mcp, ngrid
+
+
+def _paper_part(model: HumanModel, q, TL: list, jp: list, initial: tuple, grid_points: int | None, control_points: int | None,
+                bounded: bool, T_scale: float) -> _Part:
+    """The paper's formulation over (q, control points, T): the 3CC equations collocated on the grid (module docstring)."""
+    from ..fatigue import splines
+
+    mcp, ngrid = _paper_discretization(model, grid_points, control_points)
+    degree = model.params.discretization.spline_degree
+    n = len(TL)
+    T = ca.SX.sym("T")
+    Pc = ca.SX.sym("P", mcp, 3 * n)  # columns: MR_1..MR_n, MA_1..MA_n, MF_1..MF_n
+    fractions = np.linspace(0.0, 1.0, ngrid)
+    res_r, res_a, unity, rc, init, final = [], [], [], [], [], []
+    for i in range(n):
+        e = splines.joint_constraint_expressions(
+            Pc[:, i], Pc[:, n + i], Pc[:, 2 * n + i], T, TL[i], jp[i], mcp, degree, fractions, initial
+        )
+        res_r.append(e["ode_R"])  # Eq. 31 at the grid points (C of Eq. 11–13, exact switching)
+        res_a.append(e["ode_A"])  # Eq. 32 (Eq. 33 follows from these and unity)
+        unity.append(e["unity"])  # Eq. 34 on the control points
+        rc.append(e["rc"])  # Eq. 35 at the grid points
+        init.append(e["initial"][:2])  # Eq. 40–41 (Eq. 42 by unity)
+        final.append(e["failure"])  # RC(T) − TL(T): M(T) = last control point
+    groups = [
+        ("compartment_R", ca.vertcat(*res_r), 0.0, 0.0, "resting compartment equation (Eq. 31)"),
+        ("compartment_A", ca.vertcat(*res_a), 0.0, 0.0, "active compartment equation (Eq. 32)"),
+        ("unity", ca.vertcat(*unity), 0.0, 0.0, "unit summation (Eq. 34)"),
+        ("residual_capacity", ca.vertcat(*rc), 0.0, np.inf, "residual capacity ≥ target load (Eq. 35)"),
+        ("initial_state", ca.vertcat(*init), 0.0, 0.0, "initial compartments (Eq. 40–42)"),
+        ("coupled_failure", splines.coupled_failure_product(final), 0.0, 0.0, "coupled failure (Eq. 39)"),
+    ]
+    lo_T, hi_T = T_BOUNDS_S
+    lbx_extra = [0.0 if bounded else -np.inf] * (mcp * 3 * n) + [lo_T]
+    ubx_extra = [1.0 if bounded else np.inf] * (mcp * 3 * n) + [hi_T]
+    spline = {"control_points": mcp, "grid_points": ngrid, "degree": degree, "fractions": fractions}
+    x_layout = Layout.of(("q", q.shape[0]), ("P", mcp * 3 * n), ("T", 1))
+    return _Part(x_layout, ca.vertcat(q, ca.vec(Pc), T), groups, lbx_extra, ubx_extra, -T / T_scale, spline)
 
 
 def build_forever_problem(model: HumanModel, statics, fatigue_joints: Sequence[str], fatigue_model: str = DEFAULT_FATIGUE_MODEL,
@@ -291,26 +276,11 @@ def build_forever_problem(model: HumanModel, statics, fatigue_joints: Sequence[s
     delta = ca.SX.sym("delta")
     tau, groups = posture_constraints(model, statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1], P["box_size"],
                                       clearance=clearance)
-    lo_t, hi_t = model.torque_limits()
-    rows = []
-    for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):
-        k = model.index(j)
-        rows.append(target_load(tau[k], lo_t[k], hi_t[k]) - (1 - delta) * fm.endurance_limit(jp))
+    rows = [tl - (1 - delta) * fm.endurance_limit(jp)
+            for tl, jp in zip(joint_target_loads(model, tau, joints), joint_fatigue_symbols(fm, P, joints))]
     groups.append(("forever", ca.vertcat(*rows), -np.inf, 0.0, "every target load below its endurance limit", joints))
-    g, lbg, ubg, index = stack_groups(groups)
-    x = ca.vertcat(q, delta)
     opts = ipopt_options(tol=1e-9, max_iter=1000, constr_viol_tol=None, acceptable_iter=None, linear_solver=None)
-    solver = ca.nlpsol("forever", "ipopt", {"x": x, "p": par, "f": -delta + regularization(model, q, 1e-6), "g": g}, opts)
+    fields = solver_fields("forever", ca.vertcat(q, delta), par, -delta + regularization(model, q, 1e-6), groups, opts)
     q_lo, q_hi = model.limits()
-    return BuiltNLP(
-        name="forever",
-        solver=solver,
-        x=Layout.of(("q", model.nq), ("delta", 1)),
-        p=p_layout,
-        lbx=np.append(q_lo, -1.0),
-        ubx=np.append(q_hi, 1.0),
-        lbg=lbg,
-        ubg=ubg,
-        groups=index,
-        fatigue_joints=joints,
-    )
+    return BuiltNLP(name="forever", x=Layout.of(("q", model.nq), ("delta", 1)), p=p_layout, lbx=np.append(q_lo, -1.0),
+                    ubx=np.append(q_hi, 1.0), fatigue_joints=joints, **fields)

@@ -20,9 +20,8 @@ import numpy as np
 
 from ..body.model import HumanModel
 from ..body.statics import feet_on_ground_posture
-from ..fatigue.three_compartment import target_load
-from .nlp import FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups
-from .posture import TASK_BLOCKS, posture_bounds, posture_constraints, regularization
+from .nlp import FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, solver_fields
+from .posture import TASK_BLOCKS, joint_target_loads, posture_bounds, posture_constraints, regularization
 
 __all__ = ["FeasibilityStage", "build_feasibility_stages", "diagnose", "describe_violation", "posture_infeasibility"]
 
@@ -59,10 +58,8 @@ def build_feasibility_stages(model: HumanModel, statics) -> list[FeasibilityStag
     opts = ipopt_options(max_iter=500, tol=None, constr_viol_tol=None, acceptable_iter=None, linear_solver=None)
 
     def stage(names, added, reason, suffix=""):
-        g, lbg, ubg, index = stack_groups([by_name[n] for n in names])
-        solver = ca.nlpsol(f"feasibility_{added}{suffix}", "ipopt", {"x": q, "p": par, "f": regularization(model, q, 1e-3), "g": g}, opts)
-        return FeasibilityStage(name=added, solver=solver, x=Layout.of(("q", model.nq)), p=p_layout, lbx=q_lo, ubx=q_hi,
-                                lbg=lbg, ubg=ubg, groups=index, reason=reason)
+        fields = solver_fields(f"feasibility_{added}{suffix}", q, par, regularization(model, q, 1e-3), [by_name[n] for n in names], opts)
+        return FeasibilityStage(name=added, x=Layout.of(("q", model.nq)), p=p_layout, lbx=q_lo, ubx=q_hi, reason=reason, **fields)
 
     stages = []
     for names, added, reason in _PLAN:
@@ -92,7 +89,8 @@ def _best_run(stage: FeasibilityStage, guesses, p, lbx, ubx, task):
     return min(runs, key=lambda r: r.max_violation)
 
 
-def diagnose(problem: BuiltNLP, stages: list[FeasibilityStage], model: HumanModel, statics, task, best_x, violations: dict, n_starts: int, status: str) -> str:
+def diagnose(problem: BuiltNLP, stages: list[FeasibilityStage], model: HumanModel, statics, task, best_x, violations: dict,
+             n_starts: int, status: str) -> str:
     """One line saying which constraint no start could meet, or that the solver did not converge.
 
     Args:
@@ -141,10 +139,7 @@ def _fatigue_side(problem, model, statics, task, best_x, violations, n_starts, s
     rc0 = task.initial_state[0] + task.initial_state[1]
     if rc0 < 1.0:
         tau = np.asarray(statics.statics(q, task.box_mass)[0]).ravel()
-        lo, hi = model.torque_limits()
-        for j in problem.fatigue_joints:
-            k = model.index(j)
-            tl = float(target_load(tau[k], lo[k], hi[k]))
+        for j, tl in zip(problem.fatigue_joints, map(float, joint_target_loads(model, tau, problem.fatigue_joints))):
             if tl > rc0:
                 return (
                     f"no feasible posture found: the initial fatigue state leaves RC(0) = {rc0:.3g} of strength,"

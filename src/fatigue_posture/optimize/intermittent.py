@@ -40,8 +40,8 @@ from ..fatigue.three_compartment import target_load
 from ..fatigue.timeline import simulate_timeline
 from ..schedules import Schedule
 from ..task import CLEARANCE_TOL_M, Task
-from .batch import endurance_table, family_of
-from .posture import posture_bounds
+from .batch import endurance_table, family_of, same_posture
+from .posture import initial_state, posture_bounds
 from .search import FOREVER_SCORE, grid_candidates, search_grid
 
 __all__ = ["IntermittentOptimum", "schedule_tables", "intermittent_optimum", "exact_score"]
@@ -59,7 +59,7 @@ class IntermittentOptimum:
         search: coverage of the search (postures, grid resolution, candidates, polish evaluations, time).
     """
 
-    q: np.ndarray
+    q: np.ndarray | None
     score: float
     search: dict
 
@@ -76,7 +76,7 @@ def schedule_tables(task: Task, joints, schedule: Schedule, shared: tuple[int, .
 
         def run(tl, j=j, p=p):
             loads = {**fixed.get(j, {}), **{i: tl for i in shared}}
-            return simulate_timeline(schedule.load_phases(loads), p, tuple(task.initial_state))
+            return simulate_timeline(schedule.load_phases(loads), p, initial_state(task))
 
         lo, hi = 0.0, 1.0
         if run(hi).holds_forever:
@@ -117,7 +117,7 @@ def exact_score(model, statics, task: Task, q, joints, schedule: Schedule, share
     T = math.inf
     for j in joints:
         loads = {**fixed.get(j, {}), **{i: tls[j] for i in shared}}
-        T = min(T, simulate_timeline(schedule.load_phases(loads), task.joint_params(j), tuple(task.initial_state)).endurance_time_s)
+        T = min(T, simulate_timeline(schedule.load_phases(loads), task.joint_params(j), initial_state(task)).endurance_time_s)
     if math.isinf(T):
         ratio = max(tls[j] / limits[j] if limits[j] > 0 else math.inf for j in joints)
         return FOREVER_SCORE - ratio, tls
@@ -165,29 +165,21 @@ def intermittent_optimum(model, statics, task: Task, schedule: Schedule, shared:
             found.append((s_best, label, q_best))
         if s_best > best:
             best_q, best = q_best, s_best
-    search = {
-        "method": f"{grid.method} + exact Nelder–Mead polish",
-        "postures_evaluated": int(grid.evaluated),
-        "grid_resolution_deg": grid.resolution_deg,
-        "grid_shape": list(grid.shape),
-        "candidates_polished": polished,
-        "exact_evaluations": evaluations,
-        "sustained_target_load": limits,
-        "optima": _distinct(model, family, found),
-        "grid_time_s": t_grid,
-        "total_time_s": time.perf_counter() - t0,
-    }
+    search = {"method": f"{grid.method} + exact Nelder–Mead polish", "postures_evaluated": int(grid.evaluated),
+              "grid_resolution_deg": grid.resolution_deg, "grid_shape": list(grid.shape), "candidates_polished": polished,
+              "exact_evaluations": evaluations, "sustained_target_load": limits, "optima": _distinct(model, family, found),
+              "grid_time_s": t_grid, "total_time_s": time.perf_counter() - t0}
     return IntermittentOptimum(q=best_q, score=best, search=search)
 
 
 def _distinct(model, family, found) -> list[dict]:
     """The distinct polished optima, best first: where each start ended (score: s to failure, or held forever)."""
-    out, kept = [], []
+    out: list[dict] = []
+    kept: list[np.ndarray] = []
     for s, label, q in sorted(found, key=lambda f: -f[0]):
-        u = family.coordinates(q) if family is not None else np.asarray(q)
-        if any(float(np.max(np.abs(u - v))) < 2e-3 for v in kept):
+        if any(same_posture(family, np.asarray(q), v) for v in kept):
             continue
-        kept.append(u)
+        kept.append(np.asarray(q))
         forever = s >= FOREVER_SCORE - 1e6
         out.append({"from": label, "holds_forever": forever, "time_to_failure_s": math.inf if forever else s,
                     "q": model.q_dict(q)})

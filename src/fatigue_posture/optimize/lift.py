@@ -41,6 +41,7 @@ from ..fatigue.repetition import step_cycle
 from ..results.lift import LiftResult, cycle_table, fixed_motion_outcome
 from .lift_check import CHECK_FACTOR, check_motion, fatigue_loads, fine_motion
 from .lift_nlp import PHASES, smooth_step_guess
+from .posture import initial_state, q_vector
 
 __all__ = ["solve_lift", "DEFAULT_REPLAN_CYCLES", "motion_dict"]
 
@@ -58,7 +59,7 @@ def _static_posture(session, lift: LiftTask, wrist) -> np.ndarray:
     problem = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
     result = solve(problem, session.model, session.statics, task)
     if result.success:
-        return np.array([result.q[n] for n in session.model.joint_names])
+        return q_vector(session.model, result.q)
     return feet_on_ground_posture(session.model, {})
 
 
@@ -95,33 +96,20 @@ def _capacity(model, lift: LiftTask, states) -> np.ndarray:
 
 def _replan(session, problem, dynamics, lift: LiftTask, first, loads_first, max_cycles: int, every: int, progress):
     """The fatigue-aware re-planning loop (module docstring, step 4); a JSON-ready dict."""
-    model = session.model
     params = {j: lift.task.joint_params(j) for j in lift.task.fatigue_joints}
-    states = {j: tuple(lift.task.initial_state) for j in params}
+    states = {j: initial_state(lift.task) for j in params}
     durations, loads = loads_first
     previous, t, records, plans = first, 0.0, [], []
     stopped, failure = "max_cycles", None
     for c in range(1, max_cycles + 1):
         if c > 1 and (c - 1) % every == 0:
-            cap = _capacity(model, lift, states)
-            run = _run(problem, lift, previous.x, cap, warm=previous)
-            nodes = problem.node_values(run.x)
-            check = check_motion(model, session.statics, lift, fine_motion(problem, dynamics, lift, nodes), cap) if run.feasible_optimum else None
-            if not (run.feasible_optimum and check["passed"]):
-                if run.status == "Infeasible_Problem_Detected":
-                    stopped = "no feasible lift"
-                elif run.feasible_optimum:
-                    stopped = f"the re-planned motion of cycle {c} failed the 10x re-check"
-                else:
-                    stopped = f"the re-plan of cycle {c} did not converge (IPOPT {run.status})"
-                plans.append({"cycle": c, "converged": run.feasible_optimum, "status": run.status, "capacity":
-                              {j: float(cap[model.index(j)]) for j in params}, "fine_check": check})
+            run, nodes, plan, why = _replan_once(session, problem, dynamics, lift, previous, states, list(params), c)
+            plans.append(plan)
+            if why:
+                stopped = why
                 break
             previous = run
             durations, loads = fatigue_loads(problem, dynamics, lift, nodes)
-            plans.append({"cycle": c, "converged": True, "status": run.status, "iterations": run.iterations,
-                          "objective": run.f, "capacity": {j: float(cap[model.index(j)]) for j in params},
-                          "postures": {ph: nodes[ph]["s"][:: max(1, problem.intervals // 5)].tolist() for ph in PHASES}})
         step = step_cycle(states, durations, loads, params, rest_s=lift.rest_s)
         t_fail, joints = step.first_failure
         cycle_s = float(np.sum(durations)) + lift.rest_s
@@ -140,6 +128,30 @@ def _replan(session, problem, dynamics, lift: LiftTask, first, loads_first, max_
             "failing_joint": failure[1][0] if failure else None, "failing_joints": failure[1] if failure else [],
             "endurance_time_s": failure[0] if failure else (t if failed else math.nan),
             "replan_every": every, "max_cycles": max_cycles, "cycles": records, "plans": plans}
+
+
+def _replan_once(session, problem, dynamics, lift: LiftTask, previous, states: dict, joints: list[str], c: int):
+    """Re-plan cycle ``c`` from the previous motion with the torques bounded by the capacities left.
+
+    Returns ``(run, nodes, plan record, why the re-planning stops or "")``.
+    """
+    model = session.model
+    cap = _capacity(model, lift, states)
+    run = _run(problem, lift, previous.x, cap, warm=previous)
+    nodes = problem.node_values(run.x)
+    capacity = {j: float(cap[model.index(j)]) for j in joints}
+    check = check_motion(model, session.statics, lift, fine_motion(problem, dynamics, lift, nodes), cap) if run.feasible_optimum else None
+    if check is not None and check["passed"]:
+        return run, nodes, {"cycle": c, "converged": True, "status": run.status, "iterations": run.iterations, "objective": run.f,
+                            "capacity": capacity,
+                            "postures": {ph: nodes[ph]["s"][:: max(1, problem.intervals // 5)].tolist() for ph in PHASES}}, ""
+    if run.status == "Infeasible_Problem_Detected":
+        why = "no feasible lift"
+    elif run.feasible_optimum:
+        why = f"the re-planned motion of cycle {c} failed the 10x re-check"
+    else:
+        why = f"the re-plan of cycle {c} did not converge (IPOPT {run.status})"
+    return run, nodes, {"cycle": c, "converged": run.feasible_optimum, "status": run.status, "capacity": capacity, "fine_check": check}, why
 
 
 def _endurance(outcome) -> float:
@@ -164,21 +176,11 @@ def solve_lift(session, lift: LiftTask, *, replan: bool = False, replan_every: i
         replan_cycles: cycles re-planned at most (default: ``max_cycles``, else :data:`DEFAULT_REPLAN_CYCLES`).
         progress: called with (cycle, max cycles, summary) while re-planning.
     """
-    if not isinstance(lift, LiftTask):
-        raise InputError(f"lift must be a LiftTask, got {type(lift).__name__}")
-    for name, v, lo in (("replan_every", replan_every, 1), ("max_cycles", max_cycles, 1), ("replan_cycles", replan_cycles, 1)):
-        if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and lo <= v <= MAX_LIFT_CYCLES):
-            raise InputError(f"{name} must be an integer in {lo} … {MAX_LIFT_CYCLES}, got {v!r}")
-    lift.task.validate()
+    _check_lift_args(lift, replan_every=replan_every, max_cycles=max_cycles, replan_cycles=replan_cycles)
     model = session.model
     problem, dynamics = session.lift_problem(lift.intervals), session.dynamics
     t0 = time.perf_counter()
-    qa, qb = _static_posture(session, lift, lift.pick), _static_posture(session, lift, lift.place)
-    sa, sb = problem.feet.free_values(qa), problem.feet.free_values(qb)
-    carry, back = lift.durations
-    x0 = problem.pack_motion({"carry": smooth_step_guess(sa, sb, carry, lift.intervals),
-                              "return": smooth_step_guess(sb, sa, back, lift.intervals)})
-    run = _run(problem, lift, x0, np.ones(model.nq))
+    run = _first_lift(session, problem, lift)
     nodes = problem.node_values(run.x)
     motion = fine_motion(problem, dynamics, lift, nodes)
     check = check_motion(model, session.statics, lift, motion)
@@ -191,23 +193,11 @@ def solve_lift(session, lift: LiftTask, *, replan: bool = False, replan_every: i
               "wall_time_s": time.perf_counter() - t0, "nlp_time_s": run.wall_time_s, "objective": run.f,
               "max_violation": run.max_violation, "intervals_per_phase": lift.intervals,
               "check_samples_per_interval": CHECK_FACTOR}
-    if not run.feasible_optimum:
-        worst = max(run.violations, key=lambda g: run.violations[g][0])
-        message = f"no lift found: IPOPT {run.status} (largest violation {run.violations[worst][0]:.2g} in {worst})"
-    elif not check["passed"]:
-        message = "the motion failed the 10x re-check between collocation points: " + ", ".join(
-            f"{k} {v:.3g}" for k, v in check.items() if k not in ("passed", "finite", "samples", "samples_per_interval"))
-    elif outcome.failed:
-        message = f"{outcome.cycles_to_failure} whole cycles before the {outcome.failing_joint} fails"
-    else:
-        message = "no joint ever fails with this lift repeated" if outcome.holds_forever else f"no failure within {max_cycles} cycles"
+    message = _lift_message(run, check, outcome, max_cycles)
     replanned = None
     if replan and success:
         cap_cycles = replan_cycles or max_cycles or DEFAULT_REPLAN_CYCLES
         replanned = _replan(session, problem, dynamics, lift, run, (durations, loads), cap_cycles, replan_every, progress)
-    niosh = niosh_lift(lift.box_mass_kg, h_m=lift.pick[0] - model.params.foot.ankle_z, v_origin_m=lift.pick[1] - model.params.foot.ground_y,
-                       v_destination_m=lift.place[1] - model.params.foot.ground_y, frequency_per_min=lift.lifts_per_minute,
-                       duration_h=lift.work_hours, coupling=lift.coupling, h_destination_m=lift.place[0] - model.params.foot.ankle_z)
     return LiftResult(
         success=bool(success), message=message, inputs=lift.to_dict(), solver=solver, motion=motion_dict(model, motion),
         fine_check=check, dynamics_residual_max=check["dynamics_residual_N_m"],
@@ -217,5 +207,47 @@ def solve_lift(session, lift: LiftTask, *, replan: bool = False, replan_every: i
         failing_joints=list(outcome.failing_joints) if outcome and outcome.failed else [],
         endurance_time_s=_endurance(outcome),
         cycles=cycle_table(outcome) if outcome else [], fatigue=outcome.to_json_dict() if outcome else {},
-        replanned=replanned, niosh=niosh.to_json_dict(),
+        replanned=replanned, niosh=_niosh(model, lift).to_json_dict(),
         nodes={ph: {k: v.tolist() for k, v in nodes[ph].items()} for ph in PHASES}, free_joints=list(problem.feet.free))
+
+
+def _check_lift_args(lift: LiftTask, **counts: int | None) -> None:
+    """One line naming a bad argument of :func:`solve_lift` (the lift's type, a cycle count out of range)."""
+    if not isinstance(lift, LiftTask):
+        raise InputError(f"lift must be a LiftTask, got {type(lift).__name__}")
+    for name, v in counts.items():
+        if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= MAX_LIFT_CYCLES):
+            raise InputError(f"{name} must be an integer in 1 … {MAX_LIFT_CYCLES}, got {v!r}")
+    lift.task.validate()
+
+
+def _first_lift(session, problem, lift: LiftTask):
+    """The fresh lift's NLP run from the static optima at the pick and the place joined by smooth steps (step 1)."""
+    qa, qb = _static_posture(session, lift, lift.pick), _static_posture(session, lift, lift.place)
+    sa, sb = problem.feet.free_values(qa), problem.feet.free_values(qb)
+    carry, back = lift.durations
+    x0 = problem.pack_motion({"carry": smooth_step_guess(sa, sb, carry, lift.intervals),
+                              "return": smooth_step_guess(sb, sa, back, lift.intervals)})
+    return _run(problem, lift, x0, np.ones(session.model.nq))
+
+
+def _lift_message(run, check: dict, outcome, max_cycles: int | None) -> str:
+    """One line: why no lift was found, or when the fixed motion's first joint fails."""
+    if not run.feasible_optimum:
+        worst = max(run.violations, key=lambda g: run.violations[g][0])
+        return f"no lift found: IPOPT {run.status} (largest violation {run.violations[worst][0]:.2g} in {worst})"
+    if not check["passed"]:
+        return "the motion failed the 10x re-check between collocation points: " + ", ".join(
+            f"{k} {v:.3g}" for k, v in check.items() if k not in ("passed", "finite", "samples", "samples_per_interval"))
+    assert outcome is not None  # a converged, re-checked motion has its fatigue outcome
+    if outcome.failed:
+        return f"{outcome.cycles_to_failure} whole cycles before the {outcome.failing_joint} fails"
+    return "no joint ever fails with this lift repeated" if outcome.holds_forever else f"no failure within {max_cycles} cycles"
+
+
+def _niosh(model, lift: LiftTask):
+    """The revised NIOSH lifting equation of the lift (distances from the ankle and the ground, m)."""
+    foot = model.params.foot
+    return niosh_lift(lift.box_mass_kg, h_m=lift.pick[0] - foot.ankle_z, v_origin_m=lift.pick[1] - foot.ground_y,
+                      v_destination_m=lift.place[1] - foot.ground_y, frequency_per_min=lift.lifts_per_minute,
+                      duration_h=lift.work_hours, coupling=lift.coupling, h_destination_m=lift.place[0] - foot.ankle_z)

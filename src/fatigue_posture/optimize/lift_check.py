@@ -74,7 +74,7 @@ def _phase_samples(problem, nodes, durations, per_interval: int, midpoints: bool
 
 
 def _evaluate(problem, dynamics, lift, samples) -> FineMotion:
-    cols = {k: [] for k in ("t", "phase", "q", "qd", "qdd", "tau", "grf", "zmp", "m")}
+    cols: dict[str, list] = {k: [] for k in ("t", "phase", "q", "qd", "qdd", "tau", "grf", "zmp", "m")}
     for ph, t, S, SD, SDD in samples:
         m = lift.box_mass_kg if ph == "carry" else 0.0
         for k in range(len(t)):

@@ -66,10 +66,11 @@ from ..body.feet_fixed import FeetFixed
 from ..body.model import GLOBAL_JOINTS, HumanModel
 from ..errors import InputError
 from ..limits import MAX_LIFT_INTERVALS
-from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups
+from .nlp import BuiltNLP, Layout, ipopt_options, solver_fields
 from .posture import clearance_rows
 
-__all__ = ["LiftProblem", "build_lift_problem", "effort_rate", "sample_motion", "smooth_step_guess", "PHASES", "SAMPLES_PER_INTERVAL", "LIMIT_SAMPLES"]
+__all__ = ["LiftProblem", "build_lift_problem", "effort_rate", "sample_motion", "smooth_step_guess", "PHASES", "SAMPLES_PER_INTERVAL",
+           "LIMIT_SAMPLES"]
 
 #: the two phases of a cycle, in order
 PHASES = ("carry", "return")
@@ -129,7 +130,7 @@ def _spline_columns(S, SD, SDD, h, fractions, last: bool = True) -> list[list]:
     ``S``, ``SD``, ``SDD``: node values, one column per node (CasADi or numpy); the one formula of the motion.
     """
     N = S.shape[1] - 1
-    out = [[], [], []]
+    out: list[list] = [[], [], []]
     for k in range(N):
         a0, da = SDD[:, k], SDD[:, k + 1] - SDD[:, k]
         for f in fractions:
@@ -167,6 +168,7 @@ class LiftProblem(BuiltNLP):
     def node_values(self, x) -> dict[str, dict[str, np.ndarray]]:
         """phase → {"s", "sd", "sdd": (N+1) × n_free arrays} of a solution vector."""
         values = self.x.unpack(x)
+        assert self.feet is not None
         ns = len(self.feet.free)
         return {ph: {v: values[f"{ph}_{v}"].reshape(self.intervals + 1, ns) for v in ("s", "sd", "sdd")} for ph in PHASES}
 
@@ -192,7 +194,23 @@ def build_lift_problem(model: HumanModel, statics, dynamics, intervals: int, cle
     p = ca.MX.sym("p", pl.size)
     xv = {name: x[xl.slice(name)] for name in xl.names}
     pv = {name: p[pl.slice(name)] for name in pl.names}
-    groups, objective = [], 0
+    groups: list[tuple] = []
+    objective = 0
+    for j, ph in enumerate(PHASES):
+        effort, phase_groups = _phase(model, statics, dynamics, feet, ph, xv, pv["durations"][j] / N, pv, N, clearance)
+        objective += effort
+        groups += phase_groups
+    c = {ph: ca.reshape(xv[f"{ph}_s"], ns, N + 1) for ph in PHASES}
+    link = ca.vertcat(c["carry"][:, 0] - c["return"][:, N], c["carry"][:, N] - c["return"][:, 0])
+    groups.append(("cycle", link, 0.0, 0.0, "periodic cycle: the phases share the pick and place postures"))
+    fields = solver_fields("lift", x, p, objective, groups, {**ipopt_options(_IPOPT), "expand": EXPAND})
+    lbx, ubx = _motion_bounds(model, feet, xl, N)
+    return LiftProblem(name="lift", x=xl, p=pl, lbx=lbx, ubx=ubx, intervals=N, clearance=clearance, feet=feet, **fields)
+
+
+def _phase(model: HumanModel, statics, dynamics, feet: FeetFixed, ph: str, xv: dict, h, pv: dict, N: int, clearance: bool):
+    """One phase's effort (``h ∫`` on the samples, trapezoid rule) and constraint groups (module docstring)."""
+    ns = len(feet.free)
     qlo, qhi = model.limits()
     limited = list(feet.dependent[2:]) + list(feet.free)
     dep_lo = np.array([qlo[model.index(j)] for j in limited])
@@ -200,37 +218,38 @@ def build_lift_problem(model: HumanModel, statics, dynamics, intervals: int, cle
     M = SAMPLES_PER_INTERVAL
     weights = np.full(N * M + 1, 1.0 / M)  # trapezoid rule on the samples, in units of h
     weights[[0, N * M]] = 0.5 / M
-    for j, ph in enumerate(PHASES):
-        h = pv["durations"][j] / N
-        S, SD, SDD = (ca.reshape(xv[f"{ph}_{v}"], ns, N + 1) for v in ("s", "sd", "sdd"))
-        dv = SD[:, 1:] - SD[:, :-1] - h * (SDD[:, :-1] + SDD[:, 1:]) / 2
-        dq = S[:, 1:] - S[:, :-1] - h * SD[:, :-1] - h**2 * (2 * SDD[:, :-1] + SDD[:, 1:]) / 6
-        groups.append((f"{ph}_defects", ca.vertcat(ca.vec(dq), ca.vec(dv)), 0.0, 0.0, f"{ph}: exact integration of the linear acceleration"))
-        samples = _spline_samples(S, SD, SDD, h, np.arange(M) / M)
-        node = _node_function(model, statics, dynamics, feet, ph == "carry").map(N * M + 1)
-        rows, zmp, effort, wrist = node(*samples, pv["box_mass"], pv["capacity"])
-        L = LIMIT_SAMPLES
-        angles = _angles_function(model, feet).map(N * L + 1)(_spline_samples(S, SD, SDD, h, np.arange(L) / L)[0])
-        objective += h * ca.dot(ca.DM(weights), effort.T)
-        groups += [
-            (f"{ph}_torque_limits", ca.vec(rows), 0.0, 1.0, f"{ph}: torque limits × capacity (Eq. 27, Table 5)"),
-            (f"{ph}_zmp", zmp.T, 0.0, 0.0, f"{ph}: dynamic ZMP inside the support (Eq. 29)"),
-            (f"{ph}_joint_limits", ca.vec(angles), np.tile(dep_lo, N * L + 1), np.tile(dep_hi, N * L + 1),
-             f"{ph}: joint limits (Table 4) at {L} points of every interval (the ankle and MTP joints keep the feet flat)",
-             tuple(limited) * (N * L + 1)),
-        ]
-        if ph == "carry" and clearance:
-            C = CLEARANCE_SAMPLES
-            clear = _clearance_function(model, statics, feet).map(N * C + 1)(_spline_samples(S, SD, SDD, h, np.arange(C) / C)[0], pv["box_size"])
-            groups.append(("clearance", ca.vec(clear), 0.0, np.inf, "carry: body clear of the box at the wrist"))
-        if ph == "carry":  # the return's ends are the carry's (the cycle rows): no duplicate equalities
-            groups.append(("wrist", ca.vertcat(wrist[:, 0] - pv["pick"], wrist[:, N * M] - pv["place"]), 0.0, 0.0,
-                           "wrist at the pick at the start, at the place at the end of the carry"))
-    c = {ph: ca.reshape(xv[f"{ph}_s"], ns, N + 1) for ph in PHASES}
-    link = ca.vertcat(c["carry"][:, 0] - c["return"][:, N], c["carry"][:, N] - c["return"][:, 0])
-    groups.append(("cycle", link, 0.0, 0.0, "periodic cycle: the phases share the pick and place postures"))
-    g, lbg, ubg, index = stack_groups(groups)
-    solver = ca.nlpsol("lift", "ipopt", {"x": x, "p": p, "f": objective, "g": g}, {**ipopt_options(**_IPOPT), "expand": EXPAND})
+    S, SD, SDD = (ca.reshape(xv[f"{ph}_{v}"], ns, N + 1) for v in ("s", "sd", "sdd"))
+    dv = SD[:, 1:] - SD[:, :-1] - h * (SDD[:, :-1] + SDD[:, 1:]) / 2
+    dq = S[:, 1:] - S[:, :-1] - h * SD[:, :-1] - h**2 * (2 * SDD[:, :-1] + SDD[:, 1:]) / 6
+    groups: list[tuple] = [
+        (f"{ph}_defects", ca.vertcat(ca.vec(dq), ca.vec(dv)), 0.0, 0.0, f"{ph}: exact integration of the linear acceleration")]
+    samples = _spline_samples(S, SD, SDD, h, np.arange(M) / M)
+    node = _node_function(model, statics, dynamics, feet, ph == "carry").map(N * M + 1)
+    rows, zmp, effort, wrist = node(*samples, pv["box_mass"], pv["capacity"])
+    L = LIMIT_SAMPLES
+    angles = _angles_function(model, feet).map(N * L + 1)(_spline_samples(S, SD, SDD, h, np.arange(L) / L)[0])
+    groups += [
+        (f"{ph}_torque_limits", ca.vec(rows), 0.0, 1.0, f"{ph}: torque limits × capacity (Eq. 27, Table 5)"),
+        (f"{ph}_zmp", zmp.T, 0.0, 0.0, f"{ph}: dynamic ZMP inside the support (Eq. 29)"),
+        (f"{ph}_joint_limits", ca.vec(angles), np.tile(dep_lo, N * L + 1), np.tile(dep_hi, N * L + 1),
+         f"{ph}: joint limits (Table 4) at {L} points of every interval (the ankle and MTP joints keep the feet flat)",
+         tuple(limited) * (N * L + 1)),
+    ]
+    if ph == "carry" and clearance:
+        C = CLEARANCE_SAMPLES
+        clear_at = _clearance_function(model, statics, feet).map(N * C + 1)
+        clear = clear_at(_spline_samples(S, SD, SDD, h, np.arange(C) / C)[0], pv["box_size"])
+        groups.append(("clearance", ca.vec(clear), 0.0, np.inf, "carry: body clear of the box at the wrist"))
+    if ph == "carry":  # the return's ends are the carry's (the cycle rows): no duplicate equalities
+        groups.append(("wrist", ca.vertcat(wrist[:, 0] - pv["pick"], wrist[:, N * M] - pv["place"]), 0.0, 0.0,
+                       "wrist at the pick at the start, at the place at the end of the carry"))
+    return h * ca.dot(ca.DM(weights), effort.T), groups
+
+
+def _motion_bounds(model: HumanModel, feet: FeetFixed, xl: Layout, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """``lbx, ubx``: the free joints within their limits at the nodes, the rates free but 0 at the pick and the place."""
+    ns = len(feet.free)
+    qlo, qhi = model.limits()
     lbx, ubx = np.full(xl.size, -np.inf), np.full(xl.size, np.inf)
     free_lo = np.array([qlo[model.index(n)] for n in feet.free])
     free_hi = np.array([qhi[model.index(n)] for n in feet.free])
@@ -240,8 +259,7 @@ def build_lift_problem(model: HumanModel, statics, dynamics, intervals: int, cle
         for k in (0, N):  # the hands stop at the pick and the place
             sd_lo[k * ns:(k + 1) * ns] = sd_hi[k * ns:(k + 1) * ns] = 0.0
         lbx[xl.slice(f"{ph}_sd")], ubx[xl.slice(f"{ph}_sd")] = sd_lo, sd_hi
-    return LiftProblem(name="lift", solver=solver, x=xl, p=pl, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, groups=index,
-                       g_function=ca.Function("g", [x, p], [g]), intervals=N, clearance=clearance, feet=feet)
+    return lbx, ubx
 
 
 def sample_motion(nodes: dict[str, np.ndarray], duration: float, per_interval: int, offset: float = 0.0,

@@ -50,17 +50,15 @@ from ..body.model import GLOBAL_JOINTS, HumanModel
 from ..errors import InputError
 from ..limits import MAX_MASS_KG
 from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
-from ..fatigue.three_compartment import target_load
 from ..results import MaxLoadResult
 from ..task import Task, recheck_posture
-from .endurance import joint_fatigue_symbols
+from .endurance import EnduranceProblem, initial_state_symbols, joint_fatigue_symbols
 from .feasibility import build_feasibility_stages, posture_infeasibility
-from ..interrupts import signals_kept
-from .nlp import BUILD_LOCK, FEASIBILITY_TOL, BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
+from .nlp import FEASIBILITY_TOL, BuiltNLP, Layout, built_once, ipopt_options, solver_fields, task_parameter_layout
 from .polish import DEFAULT_CANDIDATES, TRUST_RADIUS_STEPS, Polisher
 from .search import DEFAULT_GRID_POINTS, coverage, grid_candidates, search_grid
 from .starts import check_search_args, clear_random_posture
-from .posture import posture_bounds, posture_constraints, regularization
+from .posture import checked_statics, fatigue_joints_of, joint_target_loads, posture_bounds, posture_constraints, regularization
 
 __all__ = ["build_max_load_problem", "max_load", "max_load_curve", "max_load_bisection", "polish_mass", "MAX_MASS_KG"]
 
@@ -69,54 +67,33 @@ _RESIM_REL_TOL = 1e-6
 _ACTIVE_TOL = 1e-6
 
 
-def build_max_load_problem(
-    model: HumanModel,
-    statics,
-    fatigue_joints: Sequence[str] | None = None,
-    regularization_weight: float = 1e-6,
-    ipopt_options_override: Mapping[str, object] | None = None,
-    fatigue_model: str = DEFAULT_FATIGUE_MODEL,
-    clearance: bool = True,
-) -> BuiltNLP:
+def build_max_load_problem(model: HumanModel, statics, fatigue_joints: Sequence[str] | None = None, regularization_weight: float = 1e-6,
+                           ipopt_options_override: Mapping[str, object] | None = None, fatigue_model: str = DEFAULT_FATIGUE_MODEL,
+                           clearance: bool = True) -> BuiltNLP:
     """Build the NLP "maximize m s.t. posture constraints and RC_i(T_req) ≥ TL_i" (module docstring).
 
     Variables ``q``, ``box_mass``; parameters ``required_endurance``, ``wrist``
     and the fatigue blocks of :meth:`Task.nlp_values`.
     """
     fm = get_fatigue_model(fatigue_model)
-    joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(model.params.fatigue.joints)
+    joints = fatigue_joints_of(model, fatigue_joints)
     p_layout = task_parameter_layout(fm, len(joints), first=(("required_endurance", 1), ("wrist", 2), ("box_size", 2)))
     par, P = p_layout.symbols("p")
     T = P["required_endurance"]
-    initial = (P["initial_state"][0], P["initial_state"][1], P["initial_state"][2])
+    initial = initial_state_symbols(P)
     q = ca.SX.sym("q", model.nq)
     m = ca.SX.sym("m")
     tau, groups = posture_constraints(model, statics, q, m, P["wrist"][0], P["wrist"][1], P["box_size"], clearance=clearance)
-    lo_t, hi_t = model.torque_limits()
-    margins = []
-    for j, jp in zip(joints, joint_fatigue_symbols(fm, P, joints)):
-        k = model.index(j)
-        margins.append(fm.failure_margin(T, target_load(tau[k], lo_t[k], hi_t[k]), jp, initial))
-    groups.append(("failure_margin", ca.vertcat(*margins), 0.0, np.inf, "residual capacity ≥ target load at the required time (Eq. 35)", joints))
-    g, lbg, ubg, index = stack_groups(groups)
+    margins = [fm.failure_margin(T, tl, jp, initial)
+               for tl, jp in zip(joint_target_loads(model, tau, joints), joint_fatigue_symbols(fm, P, joints))]
+    groups.append(("failure_margin", ca.vertcat(*margins), 0.0, np.inf, "residual capacity ≥ target load at the required time (Eq. 35)",
+                   joints))
     f = -m / _M_SCALE + regularization(model, q, regularization_weight)
     opts = ipopt_options(ipopt_options_override, tol=1e-10, constr_viol_tol=1e-10, acceptable_iter=None, linear_solver=None)
-    solver = ca.nlpsol("max_load", "ipopt", {"x": ca.vertcat(q, m), "p": par, "f": f, "g": g}, opts)
     q_lo, q_hi = model.limits()
-    return BuiltNLP(
-        name="max_load",
-        solver=solver,
-        g_function=ca.Function("g", [ca.vertcat(q, m), par], [g], ["x", "p"], ["g"]),
-        x=Layout.of(("q", model.nq), ("box_mass", 1)),
-        p=p_layout,
-        lbx=np.append(q_lo, 0.0),
-        ubx=np.append(q_hi, MAX_MASS_KG),
-        lbg=lbg,
-        ubg=ubg,
-        groups=index,
-        fatigue_joints=joints,
-        extras={"fatigue_model": fm.name, "clearance": clearance},
-    )
+    return BuiltNLP(name="max_load", x=Layout.of(("q", model.nq), ("box_mass", 1)), p=p_layout, lbx=np.append(q_lo, 0.0),
+                    ubx=np.append(q_hi, MAX_MASS_KG), fatigue_joints=joints, extras={"fatigue_model": fm.name, "clearance": clearance},
+                    **solver_fields("max_load", ca.vertcat(q, m), par, f, groups, opts))
 
 
 def _task_for(model: HumanModel, task: Task | None, wrist) -> Task:
@@ -140,12 +117,16 @@ def _starts(model: HumanModel, statics, task: Task, problem: BuiltNLP, lbx, ubx,
 
 def lean_max_load_problem(problem: BuiltNLP, model, statics) -> BuiltNLP:
     """The max-load NLP without the clearance rows (built on first use; the global search polishes with it)."""
-    lean = problem.extras.get("lean")
-    if lean is None:
-        with BUILD_LOCK, signals_kept():
-            lean = problem.extras["lean"] = build_max_load_problem(
-                model, statics, problem.fatigue_joints, fatigue_model=problem.extras["fatigue_model"], clearance=False)
-    return lean
+    return built_once(problem.extras, "lean", lambda: build_max_load_problem(
+        model, statics, problem.fatigue_joints, fatigue_model=problem.extras["fatigue_model"], clearance=False))
+
+
+def _endurance_problem(problem: BuiltNLP, model, statics) -> EnduranceProblem:
+    """The converged endurance NLP of the max-load NLP's joints (built on first use; the bisection cross-check solves it)."""
+    from .endurance import build_problem
+
+    return built_once(problem.extras, "endurance", lambda: build_problem(
+        model, statics, "converged", fatigue_joints=problem.fatigue_joints, fatigue_model=problem.extras["fatigue_model"]))
 
 
 def _check_required_time(required_endurance_s) -> float:
@@ -156,22 +137,10 @@ def _check_required_time(required_endurance_s) -> float:
     return float(required_endurance_s)
 
 
-def max_load(
-    model: HumanModel,
-    statics,
-    required_endurance_s: float,
-    wrist: tuple[float, float] | None = None,
-    *,
-    task: Task | None = None,
-    problem: BuiltNLP | None = None,
-    starts: int = 0,
-    seed: int = 0,
-    warm_start: np.ndarray | None = None,
-    bisection_check: bool = False,
-    search: str = "global",
-    grid_points: int = DEFAULT_GRID_POINTS,
-    candidates: int = DEFAULT_CANDIDATES,
-) -> MaxLoadResult:
+def max_load(model: HumanModel, statics, required_endurance_s: float, wrist: tuple[float, float] | None = None, *,
+             task: Task | None = None, problem: BuiltNLP | None = None, starts: int = 0, seed: int = 0,
+             warm_start: np.ndarray | None = None, bisection_check: bool = False, search: str = "global",
+             grid_points: int = DEFAULT_GRID_POINTS, candidates: int = DEFAULT_CANDIDATES) -> MaxLoadResult:
     """The heaviest box that can be held for ``required_endurance_s`` and the posture to use.
 
     With ``search="global"`` (default) every posture of the global grid
@@ -198,29 +167,18 @@ def max_load(
     check_search_args(starts, seed, search, grid_points, candidates)
     task = _task_for(model, task, wrist)
     problem = problem or build_max_load_problem(model, statics, task.fatigue_joints, fatigue_model=task.fatigue_model)
-    lean = lean_max_load_problem(problem, model, statics)
     values = task.nlp_values(problem.fatigue_joints)
     values["required_endurance"] = T_req
     p = problem.p.pack(values)
     full_b = problem.bounds_for(model, task)
-    q_lo, q_hi = full_b[0][problem.x.slice("q")], full_b[1][problem.x.slice("q")]
     t0 = time.perf_counter()
     grid = None
     if search == "global":
-        grid = search_grid(model, statics, task, problem.fatigue_joints, q_lo, q_hi, grid_points, seed=seed,
+        grid = search_grid(model, statics, task, problem.fatigue_joints, *posture_bounds(model, task), grid_points, seed=seed,
                            required_endurance_s=T_req)
     t_grid = time.perf_counter() - t0
-    step = min((s for s in (grid.steps_rad if grid is not None else ()) if s > 0), default=0.0)
-    pol = Polisher(problem, lean, model, p, full_b, lean.bounds_for(model, task), TRUST_RADIUS_STEPS * step,
-                   lambda q, m: problem.x.pack({"q": q, "box_mass": min(max(m, 0.0), MAX_MASS_KG)}),
-                   lambda nlp, x: float(nlp.x.unpack(x)["box_mass"][0]), key="mass_kg")
-    jobs = [(f"grid {k + 1}", c.q, c.score, True) for k, c in enumerate(grid_candidates(grid, candidates))] if grid else []
-    extra = ([warm_start] if warm_start is not None else []) + _starts(model, statics, task, problem, *full_b[:2], starts, seed)
-    for k, x0 in enumerate(extra):
-        v = problem.x.unpack(np.clip(x0, *full_b[:2]))
-        jobs.append((f"start {k}", v["q"], float(v["box_mass"][0]), False))
-    if not jobs:
-        jobs.append(("standing", np.clip(np.zeros(model.nq), q_lo, q_hi), 10.0, False))
+    pol = _polisher(problem, model, statics, task, p, full_b, grid)
+    jobs = _jobs(model, statics, task, problem, full_b, grid, candidates, warm_start, starts, seed)
     recs = [pol.polish(label, q, m, trust=trust and m > 0) for label, q, m, trust in jobs]
     wall = sum(r["wall_time_s"] for r in pol.runs)
     best = max(recs, key=lambda r: (r[0]["success"], r[0]["mass_kg"] if r[0]["success"] else -r[0]["max_violation"]))
@@ -229,14 +187,29 @@ def max_load(
         best_mass = float(np.max(grid.score)) if np.isfinite(grid.score).any() else None
         res.search = coverage(grid, len(recs), t_grid, time.perf_counter() - t0, grid_best_mass_kg=best_mass)
     if bisection_check:
-        if problem.extras.get("endurance") is None:
-            from .endurance import build_problem
-
-            with BUILD_LOCK, signals_kept():
-                problem.extras["endurance"] = build_problem(model, statics, "converged", fatigue_joints=problem.fatigue_joints,
-                                                            fatigue_model=problem.extras["fatigue_model"])
-        res.bisection_mass_kg = max_load_bisection(model, statics, T_req, task=task, problem=problem.extras["endurance"])
+        res.bisection_mass_kg = max_load_bisection(model, statics, T_req, task=task, problem=_endurance_problem(problem, model, statics))
     return res
+
+
+def _polisher(problem: BuiltNLP, model, statics, task: Task, p, full_b, grid) -> Polisher:
+    """The polish of the max-load candidates (:class:`~.polish.Polisher` over (q, m), the lean NLP first)."""
+    lean = lean_max_load_problem(problem, model, statics)
+    step = min((s for s in (grid.steps_rad if grid is not None else ()) if s > 0), default=0.0)
+    return Polisher(problem, lean, model, p, full_b, lean.bounds_for(model, task), TRUST_RADIUS_STEPS * step,
+                    lambda q, m: problem.x.pack({"q": q, "box_mass": min(max(m, 0.0), MAX_MASS_KG)}),
+                    lambda nlp, x: float(nlp.x.unpack(x)["box_mass"][0]), key="mass_kg")
+
+
+def _jobs(model, statics, task: Task, problem: BuiltNLP, full_b, grid, candidates: int, warm_start, starts: int, seed: int) -> list:
+    """``(label, q, mass guess, trust region)`` of every polish: the grid candidates, the warm start, the multi-starts."""
+    jobs = [(f"grid {k + 1}", c.q, c.score, True) for k, c in enumerate(grid_candidates(grid, candidates))] if grid else []
+    extra = ([warm_start] if warm_start is not None else []) + _starts(model, statics, task, problem, full_b[0], full_b[1], starts, seed)
+    for k, x0 in enumerate(extra):
+        v = problem.x.unpack(np.clip(x0, full_b[0], full_b[1]))
+        jobs.append((f"start {k}", v["q"], float(v["box_mass"][0]), False))
+    if not jobs:
+        jobs.append(("standing", np.clip(np.zeros(model.nq), *posture_bounds(model, task)), 10.0, False))
+    return jobs
 
 
 def _fmt_s(t: float) -> str:
@@ -254,7 +227,7 @@ def polish_mass(model, statics, problem: BuiltNLP, task: Task, T_req: float, q, 
 
     def verified(m: float):
         x = problem.x.pack({"q": q, "box_mass": m})
-        g = np.asarray(problem.g_function(x, p)).ravel()
+        g = problem.g_values(x, p)
         if max((v for v, _ in problem.violations(g, lbg, ubg).values()), default=0.0) > FEASIBILITY_TOL:
             return None
         check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
@@ -275,6 +248,7 @@ def polish_mass(model, statics, problem: BuiltNLP, task: Task, T_req: float, q, 
 
 
 def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, p, lbg, ubg, wall: float) -> MaxLoadResult:
+    """The re-checked :class:`MaxLoadResult` of the kept run (module docstring): the mass lowered if the exact simulation asks."""
     xs = problem.x.unpack(run.x)
     q, m = np.clip(xs["q"], *posture_bounds(model, task)), float(xs["box_mass"][0])  # IPOPT may end 1e-8 outside a bound
     check = recheck_posture(model, statics, task, q, box_mass=m, joints=problem.fatigue_joints)
@@ -286,24 +260,12 @@ def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, p,
             m, check = found
     jt = check.joint_endurance_s
     resim = check.endurance_s
-    failing = min(jt, key=jt.get)
-    g = run.g
-    margins = g[problem.groups["failure_margin"].rows]
-    tau_norm = g[problem.groups["torque_limits"].rows]
-    active_fatigue = [j for j, v in zip(problem.fatigue_joints, margins) if v <= _ACTIVE_TOL]
-    active_strength = [model.joint_names[k] for k, v in enumerate(tau_norm) if v <= _ACTIVE_TOL or v >= 1 - _ACTIVE_TOL]
-    active_strength = [j for j in active_strength if j not in GLOBAL_JOINTS]
-    if active_fatigue:
-        limiting, limiting_joints = "fatigue", sorted(active_fatigue, key=jt.get)
-    elif active_strength:
-        limiting, limiting_joints = "strength", active_strength
-    else:
-        limiting, limiting_joints = "none", []
+    failing = min(jt, key=jt.__getitem__)
+    limiting, limiting_joints = _limiting(model, problem, run.g, jt)
     if polished:
         limiting, limiting_joints = "fatigue", [failing] if math.isfinite(resim) else []
     ok = run.feasible_optimum
-    holds = resim >= T_req * (1 - _RESIM_REL_TOL)
-    success = bool(ok and holds and m > 0 and check.clears_box)
+    success = bool(ok and resim >= T_req * (1 - _RESIM_REL_TOL) and m > 0 and check.clears_box)
     if success:
         what = (
             f"fatigue of {', '.join(limiting_joints)}" if limiting == "fatigue" and limiting_joints else
@@ -312,55 +274,52 @@ def _result(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, p,
         )
         resim_s = "held forever" if not math.isfinite(resim) else f"re-simulated {resim:.7g} s"
         message = f"max load {m:.6g} kg for {T_req:.7g} s ({resim_s}); limited by {what}{polished}"
-    elif ok and not check.clears_box:
-        message = f"not an answer: {check.clearance_message()}"
-    elif ok and not holds:
-        message = f"solver answer {m:.7g} kg does not hold for {T_req:.7g} s when re-simulated ({_fmt_s(resim)}), not even lighter at that posture"
-    elif ok:
-        message = f"no box can be held for {T_req:.7g} s at this wrist position (the best is an empty hand)"
     else:
-        name = max(run.violations, key=lambda n: run.violations[n][0])
-        message = f"no feasible posture found for {T_req:.7g} s: cannot meet {problem.groups[name].description} (IPOPT: {run.status})"
-        if not problem.extras.get("feasibility_stages"):
-            problem.extras["feasibility_stages"] = build_feasibility_stages(model, statics)
-        stages = problem.extras["feasibility_stages"]
-        why = posture_infeasibility(model, replace(task, box_mass=0.0), stages)  # the posture constraints with an empty hand
-        if why:
-            message = f"{why} (even with an empty hand; required {T_req:.7g} s)"
-    st = check.statics
+        message = _failure_message(model, statics, problem, task, T_req, run, m, check)
+    st = checked_statics(check)
     return MaxLoadResult(
-        required_endurance_s=T_req,
-        wrist_z_m=task.wrist_z,
-        wrist_y_m=task.wrist_y,
-        mass_kg=m,
-        success=success,
-        message=message,
-        resimulated_endurance_s=resim,
-        joint_endurance_s=jt,
-        failing_joint=failing,
-        limiting=limiting,
-        limiting_joints=limiting_joints,
-        q=st.q,
-        torques=st.torques,
-        target_load=check.target_load,
-        solver={"status": run.status, "success": bool(ok), "iterations": run.iterations, "wall_time_s": wall},
-        inputs=task.to_dict(),
+        required_endurance_s=T_req, wrist_z_m=task.wrist_z, wrist_y_m=task.wrist_y, mass_kg=m, success=success, message=message,
+        resimulated_endurance_s=resim, joint_endurance_s=jt, failing_joint=failing, limiting=limiting,
+        limiting_joints=limiting_joints, q=st.q, torques=st.torques, target_load=check.target_load,
+        solver={"status": run.status, "success": bool(ok), "iterations": run.iterations, "wall_time_s": wall}, inputs=task.to_dict(),
     )
 
 
-def max_load_curve(
-    model: HumanModel,
-    statics,
-    required_endurances_s: Sequence[float],
-    wrist: tuple[float, float] | None = None,
-    *,
-    task: Task | None = None,
-    problem: BuiltNLP | None = None,
-    starts: int = 0,
-    bisection_check: bool = False,
-    progress: Callable[[int, int, MaxLoadResult], None] | None = None,
-    search: str = "global",
-) -> list[MaxLoadResult]:
+def _limiting(model, problem: BuiltNLP, g: np.ndarray, jt: dict) -> tuple[str, list[str]]:
+    """What limits the mass at the NLP's answer ``g``: failure margins (``"fatigue"``), torque limits (``"strength"``), or ``"none"``."""
+    margins = g[problem.groups["failure_margin"].rows]
+    tau_norm = g[problem.groups["torque_limits"].rows]
+    active_fatigue = [j for j, v in zip(problem.fatigue_joints, margins) if v <= _ACTIVE_TOL]
+    active_strength = [model.joint_names[k] for k, v in enumerate(tau_norm) if v <= _ACTIVE_TOL or v >= 1 - _ACTIVE_TOL]
+    active_strength = [j for j in active_strength if j not in GLOBAL_JOINTS]
+    if active_fatigue:
+        return "fatigue", sorted(active_fatigue, key=jt.__getitem__)
+    if active_strength:
+        return "strength", active_strength
+    return "none", []
+
+
+def _failure_message(model, statics, problem: BuiltNLP, task: Task, T_req: float, run, m: float, check) -> str:
+    """Why the kept run is not an answer: the box overlaps the body, the mass does not hold, or no feasible posture."""
+    if run.feasible_optimum and not check.clears_box:
+        return f"not an answer: {check.clearance_message()}"
+    if run.feasible_optimum and check.endurance_s < T_req * (1 - _RESIM_REL_TOL):
+        return (f"solver answer {m:.7g} kg does not hold for {T_req:.7g} s when re-simulated ({_fmt_s(check.endurance_s)}),"
+                " not even lighter at that posture")
+    if run.feasible_optimum:
+        return f"no box can be held for {T_req:.7g} s at this wrist position (the best is an empty hand)"
+    name = max(run.violations, key=lambda n: run.violations[n][0])
+    message = f"no feasible posture found for {T_req:.7g} s: cannot meet {problem.groups[name].description} (IPOPT: {run.status})"
+    if not problem.extras.get("feasibility_stages"):
+        problem.extras["feasibility_stages"] = build_feasibility_stages(model, statics)
+    stages = problem.extras["feasibility_stages"]
+    why = posture_infeasibility(model, replace(task, box_mass=0.0), stages)  # the posture constraints with an empty hand
+    return f"{why} (even with an empty hand; required {T_req:.7g} s)" if why else message
+
+
+def max_load_curve(model: HumanModel, statics, required_endurances_s: Sequence[float], wrist: tuple[float, float] | None = None, *,
+                   task: Task | None = None, problem: BuiltNLP | None = None, starts: int = 0, bisection_check: bool = False,
+                   progress: Callable[[int, int, MaxLoadResult], None] | None = None, search: str = "global") -> list[MaxLoadResult]:
     """Maximum mass against required endurance (one built NLP, each answer warm-starting the next).
 
     Returns:
@@ -384,17 +343,8 @@ def max_load_curve(
     return out
 
 
-def max_load_bisection(
-    model: HumanModel,
-    statics,
-    required_endurance_s: float,
-    wrist: tuple[float, float] | None = None,
-    *,
-    task: Task | None = None,
-    problem=None,
-    tol_kg: float = 1e-6,
-    starts: int = 0,
-) -> float:
+def max_load_bisection(model: HumanModel, statics, required_endurance_s: float, wrist: tuple[float, float] | None = None, *,
+                       task: Task | None = None, problem=None, tol_kg: float = 1e-6, starts: int = 0) -> float:
     """Cross-check: bisect on the box mass with :func:`~fatigue_posture.optimize.solve.solve` (max endurance at fixed m).
 
     Independent of the max-load NLP: every step is a global endurance solve

@@ -26,7 +26,8 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import casadi as ca
 import numpy as np
@@ -35,22 +36,15 @@ from ..errors import InputError
 from ..interrupts import signals_kept
 from .posture import posture_bounds
 
-__all__ = [
-    "Layout",
-    "ConstraintGroup",
-    "BuiltNLP",
-    "NLPRun",
-    "ipopt_options",
-    "stack_groups",
-    "task_parameter_layout",
-    "FEASIBILITY_TOL",
-    "BUILD_LOCK",
-]
+__all__ = ["Layout", "ConstraintGroup", "BuiltNLP", "NLPRun", "ipopt_options", "stack_groups", "solver_fields",
+           "task_parameter_layout", "built_once", "check_fatigue_model", "FEASIBILITY_TOL", "BUILD_LOCK"]
 
 #: constraint violation accepted as feasible (in the scaled units of each group)
 FEASIBILITY_TOL = 1e-6
 #: held while CasADi graphs are built (construction is not thread-safe; :mod:`.session` and the companion NLPs)
 BUILD_LOCK = threading.RLock()
+
+_T = TypeVar("_T")
 
 _IPOPT_BASE = {
     "ipopt.print_level": 0,
@@ -64,12 +58,26 @@ _IPOPT_BASE = {
 }
 
 
-def ipopt_options(overrides: Mapping[str, object] | None = None, **defaults) -> dict:
+def built_once(store: dict[Any, Any], key: Hashable, build: Callable[[], _T]) -> _T:
+    """``store[key]``, built by ``build()`` on first use while holding :data:`BUILD_LOCK` (a Ctrl-C raised again after)."""
+    if key not in store:
+        with BUILD_LOCK, signals_kept():
+            store[key] = build()
+    return store[key]
+
+
+def check_fatigue_model(built: str, task) -> None:
+    """Raise when ``task`` uses another fatigue model than the one an NLP was ``built`` for (its parameters differ)."""
+    if task.fatigue_model != built:
+        raise InputError(f"the problem was built for the {built} fatigue model, the task uses {task.fatigue_model}")
+
+
+def ipopt_options(overrides: Mapping[str, object] | None = None, **defaults: object) -> dict[str, object]:
     """The IPOPT options of every NLP here, with ``defaults`` (``tol=1e-10``) and user ``overrides``.
 
     Keys without a ``"ipopt."`` prefix are IPOPT options (``print_time`` is CasADi's).
     """
-    opts = dict(_IPOPT_BASE)
+    opts: dict[str, object] = dict(_IPOPT_BASE)
     for source in (defaults, overrides or {}):
         for k, v in source.items():
             key = k if k.startswith("ipopt.") or k == "print_time" else f"ipopt.{k}"
@@ -167,6 +175,16 @@ def stack_groups(groups: Sequence[tuple]) -> tuple[ca.SX, np.ndarray, np.ndarray
     return ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float), index
 
 
+def solver_fields(solver_name: str, x, p, f, groups: Sequence[tuple], options: Mapping[str, Any]) -> dict:
+    """The :class:`BuiltNLP` fields of an IPOPT NLP ``max −f s.t. groups`` over ``x`` with parameters ``p``.
+
+    Returns ``solver``, ``lbg``, ``ubg``, ``groups`` (from :func:`stack_groups`) and ``g_function`` (``g(x, p)``).
+    """
+    g, lbg, ubg, index = stack_groups(groups)
+    solver = ca.nlpsol(solver_name, "ipopt", {"x": x, "p": p, "f": f, "g": g}, dict(options))
+    return {"solver": solver, "lbg": lbg, "ubg": ubg, "groups": index, "g_function": ca.Function("g", [x, p], [g], ["x", "p"], ["g"])}
+
+
 @dataclass
 class NLPRun:
     """One IPOPT call: the solution (numbers only) and IPOPT's verdict."""
@@ -221,6 +239,11 @@ class BuiltNLP:
     def nx(self) -> int:
         return self.x.size
 
+    def g_values(self, x, p) -> np.ndarray:
+        """The constraint rows ``g(x, p)`` (a re-evaluation of a point)."""
+        assert self.g_function is not None, f"the {self.name} NLP has no g function"
+        return np.asarray(self.g_function(x, p)).ravel()
+
     def violations(self, g, lbg=None, ubg=None) -> dict[str, tuple[float, int]]:
         """Constraint group → (largest violation, index within the group)."""
         g = np.asarray(g, float).reshape(-1)
@@ -235,7 +258,8 @@ class BuiltNLP:
         return out
 
     def bounds_for(self, model, task) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``lbx, ubx, lbg, ubg`` for ``task``: the posture block ``q`` within the task's ranges, constraints as :meth:`constraint_bounds`."""
+        """``lbx, ubx, lbg, ubg`` for ``task``: the posture block ``q`` within the task's ranges (:func:`.posture.posture_bounds`),
+        the constraints as :meth:`constraint_bounds`."""
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         rows = self.x.slice("q")
         lbx[rows], ubx[rows] = posture_bounds(model, task)
@@ -274,16 +298,7 @@ class BuiltNLP:
         stats = self.solver.stats()
         g = np.asarray(sol["g"]).ravel()
         viol = self.violations(g, lbg, ubg)
-        return NLPRun(
-            x=np.asarray(sol["x"]).ravel(),
-            g=g,
-            f=float(sol["f"]),
-            status=str(stats["return_status"]),
-            ipopt_success=bool(stats["success"]),
-            iterations=int(stats.get("iter_count", 0)),
-            wall_time_s=wall,
-            max_violation=max((v for v, _ in viol.values()), default=0.0),
-            violations=viol,
-            lam_x=np.asarray(sol["lam_x"]).ravel(),
-            lam_g=np.asarray(sol["lam_g"]).ravel(),
-        )
+        return NLPRun(x=np.asarray(sol["x"]).ravel(), g=g, f=float(sol["f"]), status=str(stats["return_status"]),
+                      ipopt_success=bool(stats["success"]), iterations=int(stats.get("iter_count", 0)), wall_time_s=wall,
+                      max_violation=max((v for v, _ in viol.values()), default=0.0), violations=viol,
+                      lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel())

@@ -33,13 +33,13 @@ import numpy as np
 
 from ..body.model import GLOBAL_JOINTS
 from ..body.statics import feet_on_ground_posture
-from ..interrupts import signals_kept
 from ..results import RESIM_REL_TOL, SolveResult
 from ..task import Task, recheck_posture
-from .answer import best_run, make_result
+from .answer import best_run, make_result, start_summary
 from .endurance import EnduranceProblem, build_forever_problem, build_problem
-from .nlp import BUILD_LOCK, FEASIBILITY_TOL
-from .batch import family_of
+from .nlp import FEASIBILITY_TOL, built_once
+from .batch import family_of, same_posture
+from .posture import checked_statics, posture_bounds, q_vector
 from .search import DEFAULT_GRID_POINTS, coverage, forever_check_needed, grid_best_endurance, grid_candidates, search_grid
 from .starts import initial_guess
 
@@ -55,17 +55,13 @@ TRUST_MOVES = 4
 
 def companion(problem: EnduranceProblem, model, statics, key: str):
     """A companion NLP of ``problem`` (built on first use): ``"lean"``, ``"forever_lean"``, ``"forever"``, ``"converged"``."""
-    nlp = problem.companions.get(key)
-    if nlp is None:
-        with BUILD_LOCK, signals_kept():
-            if key in ("lean", "converged"):
-                nlp = build_problem(model, statics, "converged", fatigue_joints=problem.fatigue_joints,
-                                    fatigue_model=problem.fatigue_model, clearance=key == "converged")
-            else:
-                nlp = build_forever_problem(model, statics, problem.fatigue_joints, problem.fatigue_model,
-                                            clearance=key == "forever")
-        problem.companions[key] = nlp
-    return nlp
+    def build():
+        if key in ("lean", "converged"):
+            return build_problem(model, statics, "converged", fatigue_joints=problem.fatigue_joints,
+                                 fatigue_model=problem.fatigue_model, clearance=key == "converged")
+        return build_forever_problem(model, statics, problem.fatigue_joints, problem.fatigue_model, clearance=key == "forever")
+
+    return built_once(problem.companions, key, build)
 
 
 class Polisher:
@@ -91,7 +87,7 @@ class Polisher:
     def _record(self, label, run, nlp):
         """(summary, x, violations, run judged on the full NLP); a lean run's success ignores the clearance rows."""
         x = run.x
-        g = np.asarray(self.full.g_function(x, self.p)).ravel()
+        g = self.full.g_values(x, self.p)
         viol = self.full.violations(g, *self.full_bounds[2:])
         worst = max(v[0] for v in viol.values())
         judged = max(v[0] for k, v in viol.items() if k != "clearance" or nlp is self.full)
@@ -150,7 +146,7 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
     """The converged formulation solved as in the module docstring (arguments as :func:`.solve.solve`)."""
     t0 = time.perf_counter()
     bounds = problem.bounds_for(model, task)
-    lo, hi = bounds[0][problem.x.slice("q")], bounds[1][problem.x.slice("q")]
+    lo, hi = posture_bounds(model, task)
     grid = search_grid(model, statics, task, problem.fatigue_joints, lo, hi, grid_points, seed=seed) if search == "global" else None
     t_grid = time.perf_counter() - t0
     step = min((s for s in grid.steps_rad if s > 0), default=0.0) if grid is not None else 0.0
@@ -166,7 +162,7 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
                        lambda q, T: problem.x.pack({"q": q, "log_T": math.log(min(max(T, 0.02), 5e4))}),
                        lambda nlp, x: nlp.q_and_T(x)[1])
         cands = grid_candidates(grid, candidates) if grid is not None else []
-        jobs = [(f"grid {k + 1}", c.q, c.score, True) for k, c in enumerate(cands)]
+        jobs: list[tuple[int | str, np.ndarray, float, bool]] = [(f"grid {k + 1}", c.q, c.score, True) for k, c in enumerate(cands)]
         jobs += [(f"seed {k + 1}", np.asarray(q, float), 30.0, False) for k, q in enumerate(seeds)]
         for k in range(starts):
             q, T = problem.q_and_T(initial_guess(problem, model, task, k, seed, statics))
@@ -189,7 +185,8 @@ def global_solve(problem: EnduranceProblem, model, statics, task: Task, *, start
         result.search = coverage(
             grid, len(polished), t_grid, time.perf_counter() - t0,
             grid_best_endurance_s=grid_best_endurance(grid, model, statics, task, problem.fatigue_joints),
-            held_forever_check="run" if check_forever else "skipped: no grid posture within its change to a grid neighbour of holding forever",
+            held_forever_check="run" if check_forever else
+            "skipped: no grid posture within its change to a grid neighbour of holding forever",
         )
     return result
 
@@ -207,39 +204,24 @@ def _canonical(problem, model, statics, x, lo, hi):
 def _alternatives(problem, model, statics, task, best: SolveResult, polished) -> list[dict]:
     """The other distinct converged optima, best first (re-checked exactly)."""
     family = family_of(statics)
-    seen = [np.array([best.q[n] for n in model.joint_names])]
-    lo, hi = _q_bounds(problem, model, task)
+    seen = [q_vector(model, best.q)]
+    lo, hi = posture_bounds(model, task)
     out = []
     for summary, x, _, _ in sorted(polished, key=lambda r: -r[0]["T"]):
         if not summary["success"]:
             continue
         q, T = problem.q_and_T(_canonical(problem, model, statics, x, lo, hi))
-        if any(_same_posture(family, q, s) for s in seen):
+        if any(same_posture(family, q, s) for s in seen):
             continue
         check = recheck_posture(model, statics, task, q, joints=problem.fatigue_joints, T=T)
         if not check.clears_box or not math.isfinite(check.endurance_s) or abs(T - check.endurance_s) > RESIM_REL_TOL * check.endurance_s:
             continue
         seen.append(q)
-        out.append({
-            "endurance_time_s": check.endurance_s,
-            "failing_joints": list(check.co_failing_joints),
-            "label": posture_label(family, q, check.co_failing_joints),
-            "q": check.statics.q,
-            "segment_angles_rad": check.statics.segment_angles_rad,
-            "frames": check.statics.frames,
-        })
+        st = checked_statics(check)
+        out.append({"endurance_time_s": check.endurance_s, "failing_joints": list(check.co_failing_joints),
+                    "label": posture_label(family, q, check.co_failing_joints), "q": st.q,
+                    "segment_angles_rad": st.segment_angles_rad, "frames": st.frames})
     return out
-
-
-def _q_bounds(problem, model, task):
-    lbx, ubx, _, _ = problem.bounds_for(model, task)
-    return lbx[problem.x.slice("q")], ubx[problem.x.slice("q")]
-
-
-def _same_posture(family, a, b) -> bool:
-    if family is not None:
-        return float(np.max(np.abs(family.coordinates(a) - family.coordinates(b)))) < 2e-3
-    return float(np.max(np.abs(a - b))) < 2e-3
 
 
 def posture_label(family, q, failing) -> str:
@@ -273,12 +255,11 @@ def _held_forever(problem, model, statics, task, q0, q_lo, q_hi) -> SolveResult 
             return None
         q = fp.x.unpack(run.x)["q"]
         x_main = problem.x.pack({"q": q, "log_T": math.log(problem.T_bounds[1])})
-        viol = problem.violations(np.asarray(problem.g_function(x_main, p)).ravel(), lbg, ubg)
+        viol = problem.violations(problem.g_values(x_main, p), lbg, ubg)
         if viol.get("clearance", (0.0, 0))[0] > FEASIBILITY_TOL:
             q0 = q
             continue
-        summary = {"start": "forever", "status": run.status, "success": True, "iterations": run.iterations,
-                   "wall_time_s": run.wall_time_s, "T": math.inf, "max_violation": max(v[0] for v in viol.values())}
+        summary = dict(start_summary("forever", run, math.inf), success=True, max_violation=max(v[0] for v in viol.values()))
         result = make_result(problem, model, statics, task, summary, x_main, viol, [summary])
         return result if math.isinf(result.endurance_time_s) else None
     return None

@@ -42,10 +42,13 @@ import casadi as ca
 import numpy as np
 
 from ..body.model import GLOBAL_JOINTS, HumanModel
+from ..body.statics import StaticsResult
 from ..errors import InputError
+from ..fatigue.three_compartment import target_load
 
 __all__ = ["posture_bounds", "posture_constraints", "regularization", "CLEARANCE_DESCRIPTION", "CLEARANCE_RANGE_M", "TASK_BLOCKS",
-           "clearance_rows", "clearance_of_row"]
+           "clearance_rows", "clearance_of_row", "joint_target_loads", "checked_statics", "q_vector",
+           "initial_state", "feet_rows", "fatigue_joints_of"]
 
 #: the task's parameter blocks of the posture constraints (see :meth:`Task.nlp_values`)
 TASK_BLOCKS = (("box_mass", 1), ("wrist", 2), ("box_size", 2))
@@ -94,18 +97,11 @@ def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y, box_
         bounds are set per task (the support segment).
     """
     tau, _, zmp, _, _ = statics.statics(q, m)
-    p = statics.frames(q)
-    col = {name: k for k, name in enumerate(statics.frame_names)}
     lo, hi = model.torque_limits()
     tau_norm = (tau - lo) / (hi - lo)
-    foot = model.params.foot
-    ankle, ball, wrist = p[:, col[model.contact_frame]], p[:, col["ball"]], p[:, col[model.wrist_frame]]
-    toe = p[:, col["toe"]] if "toe" in col else None
-    feet = ca.vertcat(ankle[0] - foot.ankle_z, ankle[1] - foot.ground_y, ball[1] - foot.ground_y)
-    feet_entries = ("ankle z", "ankle y", "ball y")
-    if toe is not None:  # the fore foot flat too (the MTP joint is otherwise free)
-        feet = ca.vertcat(feet, toe[1] - foot.ground_y)
-        feet_entries += ("toe y",)
+    p = statics.frames(q)
+    feet, feet_entries = feet_rows(model, statics.frame_names, p)
+    wrist = p[:, statics.frame_names.index(model.wrist_frame)]
     wrist_res = ca.vertcat(wrist[0] - wrist_z, wrist[1] - wrist_y)
     if box_size is None:
         box_size = model.params.task.box_size
@@ -120,6 +116,51 @@ def posture_constraints(model: HumanModel, statics, q, m, wrist_z, wrist_y, box_
         rows = clearance_rows(statics.clearance(q, ca.vertcat(wrist_z, wrist_y), size))
         groups.append(("clearance", rows, 0.0, np.inf, CLEARANCE_DESCRIPTION, statics.clearance_entries))
     return tau, groups
+
+
+def fatigue_joints_of(model: HumanModel, fatigue_joints=None) -> tuple[str, ...]:
+    """The fatigue joints asked for, or by default the parameter file's (Table 3)."""
+    return tuple(fatigue_joints) if fatigue_joints is not None else tuple(model.params.fatigue.joints)
+
+
+def joint_target_loads(model: HumanModel, tau, joints) -> list:
+    """The target loads (Eq. 14) of ``joints`` from the torques ``tau`` (rows in configuration order; symbols or numbers)."""
+    lo, hi = model.torque_limits()
+    return [target_load(tau[k], lo[k], hi[k]) for k in map(model.index, joints)]
+
+
+def checked_statics(check) -> StaticsResult:
+    """The statics of a :class:`~fatigue_posture.task.PostureCheck` (its ``statics`` field is untyped)."""
+    st = check.statics
+    assert isinstance(st, StaticsResult)
+    return st
+
+
+def q_vector(model: HumanModel, q: dict) -> np.ndarray:
+    """The configuration vector (configuration order) of a joint name → value mapping (a result's ``q``)."""
+    return np.array([q[n] for n in model.joint_names])
+
+
+def initial_state(task) -> tuple[float, float, float]:
+    """The task's initial fatigue state (M_R, M_A, M_F) as a fresh 3-tuple (the simulators' argument)."""
+    mr, ma, mf = task.initial_state
+    return (mr, ma, mf)
+
+
+def feet_rows(model: HumanModel, frame_names, p) -> tuple[ca.SX, tuple[str, ...]]:
+    """Feet on the ground (Eq. 28, module docstring) from the frame points ``p`` (2 × frames): the rows and their names.
+
+    The rows: the ankle point (z, y), the ball's and (where the model has one) the toe's height above the ground.
+    """
+    col = {name: k for k, name in enumerate(frame_names)}
+    foot = model.params.foot
+    ankle, ball = p[:, col[model.contact_frame]], p[:, col["ball"]]
+    feet = ca.vertcat(ankle[0] - foot.ankle_z, ankle[1] - foot.ground_y, ball[1] - foot.ground_y)
+    entries: tuple[str, ...] = ("ankle z", "ankle y", "ball y")
+    if "toe" in col:  # the fore foot flat too (the MTP joint is otherwise free)
+        feet = ca.vertcat(feet, p[1, col["toe"]] - foot.ground_y)
+        entries += ("toe y",)
+    return feet, entries
 
 
 def clearance_rows(clearance):

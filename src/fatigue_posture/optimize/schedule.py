@@ -27,7 +27,7 @@ from ..results.schedule import ScheduleResult, body_records, whole_body
 from ..schedules import Schedule
 from ..task import Task, recheck_posture
 from .intermittent import hold_task, intermittent_optimum
-from .posture import posture_bounds
+from .posture import checked_statics, initial_state, posture_bounds, q_vector
 from .solve import solve
 
 __all__ = ["run_schedule", "given_posture", "describe"]
@@ -68,24 +68,26 @@ def given_posture(model, statics, task: Task, angles: Mapping[str, float], wrist
     return q
 
 
-def _hold_entry(model, i, ph_task, q, check, how, extra=None) -> dict:
-    entry = {
+def _hold_entry(model, i, ph_task, q, check, how) -> dict:
+    return {
         "phase": i + 1, "box_mass_kg": ph_task.box_mass, "wrist": [ph_task.wrist_z, ph_task.wrist_y], "posture": how,
         "q": model.q_dict(q), "segment_angles_rad": dict(check.statics.segment_angles_rad),
         "torques": dict(check.statics.torques), "target_load": dict(check.target_load),
         "continuous_endurance_s": check.endurance_s, "min_clearance_m": check.min_clearance_m,
     }
-    entry.update(extra or {})
-    return entry
 
 
-def _no_answer(task, schedule, message, holds=(), times=None) -> ScheduleResult:
+def _no_answer(task, schedule, message) -> ScheduleResult:
     return ScheduleResult(
         success=False, message=message, model=task.model.family, r_rule=task.model.options.get("r_rule"),
-        schedule=schedule.to_dict(), holds=list(holds), joints={}, cycles_completed=None, endurance_time_s=math.nan,
+        schedule=schedule.to_dict(), holds=[], joints={}, cycles_completed=None, endurance_time_s=math.nan,
         failing_joint=None, co_failing_joints=[], holds_forever=False, failure_cycle=None,
-        inputs={"task": task.to_dict()}, times_s=times or {},
+        inputs={"task": task.to_dict()}, times_s={},
     )
+
+
+class _NoAnswer(Exception):
+    """A hold phase has no posture: the schedule's answer is a failed result with this message."""
 
 
 def run_schedule(session, task: Task, schedule: Schedule, *, search_points: int, seed: int = 0,
@@ -106,81 +108,18 @@ def run_schedule(session, task: Task, schedule: Schedule, *, search_points: int,
     task.validate()
     if duty_cycle:
         _duty_cycle_schedule(schedule)  # before any optimization: one hold, at most one rest
-    model, statics = session.model, session.statics
     say = progress or (lambda text: None)
-    problem = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
-    holds, loads, shared, optimal = {}, {}, [], {}
-
-    def continuous(ph_task):
-        key = (ph_task.box_mass, ph_task.wrist_z, ph_task.wrist_y)
-        if key not in optimal:
-            optimal[key] = solve(problem, model, statics, ph_task, search="global", grid_points=search_points, seed=seed)
-        return optimal[key]
-
-    for i in schedule.holds:
-        ph = schedule.phases[i]
-        ph_task = hold_task(task, ph)
-        if isinstance(ph.posture, Mapping):
-            try:
-                q = given_posture(model, statics, ph_task, ph.posture, ph.wrist)
-            except InputError as exc:
-                raise InputError(f"hold phase {i + 1}: {exc}") from None
-            w = statics.evaluate(q, ph_task.box_mass).frames[model.wrist_frame]
-            ph_task = replace(ph_task, wrist_z=w["z"], wrist_y=w["y"])
-            check = recheck_posture(model, statics, ph_task, q)
-            if not check.clears_box:
-                return _no_answer(task, schedule, f"hold phase {i + 1}: the given posture overlaps the box"
-                                  f" ({1000 * check.min_clearance_m:.1f} mm)")
-            heel, toe = ph_task.support
-            if not heel <= check.statics.zmp_z_m <= toe:
-                return _no_answer(task, schedule, f"hold phase {i + 1}: the given posture's ZMP z = {check.statics.zmp_z_m:.4f} m"
-                                  f" is outside the support [{heel:g}, {toe:g}] m (it would tip over)")
-            holds[i] = _hold_entry(model, i, ph_task, q, check, "given")
-            loads[i] = check.target_load
-        elif ph.posture == "optimal":
-            say(f"hold phase {i + 1}: continuous-hold optimum")
-            r = continuous(ph_task)
-            if not r.success:
-                return _no_answer(task, schedule, f"hold phase {i + 1}: no posture holds the box: {r.message}")
-            q = np.array([r.q[n] for n in model.joint_names])
-            check = recheck_posture(model, statics, ph_task, q)
-            holds[i] = _hold_entry(model, i, ph_task, q, check, "optimal")
-            loads[i] = check.target_load
-        else:
-            shared.append(i)
-    search, comparison = {}, {}
-    if shared:
-        first = schedule.phases[shared[0]]
-        for i in shared[1:]:
-            ph = schedule.phases[i]
-            if (ph.box_mass_kg, ph.wrist) != (first.box_mass_kg, first.wrist):
-                raise InputError(f"hold phase {i + 1}: shared holds need the same box mass and wrist as phase {shared[0] + 1}")
-        sh_task = hold_task(task, first)
-        say(f"shared posture of hold phases {', '.join(str(i + 1) for i in shared)}: continuous-hold optimum first")
-        cont = continuous(sh_task)
-        extra = [np.array([cont.q[n] for n in model.joint_names])] if cont.success else []
-        fixed = {j: {i: tl[j] for i, tl in loads.items()} for j in task.fatigue_joints}
-        say("shared posture: global search on the schedule's exact timelines")
-        opt = intermittent_optimum(model, statics, sh_task, schedule, tuple(shared), fixed, points=search_points,
-                                   seed=seed, extra=extra)
-        if opt.q is None or opt.score == -math.inf:
-            return _no_answer(task, schedule, "shared holds: no feasible posture holds the box at the wrist")
-        check = recheck_posture(model, statics, sh_task, opt.q)
-        for i in shared:
-            holds[i] = _hold_entry(model, i, sh_task, opt.q, check, "shared")
-            loads[i] = check.target_load
-        search = opt.search
-        if cont.success:
-            q_c = extra[0]
-            c_check = recheck_posture(model, statics, sh_task, q_c)
-            c_loads = {**loads, **{i: c_check.target_load for i in shared}}
-            c_joints = body_records(task, schedule, c_loads)
-            comparison = {"posture": "continuous-hold optimum", "q": model.q_dict(q_c), "target_load": dict(c_check.target_load),
-                          "continuous_endurance_s": c_check.endurance_s, "joints": c_joints, **whole_body(c_joints)}
+    holds: dict = {}
+    loads: dict = {}
+    continuous = _continuous_optima(session, task, search_points, seed)
+    try:
+        shared = [i for i in schedule.holds if not _fixed_hold(session, task, schedule, i, continuous, say, holds, loads)]
+        search, comparison = _shared_holds(session, task, schedule, shared, continuous, say, holds, loads, search_points, seed)
+    except _NoAnswer as exc:
+        return _no_answer(task, schedule, str(exc))
     say("every joint through the schedule (exact)")
     joints = body_records(task, schedule, loads)
     body = whole_body(joints)
-    completed = body["cycles_completed"]
     answers = {}
     if duty_cycle:
         answers["sustainable_duty_cycle"] = _duty_cycle(task, schedule, loads)
@@ -189,13 +128,104 @@ def run_schedule(session, task: Task, schedule: Schedule, *, search_points: int,
     res = ScheduleResult(
         success=True, message="", model=task.model.family, r_rule=task.model.options.get("r_rule"),
         schedule=schedule.to_dict(), holds=[holds[i] for i in schedule.holds], joints=joints,
-        cycles_completed=completed, endurance_time_s=body["endurance_time_s"], failing_joint=body["failing_joint"],
+        cycles_completed=body["cycles_completed"], endurance_time_s=body["endurance_time_s"], failing_joint=body["failing_joint"],
         co_failing_joints=body["co_failing_joints"], holds_forever=body["holds_forever"],
         failure_cycle=body["failure_cycle"], answers=answers, comparison=comparison, search=search,
-        inputs={"task": task.to_dict(), "urdf": str(model.urdf_path)}, times_s={"total": time.perf_counter() - t0},
+        inputs={"task": task.to_dict(), "urdf": str(session.model.urdf_path)}, times_s={"total": time.perf_counter() - t0},
     )
     res.message = describe(res)
     return res
+
+
+def _continuous_optima(session, task: Task, search_points: int, seed: int):
+    """``continuous(hold task)``: the continuous-hold optimum of a hold's box and wrist (solved once per box and wrist)."""
+    problem = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
+    optimal: dict = {}
+
+    def continuous(ph_task: Task):
+        key = (ph_task.box_mass, ph_task.wrist_z, ph_task.wrist_y)
+        if key not in optimal:
+            optimal[key] = solve(problem, session.model, session.statics, ph_task, search="global", grid_points=search_points, seed=seed)
+        return optimal[key]
+
+    return continuous
+
+
+def _fixed_hold(session, task: Task, schedule: Schedule, i: int, continuous, say, holds: dict, loads: dict) -> bool:
+    """Hold phase ``i``'s entry and target loads when its posture is given or its own optimum; False for a shared posture.
+
+    Raises:
+        _NoAnswer: the given posture overlaps the box or tips over, or no posture holds the phase's box.
+    """
+    model, statics = session.model, session.statics
+    ph = schedule.phases[i]
+    ph_task = hold_task(task, ph)
+    if isinstance(ph.posture, Mapping):
+        try:
+            q = given_posture(model, statics, ph_task, ph.posture, ph.wrist)
+        except InputError as exc:
+            raise InputError(f"hold phase {i + 1}: {exc}") from None
+        w = statics.evaluate(q, ph_task.box_mass).frames[model.wrist_frame]
+        ph_task = replace(ph_task, wrist_z=w["z"], wrist_y=w["y"])
+        check = recheck_posture(model, statics, ph_task, q)
+        if not check.clears_box:
+            raise _NoAnswer(f"hold phase {i + 1}: the given posture overlaps the box ({1000 * check.min_clearance_m:.1f} mm)")
+        heel, toe = ph_task.support
+        zmp = checked_statics(check).zmp_z_m
+        if not heel <= zmp <= toe:
+            raise _NoAnswer(f"hold phase {i + 1}: the given posture's ZMP z = {zmp:.4f} m"
+                            f" is outside the support [{heel:g}, {toe:g}] m (it would tip over)")
+        how = "given"
+    elif ph.posture == "optimal":
+        say(f"hold phase {i + 1}: continuous-hold optimum")
+        r = continuous(ph_task)
+        if not r.success:
+            raise _NoAnswer(f"hold phase {i + 1}: no posture holds the box: {r.message}")
+        q = q_vector(model, r.q)
+        check = recheck_posture(model, statics, ph_task, q)
+        how = "optimal"
+    else:
+        return False
+    holds[i] = _hold_entry(model, i, ph_task, q, check, how)
+    loads[i] = check.target_load
+    return True
+
+
+def _shared_holds(session, task: Task, schedule: Schedule, shared: list[int], continuous, say, holds: dict, loads: dict,
+                  search_points: int, seed: int) -> tuple[dict, dict]:
+    """The shared posture of the ``shared`` holds (:mod:`.intermittent`): their entries and loads, the search and the comparison.
+
+    Raises:
+        InputError: the shared holds differ in box mass or wrist.
+        _NoAnswer: no feasible posture holds their box.
+    """
+    if not shared:
+        return {}, {}
+    model, statics = session.model, session.statics
+    first = schedule.phases[shared[0]]
+    for i in shared[1:]:
+        ph = schedule.phases[i]
+        if (ph.box_mass_kg, ph.wrist) != (first.box_mass_kg, first.wrist):
+            raise InputError(f"hold phase {i + 1}: shared holds need the same box mass and wrist as phase {shared[0] + 1}")
+    sh_task = hold_task(task, first)
+    say(f"shared posture of hold phases {', '.join(str(i + 1) for i in shared)}: continuous-hold optimum first")
+    cont = continuous(sh_task)
+    extra = [q_vector(model, cont.q)] if cont.success else []
+    fixed = {j: {i: tl[j] for i, tl in loads.items()} for j in task.fatigue_joints}
+    say("shared posture: global search on the schedule's exact timelines")
+    opt = intermittent_optimum(model, statics, sh_task, schedule, tuple(shared), fixed, points=search_points, seed=seed, extra=extra)
+    if opt.q is None or opt.score == -math.inf:
+        raise _NoAnswer("shared holds: no feasible posture holds the box at the wrist")
+    check = recheck_posture(model, statics, sh_task, opt.q)
+    for i in shared:
+        holds[i] = _hold_entry(model, i, sh_task, opt.q, check, "shared")
+        loads[i] = check.target_load
+    if not cont.success:
+        return opt.search, {}
+    c_check = recheck_posture(model, statics, sh_task, extra[0])
+    c_joints = body_records(task, schedule, {**loads, **{i: c_check.target_load for i in shared}})
+    return opt.search, {"posture": "continuous-hold optimum", "q": model.q_dict(extra[0]), "target_load": dict(c_check.target_load),
+                        "continuous_endurance_s": c_check.endurance_s, "joints": c_joints, **whole_body(c_joints)}
 
 
 def describe(res: ScheduleResult) -> str:
@@ -211,6 +241,7 @@ def describe(res: ScheduleResult) -> str:
     j = res.failing_joint
     co = [k for k in res.co_failing_joints if k != j]
     joint = j + (f" (with {', '.join(co)})" if co else "")
+    assert c is not None  # a failing joint fails in some cycle
     return f"{joint} fails in cycle {c} at {t:.4g} s ({c - 1} cycles completed)"
 
 
@@ -223,7 +254,7 @@ def _duty_cycle_schedule(schedule: Schedule) -> None:
 def _duty_cycle(task: Task, schedule: Schedule, loads) -> dict:
     holds = schedule.holds
     period = schedule.cycle_s
-    per = {}
+    per: dict[str, float] = {}
     for j in task.fatigue_joints:
         tl = loads[holds[0]][j]
         if tl <= 0.0:
@@ -232,20 +263,20 @@ def _duty_cycle(task: Task, schedule: Schedule, loads) -> dict:
         if tl > 1.0:
             per[j] = 0.0
             continue
-        per[j] = sustainable_duty_cycle(tl, period, task.joint_params(j), tuple(task.initial_state)).duty_cycle
-    limiting = min(per, key=per.get)
+        per[j] = sustainable_duty_cycle(tl, period, task.joint_params(j), initial_state(task)).duty_cycle
+    limiting = min(per, key=per.__getitem__)
     D = per[limiting]
     return {"period_s": period, "duty_cycle": D, "hold_s": D * period, "rest_s": (1.0 - D) * period,
             "limiting_joint": limiting, "joints": per}
 
 
 def _minimum_rest(task: Task, joints: dict, fraction: float) -> dict:
-    per = {}
+    per: dict[str, float] = {}
     endless = all(rec["final_state"] is None for rec in joints.values())
     for j, rec in joints.items():
         s = rec["periodic_state"] if endless else rec["final_state"]
         per[j] = minimum_rest((s["MR"], s["MA"], s["MF"]), fraction, task.joint_params(j))
-    limiting = max(per, key=per.get)
+    limiting = max(per, key=per.__getitem__)
     after = ("a cycle at the periodic steady state (the schedule never fails, so it has no end)" if endless
              else "the end of the schedule's cycles, or the body's failure")
     return {"fraction": fraction, "rest_s": per[limiting], "limiting_joint": limiting, "joints": per, "after": after}

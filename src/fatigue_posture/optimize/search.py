@@ -39,23 +39,11 @@ from ..limits import DEFAULT_SEARCH_POINTS, MAX_MASS_KG
 from ..body.statics import feet_on_ground_posture
 from ..task import Task, recheck_posture
 from .batch import CHUNK, CLEAR_CHUNK, batched, endurance_of, endurance_tables, family_of, required_load
+from .posture import feet_rows, joint_target_loads
 
-__all__ = [
-    "DEFAULT_GRID_POINTS",
-    "ALTERNATIVE_RATIO",
-    "Candidate",
-    "SearchGrid",
-    "family_grid",
-    "evaluate_grid",
-    "grid_candidates",
-    "max_mass_scores",
-    "sampled_candidates",
-    "search_grid",
-    "forever_check_needed",
-    "grid_best_endurance",
-    "coverage",
-    "FOREVER_SCORE",
-]
+__all__ = ["DEFAULT_GRID_POINTS", "ALTERNATIVE_RATIO", "Candidate", "SearchGrid", "family_grid", "evaluate_grid", "grid_candidates",
+           "max_mass_scores", "sampled_candidates", "search_grid", "forever_check_needed", "grid_best_endurance", "coverage",
+           "valid_columns", "FOREVER_SCORE"]
 
 #: grid points over the posture family at default settings
 DEFAULT_GRID_POINTS = DEFAULT_SEARCH_POINTS
@@ -114,10 +102,6 @@ class SearchGrid:
         """Largest grid step, degrees (nan for a sampled search)."""
         return max(math.degrees(s) for s in self.steps_rad) if self.steps_rad else math.nan
 
-    @property
-    def best_score(self) -> float:
-        return float(np.max(self.score)) if self.score.size else -math.inf
-
 
 # ------------------------------------------------------------------ the grid
 def family_grid(family: PostureFamily, lo: np.ndarray, hi: np.ndarray, points: int = DEFAULT_GRID_POINTS, ranges=None):
@@ -147,7 +131,7 @@ def family_grid(family: PostureFamily, lo: np.ndarray, hi: np.ndarray, points: i
     return np.vstack([g.ravel() for g in mesh]), tuple(int(k) for k in n), steps
 
 
-def _valid_columns(Q: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def valid_columns(Q: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Flat indices (branch-major) of the valid postures of ``Q`` (branches, nq, N), and those postures (nq × M)."""
     nb, nq, n = Q.shape
     flat = np.nonzero(valid.ravel())[0]
@@ -160,12 +144,8 @@ def _strength(model, task: Task, joints, tau, zmp, tables):
     norm = (tau - lo_t[:, None]) / (hi_t - lo_t)[:, None]
     heel, toe = task.support
     violation = np.maximum(np.max(np.maximum(norm - 1, -norm), axis=0), np.maximum(heel - zmp, zmp - toe) / (toe - heel))
-    feasible = violation <= 0
-    TL = np.empty((len(joints), tau.shape[1]))
-    for i, j in enumerate(joints):
-        k = model.index(j)
-        TL[i] = np.where(tau[k] >= 0, tau[k] / hi_t[k], tau[k] / lo_t[k])
-    return feasible, TL, endurance_of(tables, joints, TL), violation
+    TL = np.array(joint_target_loads(model, tau, joints)).reshape(len(joints), tau.shape[1])
+    return violation <= 0, TL, endurance_of(tables, joints, TL), violation
 
 
 def evaluate_grid(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray, joints, shape, steps, method="family grid",
@@ -182,7 +162,7 @@ def evaluate_grid(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray, 
     failing = np.full((nb, n), -1)
     rho = np.full((nb, n), np.inf)  # max_i TL_i / TL_c,i where strength-feasible
     viol = np.full((nb, n), np.inf)  # how far the torque limits and the ZMP are violated (0: feasible)
-    flat, Qv = _valid_columns(Q, valid)
+    flat, Qv = valid_columns(Q, valid)
     evaluated = Qv.shape[1]
     if evaluated:
         b = batched(statics)
@@ -343,16 +323,11 @@ def forever_check_needed(grid: SearchGrid) -> bool:
 def coverage(grid: SearchGrid, candidates_polished: int, grid_time_s: float, total_time_s: float, **extra) -> dict:
     """The result's ``search`` record: how the search covered the postures (and ``extra`` fields)."""
     return {
-        "method": grid.method,
-        "postures_evaluated": int(grid.evaluated),
-        "clearance_evaluated": int(grid.clearance_evaluated),
+        "method": grid.method, "postures_evaluated": int(grid.evaluated), "clearance_evaluated": int(grid.clearance_evaluated),
         "grid_resolution_deg": round(grid.resolution_deg, 4) if math.isfinite(grid.resolution_deg) else None,
         "grid_shape": list(grid.shape),
         "grid_zoomed_from_deg": grid.extras.get("zoomed_from_deg"),  # the first grid's step when few postures were feasible
-        "candidates_polished": int(candidates_polished),
-        **extra,
-        "grid_time_s": grid_time_s,
-        "total_time_s": total_time_s,
+        "candidates_polished": int(candidates_polished), **extra, "grid_time_s": grid_time_s, "total_time_s": total_time_s,
     }
 
 
@@ -425,7 +400,7 @@ def max_mass_scores(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray
     tables = endurance_tables(task, joints)
     nb, nq, n = Q.shape
     score = np.full((nb, n), -np.inf)
-    flat, Qv = _valid_columns(Q, valid)
+    flat, Qv = valid_columns(Q, valid)
     if Qv.shape[1]:
         b = batched(statics)
         tau0, zmp0, fy0 = b.torques_zmp(Qv, 0.0)
@@ -466,14 +441,10 @@ def max_mass_scores(model, statics, task: Task, Q: np.ndarray, valid: np.ndarray
 # ------------------------------------------------------------------ generic models
 def sampled_candidates(model, statics, task: Task, lo, hi, samples: int, seed: int = 0):
     """Random postures projected onto the feet and wrist equalities (damped Gauss–Newton): (Q (1, nq, N), valid)."""
-    col = {n: k for k, n in enumerate(statics.frame_names)}
     q = ca.SX.sym("q", model.nq)
     p = statics.frames(q)
-    foot = model.params.foot
-    r = ca.vertcat(p[0, col[model.contact_frame]] - foot.ankle_z, p[1, col[model.contact_frame]] - foot.ground_y,
-                   p[1, col["ball"]] - foot.ground_y, *([p[1, col["toe"]] - foot.ground_y] if "toe" in col else []),
-                   p[0, col[model.wrist_frame]] - task.wrist_z,
-                   p[1, col[model.wrist_frame]] - task.wrist_y)
+    wrist = p[:, statics.frame_names.index(model.wrist_frame)]
+    r = ca.vertcat(feet_rows(model, statics.frame_names, p)[0], wrist[0] - task.wrist_z, wrist[1] - task.wrist_y)
     fn = ca.Function("residual", [q], [r, ca.jacobian(r, q)])
     rng = np.random.default_rng(seed)
     Q = np.empty((model.nq, samples))

@@ -21,7 +21,8 @@ from ..interrupts import signals_kept
 from ..params import PaperParameters
 from .endurance import EnduranceProblem, build_problem
 from .maxload import build_max_load_problem
-from .nlp import BUILD_LOCK, BuiltNLP
+from .nlp import BUILD_LOCK, BuiltNLP, built_once
+from .posture import fatigue_joints_of
 
 __all__ = ["Session", "session_for", "BUILD_LOCK"]
 
@@ -42,71 +43,48 @@ class Session:
         with BUILD_LOCK, signals_kept():
             self.statics = build_statics(model)
         self._problems: dict = {}
-        self._dynamics = None
 
     @property
     def dynamics(self):
         """The model's :class:`~fatigue_posture.body.inverse_dynamics.InverseDynamics` (built on first use)."""
-        if self._dynamics is None:
-            from ..body.inverse_dynamics import build_inverse_dynamics
+        from ..body.inverse_dynamics import build_inverse_dynamics
 
-            with BUILD_LOCK, signals_kept():
-                self._dynamics = build_inverse_dynamics(self.model)
-        return self._dynamics
+        return built_once(self._problems, "dynamics", lambda: build_inverse_dynamics(self.model))
 
     def lift_problem(self, intervals: int):
         """The lift NLP with ``intervals`` collocation intervals per phase (built on first use, a few seconds)."""
         from .lift_nlp import build_lift_problem
 
-        key = ("lift", int(intervals))
-        if key not in self._problems:
-            dynamics = self.dynamics
-            with BUILD_LOCK, signals_kept():
-                self._problems[key] = build_lift_problem(self.model, self.statics, dynamics, intervals)
-        return self._problems[key]
+        dynamics = self.dynamics
+        return built_once(self._problems, ("lift", int(intervals)),
+                          lambda: build_lift_problem(self.model, self.statics, dynamics, intervals))
 
     @property
     def params(self) -> PaperParameters:
         return self.model.params
 
-    def endurance_problem(
-        self,
-        formulation: str = "converged",
-        fatigue_joints: Sequence[str] | None = None,
-        fatigue_model: str = "3cc",
-        grid_points: int | None = None,
-        control_points: int | None = None,
-    ) -> EnduranceProblem:
+    def endurance_problem(self, formulation: str = "converged", fatigue_joints: Sequence[str] | None = None, fatigue_model: str = "3cc",
+                          grid_points: int | None = None, control_points: int | None = None) -> EnduranceProblem:
         """The endurance NLP (built on first use)."""
-        joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(self.params.fatigue.joints)
+        joints = fatigue_joints_of(self.model, fatigue_joints)
         key = ("endurance", formulation, fatigue_model, joints, grid_points, control_points)
-        if key not in self._problems:
-            with BUILD_LOCK, signals_kept():
-                self._problems[key] = build_problem(
-                    self.model, self.statics, formulation, fatigue_joints=joints, grid_points=grid_points,
-                    control_points=control_points, fatigue_model=fatigue_model,
-                )
-        return self._problems[key]
+        return built_once(self._problems, key, lambda: build_problem(
+            self.model, self.statics, formulation, fatigue_joints=joints, grid_points=grid_points,
+            control_points=control_points, fatigue_model=fatigue_model))
 
     def switching_problem(self, fatigue_joints: Sequence[str], fatigue_model: str, phases: int, transitions: bool):
         """The switching-strategy NLP of K phases, with or without transition postures (built on first use)."""
         from .strategy_nlp import build_switching_problem
 
         key = ("switching", fatigue_model, tuple(fatigue_joints), int(phases), bool(transitions) and phases > 1)
-        if key not in self._problems:
-            with BUILD_LOCK, signals_kept():
-                self._problems[key] = build_switching_problem(self.model, self.statics, fatigue_joints, fatigue_model,
-                                                              phases, transitions)
-        return self._problems[key]
+        return built_once(self._problems, key, lambda: build_switching_problem(
+            self.model, self.statics, fatigue_joints, fatigue_model, phases, transitions))
 
     def max_load_problem(self, fatigue_joints: Sequence[str] | None = None, fatigue_model: str = "3cc") -> BuiltNLP:
         """The max-load NLP (built on first use)."""
-        joints = tuple(fatigue_joints) if fatigue_joints is not None else tuple(self.params.fatigue.joints)
-        key = ("max_load", fatigue_model, joints)
-        if key not in self._problems:
-            with BUILD_LOCK, signals_kept():
-                self._problems[key] = build_max_load_problem(self.model, self.statics, joints, fatigue_model=fatigue_model)
-        return self._problems[key]
+        joints = fatigue_joints_of(self.model, fatigue_joints)
+        return built_once(self._problems, ("max_load", fatigue_model, joints),
+                          lambda: build_max_load_problem(self.model, self.statics, joints, fatigue_model=fatigue_model))
 
 
 def session_for(urdf: str | Path | None = None, params: PaperParameters | None = None, key: str | None = None) -> Session:

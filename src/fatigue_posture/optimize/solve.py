@@ -29,6 +29,7 @@ from .answer import best_run, discretization_error, make_result, start_summary
 from .endurance import EnduranceProblem
 from .polish import DEFAULT_CANDIDATES, companion, global_solve
 from .search import DEFAULT_GRID_POINTS
+from .posture import q_vector
 from .starts import SEARCHES, check_search_args, clear_random_posture, initial_guess, seeded_paper_start
 
 __all__ = ["solve", "initial_guess", "clear_random_posture", "seeded_paper_start", "DEFAULT_STARTS", "MAX_STARTS",
@@ -38,20 +39,9 @@ __all__ = ["solve", "initial_guess", "clear_random_posture", "seeded_paper_start
 DEFAULT_STARTS = 0
 
 
-def solve(
-    problem: EnduranceProblem,
-    model: HumanModel,
-    statics,
-    task: Task,
-    starts: int | None = None,
-    seed: int = 0,
-    progress: Callable[[int, int, dict], None] | None = None,
-    *,
-    search: str = "global",
-    grid_points: int = DEFAULT_GRID_POINTS,
-    candidates: int = DEFAULT_CANDIDATES,
-    seeds: Sequence[np.ndarray] = (),
-) -> SolveResult:
+def solve(problem: EnduranceProblem, model: HumanModel, statics, task: Task, starts: int | None = None, seed: int = 0,
+          progress: Callable[[int, int, dict], None] | None = None, *, search: str = "global", grid_points: int = DEFAULT_GRID_POINTS,
+          candidates: int = DEFAULT_CANDIDATES, seeds: Sequence[np.ndarray] = ()) -> SolveResult:
     """Solve ``problem`` for ``task``: global search over the postures, then local polish.
 
     Args:
@@ -90,14 +80,14 @@ def _solve_paper(problem, model, statics, task, starts, seed, progress, search, 
     """The paper formulation from its own starts plus, with the global search, a start at the converged optimum."""
     p = problem.parameters(task)
     lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
-    x0s = [(k, initial_guess(problem, model, task, k, seed, statics)) for k in range(max(starts, 1))]
+    x0s: list[tuple[int | str, np.ndarray]] = [(k, initial_guess(problem, model, task, k, seed, statics)) for k in range(max(starts, 1))]
     search_info = {}
     if search == "global":
         conv = companion(problem, model, statics, "converged")
         seed_result = global_solve(conv, model, statics, task, grid_points=grid_points, candidates=candidates)
         search_info = dict(seed_result.search, seeded_from="converged formulation optimum")
         if seed_result.success and math.isfinite(seed_result.endurance_time_s):
-            q = np.array([seed_result.q[n] for n in model.joint_names])
+            q = q_vector(model, seed_result.q)
             x0s.append(("converged", seeded_paper_start(problem, model, statics, task, q, seed_result.endurance_time_s)))
     runs = []
     for k, x0 in x0s:

@@ -67,7 +67,7 @@ def initial_guess(problem: EnduranceProblem, model: HumanModel, task: Task, star
         rng = np.random.default_rng(seed + start)
         q = clear_random_posture(model, statics, task, rng, lbx[qs], ubx[qs])
         T = rng.uniform(5.0, 60.0)
-    values = {"q": np.clip(q, lbx[qs], ubx[qs])}
+    values: dict[str, object] = {"q": np.clip(q, lbx[qs], ubx[qs])}
     if problem.log_T:
         values["log_T"] = math.log(T)
     else:
@@ -118,11 +118,11 @@ def check_search_args(starts, seed, search, grid_points, candidates) -> None:
     if search not in SEARCHES:
         raise InputError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
     low = 0 if search == "global" else 1
-    if isinstance(starts, bool) or not isinstance(starts, int) or not low <= starts <= MAX_STARTS:
-        raise InputError(f"starts must be an integer in [{low}, {MAX_STARTS}] with the {search} search, got {starts!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed must be an integer >= 0, got {seed!r}")
-    if isinstance(grid_points, bool) or not isinstance(grid_points, int) or not 8 <= grid_points <= MAX_SEARCH_POINTS:
-        raise InputError(f"search points (postures of the global grid) must be an integer in [8, {MAX_SEARCH_POINTS}], got {grid_points!r}")
-    if isinstance(candidates, bool) or not isinstance(candidates, int) or not 1 <= candidates <= 64:
-        raise InputError(f"candidates must be an integer in [1, 64], got {candidates!r}")
+    for name, v, lo, hi, allowed in (
+        ("starts", starts, low, MAX_STARTS, f"in [{low}, {MAX_STARTS}] with the {search} search"),
+        ("seed", seed, 0, math.inf, ">= 0"),
+        ("search points (postures of the global grid)", grid_points, 8, MAX_SEARCH_POINTS, f"in [8, {MAX_SEARCH_POINTS}]"),
+        ("candidates", candidates, 1, 64, "in [1, 64]"),
+    ):
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise InputError(f"{name} must be an integer {allowed}, got {v!r}")

@@ -34,14 +34,13 @@ import numpy as np
 
 from ..errors import InputError
 from ..fatigue.piecewise import resimulate_sequence
-from ..fatigue.three_compartment import target_load
 from ..results import SolveResult
 from ..results.strategy import STRATEGY_RESIM_REL_TOL, StrategyResult, exact_outcome, strategy_loads
 from ..task import CLEARANCE_TOL_M, CO_FAILING_REL, Task
 from .batch import batched, family_of
 from .nlp import FEASIBILITY_TOL
-from .posture import posture_bounds
-from .search import family_grid, sampled_candidates
+from .posture import initial_state, joint_target_loads, posture_bounds, q_vector
+from .search import family_grid, sampled_candidates, valid_columns
 from .transitions import inertia_check
 from .strategy_nlp import SWITCH_MARGIN, TRANSITION_SUBSTEPS, SwitchingProblem, check_strategy_args
 
@@ -67,8 +66,8 @@ def strategy_pool(model, statics, task: Task, points: int, seed: int = 0) -> tup
     else:
         Q, valid = sampled_candidates(model, statics, task, lo, hi, min(points, 256), seed=seed)
         method = "sampled manifold"
-    nb, nq, n = Q.shape
-    Qv = Q.transpose(1, 0, 2).reshape(nq, nb * n)[:, np.nonzero(valid.ravel())[0]]
+    nq = Q.shape[1]
+    Qv = valid_columns(Q, valid)[1]
     b = batched(statics)
     tau, zmp, _ = b.torques_zmp(Qv, task.box_mass) if Qv.shape[1] else (np.zeros((nq, 0)), np.zeros(0), None)
     lo_t, hi_t = model.torque_limits()
@@ -78,8 +77,7 @@ def strategy_pool(model, statics, task: Task, points: int, seed: int = 0) -> tup
     if idx.size and max(task.box_size_m) > 0:
         idx = idx[b.clear(Qv[:, idx], (task.wrist_z, task.wrist_y), task.box_size_m) >= 0.0]
     joints = task.fatigue_joints
-    TL = np.array([target_load(tau[model.index(j), idx], lo_t[model.index(j)], hi_t[model.index(j)])
-                   for j in joints]).reshape(len(joints), idx.size)
+    TL = np.array(joint_target_loads(model, tau[:, idx], joints)).reshape(len(joints), idx.size)
     Qf = Qv[:, idx]
     info = {"method": method, "postures_evaluated": int(Qv.shape[1]), "feasible_postures": int(idx.size)}
     if idx.size > POOL_SIZE:
@@ -187,36 +185,10 @@ def evaluate_strategy(model, statics, task: Task, Q, durations, trans=None, tran
         "feasible", "last_phase_reached"}``.
     """
     trans = trans or {}
-    lo_t, hi_t = model.torque_limits()
-    lo_q, hi_q = posture_bounds(model, task)
-    heel, toe = task.support
     joints = task.fatigue_joints
-    feasible = True
-
-    foot = model.params.foot
-
-    def record(q):
-        nonlocal feasible
-        q = np.asarray(q, float)
-        if np.any(q < lo_q - 1e-6) or np.any(q > hi_q + 1e-6):  # IPOPT may end 1e-8 outside a bound: clipped below
-            feasible = False
-        q = np.clip(q, lo_q, hi_q)
-        st = statics.evaluate(q, task.box_mass)
-        tau = np.array([st.torques[n] for n in model.joint_names])
-        fr = st.frames
-        wrist = fr[model.wrist_frame]
-        clear = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if max(task.box_size_m) > 0 else {}
-        slack = FEASIBILITY_TOL * (hi_t - lo_t)  # the NLP's tolerance on the normalized torques
-        feet = [fr[model.contact_frame]["z"] - foot.ankle_z, fr[model.contact_frame]["y"] - foot.ground_y,
-                *(fr[n]["y"] - foot.ground_y for n in ("ball", "toe") if n in fr)]  # Eq. 28
-        if (np.any(tau < lo_t - slack) or np.any(tau > hi_t + slack) or not heel - 1e-6 <= st.zmp_z_m <= toe + 1e-6
-                or (clear and min(clear.values()) < -CLEARANCE_TOL_M) or max(map(abs, feet)) > 1e-6
-                or abs(wrist["z"] - task.wrist_z) > 1e-6 or abs(wrist["y"] - task.wrist_y) > 1e-6):
-            feasible = False
-        return {"q": st.q, "segment_angles_rad": st.segment_angles_rad, "torques": st.torques, "zmp_z_m": st.zmp_z_m,
-                "target_load": {j: float(target_load(st.torques[j], lo_t[model.index(j)], hi_t[model.index(j)])) for j in joints}}
-
-    phases = [record(q) for q in Q]
+    checked = [_record(model, statics, task, q) for q in Q]
+    phases = [r for r, _ in checked]
+    feasible = all(ok for _, ok in checked)
     transitions = []
     t = 0.0
     for k, ph in enumerate(phases):
@@ -225,22 +197,51 @@ def evaluate_strategy(model, statics, task: Task, Q, durations, trans=None, tran
         if k < len(Q) - 1:
             t += float(durations[k])
             if k in trans:
-                subs = [record(qs) for qs in trans[k]]
-                on_way = [ph, phases[k + 1], *subs]
+                subs = [_record(model, statics, task, qs) for qs in trans[k]]
+                feasible = feasible and all(ok for _, ok in subs)
+                on_way = [ph, phases[k + 1], *(r for r, _ in subs)]
                 transitions.append({"start_s": t, "duration_s": float(transition_s),
                                     "target_load": {j: max(r["target_load"][j] for r in on_way) for j in joints},
-                                    "postures": [{"q": r["q"], "target_load": r["target_load"]} for r in subs]})
+                                    "postures": [{"q": r["q"], "target_load": r["target_load"]} for r, _ in subs]})
                 t += float(transition_s)
     outcome = exact_outcome(task, phases, transitions)
     times = {j: o.endurance_time_s for j, o in outcome.items()}
     first = min(times.values())
-    co = sorted((j for j, v in times.items() if v <= first * (1 + CO_FAILING_REL)), key=times.get) if math.isfinite(first) else []
+    co = sorted((j for j, v in times.items() if v <= first * (1 + CO_FAILING_REL)), key=times.__getitem__) if math.isfinite(first) else []
     if math.isfinite(first):
         phases[-1]["duration_s"] = max(first - phases[-1]["start_s"], 0.0)
     return {"phases": phases, "transitions": transitions, "outcome": outcome, "endurance_time_s": first,
             "failing_joint": co[0] if co else "", "co_failing_joints": co, "feasible": feasible,
             "last_phase_reached": all(o.failure_phase is None or o.failure_phase >= _last_index(phases, transitions)
                                       for o in outcome.values())}
+
+
+def _record(model, statics, task: Task, q) -> tuple[dict, bool]:
+    """One posture of a strategy by numeric statics, and whether it meets every posture constraint (the NLP's tolerances)."""
+    lo_t, hi_t = model.torque_limits()
+    lo_q, hi_q = posture_bounds(model, task)
+    heel, toe = task.support
+    foot = model.params.foot
+    feasible = True
+    q = np.asarray(q, float)
+    if np.any(q < lo_q - 1e-6) or np.any(q > hi_q + 1e-6):  # IPOPT may end 1e-8 outside a bound: clipped below
+        feasible = False
+    q = np.clip(q, lo_q, hi_q)
+    st = statics.evaluate(q, task.box_mass)
+    tau = q_vector(model, st.torques)
+    fr = st.frames
+    wrist = fr[model.wrist_frame]
+    clear = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if max(task.box_size_m) > 0 else {}
+    slack = FEASIBILITY_TOL * (hi_t - lo_t)  # the NLP's tolerance on the normalized torques
+    feet = [fr[model.contact_frame]["z"] - foot.ankle_z, fr[model.contact_frame]["y"] - foot.ground_y,
+            *(fr[n]["y"] - foot.ground_y for n in ("ball", "toe") if n in fr)]  # Eq. 28
+    if (np.any(tau < lo_t - slack) or np.any(tau > hi_t + slack) or not heel - 1e-6 <= st.zmp_z_m <= toe + 1e-6
+            or (clear and min(clear.values()) < -CLEARANCE_TOL_M) or max(map(abs, feet)) > 1e-6
+            or abs(wrist["z"] - task.wrist_z) > 1e-6 or abs(wrist["y"] - task.wrist_y) > 1e-6):
+        feasible = False
+    loads = joint_target_loads(model, tau, task.fatigue_joints)
+    return ({"q": st.q, "segment_angles_rad": st.segment_angles_rad, "torques": st.torques, "zmp_z_m": st.zmp_z_m,
+             "target_load": {j: float(tl) for j, tl in zip(task.fatigue_joints, loads)}}, feasible)
 
 
 def _last_index(phases, transitions) -> int:
@@ -253,7 +254,7 @@ def _starts(problem: SwitchingProblem, model, statics, task: Task, single_q, sin
     family = family_of(statics)
     lo, hi = posture_bounds(model, task)
     seeds = [("single posture", [single_q] * K, [single_T / K] * K)]
-    info = {"pairs_scored": 0}
+    info: dict[str, object] = {"pairs_scored": 0}
     if K > 1 and Q.shape[1] > 1:
         best_T, best_d, _ = pair_scores(task, TL)
         info["pairs_scored"] = int(best_T.size)
@@ -307,10 +308,11 @@ def solve_strategy(session, task: Task, phases: int, *, transition_s: float = 0.
     inputs = {"task": task.to_dict(), "phases": int(phases), "transition_s": float(transition_s),
               "search_points": int(search_points), "seed": int(seed)}
     if single.formulation != "converged":
-        raise InputError(f"the single posture must be the converged formulation's optimum (the gain's reference), got {single.formulation!r}")
+        raise InputError("the single posture must be the converged formulation's optimum (the gain's reference),"
+                         f" got {single.formulation!r}")
     if not single.success:
         return _no_answer(task, inputs, f"no single posture holds the box: {single.message}", single)
-    single_q = np.array([single.q[n] for n in model.joint_names])
+    single_q = q_vector(model, single.q)
     T1 = single.resimulated_endurance_time_s
     problem = session.switching_problem(task.fatigue_joints, task.fatigue_model, phases, transition_s > 0)
     if math.isinf(T1):
@@ -319,30 +321,10 @@ def solve_strategy(session, task: Task, phases: int, *, transition_s: float = 0.
                          "the single posture holds the box forever: no strategy can hold longer (gain 0)", {}, t0)
     Q, TL, pool = strategy_pool(model, statics, task, search_points, seed)
     starts, pair_info = _starts(problem, model, statics, task, single_q, T1, Q, TL, transition_s)
-    p = problem.parameters(task, transition_s)
-    lbx, ubx, lbg, ubg = problem.bounds(model, task)
-    runs = []
-    for k, (label, x0) in enumerate(starts):
-        run = problem.run(x0, p, lbx, ubx, lbg, ubg)
-        Qs, ds, trans = problem.unpack(run.x)
-        summary = {"start": label, "status": run.status, "success": run.feasible_optimum, "iterations": run.iterations,
-                   "wall_time_s": run.wall_time_s, "T": float(np.sum(ds) + (phases - 1) * transition_s)}
-        if run.feasible_optimum:
-            ev = evaluate_strategy(model, statics, task, Qs, ds[:-1], trans, transition_s)
-            summary["exact_T"] = ev["endurance_time_s"]
-            summary["success"] = ev["feasible"] and ev["last_phase_reached"]
-            if not summary["success"]:
-                summary["rejected"] = ("a posture misses a constraint in the exact re-check" if not ev["feasible"]
-                                       else "a joint fails before the last phase in the exact re-check")
-            runs.append((summary, ev))
-        else:
-            runs.append((summary, None))
-        if progress:
-            progress(k, len(starts), summary)
+    runs = _runs(problem, model, statics, task, starts, transition_s, progress)
     good = sorted((r for r in runs if r[0]["success"]), key=lambda r: -r[0]["exact_T"])
     search = {**pool, **pair_info, "starts": len(starts), "converged_runs": len(good)}
-    alternatives = _alternatives(good)
-    solver = {"runs": [r[0] for r in runs]}
+    solver: dict = {"runs": [r[0] for r in runs]}
     if good and good[0][0]["exact_T"] >= T1 * (1 - 1e-9):
         summary, ev = good[0]
         solver.update(status=summary["status"], iterations=summary["iterations"], wall_time_s=summary["wall_time_s"],
@@ -353,11 +335,36 @@ def solve_strategy(session, task: Task, phases: int, *, transition_s: float = 0.
         solver.update(status="single posture kept", kept="single posture (solve)", optimizer_T=T1)
         why = "no run converged" if not good else f"the best converged run held {good[0][0]['exact_T']:.3f} s"
         message = f"no switching strategy holds longer than the single posture ({why}); every phase holds it (gain 0)"
-    return _assemble(model, statics, task, inputs, ev, single, alternatives, solver, message, search, t0)
+    return _assemble(model, statics, task, inputs, ev, single, _alternatives(good), solver, message, search, t0)
+
+
+def _runs(problem: SwitchingProblem, model, statics, task: Task, starts: list, transition_s: float, progress) -> list[tuple]:
+    """``(summary, exact evaluation or None)`` of the switching NLP from every start (module docstring, steps 4–5)."""
+    p = problem.parameters(task, transition_s)
+    lbx, ubx, lbg, ubg = problem.bounds(model, task)
+    runs: list[tuple] = []
+    for k, (label, x0) in enumerate(starts):
+        run = problem.run(x0, p, lbx, ubx, lbg, ubg)
+        Qs, ds, trans = problem.unpack(run.x)
+        summary = {"start": label, "status": run.status, "success": run.feasible_optimum, "iterations": run.iterations,
+                   "wall_time_s": run.wall_time_s, "T": float(np.sum(ds) + (problem.phases - 1) * transition_s)}
+        ev = None
+        if run.feasible_optimum:
+            ev = evaluate_strategy(model, statics, task, Qs, ds[:-1], trans, transition_s)
+            summary["exact_T"] = ev["endurance_time_s"]
+            summary["success"] = ev["feasible"] and ev["last_phase_reached"]
+            if not summary["success"]:
+                summary["rejected"] = ("a posture misses a constraint in the exact re-check" if not ev["feasible"]
+                                       else "a joint fails before the last phase in the exact re-check")
+        runs.append((summary, ev))
+        if progress:
+            progress(k, len(starts), summary)
+    return runs
 
 
 def _alternatives(good) -> list:
-    out, seen = [], []
+    out: list[dict] = []
+    seen: list[float] = []
     for summary, ev in good[1:]:
         T = ev["endurance_time_s"]
         if any(abs(T - s) <= 1e-4 * max(s, 1.0) for s in [good[0][1]["endurance_time_s"], *seen]):
@@ -376,7 +383,7 @@ def _resimulate(task: Task, ev: dict) -> float:
     out = math.inf
     for j in task.fatigue_joints:
         loads, durations = strategy_loads(ev["phases"], ev["transitions"], j)
-        sim = resimulate_sequence(loads, durations, task.joint_params(j), tuple(task.initial_state), t_end=2 * T + 10)
+        sim = resimulate_sequence(loads, durations, task.joint_params(j), initial_state(task), t_end=2 * T + 10)
         if sim.endurance_time_s is not None:
             out = min(out, float(sim.endurance_time_s))
     return out

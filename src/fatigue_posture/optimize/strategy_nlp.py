@@ -46,12 +46,12 @@ import numpy as np
 
 from ..errors import InputError
 from ..fatigue.models import get_fatigue_model
-from ..fatigue.three_compartment import constant_load_state, target_load
+from ..fatigue.three_compartment import constant_load_state
 from ..limits import MAX_PHASES, MAX_TRANSITION_S
 from .batch import family_of
 from .endurance import T_BOUNDS_S, joint_fatigue_symbols
-from .nlp import BuiltNLP, Layout, ipopt_options, stack_groups, task_parameter_layout
-from .posture import TASK_BLOCKS, posture_bounds, posture_constraints, regularization
+from .nlp import BuiltNLP, Layout, check_fatigue_model, ipopt_options, solver_fields, task_parameter_layout
+from .posture import TASK_BLOCKS, joint_target_loads, posture_bounds, posture_constraints, regularization
 
 __all__ = ["SwitchingProblem", "build_switching_problem", "check_strategy_args", "TRANSITION_SUBSTEPS", "SWITCH_MARGIN",
            "MAX_PHASES"]
@@ -107,8 +107,7 @@ class SwitchingProblem(BuiltNLP):
         return self.x.pack(values)
 
     def parameters(self, task, transition_s: float = 0.0) -> np.ndarray:
-        if task.fatigue_model != self.fatigue_model:
-            raise InputError(f"the problem was built for the {self.fatigue_model} fatigue model, the task uses {task.fatigue_model}")
+        check_fatigue_model(self.fatigue_model, task)
         values = task.nlp_values(self.fatigue_joints)
         if self.transitions:
             values["transition_s"] = float(transition_s)
@@ -170,9 +169,6 @@ def build_switching_problem(model, statics, fatigue_joints, fatigue_model: str, 
     first = TASK_BLOCKS + ((("transition_s", 1),) if transitions else ())
     p_layout = task_parameter_layout(fm, n, first=first)
     par, P = p_layout.symbols("p")
-    m, wz, wy = P["box_mass"], P["wrist"][0], P["wrist"][1]
-    jp = joint_fatigue_symbols(fm, P, joints)
-    lo_t, hi_t = model.torque_limits()
     blocks = [(f"q{k + 1}", nq) for k in range(K)]
     if transitions:
         blocks += [(f"t{k + 1}_{s + 1}", nq) for k in range(K - 1) for s in range(TRANSITION_SUBSTEPS)]
@@ -181,62 +177,78 @@ def build_switching_problem(model, statics, fatigue_joints, fatigue_model: str, 
     x_layout = Layout.of(*blocks)
     x, X = x_layout.symbols("x")
     d = X["d"]
-    groups, f_reg = [], 0
-    loads = {}
-
-    def hold(name, q):
-        nonlocal f_reg
-        tau, g = posture_constraints(model, statics, q, m, wz, wy, P["box_size"])
-        groups.extend((f"{gr[0]} ({name})", *gr[1:]) for gr in g)
-        loads[name] = [target_load(tau[model.index(j)], lo_t[model.index(j)], hi_t[model.index(j)]) for j in joints]
-        f_reg = f_reg + regularization(model, q, regularization_weight)
-
+    held = _Postures(model, statics, P, joints, regularization_weight)
     sequence = []  # (load block, duration expression, last phase)
     for k in range(K):
-        hold(f"q{k + 1}", X[f"q{k + 1}"])
+        held.hold(f"q{k + 1}", X[f"q{k + 1}"])
         sequence.append((f"q{k + 1}", d[k], k == K - 1))
         if transitions and k < K - 1:
             sequence.append((f"L{k + 1}", P["transition_s"], False))
     for k in range(K - 1 if transitions else 0):
-        uk, un = A @ X[f"q{k + 1}"], A @ X[f"q{k + 2}"]
-        envelope = X[f"L{k + 1}"]
-        path = [f"q{k + 1}", f"q{k + 2}"]
-        for s in range(TRANSITION_SUBSTEPS):
-            name = f"t{k + 1}_{s + 1}"
-            lam = (s + 0.5) / TRANSITION_SUBSTEPS
-            hold(name, X[name])
-            path.append(name)
-            groups.append((f"interpolation ({name})", A @ X[name] - ((1 - lam) * uk + lam * un), 0.0, 0.0,
-                           "transition posture: family coordinates interpolated between the phases", ("knee", "ankle", "trunk")))
-        rows = ca.vertcat(*[envelope[i] - loads[name][i] for name in path for i in range(n)])
-        groups.append((f"envelope (t{k + 1})", rows, 0.0, np.inf, "transition load ≥ every load on the way (each joint)"))
-        loads[f"L{k + 1}"] = [envelope[i] for i in range(n)]
-    initial = P["initial_state"]
-    margins_mid, margins_end = [], []
-    for i in range(n):
-        ma, mf = initial[1], initial[2]
-        for name, dur, last in sequence:
-            tl = loads[name][i]
-            margins_mid.append(1 - mf - tl)  # at the switch into this posture
-            ma, mf = constant_load_state(dur, tl, jp[i], (1 - ma - mf, ma, mf))
-            (margins_end if last else margins_mid).append(1 - mf - tl)
-    groups.append(("switch_margin", ca.vertcat(*margins_mid), SWITCH_MARGIN, np.inf,
-                   "residual capacity ≥ target load at every switch (Eq. 35)"))
-    groups.append(("failure_margin", ca.vertcat(*margins_end), 0.0, np.inf,
-                   "residual capacity ≥ target load at the end of the last phase (Eq. 35, 39)", joints))
+        assert A is not None
+        _transition(held, A, X, k, n)
+    held.groups += _margin_groups(held.loads, sequence, joint_fatigue_symbols(fm, P, joints), P["initial_state"], joints)
     total = ca.sum1(d) + ((K - 1) * P["transition_s"] if transitions else 0)
-    g, lbg, ubg, index = stack_groups(groups)
-    f = -ca.log(total) + f_reg
+    f = -ca.log(total) + held.f_reg
     # the starts are feasible strategies (module :mod:`.strategy`): a small barrier keeps IPOPT in their basin
-    solver = ca.nlpsol(f"strategy_{K}", "ipopt", {"x": x, "p": par, "f": f, "g": g}, ipopt_options(WARM_START))
+    fields = solver_fields(f"strategy_{K}", x, par, f, held.groups, ipopt_options(WARM_START))
     q_lo, q_hi = model.limits()
     postures = K + (K - 1) * TRANSITION_SUBSTEPS * transitions
     envelopes = (K - 1) * n * transitions
     lbx = np.concatenate([np.tile(q_lo, postures), np.zeros(envelopes), np.zeros(K)])
     ubx = np.concatenate([np.tile(q_hi, postures), np.full(envelopes, 2.0), np.full(K, T_BOUNDS_S[1])])
     lbx[x_layout.slice("d").stop - 1] = T_BOUNDS_S[0]
-    return SwitchingProblem(
-        name=f"switching K={K}", solver=solver, x=x_layout, p=p_layout, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, groups=index,
-        fatigue_joints=joints, g_function=ca.Function("g", [x, par], [g], ["x", "p"], ["g"]),
-        phases=K, transitions=transitions, fatigue_model=fm.name, family_matrix=A,
-    )
+    return SwitchingProblem(name=f"switching K={K}", x=x_layout, p=p_layout, lbx=lbx, ubx=ubx, fatigue_joints=joints, **fields,
+                            phases=K, transitions=transitions, fatigue_model=fm.name, family_matrix=A)
+
+
+class _Postures:
+    """The held postures of the switching NLP: their constraint groups, target loads and regularization, in order."""
+
+    def __init__(self, model, statics, P: dict, joints: tuple[str, ...], weight: float):
+        self.model, self.statics, self.P, self.joints, self.weight = model, statics, P, joints, weight
+        self.groups: list[tuple] = []
+        self.loads: dict[str, list] = {}
+        self.f_reg = 0
+
+    def hold(self, name: str, q) -> None:
+        """Posture ``q`` (block ``name``) held: every posture constraint, suffixed by the block's name."""
+        P = self.P
+        tau, g = posture_constraints(self.model, self.statics, q, P["box_mass"], P["wrist"][0], P["wrist"][1], P["box_size"])
+        self.groups.extend((f"{gr[0]} ({name})", *gr[1:]) for gr in g)
+        self.loads[name] = joint_target_loads(self.model, tau, self.joints)
+        self.f_reg = self.f_reg + regularization(self.model, q, self.weight)
+
+
+def _transition(held: _Postures, A: np.ndarray, X: dict, k: int, n: int) -> None:
+    """The switch k → k + 1: its postures interpolated in family coordinates, its load envelope ``L_k`` over the way."""
+    uk, un = A @ X[f"q{k + 1}"], A @ X[f"q{k + 2}"]
+    envelope = X[f"L{k + 1}"]
+    path = [f"q{k + 1}", f"q{k + 2}"]
+    for s in range(TRANSITION_SUBSTEPS):
+        name = f"t{k + 1}_{s + 1}"
+        lam = (s + 0.5) / TRANSITION_SUBSTEPS
+        held.hold(name, X[name])
+        path.append(name)
+        held.groups.append((f"interpolation ({name})", A @ X[name] - ((1 - lam) * uk + lam * un), 0.0, 0.0,
+                            "transition posture: family coordinates interpolated between the phases", ("knee", "ankle", "trunk")))
+    rows = ca.vertcat(*[envelope[i] - held.loads[name][i] for name in path for i in range(n)])
+    held.groups.append((f"envelope (t{k + 1})", rows, 0.0, np.inf, "transition load ≥ every load on the way (each joint)"))
+    held.loads[f"L{k + 1}"] = [envelope[i] for i in range(n)]
+
+
+def _margin_groups(loads: dict, sequence: list, jp: list, initial, joints: tuple[str, ...]) -> list[tuple]:
+    """RC − TL at every switch and at the end of the last phase, the 3CC state carried exactly across the phases."""
+    margins_mid: list = []
+    margins_end: list = []
+    for i in range(len(joints)):
+        ma, mf = initial[1], initial[2]
+        for name, dur, last in sequence:
+            tl = loads[name][i]
+            margins_mid.append(1 - mf - tl)  # at the switch into this posture
+            ma, mf = constant_load_state(dur, tl, jp[i], (1 - ma - mf, ma, mf))
+            (margins_end if last else margins_mid).append(1 - mf - tl)
+    return [("switch_margin", ca.vertcat(*margins_mid), SWITCH_MARGIN, np.inf,
+             "residual capacity ≥ target load at every switch (Eq. 35)"),
+            ("failure_margin", ca.vertcat(*margins_end), 0.0, np.inf,
+             "residual capacity ≥ target load at the end of the last phase (Eq. 35, 39)", joints)]

@@ -78,7 +78,7 @@ def inertia_check(model, statics, task, phases: list, transition_s: float) -> di
         for j in joints:
             c = model.index(j)
             ratios[j] = float(np.max(np.abs(inertial[:, c])) / max(np.max(np.abs(static[:, c])), 1e-9))
-        jw = max(ratios, key=ratios.get)
+        jw = max(ratios, key=ratios.__getitem__)
         if ratios[jw] > worst[0]:
             worst = (ratios[jw], jw)
         sp = float(np.max(np.abs(V[:, revolute]))) if revolute.any() else 0.0

@@ -52,36 +52,17 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-__all__ = [
-    "REVOLUTE",
-    "PRISMATIC",
-    "DHJoint",
-    "LinkInertial",
-    "DHTable",
-    "DHKinematics",
-    "dh_transform",
-    "dh_transform_dtheta",
-    "dh_transform_dtheta2",
-    "joint_transform",
-    "joint_transform_derivatives",
-    "forward_kinematics",
-    "point_in_world",
-    "frame_origins",
-    "joint_positions",
-    "point_positions",
-    "center_of_mass",
-    "as_point",
-    "as_direction",
-]
+__all__ = ["REVOLUTE", "PRISMATIC", "DHJoint", "LinkInertial", "DHTable", "DHKinematics", "dh_transform",
+           "dh_transform_dtheta", "dh_transform_dtheta2", "joint_transform", "joint_transform_derivatives",
+           "forward_kinematics", "point_in_world", "frame_origins", "joint_positions", "point_positions", "center_of_mass",
+           "as_point", "as_direction"]
 
 REVOLUTE = "revolute"
 PRISMATIC = "prismatic"
 
 
 
-# --------------------------------------------------------------------------
-# Eq. (1): the DH transform and its derivatives
-# --------------------------------------------------------------------------
+# -------- Eq. (1): the DH transform and its derivatives ---------------
 def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """Eq. (1): ``^{i-1}T_i = Rz(θ) Tz(d) Tx(a) Rx(α)`` (4x4).
 
@@ -89,42 +70,30 @@ def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """
     ct, st = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(alpha), np.sin(alpha)
-    return np.array(
-        [
-            [ct, -ca * st, sa * st, a * ct],
-            [st, ca * ct, -sa * ct, a * st],
-            [0.0, sa, ca, d],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
+    return np.array([[ct, -ca * st, sa * st, a * ct],
+                     [st, ca * ct, -sa * ct, a * st],
+                     [0.0, sa, ca, d],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def dh_transform_dtheta(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """∂T/∂θ of Eq. (1)."""
     ct, st = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(alpha), np.sin(alpha)
-    return np.array(
-        [
-            [-st, -ca * ct, sa * ct, -a * st],
-            [ct, -ca * st, sa * st, a * ct],
-            [0.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0],
-        ]
-    )
+    return np.array([[-st, -ca * ct, sa * ct, -a * st],
+                     [ct, -ca * st, sa * st, a * ct],
+                     [0.0, 0.0, 0.0, 0.0],
+                     [0.0, 0.0, 0.0, 0.0]])
 
 
 def dh_transform_dtheta2(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """∂²T/∂θ² of Eq. (1)."""
     ct, st = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(alpha), np.sin(alpha)
-    return np.array(
-        [
-            [-ct, ca * st, -sa * st, -a * ct],
-            [-st, -ca * ct, sa * ct, -a * st],
-            [0.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0],
-        ]
-    )
+    return np.array([[-ct, ca * st, -sa * st, -a * ct],
+                     [-st, -ca * ct, sa * ct, -a * st],
+                     [0.0, 0.0, 0.0, 0.0],
+                     [0.0, 0.0, 0.0, 0.0]])
 
 
 # ∂T/∂d of Eq. (1) is constant: only the z translation depends on d.
@@ -133,9 +102,7 @@ _DT_DD[2, 3] = 1.0
 _ZERO44 = np.zeros((4, 4))
 
 
-# --------------------------------------------------------------------------
-# The DH table
-# --------------------------------------------------------------------------
+# -------- The DH table ------------------------------------------------
 @dataclass(frozen=True)
 class DHJoint:
     """One row of a DH table.
@@ -175,10 +142,10 @@ class DHJoint:
 
 
 def _tuple3(v) -> tuple[float, float, float]:
-    v = tuple(float(c) for c in v)
-    if len(v) != 3:
-        raise ValueError(f"expected 3 components, got {len(v)}")
-    return v  # type: ignore[return-value]
+    t = tuple(float(c) for c in v)
+    if len(t) != 3:
+        raise ValueError(f"expected 3 components, got {len(t)}")
+    return t[0], t[1], t[2]
 
 
 @dataclass(frozen=True)
@@ -333,9 +300,7 @@ class DHTable:
         return float(sum(link.mass for link in self.links))
 
 
-# --------------------------------------------------------------------------
-# Kinematics
-# --------------------------------------------------------------------------
+# -------- Kinematics --------------------------------------------------
 def joint_transform(joint: DHJoint, q: float) -> np.ndarray:
     """``^{p}T_i(q)`` of one joint (Eq. 1)."""
     return dh_transform(*joint.dh(q))
@@ -397,14 +362,7 @@ def forward_kinematics(table: DHTable, q, qd=None, qdd=None, base=None) -> DHKin
     qd = _vector(qd, n, "qd")
     qdd = _vector(qdd, n, "qdd")
     base = np.eye(4) if base is None else np.asarray(base, dtype=float).reshape(4, 4)
-    A = np.empty((n, 4, 4))
-    B = np.empty((n, 4, 4))
-    C = np.empty((n, 4, 4))
-    T = np.empty((n, 4, 4))
-    dT = np.empty((n, 4, 4))
-    ddT = np.empty((n, 4, 4))
-    dA = np.empty((n, 4, 4))
-    Ap = np.empty((n, 4, 4))
+    A, B, C, T, dT, ddT, dA, Ap = (np.empty((n, 4, 4)) for _ in range(8))
     zero = np.zeros((4, 4))
     for i, joint in enumerate(table.joints):
         T[i], dT[i], ddT[i] = joint_transform_derivatives(joint, q[i])
@@ -480,9 +438,4 @@ def center_of_mass(table: DHTable, q, base=None) -> np.ndarray:
     if total <= 0.0:
         raise ValueError("the table has no mass")
     s = sum(link.mass * (kin.A[i] @ as_point(link.com))[:3] for i, link in enumerate(table.links))
-    return s / total
-
-
-# --------------------------------------------------------------------------
-# Dynamics, Eq. (2)-(7)
-# --------------------------------------------------------------------------
+    return np.asarray(s / total)

@@ -10,7 +10,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from .dh import DHTable, as_direction, as_point, forward_kinematics
+from .dh import DHKinematics, DHTable, as_direction, as_point, forward_kinematics
 
 #: z0 of Eq. 2 for a revolute joint (a prismatic joint has z0 = 0: a moment does no work on it)
 _Z0_REVOLUTE = np.array([0.0, 0.0, 1.0, 0.0])
@@ -21,16 +21,8 @@ MomentSpec = tuple  # (frame, world_moment)
 __all__ = ["torques", "gravity_torques", "mass_matrix", "kinetic_energy", "potential_energy"]
 
 
-def torques(
-    table: DHTable,
-    q,
-    qd=None,
-    qdd=None,
-    gravity=None,
-    forces: Iterable[ForceSpec] = (),
-    moments: Iterable[MomentSpec] = (),
-    base=None,
-) -> np.ndarray:
+def torques(table: DHTable, q, qd=None, qdd=None, gravity=None, forces: Iterable[ForceSpec] = (),
+            moments: Iterable[MomentSpec] = (), base=None) -> np.ndarray:
     """Joint torques / forces by the recursive Lagrangian Eq. (2)-(6) on a tree.
 
     Args:
@@ -50,11 +42,21 @@ def torques(
         ``τ`` (n,), what the joints must produce:
         ``τ = M q̈ + C q̇ + g(q) − Jᵀ f_ext`` (Pinocchio's ``rnea`` convention).
     """
-    n = table.n
     kin = forward_kinematics(table, q, qd, qdd, base)
     g = as_direction(table.gravity if gravity is None else gravity, "gravity")
+    D, E, G = _backward(table, kin, moments)
+    tau = np.empty(table.n)
+    for i, joint in enumerate(table.joints):
+        tau[i] = np.trace(kin.dA[i] @ D[i]) - g @ kin.dA[i] @ E[i]
+        if joint.revolute:
+            tau[i] -= G[i] @ kin.Ap[i] @ _Z0_REVOLUTE
+    _subtract_external_forces(table, kin, forces, tau)
+    return tau
 
-    # Backward recursions (3), (4), (6): children have larger indices.
+
+def _backward(table: DHTable, kin: DHKinematics, moments: Iterable[MomentSpec]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Backward recursions (3), (4), (6): ``(D, E, G)``; children have larger indices."""
+    n = table.n
     D = np.empty((n, 4, 4))
     E = np.empty((n, 4))
     G = np.zeros((n, 4))
@@ -70,14 +72,11 @@ def torques(
             D[i] += kin.T[c] @ D[c]
             E[i] += kin.T[c] @ E[c]
             G[i] += G[c]
+    return D, E, G
 
-    tau = np.empty(n)
-    for i, joint in enumerate(table.joints):
-        tau[i] = np.trace(kin.dA[i] @ D[i]) - g @ kin.dA[i] @ E[i]
-        if joint.revolute:
-            tau[i] -= G[i] @ kin.Ap[i] @ _Z0_REVOLUTE
 
-    # External forces, Eq. (5): F_k = r_k, F_p = T_c F_c up the ancestor chain.
+def _subtract_external_forces(table: DHTable, kin: DHKinematics, forces: Iterable[ForceSpec], tau: np.ndarray) -> None:
+    """External forces, Eq. (5): ``tau_i −= f_kᵀ ∂A_i/∂q_i F_i(k)``, ``F_k = r_k``, ``F_p = T_c F_c`` up the ancestor chain."""
     for k, r, f in forces:
         k = table.index(k)
         if k < 0:
@@ -89,7 +88,6 @@ def torques(
             tau[i] -= f @ kin.dA[i] @ F
             F = kin.T[i] @ F
             i = table.joints[i].parent
-    return tau
 
 
 def gravity_torques(table: DHTable, q, gravity=None, forces=(), moments=(), base=None) -> np.ndarray:
@@ -119,8 +117,3 @@ def potential_energy(table: DHTable, q, gravity=None, base=None) -> float:
     kin = forward_kinematics(table, q, base=base)
     g = as_direction(table.gravity if gravity is None else gravity, "gravity")
     return -float(sum(g @ kin.A[i] @ link.pseudo_inertia()[:, 3] for i, link in enumerate(table.links)))
-
-
-# --------------------------------------------------------------------------
-# The paper's human model (Table 1 + Table 2)
-# --------------------------------------------------------------------------

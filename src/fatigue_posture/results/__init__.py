@@ -19,20 +19,18 @@ from __future__ import annotations
 import html
 import json
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import ClassVar
 
 from ..errors import InputError
-from ..io import decode_json, encode_json, write_json
+from ..io import decode_json
 from ..params import load_parameters
 from ..task import Task, resimulate
+from .base import ResultRecord, seconds_text
 from .checks import CONVERGED_STATUSES, RESIM_REL_TOL, check_max_load, check_solve
 
-__all__ = ["SolveResult", "MaxLoadResult", "load_result", "fatigue_histories", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
-
-
-def _seconds(t: float) -> str:
-    return f"{t:.2f} s" if math.isfinite(t) else "held forever"
+__all__ = ["ResultRecord", "SolveResult", "MaxLoadResult", "load_result", "read_result_json", "legacy_result", "fatigue_histories", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
 
 
 def _needs_pandas():
@@ -43,8 +41,8 @@ def _needs_pandas():
     return pandas
 
 
-@dataclass
-class SolveResult:
+@dataclass(repr=False)
+class SolveResult(ResultRecord):
     """Optimal posture, torques and endurance of one task (SI units).
 
     Attributes:
@@ -124,14 +122,9 @@ class SolveResult:
         """The :class:`~fatigue_posture.task.Task` this result answers."""
         return Task.from_dict(self.inputs["task"])
 
+    kind: ClassVar[str] = "hold"
+
     # ------------------------------------------------------------ conversion
-    def to_dict(self) -> dict:
-        """Plain data (``inf`` kept as a float; :meth:`to_json_dict` encodes it for JSON)."""
-        return asdict(self)
-
-    def to_json_dict(self) -> dict:
-        return encode_json(asdict(self))
-
     def to_dataframe(self):
         """One row per joint: angle (rad, deg), torque (N·m), and for fatigue joints TL, endurance, RC(T) − TL.
 
@@ -154,10 +147,6 @@ class SolveResult:
                 }
             )
         return pd.DataFrame(rows).set_index("joint")
-
-    def save(self, path: str | Path) -> Path:
-        """Write the result as JSON (atomically: a temporary file, then rename)."""
-        return write_json(path, asdict(self))
 
     @classmethod
     def from_json_dict(cls, data: dict, *, source: str = "result", formulations=None) -> SolveResult:
@@ -183,17 +172,14 @@ class SolveResult:
             return f"{where}NO ANSWER: {self.message}"
         joints = ", ".join(self.co_failing_joints) or "none"
         return (
-            f"{where}endurance {_seconds(self.endurance_time_s)} (re-simulated {_seconds(self.resimulated_endurance_time_s)}),"
+            f"{where}endurance {seconds_text(self.endurance_time_s)} (re-simulated {seconds_text(self.resimulated_endurance_time_s)}),"
             f" failing: {joints} ({self.formulation} formulation, {self.solver.get('status')})"
         )
-
-    def __repr__(self) -> str:
-        return f"SolveResult({self.summary()})"
 
     def _repr_html_(self) -> str:
         rows = "".join(
             f"<tr><td>{html.escape(j)}</td><td>{math.degrees(self.q[j]):.1f}</td><td>{self.torques[j]:.1f}</td>"
-            f"<td>{tl:.3f}</td><td>{_seconds(self.joint_endurance_s[j])}</td></tr>"
+            f"<td>{tl:.3f}</td><td>{seconds_text(self.joint_endurance_s[j])}</td></tr>"
             for j, tl in self.target_load.items()
         )
         return (
@@ -203,8 +189,8 @@ class SolveResult:
         )
 
 
-@dataclass
-class MaxLoadResult:
+@dataclass(repr=False)
+class MaxLoadResult(ResultRecord):
     """The heaviest box for a required endurance time (SI units).
 
     Attributes:
@@ -245,14 +231,7 @@ class MaxLoadResult:
     inputs: dict = field(default_factory=dict)
     search: dict = field(default_factory=dict)
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def to_json_dict(self) -> dict:
-        return encode_json(asdict(self))
-
-    def save(self, path: str | Path) -> Path:
-        return write_json(path, asdict(self))
+    kind: ClassVar[str] = "max_load"
 
     @classmethod
     def from_json_dict(cls, data: dict, *, source: str = "result") -> MaxLoadResult:
@@ -271,26 +250,15 @@ class MaxLoadResult:
         where = f"T = {self.required_endurance_s:g} s, wrist ({self.wrist_z_m:g}, {self.wrist_y_m:g}) m"
         return f"{where}: {self.message}" if self.success else f"{where}: NO ANSWER: {self.message}"
 
-    def __repr__(self) -> str:
-        return f"MaxLoadResult({self.summary()})"
-
     def _repr_html_(self) -> str:
         return f"<p><b>fatigue-posture</b> max load: {html.escape(self.summary())}</p>"
 
 
-def load_result(path: str | Path, *, formulations=None):
-    """Read a result JSON: a :class:`SolveResult`, the :class:`MaxLoadResult` list of ``max-load --json``,
-    (an object with ``"strategy"``, from ``solve --strategy switching``) a :class:`~.strategy.StrategyResult`, or
-    (``"kind": "lift"``, from ``lift``) a :class:`~.lift.LiftResult`.
-
-    Nothing in the file is trusted: every key's type and range and the file's consistency are checked
-    (the rules: :mod:`fatigue_posture.results.checks`); a failed check is one InputError line naming
-    the file and the key. ``formulations``: the valid formulation names (the CLI passes the solver's
-    list); None accepts any name.
-    """
+def read_result_json(path: str | Path) -> object:
+    """The JSON value of a result file, or one InputError line saying why it cannot be read."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(f"result file not found: {path}") from None
     except IsADirectoryError:
@@ -303,19 +271,41 @@ def load_result(path: str | Path, *, formulations=None):
         raise InputError(f"{path}: the JSON is nested too deeply to be a result") from None
     except OSError as exc:
         raise InputError(f"cannot read the result file {path}: {exc.strerror or exc}") from None
+
+
+def legacy_result(data: object, source: str, *, formulations: object = None) -> object:
+    """A result from a file without ``kind`` (written before the tag), its kind recognized from its keys.
+
+    A list of objects with ``required_endurance_s`` is the :class:`MaxLoadResult` list of ``max-load --json``;
+    an object with ``required_endurance_s`` one :class:`MaxLoadResult`; with ``"strategy"`` a
+    :class:`~.strategy.StrategyResult`; anything else is read as a :class:`SolveResult` (and checked as one).
+    """
     if isinstance(data, list) and data and all(isinstance(d, dict) and "required_endurance_s" in d for d in data):
-        return [MaxLoadResult.from_json_dict(d, source=f"{path}[{k}]") for k, d in enumerate(data)]
+        return [MaxLoadResult.from_json_dict(d, source=f"{source}[{k}]") for k, d in enumerate(data)]
     if isinstance(data, dict) and "required_endurance_s" in data:
-        return MaxLoadResult.from_json_dict(data, source=str(path))
+        return MaxLoadResult.from_json_dict(data, source=source)
+    if isinstance(data, dict) and "strategy" in data:  # a SolveResult has no "strategy"; a bad value is named by the check
+        from .strategy import StrategyResult
+
+        return StrategyResult.from_json_dict(data, source=source)
+    return SolveResult.from_json_dict(data, source=source, formulations=formulations)  # type: ignore[arg-type]
+
+
+def load_result(path: str | Path, *, formulations: object = None) -> object:
+    """Read a result JSON written by any version (the analysis registry's loader,
+    :func:`fatigue_posture.analyses.load_result`, dispatches on ``kind``; this is its fallback for older files).
+
+    Nothing in the file is trusted: every key's type and range and the file's consistency are checked
+    (the rules: :mod:`fatigue_posture.results.checks`); a failed check is one InputError line naming
+    the file and the key. ``formulations``: the valid formulation names (the CLI passes the solver's
+    list); None accepts any name.
+    """
+    data = read_result_json(path)
     if isinstance(data, dict) and data.get("kind") == "lift":
         from .lift import LiftResult
 
         return LiftResult.from_json_dict(data, source=str(path))
-    if isinstance(data, dict) and "strategy" in data:  # a SolveResult has no "strategy"; a bad value is named by the check
-        from .strategy import StrategyResult
-
-        return StrategyResult.from_json_dict(data, source=str(path))
-    return SolveResult.from_json_dict(data, source=str(path), formulations=formulations)
+    return legacy_result(data, str(path), formulations=formulations)
 
 
 def fatigue_histories(result: SolveResult, n: int = 600, t_end: float | None = None) -> dict:

@@ -140,7 +140,7 @@ def _fatigue(src: str, data: dict, task: Task | None, params, success: bool, *, 
         if failing:
             raise _bad(src, "failing_joint", f"must be empty when every fatigue joint holds forever, got {failing!r}")
     elif failing not in jt or not _agree(jt[failing], first, _ROUNDOFF):
-        raise _bad(src, "failing_joint", f"must be the fatigue joint that fails first ({min(jt, key=jt.get)!r}), got {failing!r}")
+        raise _bad(src, "failing_joint", f"must be the fatigue joint that fails first ({min(jt, key=lambda j: jt[j])!r}), got {failing!r}")
     return tl, first
 
 

@@ -17,15 +17,17 @@ file that calls an unconverged or unchecked lift a success.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from pathlib import Path
+import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from ..errors import InputError
 from ..fatigue.repetition import repeat_cycles
-from ..io import decode_json, encode_json, write_json
+from ..io import decode_json
 from ..lifting import CHECK_TOLERANCES, LiftTask
+from .base import ResultRecord
 
 __all__ = ["LiftResult", "fixed_motion_outcome", "cycle_table", "LIFT_KIND", "REPLAN_STOPS"]
 
@@ -69,8 +71,8 @@ def cycle_table(outcome) -> list[dict]:
              "MF_end": {j: c.state[2] for j, c in r.joints.items()}} for r in outcome.records]
 
 
-@dataclass
-class LiftResult:
+@dataclass(repr=False)
+class LiftResult(ResultRecord):
     """One lift predicted by optimal control and its fatigue over repetitions (SI units).
 
     Attributes:
@@ -114,24 +116,17 @@ class LiftResult:
     niosh: dict
     nodes: dict
     free_joints: list
-    kind: str = LIFT_KIND
+    kind: ClassVar[str] = LIFT_KIND
 
     @property
     def lift(self) -> LiftTask:
         return LiftTask.from_dict(self.inputs)
 
-    def to_json_dict(self) -> dict:
-        return encode_json(asdict(self))
-
-    def save(self, path: str | Path) -> Path:
-        """Write the result as JSON (atomically)."""
-        return write_json(path, asdict(self))
-
-    def __repr__(self) -> str:
+    def summary(self) -> str:
         forever = self.fatigue.get("holds_forever") if isinstance(self.fatigue, dict) else None
         c = f"{self.cycles_to_failure} cycles" if self.cycles_to_failure is not None else ("never" if forever else "none")
-        return (f"LiftResult(success={self.success}, box={self.inputs.get('box_mass_kg')} kg, cycles_to_failure={c}, "
-                f"failing_joint={self.failing_joint}, NIOSH LI={self.niosh.get('lifting_index', float('nan')):.2f})")
+        return (f"success={self.success}, box={self.inputs.get('box_mass_kg')} kg, cycles_to_failure={c}, "
+                f"failing_joint={self.failing_joint}, NIOSH LI={self.niosh.get('lifting_index', float('nan')):.2f}")
 
     @classmethod
     def from_json_dict(cls, data: dict, *, source: str = "result") -> LiftResult:
@@ -143,7 +138,7 @@ class LiftResult:
         if not isinstance(data, dict) or data.get("kind") != LIFT_KIND:
             raise InputError(f"{source}: not a lift result (kind must be {LIFT_KIND!r})")
         data = decode_json(data)
-        fields = set(cls.__dataclass_fields__)
+        fields = {f.name for f in dataclasses.fields(cls)}
         missing = sorted(fields - set(data) - {"kind"})
         if missing:
             raise InputError(f"{source}: a lift result needs {', '.join(missing)}")

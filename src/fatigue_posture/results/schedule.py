@@ -14,14 +14,17 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+import dataclasses
+from dataclasses import dataclass, field
+from typing import ClassVar, cast
 from pathlib import Path
 
 from ..errors import InputError
 from ..fatigue.timeline import JointTimeline, simulate_timeline, state_at
-from ..io import decode_json, write_json
+from ..io import decode_json
 from ..schedules import Schedule
 from ..task import CO_FAILING_REL, Task
+from .base import ResultRecord
 
 __all__ = ["joint_record", "body_records", "ScheduleResult", "load_schedule_result", "whole_body"]
 
@@ -61,7 +64,7 @@ def body_records(task: Task, schedule: Schedule, target_loads) -> dict:
     for j in task.fatigue_joints:
         p = task.joint_params(j)
         phases = schedule.load_phases({i: tl[j] for i, tl in target_loads.items()})
-        runs[j] = (phases, p, simulate_timeline(phases, p, tuple(task.initial_state), schedule.cycles))
+        runs[j] = (phases, p, simulate_timeline(phases, p, cast("tuple[float, float, float]", tuple(task.initial_state)), schedule.cycles))
         out[j] = joint_record(runs[j][2], p)
     first = min(out, key=lambda j: out[j]["endurance_time_s"])
     stop = runs[first][2]
@@ -95,8 +98,8 @@ def whole_body(records: dict) -> dict:
             "cycles_completed": cycles_done}
 
 
-@dataclass
-class ScheduleResult:
+@dataclass(repr=False)
+class ScheduleResult(ResultRecord):
     """A schedule's exact outcome (SI units).
 
     Attributes:
@@ -138,25 +141,16 @@ class ScheduleResult:
     search: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)
     times_s: dict = field(default_factory=dict)
+    kind: ClassVar[str] = "schedule"
 
     @property
     def task(self) -> Task:
         return Task.from_dict(self.inputs["task"])
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def save(self, path: str | Path) -> Path:
-        """Write the result as JSON (infinity as "inf")."""
-        return write_json(path, self.to_dict())
-
     def summary(self) -> str:
         if not self.success:
             return f"NO ANSWER: {self.message}"
         return self.message
-
-    def __repr__(self) -> str:
-        return f"ScheduleResult({self.summary()})"
 
     @classmethod
     def from_json_dict(cls, data: dict, source: str = "result") -> ScheduleResult:
@@ -164,7 +158,7 @@ class ScheduleResult:
         if not isinstance(data, dict):
             raise InputError(f"{source}: not a schedule result (a JSON object)")
         data = decode_json(data)
-        names = {f for f in cls.__dataclass_fields__}
+        names = {f.name for f in dataclasses.fields(cls)}
         missing = sorted(k for k in names if k not in data and cls.__dataclass_fields__[k].default is not None
                          and k not in ("answers", "comparison", "search", "inputs", "times_s"))
         if missing:

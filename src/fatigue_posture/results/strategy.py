@@ -12,16 +12,17 @@ and durations by the exact piecewise simulator
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
-from pathlib import Path
+from dataclasses import dataclass, field, fields
+from typing import ClassVar, cast
 
 from ..errors import InputError
 from ..fatigue.piecewise import hold_sequence
 from ..fatigue.three_compartment import target_load
-from ..io import decode_json, encode_json, write_json
+from ..io import decode_json
 from ..params import load_parameters
 from .checks import check_posture
 from ..task import CO_FAILING_REL, Task
+from .base import ResultRecord
 
 __all__ = ["StrategyResult", "STRATEGIES", "STRATEGY_RESIM_REL_TOL", "strategy_loads", "exact_outcome"]
 
@@ -49,7 +50,7 @@ def exact_outcome(task: Task, phases: list, transitions: list) -> dict:
     out = {}
     for j in task.fatigue_joints:
         loads, durations = strategy_loads(phases, transitions, j)
-        out[j] = hold_sequence(loads, durations, task.joint_params(j), tuple(task.initial_state))
+        out[j] = hold_sequence(loads, durations, task.joint_params(j), cast("tuple[float, float, float]", tuple(task.initial_state)))
     return out
 
 
@@ -57,12 +58,12 @@ def _failing(times: dict) -> tuple[float, str, list]:
     first = min(times.values())
     if not math.isfinite(first):
         return math.inf, "", []
-    co = sorted((j for j, t in times.items() if t <= first * (1 + CO_FAILING_REL)), key=times.get)
+    co = sorted((j for j, t in times.items() if t <= first * (1 + CO_FAILING_REL)), key=lambda j: times[j])
     return first, co[0], co
 
 
-@dataclass
-class StrategyResult:
+@dataclass(repr=False)
+class StrategyResult(ResultRecord):
     """A K-phase posture strategy and how long it holds (SI units).
 
     Attributes:
@@ -113,6 +114,8 @@ class StrategyResult:
     alternatives: list = field(default_factory=list)
     inertia: dict = field(default_factory=dict)
 
+    kind: ClassVar[str] = "strategy"
+
     @property
     def task(self) -> Task:
         return Task.from_dict(self.inputs["task"])
@@ -123,16 +126,6 @@ class StrategyResult:
         if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
             return math.inf
         return abs(a - b) / b
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def to_json_dict(self) -> dict:
-        return encode_json(asdict(self))
-
-    def save(self, path: str | Path) -> Path:
-        """Write the result as JSON (atomically)."""
-        return write_json(path, asdict(self))
 
     @classmethod
     def from_json_dict(cls, data: dict, *, source: str = "result") -> StrategyResult:
@@ -157,8 +150,6 @@ class StrategyResult:
                 f" {self.resimulated_endurance_time_s:.3f} s), single posture {self.single_posture_endurance_s:.3f} s,"
                 f" gain {self.gain_s:+.3f} s ({self.gain_percent:+.2f} %), failing: {', '.join(self.co_failing_joints) or 'none'}")
 
-    def __repr__(self) -> str:
-        return f"StrategyResult({self.summary()})"
 
 
 def _bad(src, key, text):

@@ -34,7 +34,7 @@ from contextlib import contextmanager
 
 from ..errors import InfrastructureError, InputError
 
-__all__ = ["connect_scheduler", "run_dask", "worker_probe", "quiet_dask_logs", "SCHEMES", "CONNECT_TIMEOUT_S"]
+__all__ = ["connect_scheduler", "run_dask", "worker_probe", "quiet_dask_logs", "one_line", "SCHEMES", "CONNECT_TIMEOUT_S"]
 
 #: scheduler protocols accepted
 SCHEMES = ("tcp", "tls", "ws", "wss")
@@ -67,7 +67,8 @@ def quiet_dask_logs():
             lg.disabled = disabled
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception in one line: ``"Type: first line of its message"`` (the type alone for an empty message)."""
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
@@ -92,7 +93,7 @@ def _bounded(func, timeout_s: float, what: str):
     return box.get("value")
 
 
-def _parse(address: str) -> tuple[str, str]:
+def _parse(address: str) -> tuple[str, int]:
     from distributed.comm.addressing import parse_address, parse_host_port
 
     try:
@@ -110,7 +111,7 @@ def _parse(address: str) -> tuple[str, str]:
     return host, port
 
 
-def _probe_tcp(address: str, host: str, port, timeout_s: float) -> None:
+def _probe_tcp(address: str, host: str, port: int, timeout_s: float) -> None:
     try:
         with socket.create_connection((host, int(port)), timeout=timeout_s):
             pass
@@ -131,10 +132,7 @@ def _handshake(address: str, timeout_s: float) -> dict:
         finally:
             comm.abort()
 
-    async def bounded():
-        return await asyncio.wait_for(go(), timeout_s)
-
-    return asyncio.run(bounded())
+    return asyncio.run(asyncio.wait_for(go(), timeout_s))
 
 
 def connect_scheduler(scheduler, timeout_s: float = 20.0):
@@ -170,13 +168,13 @@ def connect_scheduler(scheduler, timeout_s: float = 20.0):
         try:
             ident = _bounded(lambda: _handshake(address, bound), bound + 1.0, "Dask handshake")
         except Exception as exc:  # noqa: BLE001 - timeout, protocol error, garbage
-            raise InputError(f"cannot connect to the Dask scheduler {address}: not a Dask scheduler, or it did not answer ({_one_line(exc)})") from None
+            raise InputError(f"cannot connect to the Dask scheduler {address}: not a Dask scheduler, or it did not answer ({one_line(exc)})") from None
         if not isinstance(ident, dict) or ident.get("type") != "Scheduler":
             raise InputError(f"cannot connect to the Dask scheduler {address}: the server answered, but it is not a Dask scheduler")
         try:
             client = _bounded(lambda: Client(address, timeout=f"{bound}s", set_as_default=False), 2 * bound + 1.0, "Dask client")
         except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, AssertionError (protocol), ...
-            raise InputError(f"cannot connect to the Dask scheduler {address}: {_one_line(exc)}") from None
+            raise InputError(f"cannot connect to the Dask scheduler {address}: {one_line(exc)}") from None
         try:
             if not client.nthreads():
                 try:
@@ -186,7 +184,7 @@ def connect_scheduler(scheduler, timeout_s: float = 20.0):
             try:
                 _bounded(lambda: client.run(worker_probe), timeout_s, "worker check")
             except Exception as exc:  # noqa: BLE001
-                raise InputError(f"the Dask workers of {address} cannot run fatigue-posture ({_one_line(exc)}); install it on every worker") from None
+                raise InputError(f"the Dask workers of {address} cannot run fatigue-posture ({one_line(exc)}); install it on every worker") from None
         except BaseException:
             client.close()
             raise
@@ -195,7 +193,7 @@ def connect_scheduler(scheduler, timeout_s: float = 20.0):
 
 def _infrastructure_error(exc: BaseException) -> InfrastructureError:
     return InfrastructureError(
-        f"the Dask cluster failed while running cases ({_one_line(exc)}); finished cases are in the table, run again to resume"
+        f"the Dask cluster failed while running cases ({one_line(exc)}); finished cases are in the table, run again to resume"
     )
 
 

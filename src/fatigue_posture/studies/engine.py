@@ -37,52 +37,48 @@ import os
 import signal
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 
 from ..errors import InfrastructureError, InputError, OutputError
-from .cluster import connect_scheduler, run_dask, worker_probe
+from .cluster import connect_scheduler, one_line, run_dask, worker_probe
+from .schema import MAX_WORKERS
 from .table import ResultsTable, check_table_file, read_table, write_parquet
 
-__all__ = [
-    "SweepOutcome",
-    "TablePlan",
-    "run_cases",
-    "connect_scheduler",
-    "default_workers",
-    "progress_bar",
-    "worker_probe",
-    "worker_start",
-    "MAX_WORKERS",
-]
-
-#: most local worker processes (each holds a model and its NLPs, ~160 MB)
-MAX_WORKERS = 256
+__all__ = ["SweepOutcome", "TablePlan", "run_cases", "connect_scheduler", "default_workers", "progress_bar", "worker_probe",
+           "worker_start", "MAX_WORKERS"]
 
 
-def progress_bar(total: int, skipped: int = 0, label: str = "cases"):
+class _ProgressBar:
+    """A ``tqdm`` bar as a progress callback ``(done, total, row)``, with the count of failed cases."""
+
+    def __init__(self, bar):
+        self.bar, self.failed = bar, 0
+
+    def __call__(self, done: int, total_: int, row) -> None:
+        ok = row.get("success") if isinstance(row, Mapping) else getattr(row, "success", True)
+        if row is not None and not ok:
+            self.failed += 1
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+        self.bar.update(done - self.bar.n)
+        if done >= total_:
+            self.bar.close()
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def progress_bar(total: int, skipped: int = 0, label: str = "cases") -> _ProgressBar:
     """A ``tqdm`` progress callback ``(done, total, row)``: rate, ETA and failed count; ``.close()`` ends it.
 
     ``row`` is a table row (a dict with ``success``) or a result with a ``success`` attribute.
     """
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=total, initial=skipped, desc=label + (f" (resumed: {skipped} done)" if skipped else ""),
-               unit="case", dynamic_ncols=True, mininterval=0.5)
-    failed = [0]
-
-    def update(done: int, total_: int, row) -> None:
-        ok = row.get("success") if isinstance(row, Mapping) else getattr(row, "success", True)
-        if row is not None and not ok:
-            failed[0] += 1
-            bar.set_postfix(failed=failed[0], refresh=False)
-        bar.update(done - bar.n)
-        if done >= total_:
-            bar.close()
-
-    update.close = bar.close
-    return update
+    return _ProgressBar(tqdm(total=total, initial=skipped, desc=label + (f" (resumed: {skipped} done)" if skipped else ""),
+                             unit="case", dynamic_ncols=True, mininterval=0.5))
 
 
 @dataclass
@@ -120,19 +116,11 @@ class SweepOutcome:
         return self.computed / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
     def summary(self) -> dict:
-        return {
-            "table": str(self.table),
-            "parquet": str(self.parquet) if self.parquet else None,
-            "total": self.total,
-            "computed": self.computed,
-            "skipped": self.skipped,
-            "succeeded": self.succeeded,
-            "failed": self.failed,
-            "wall_time_s": self.wall_time_s,
-            "cases_per_s": self.cases_per_s,
-            "executor": self.executor,
-            "reseeded": self.reseeded,
-        }
+        """The numbers of the run (``summary.json``), paths as text."""
+        out = {k: getattr(self, k) for k in ("table", "parquet", "total", "computed", "skipped", "succeeded", "failed", "wall_time_s",
+                                             "cases_per_s", "executor", "reseeded")}
+        out["table"], out["parquet"] = str(self.table), str(self.parquet) if self.parquet else None
+        return out
 
 
 def default_workers() -> int:
@@ -140,10 +128,6 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux
         return max(1, os.cpu_count() or 1)
-
-def _run_serial(pending, execute, save_dir, emit):
-    for c in pending:
-        emit(execute(c, save_dir))
 
 
 _PR_SET_PDEATHSIG = 1
@@ -180,17 +164,16 @@ def worker_start(parent_pid: int, initializer: Callable | None, initargs: tuple)
         initializer(*initargs)
 
 
-class _SigintBlocked:
+@contextmanager
+def _sigint_blocked() -> Iterator[None]:
     """Block SIGINT in this thread while worker processes are spawned (they inherit the mask); a pending Ctrl-C arrives after."""
-
-    def __enter__(self):
-        self.on = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-        if self.on:
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        return self
-
-    def __exit__(self, *exc):
-        if self.on:
+    on = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    if on:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        if on:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
@@ -233,7 +216,7 @@ def _run_processes(pending, workers, execute, save_dir, emit, initializer, inita
                                initargs=(os.getpid(), initializer, tuple(initargs)))
     running: set = set()
     try:
-        with _SigintBlocked():  # the workers are spawned by the first submits
+        with _sigint_blocked():  # the workers are spawned by the first submits
             for c in itertools.islice(it, window):
                 running.add(pool.submit(execute, c, save_dir))
         while running:
@@ -246,10 +229,8 @@ def _run_processes(pending, workers, execute, save_dir, emit, initializer, inita
                 except InfrastructureError:
                     raise  # an environment error of a case, named by the worker
                 except Exception as exc:  # noqa: BLE001 - execute never raises for a case: infrastructure
-                    text = str(exc).splitlines()[0] if str(exc) else ""
                     raise InfrastructureError(
-                        f"a sweep worker failed ({type(exc).__name__}: {text}); finished cases are in the table,"
-                        " run again to resume"
+                        f"a sweep worker failed ({one_line(exc)}); finished cases are in the table, run again to resume"
                     ) from None
                 emit(row)
                 nxt = next(it, None)
@@ -277,33 +258,18 @@ class TablePlan:
         return check_table_file(self.table, self.columns, self.fingerprint, restart=restart)
 
 
-def run_cases(
-    cases: Sequence[Mapping],
-    table_path: str | Path,
-    columns: Sequence[str],
-    execute: Callable[[Mapping, str | None], dict],
-    *,
-    initializer: Callable | None = None,
-    initargs: tuple = (),
-    workers: int | None = None,
-    scheduler=None,
-    progress: bool | Callable | None = None,
-    save_dir: str | Path | None = None,
-    parquet: bool = True,
-    label: str = "sweep",
-    fingerprint: str | None = None,
-    restart: bool = False,
-    rerun: bool = False,
-) -> SweepOutcome:
+def run_cases(cases: Sequence[Mapping], table_path: str | Path, columns: Sequence[str], execute: Callable[[Mapping, str | None], dict],
+              *, initializer: Callable | None = None, initargs: tuple = (), workers: int | None = None, scheduler=None,
+              progress: bool | Callable | None = None, save_dir: str | Path | None = None, parquet: bool = True, label: str = "sweep",
+              fingerprint: str | None = None, restart: bool = False, rerun: bool = False) -> SweepOutcome:
     """Run the cases not yet in ``table_path``, appending each row as it finishes.
 
     Args:
         cases: dicts with ``id`` and ``index`` (:func:`fatigue_posture.studies.sweep.plan_cases`).
         table_path: CSV results table (created, or resumed).
         columns: the table's columns (must match an existing table).
-        execute: ``execute(case, save_dir) -> row``; a row for every answer or
-            no-answer; raises InfrastructureError for an environment error (the
-            run stops, the case gets no row and a resume retries it).
+        execute: ``execute(case, save_dir) -> row``; a row for every answer or no-answer; raises InfrastructureError for an
+            environment error (the run stops, the case gets no row and a resume retries it).
         initializer, initargs: run once in each local worker process.
         workers: local processes (default: all cores; 1 = serial in this process).
         scheduler: Dask scheduler address or ``distributed.Client`` (overrides workers).
@@ -311,101 +277,110 @@ def run_cases(
         save_dir: also save every case's full result JSON there.
         parquet: write ``<table>.parquet`` at the end when pyarrow is installed.
         label: name in the progress line.
-        fingerprint: the experiment's fingerprint, written into every row as
-            ``experiment_id``; an existing table whose rows carry another is refused.
-        restart: start the table afresh (emptied under its lock, the old
-            Parquet file removed) instead of resuming it.
-        rerun: run every given case even when the table has its row (the new
-            row supersedes the old: :func:`~fatigue_posture.studies.table.read_table`
-            keeps the last row per case).
+        fingerprint: the experiment's fingerprint, written into every row as ``experiment_id``; an existing table whose
+            rows carry another is refused.
+        restart: start the table afresh (emptied under its lock, the old Parquet file removed) instead of resuming it.
+        rerun: run every given case even when the table has its row (the new row supersedes the old:
+            :func:`~fatigue_posture.studies.table.read_table` keeps the last row per case).
 
     Returns:
-        A :class:`SweepOutcome`. KeyboardInterrupt stops the run (worker
-        processes are ended); every row written until then stays in the table.
+        A :class:`SweepOutcome`. KeyboardInterrupt stops the run (worker processes are ended); every row written until
+        then stays in the table.
 
     Raises:
-        InputError: bad input: another sweep's or experiment's table, a locked
-            table, too many workers, an unreachable or unusable Dask scheduler
-            (checked before any case runs).
-        InfrastructureError: the infrastructure failed mid-run (a worker process
-            died, the Dask cluster was lost, a case met an environment error);
-            finished rows stay in the table.
+        InputError: bad input: another sweep's or experiment's table, a locked table, too many workers, an unreachable
+            or unusable Dask scheduler (checked before any case runs).
+        InfrastructureError: the infrastructure failed mid-run (a worker process died, the Dask cluster was lost, a case
+            met an environment error); finished rows stay in the table.
         OutputError: the table could not be written (disk full); it keeps its whole rows.
     """
     table_path = Path(table_path)
     if workers is not None and not 1 <= int(workers) <= MAX_WORKERS:
         raise InputError(f"workers must be an integer in [1, {MAX_WORKERS}], got {workers!r}")
     t0 = time.perf_counter()
-    total = len(cases)
     with ResultsTable(table_path, columns, fingerprint, restart=restart) as table:
-        if restart:
-            try:
-                table_path.with_suffix(".parquet").unlink(missing_ok=True)
-            except OSError as exc:
-                raise OutputError(f"cannot remove {table_path.with_suffix('.parquet')}: {exc.strerror or exc}") from None
-        if save_dir is not None:
-            try:
-                Path(save_dir).mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise OutputError(f"cannot create {save_dir}: {exc.strerror or exc}") from None
-            save_dir = str(save_dir)
+        save = _prepare_outputs(table_path, save_dir, restart)
         ids = {c["id"] for c in cases}
         skipped = 0 if rerun else sum(1 for i in table.done if i in ids)
         pending = list(cases) if rerun else [c for c in cases if c["id"] not in table.done]
-        if progress is True:
-            progress = progress_bar(total, skipped, label=label)
-        elif progress is False:
-            progress = None
-        done = [skipped]
-        computed = [0]
-
-        def emit(row):
-            table.append(row)
-            done[0] += 1
-            computed[0] += 1
-            if progress:
-                progress(done[0], total, row)
-
-        if scheduler is not None:
-            executor = "dask"
-        else:
-            n = default_workers() if workers is None else int(workers)
-            n = min(n, len(pending))
-            executor = "processes" if n > 1 else "serial"
+        executor, n = _executor(scheduler, workers, len(pending))
+        emit = _Emitter(table, progress_bar(len(cases), skipped, label=label) if progress is True else progress or None,
+                        len(cases), skipped)
         if pending:
             try:
-                if executor == "dask":
-                    run_dask(pending, scheduler, execute, save_dir, emit)
-                elif executor == "processes":
-                    _run_processes(pending, n, execute, save_dir, emit, initializer, initargs)
-                else:
-                    _run_serial(pending, execute, save_dir, emit)
+                _dispatch(executor, n, scheduler, pending, execute, save, emit, initializer, initargs)
             finally:
-                if progress is not None and hasattr(progress, "close"):
-                    progress.close()
-        elif progress:
-            progress(done[0], total, None)
+                emit.close()
+        elif emit.progress:
+            emit.progress(emit.done, len(cases), None)
         dropped = table.dropped_partial
-    wall = time.perf_counter() - t0
-    files = {"table": table_path}
+    return _outcome(table_path, cases, parquet, emit.computed, skipped, time.perf_counter() - t0, dropped, executor)
+
+
+def _prepare_outputs(table_path: Path, save_dir: str | Path | None, restart: bool) -> str | None:
+    """Remove a restarted table's old Parquet file and create ``save_dir``; ``save_dir`` as text (None: results not saved)."""
+    if restart:
+        try:
+            table_path.with_suffix(".parquet").unlink(missing_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot remove {table_path.with_suffix('.parquet')}: {exc.strerror or exc}") from None
+    if save_dir is None:
+        return None
+    try:
+        Path(save_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {save_dir}: {exc.strerror or exc}") from None
+    return str(save_dir)
+
+
+def _executor(scheduler, workers: int | None, pending: int) -> tuple[str, int]:
+    """``("dask" | "processes" | "serial", local processes)`` for ``pending`` cases."""
+    if scheduler is not None:
+        return "dask", 0
+    n = min(default_workers() if workers is None else int(workers), pending)
+    return ("processes" if n > 1 else "serial"), n
+
+
+def _dispatch(executor: str, n: int, scheduler, pending: list, execute: Callable, save: str | None, emit: Callable,
+              initializer: Callable | None, initargs: tuple) -> None:
+    """Run the pending cases on the chosen executor, ``emit(row)`` each result in this process."""
+    if executor == "dask":
+        run_dask(pending, scheduler, execute, save, emit)
+    elif executor == "processes":
+        _run_processes(pending, n, execute, save, emit, initializer, initargs)
+    else:
+        for c in pending:
+            emit(execute(c, save))
+
+
+class _Emitter:
+    """Appends each finished row to the table, counts it and reports the progress."""
+
+    def __init__(self, table: ResultsTable, progress: Callable | None, total: int, skipped: int):
+        self.table, self.progress, self.total = table, progress, total
+        self.done, self.computed = skipped, 0
+
+    def __call__(self, row: dict) -> None:
+        self.table.append(row)
+        self.done += 1
+        self.computed += 1
+        if self.progress:
+            self.progress(self.done, self.total, row)
+
+    def close(self) -> None:
+        close = getattr(self.progress, "close", None)
+        if close is not None:
+            close()
+
+
+def _outcome(table_path: Path, cases: Sequence[Mapping], parquet: bool, computed: int, skipped: int, wall: float, dropped: bool,
+             executor: str) -> SweepOutcome:
+    """The :class:`SweepOutcome` of a run: the table's rows of ``cases`` (in case order), and its Parquet file."""
     order = {c["id"]: c["index"] for c in cases}
     pq_path = write_parquet(table_path, table_path.with_suffix(".parquet"), ids=order) if parquet else None
-    if pq_path:
-        files["parquet"] = pq_path
-    rows = [r for r in read_table(table_path) if r["case_id"] in order]
-    rows.sort(key=lambda r: order[r["case_id"]])
+    rows = sorted((r for r in read_table(table_path) if r["case_id"] in order), key=lambda r: order[r["case_id"]])
     ok = sum(1 for r in rows if r["success"])
-    return SweepOutcome(
-        table=table_path,
-        parquet=pq_path,
-        total=total,
-        computed=computed[0],
-        skipped=skipped,
-        succeeded=ok,
-        failed=len(rows) - ok,
-        wall_time_s=wall,
-        rows=rows,
-        files=files,
-        dropped_partial_line=dropped,
-        executor=executor,
-    )
+    return SweepOutcome(table=table_path, parquet=pq_path, total=len(cases), computed=computed, skipped=skipped, succeeded=ok,
+                        failed=len(rows) - ok, wall_time_s=wall, rows=rows,
+                        files={"table": table_path, **({"parquet": pq_path} if pq_path else {})}, dropped_partial_line=dropped,
+                        executor=executor)

@@ -35,12 +35,14 @@ import io
 import itertools
 import math
 from pathlib import Path
+from typing import Any
 from collections.abc import Mapping
 
+from ..errors import InputError
 from ..io import atomic_write_text
 from ..lifting import COUPLINGS, DEFAULT_CYCLE_S, DEFAULT_INTERVALS, DEFAULT_PICK, DEFAULT_PLACE, LiftTask, MAX_CYCLE_S
 from ..limits import MAX_CASES, MAX_LIFT_CYCLES, MAX_LIFT_INTERVALS, MAX_MASS_KG
-from .schema import Bool, Choice, Num, check_table, fail, type_name
+from .schema import Bool, Choice, Leaf, Num, check_table, check_values, fail, type_name
 
 __all__ = ["normalize_lift", "lift_task_from_spec", "run_lift_study", "LIFT_KEYS", "LIFT_SWEEP_KEYS", "LIFT_SWEEP_COLUMNS"]
 
@@ -53,9 +55,20 @@ LIFT_SWEEP_KEYS = ("box_mass_kg", "cycle_s", "place_y_m")
 LIFT_SWEEP_COLUMNS = ("box_mass_kg", "cycle_s", "place_y_m", "success", "cycles_to_failure", "failing_joint", "endurance_time_s",
                       "replanned_cycles_to_failure", "replanned_failing_joint", "replanned_stopped_because",
                       "niosh_rwl_kg", "niosh_lifting_index", "effort_s", "iterations", "message")
-_MASS = Num("kg", gt=0.0, le=MAX_MASS_KG)
+_MASS = Num("kg", gt=0.0, le=MAX_MASS_KG)  # a lift moves a box: more than nothing
 _CYCLE = Num("s", gt=0.0, le=MAX_CYCLE_S)
 _METRES = Num("m", ge=-3.0, le=3.0)
+_CYCLES = Num("cycles", ge=1, le=MAX_LIFT_CYCLES, integer=True)
+#: the leaf and default (None: none) of every scalar key of ``[lift]``
+_LEAVES: dict[str, tuple[Leaf, Any]] = {
+    "box_mass_kg": (_MASS, None), "cycle_s": (_CYCLE, DEFAULT_CYCLE_S), "rest_s": (Num("s", ge=0.0, le=1e6), 0.0),
+    "carry_fraction": (Num("fraction", ge=0.2, le=0.8), 0.5),
+    "intervals": (Num("intervals", ge=2, le=MAX_LIFT_INTERVALS, integer=True), DEFAULT_INTERVALS), "replan": (Bool(), False),
+    "replan_every": (_CYCLES, 1), "replan_cycles": (_CYCLES, None), "max_cycles": (_CYCLES, None),
+    "work_hours": (Num("h", gt=0.0, le=8.0), 1.0), "coupling": (Choice(COUPLINGS), "good"),
+}
+_POINTS = {"pick_m": DEFAULT_PICK, "place_m": DEFAULT_PLACE}
+_SWEEP_LEAVES = {"box_mass_kg": _MASS, "cycle_s": _CYCLE, "place_y_m": _METRES}
 
 
 def _point(where: str, v) -> list[float]:
@@ -64,55 +77,43 @@ def _point(where: str, v) -> list[float]:
     return [_METRES.check(f"{where}[{k}]", x) for k, x in enumerate(v)]
 
 
-def _values(where: str, v, spec: Num) -> list:
-    if not isinstance(v, list) or not v:
-        fail(where, f"must be a non-empty array of values, each {spec.describe()}, got {type_name(v)}")
-    return [spec.check(f"{where}[{k}]", x) for k, x in enumerate(v)]
+def _value(tab: Mapping, key: str):
+    """The checked value of a key of ``[lift]`` (its default when absent)."""
+    if key in _POINTS:
+        return _point(f"lift.{key}", tab.get(key, list(_POINTS[key])))
+    spec, default = _LEAVES[key]
+    v = tab.get(key, default)
+    return None if v is None else spec.check(f"lift.{key}", v)
 
 
 def normalize_lift(raw) -> dict:
     """The checked ``[lift]`` table (one-line errors naming the key by its path)."""
     tab = check_table("lift", raw, LIFT_KEYS)
-    out = {
-        "box_mass_kg": _MASS.check("lift.box_mass_kg", tab["box_mass_kg"]) if "box_mass_kg" in tab else None,
-        "pick_m": _point("lift.pick_m", tab.get("pick_m", list(DEFAULT_PICK))),
-        "place_m": _point("lift.place_m", tab.get("place_m", list(DEFAULT_PLACE))),
-        "cycle_s": _CYCLE.check("lift.cycle_s", tab.get("cycle_s", DEFAULT_CYCLE_S)),
-        "rest_s": Num("s", ge=0.0, le=1e6).check("lift.rest_s", tab.get("rest_s", 0.0)),
-        "carry_fraction": Num("fraction", ge=0.2, le=0.8).check("lift.carry_fraction", tab.get("carry_fraction", 0.5)),
-        "intervals": Num("intervals", ge=2, le=MAX_LIFT_INTERVALS, integer=True).check("lift.intervals", tab.get("intervals", DEFAULT_INTERVALS)),
-        "replan": Bool().check("lift.replan", tab.get("replan", False)),
-        "replan_every": Num("cycles", ge=1, le=MAX_LIFT_CYCLES, integer=True).check("lift.replan_every", tab.get("replan_every", 1)),
-        "replan_cycles": (Num("cycles", ge=1, le=MAX_LIFT_CYCLES, integer=True).check("lift.replan_cycles", tab["replan_cycles"])
-                          if "replan_cycles" in tab else None),
-        "max_cycles": (Num("cycles", ge=1, le=MAX_LIFT_CYCLES, integer=True).check("lift.max_cycles", tab["max_cycles"])
-                       if "max_cycles" in tab else None),
-        "work_hours": Num("h", gt=0.0, le=8.0).check("lift.work_hours", tab.get("work_hours", 1.0)),
-        "coupling": Choice(COUPLINGS).check("lift.coupling", tab.get("coupling", "good")),
-        "sweep": None,
-    }
+    out = {key: _value(tab, key) for key in LIFT_KEYS if key != "sweep"}
     if out["pick_m"] == out["place_m"]:
         fail("lift.place_m", "must differ from lift.pick_m (a lift moves the box)")
-    if "sweep" in tab:
-        sw = check_table("lift.sweep", tab["sweep"], LIFT_SWEEP_KEYS)
-        if not sw:
-            fail("lift.sweep", f"name at least one of {', '.join(LIFT_SWEEP_KEYS)}")
-        specs = {"box_mass_kg": _MASS, "cycle_s": _CYCLE, "place_y_m": _METRES}
-        out["sweep"] = {k: _values(f"lift.sweep.{k}", v, specs[k]) for k, v in sw.items()}
-        if any(out["pick_m"] == [out["place_m"][0], y] for y in out["sweep"].get("place_y_m", [])):
-            fail("lift.sweep.place_y_m", f"a place height equal to the pick's ({out['pick_m'][1]:g} m, same z) moves no box")
-        from ..errors import InputError
-
-        for key, values in out["sweep"].items():  # every value must make a lift with the table's other keys
-            for k, v in enumerate(values):
-                try:
-                    lift_task_from_spec(out, None, **{"box_mass_kg": out["box_mass_kg"] or 1.0, key: v})
-                except InputError as exc:
-                    fail(f"lift.sweep.{key}[{k}]", str(exc))
-        n = math.prod(len(v) for v in out["sweep"].values())
-        if n > MAX_CASES:
-            fail("lift.sweep", f"{n} lifts is more than the limit of {MAX_CASES}")
+    out["sweep"] = _normalize_sweep(tab["sweep"], out) if "sweep" in tab else None
     return out
+
+
+def _normalize_sweep(raw, lift: dict) -> dict:
+    """``[lift.sweep]``: every value checked, and each one a lift with the table's other keys."""
+    sw = check_table("lift.sweep", raw, LIFT_SWEEP_KEYS)
+    if not sw:
+        fail("lift.sweep", f"name at least one of {', '.join(LIFT_SWEEP_KEYS)}")
+    sweep = {k: check_values(f"lift.sweep.{k}", v, _SWEEP_LEAVES[k]) for k, v in sw.items()}
+    if any(lift["pick_m"] == [lift["place_m"][0], y] for y in sweep.get("place_y_m", [])):
+        fail("lift.sweep.place_y_m", f"a place height equal to the pick's ({lift['pick_m'][1]:g} m, same z) moves no box")
+    for key, values in sweep.items():  # every value must make a lift with the table's other keys
+        for k, v in enumerate(values):
+            try:
+                lift_task_from_spec(lift, None, **{"box_mass_kg": lift["box_mass_kg"] or 1.0, key: v})
+            except InputError as exc:
+                fail(f"lift.sweep.{key}[{k}]", str(exc))
+    n = math.prod(len(v) for v in sweep.values())
+    if n > MAX_CASES:
+        fail("lift.sweep", f"{n} lifts is more than the limit of {MAX_CASES}")
+    return sweep
 
 
 def lift_task_from_spec(lift: Mapping, task, **overrides) -> LiftTask:

@@ -28,13 +28,14 @@ from __future__ import annotations
 import tomllib
 from dataclasses import replace
 from pathlib import Path
-from collections.abc import Mapping
+from typing import Any
+from collections.abc import Callable, Mapping
 
 from ..errors import InputError
 from .lift_study import normalize_lift
 from .maxload_study import normalize_max_load
 from .schema import Str, check_table
-from .spec import TOP_KEYS, Experiment, normalize_case
+from .spec import TOP_KEYS, Experiment, base_parameters, normalize_case
 from .sweep import normalize_sweep
 from .timeline_spec import normalize_timeline
 from .uncertainty import normalize_uncertainty
@@ -42,26 +43,28 @@ from .uncertainty import normalize_uncertainty
 __all__ = ["load_experiment", "experiment_from_dict"]
 
 
+def _revolute_joints(base: Mapping) -> list[str]:
+    params = base_parameters(base)
+    return [n for n in params.joint_names if params.joint(n).revolute]
+
+
+#: the study tables of an experiment file, normalized in this order (the first error is the one reported)
+_STUDY_TABLES: dict[str, Callable[[Any, Experiment], dict]] = {
+    "sweep": normalize_sweep,
+    "uncertainty": normalize_uncertainty,
+    "max_load": normalize_max_load,
+    "timeline": lambda raw, exp: normalize_timeline(raw, _revolute_joints(exp.base)),
+    "lift": lambda raw, exp: normalize_lift(raw),
+}
+
+
 def _normalize_experiment(raw: Mapping, base_dir: Path, source: Path | None, default_name: str) -> Experiment:
     check_table("", raw, TOP_KEYS, name="top level")
     name = Str().check("name", raw.get("name", default_name))
     description = Str().check("description", raw.get("description", ""))
-    base = normalize_case(raw, base_dir)
-    exp = Experiment(name=name, description=description, source=source, base=base)
-    sweep = uncertainty = max_load = timeline = None
-    if "sweep" in raw:
-        sweep = normalize_sweep(raw["sweep"], exp)
-    if "uncertainty" in raw:
-        uncertainty = normalize_uncertainty(raw["uncertainty"], exp)
-    if "max_load" in raw:
-        max_load = normalize_max_load(raw["max_load"], exp)
-    if "timeline" in raw:
-        from ..params import load_parameters
-
-        params = load_parameters(base["model"]["parameters"]) if base["model"]["parameters"] else load_parameters()
-        timeline = normalize_timeline(raw["timeline"], [n for n in params.joint_names if params.joint(n).revolute])
-    lift = normalize_lift(raw["lift"]) if "lift" in raw else None
-    return replace(exp, sweep=sweep, uncertainty=uncertainty, max_load=max_load, timeline=timeline, lift=lift)
+    exp = Experiment(name=name, description=description, source=source, base=normalize_case(raw, base_dir))
+    studies: dict[str, Any] = {key: normalize(raw[key], exp) for key, normalize in _STUDY_TABLES.items() if key in raw}
+    return replace(exp, **studies)
 
 
 def experiment_from_dict(raw: Mapping, base_dir: str | Path | None = None, name: str = "experiment") -> Experiment:

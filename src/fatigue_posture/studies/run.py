@@ -28,20 +28,20 @@ passed).
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Callable
+from typing import Any
+from collections.abc import Callable, Iterator
 
 from ..errors import InputError
 from ..io import KNOWN_OUTPUT_FILES, check_output_claim, check_output_dir, check_output_file, claim_output_dir, write_json
 from ..optimize.solve import solve
-from ..params import load_parameters
-from ..subject import scale_factors
 from .cluster import quiet_dask_logs
 from .engine import connect_scheduler, progress_bar
 from .maxload_study import run_max_load_study
 from .spec import (Experiment, experiment_fingerprint, is_scaled, parameters_for, session_for_spec, solver_options,
-                   strategy_options, task_from_spec)
+                   strategy_options, subject_factors, task_from_spec)
 from .sweep import run_sweep, sweep_plan
 from .uncertainty import run_uncertainty, uncertainty_plan
 
@@ -78,16 +78,8 @@ def default_out_dir(path: str | Path) -> Path:
     return Path.cwd() / "results" / Path(path).stem
 
 
-def run_experiment(
-    exp: Experiment,
-    out_dir: str | Path,
-    *,
-    scheduler=None,
-    workers: int | None = None,
-    progress: bool | Callable | None = True,
-    plots: bool = True,
-    restart: bool = False,
-) -> ExperimentOutcome:
+def run_experiment(exp: Experiment, out_dir: str | Path, *, scheduler=None, workers: int | None = None,
+                   progress: bool | Callable | None = True, plots: bool = True, restart: bool = False) -> ExperimentOutcome:
     """Run every study of an experiment and write its outputs into ``out_dir`` (module docstring).
 
     Args:
@@ -125,7 +117,19 @@ def run_experiment(
     check_output_dir(out)
     identity = experiment_identity(exp)
     plans = _check_everything(exp, out, identity, restart)  # the tables, the marker, every output path
-    opened: dict = {}  # address → the client connected here (closed at the end)
+    with _connections() as connected:
+        # connect (and fail on a bad address) before the base solve and before any file is written
+        scheduler = connected(scheduler)
+        sweep_scheduler = connected(exp.sweep["scheduler"]) if exp.sweep is not None and scheduler is None else scheduler
+        claim_output_dir(out, RUN_KIND, identity, restart=restart)  # the first write
+        return _run_studies(_Run(exp, out, ExperimentOutcome(out_dir=out), plans, scheduler, sweep_scheduler, workers, progress,
+                                 plots, restart))
+
+
+@contextmanager
+def _connections() -> Iterator[Callable]:
+    """``connected(scheduler)``: one Dask client per address, connected here once and closed at the end (None, a Client: as is)."""
+    opened: dict = {}
 
     def connected(s):
         if not isinstance(s, str):
@@ -135,14 +139,7 @@ def run_experiment(
         return opened[s]
 
     try:
-        # connect (and fail on a bad address) before the base solve and before any file is written
-        if scheduler is not None:
-            scheduler = connected(scheduler)
-        sweep_scheduler = scheduler
-        if exp.sweep is not None and sweep_scheduler is None:
-            sweep_scheduler = connected(exp.sweep["scheduler"])
-        claim_output_dir(out, RUN_KIND, identity, restart=restart)  # the first write
-        return _run_studies(exp, out, sweep_scheduler, scheduler, workers, progress, plots, plans, restart)
+        yield connected
     finally:
         with quiet_dask_logs():
             for client in opened.values():
@@ -176,154 +173,173 @@ def _subject_files(spec, out: Path, outcome: ExperimentOutcome) -> None:
 
     params = parameters_for(spec)
     outcome.files["subject_urdf"] = write_urdf(out / "subject.urdf", params)
-    base_params = load_parameters(spec["model"]["parameters"]) if spec["model"]["parameters"] else load_parameters()
-    sub = spec["subject"]
-    factors = scale_factors(base_params, sub["stature_m"], sub["body_mass_kg"], sub["strength_scaling"])
     outcome.files["subject_parameters"] = write_json(
         out / "subject_parameters.json",
         {
-            "subject": sub,
-            "factors": factors,
+            "subject": spec["subject"],
+            "factors": subject_factors(spec),
             "segments": {
                 n: {"length_m": s.length, "mass_kg": s.mass, "com_dh_m": list(s.com_dh), "inertia_dh_kg_m2": list(s.inertia_dh)}
                 for n, s in params.segments.items()
             },
             "torque_limits": {j.name: [j.torque_lower, j.torque_upper] for j in params.joints},
-            "foot": {"ankle_z_m": params.foot.ankle_z, "ball_z_m": params.foot.ball_z, "heel_z_m": params.foot.heel_z, "toe_z_m": params.foot.toe_z},
+            "foot": {"ankle_z_m": params.foot.ankle_z, "ball_z_m": params.foot.ball_z, "heel_z_m": params.foot.heel_z,
+                     "toe_z_m": params.foot.toe_z},
         },
     )
 
 
-def _run_studies(exp, out: Path, sweep_scheduler, scheduler, workers, progress, plots, plans, restart) -> ExperimentOutcome:
-    outcome = ExperimentOutcome(out_dir=out)
-    outcome.files["experiment"] = write_json(out / "experiment.json", exp.to_dict())
-    spec = exp.base
-    summary: dict = {"name": exp.name, "source": str(exp.source) if exp.source else None}
-    if is_scaled(spec):
-        _subject_files(spec, out, outcome)
-    session = session_for_spec(spec)
-    task = task_from_spec(spec, session.params)
-    problem = session.endurance_problem(spec["solver"]["formulation"], task.fatigue_joints, task.fatigue_model)
-    result = solve(problem, session.model, session.statics, task, **solver_options(spec))
-    outcome.files["result"] = result.save(out / "result.json")
-    summary["base_case"] = {
-        "success": result.success,
-        "message": result.message,
-        "endurance_time_s": result.endurance_time_s,
-        "resimulated_endurance_time_s": result.resimulated_endurance_time_s,
-        "failing_joint": result.failing_joint,
-        "co_failing_joints": result.co_failing_joints,
-    }
-    studies = 0
-    ok = True
-    strategy = strategy_options(spec)
-    if strategy is not None:  # the base case's switching strategy
-        ok = _base_strategy(session, task, result, strategy, out, outcome, summary, plots)
-    if exp.sweep is not None:
-        studies += 1
-        res = run_sweep(exp, out, scheduler=sweep_scheduler, workers=workers, progress=progress, restart=restart, plan=plans["sweep"])
-        outcome.files.update({f"sweep_{k}": v for k, v in res.files.items()})
-        summary["sweep"] = res.summary()
-        if strategy is not None:
-            summary["sweep"]["strategy_succeeded"] = sum(1 for r in res.rows if r.get("strategy_success") is True)
-        if plots:
-            from ..views import study_plots
+@dataclass
+class _Run:
+    """One run of an experiment: its settings, and (once solved) the base case's session, task and result that the studies share."""
 
-            try:
-                outcome.files.update(study_plots.plot_sweep(res.rows, exp.sweep, out, stem="sweep"))
-            except ValueError as exc:  # e.g. nothing plottable
-                summary["sweep"]["plot"] = f"no plot: {exc}"
-        if res.total and res.succeeded == 0:
-            ok = False
-    if exp.uncertainty is not None:
-        studies += 1
-        mc = run_uncertainty(
-            exp,
-            out,
-            scheduler=scheduler,
-            workers=workers,
-            progress=progress,
-            nominal_endurance_s=result.resimulated_endurance_time_s if result.success else None,
-            restart=restart,
-            plan=plans["uncertainty"],
-        )
-        outcome.files.update(mc.files)
-        summary["uncertainty"] = mc.summary
-        if plots and mc.endurance_s:
-            from ..views import study_plots
+    exp: Experiment
+    out: Path
+    outcome: ExperimentOutcome
+    plans: dict
+    scheduler: Any
+    sweep_scheduler: Any
+    workers: int | None
+    progress: bool | Callable | None
+    plots: bool
+    restart: bool
+    session: Any = None
+    task: Any = None
+    result: Any = None
 
-            study_plots.plot_endurance_histogram(mc, out / "uncertainty_histogram.png")
-            outcome.files["uncertainty_plot"] = out / "uncertainty_histogram.png"
-        if mc.summary.get("succeeded", 0) == 0:
-            ok = False
-    if exp.max_load is not None:
-        studies += 1
-        n = len(exp.max_load["endurance_s"])
-        bar = progress_bar(n, label="max load") if progress is True else (progress or None)
-        ml = run_max_load_study(exp, session, task, progress=bar)
-        outcome.files["max_load"] = write_json(out / "max_load.json", [r.to_dict() for r in ml])
-        summary["max_load"] = [
-            {"required_endurance_s": r.required_endurance_s, "mass_kg": r.mass_kg, "success": r.success, "resimulated_endurance_s": r.resimulated_endurance_s, "message": r.message}
-            for r in ml
-        ]
-        if plots and any(r.success for r in ml):
-            from ..views import study_plots
+    @property
+    def summary(self) -> dict:
+        return self.outcome.summary
 
-            study_plots.plot_max_load_curve(ml, out / "max_load.png")
-            outcome.files["max_load_plot"] = out / "max_load.png"
-        if not all(r.success for r in ml):
-            ok = False
-    if exp.timeline is not None:
-        studies += 1
-        from .schedule_study import run_schedule_study
+    def add(self, name: str, path: Path) -> Path:
+        self.outcome.files[name] = path
+        return path
 
-        sched, curve = run_schedule_study(exp, session, task)
-        outcome.files["schedule"] = sched.save(out / "schedule.json")
-        summary["schedule"] = {k: getattr(sched, k) for k in ("success", "message", "failing_joint", "endurance_time_s",
-                                                                "cycles_completed", "holds_forever", "failure_cycle")}
-        if plots and sched.success:
-            from ..views import timeline_plots
 
-            timeline_plots.plot_timeline(sched, out / "timeline.png")
-            outcome.files["timeline_plot"] = out / "timeline.png"
-            if curve:
-                timeline_plots.plot_cycles_vs_box_mass(curve, out / "cycles_vs_box_mass.png")
-                outcome.files["cycles_vs_box_mass_plot"] = out / "cycles_vs_box_mass.png"
-        if not sched.success:
-            ok = False
-    if exp.lift is not None:
-        studies += 1
-        from .lift_study import run_lift_study
-
-        files, summary["lift"] = run_lift_study(exp, session, task, out, plots)
-        outcome.files.update(files)
-        if not summary["lift"]["ok"]:
-            ok = False
-    if studies == 0 and not result.success:
-        ok = False
-    summary["ok"] = ok
-    outcome.summary = summary
-    outcome.ok = ok
-    outcome.files["summary"] = write_json(out / "summary.json", summary)
+def _run_studies(run: _Run) -> ExperimentOutcome:
+    """The base case, then every study of the file (each adds its files and its part of ``summary.json``)."""
+    exp, out, outcome = run.exp, run.out, run.outcome
+    run.add("experiment", write_json(out / "experiment.json", exp.to_dict()))
+    outcome.summary = {"name": exp.name, "source": str(exp.source) if exp.source else None}
+    ok = _base_case(run)
+    studies = [(study, getattr(exp, name)) for name, study in _STUDIES if getattr(exp, name) is not None]
+    for study, table in studies:
+        ok = study(run, table) and ok
+    outcome.ok = outcome.summary["ok"] = bool(ok and (studies or run.result.success))
+    run.add("summary", write_json(out / "summary.json", outcome.summary))
     return outcome
 
 
-def _base_strategy(session, task, result, strategy: dict, out: Path, outcome: ExperimentOutcome, summary: dict, plots: bool) -> bool:
+def _base_case(run: _Run) -> bool:
+    """The base case's ``result.json`` (and subject files, and its switching strategy); False when its strategy has no answer."""
+    spec = run.exp.base
+    if is_scaled(spec):
+        _subject_files(spec, run.out, run.outcome)
+    session = run.session = session_for_spec(spec)
+    task = run.task = task_from_spec(spec, session.params)
+    problem = session.endurance_problem(spec["solver"]["formulation"], task.fatigue_joints, task.fatigue_model)
+    result = run.result = solve(problem, session.model, session.statics, task, **solver_options(spec))
+    run.add("result", result.save(run.out / "result.json"))
+    run.summary["base_case"] = {k: getattr(result, k) for k in ("success", "message", "endurance_time_s", "resimulated_endurance_time_s",
+                                                                 "failing_joint", "co_failing_joints")}
+    strategy = strategy_options(spec)
+    return True if strategy is None else _base_strategy(run, strategy)
+
+
+def _sweep_study(run: _Run, sweep: dict) -> bool:
+    exp = run.exp
+    res = run_sweep(exp, run.out, scheduler=run.sweep_scheduler, workers=run.workers, progress=run.progress, restart=run.restart,
+                    plan=run.plans["sweep"])
+    run.outcome.files.update({f"sweep_{k}": v for k, v in res.files.items()})
+    summary = run.summary["sweep"] = res.summary()
+    if strategy_options(exp.base) is not None:
+        summary["strategy_succeeded"] = sum(1 for r in res.rows if r.get("strategy_success") is True)
+    if run.plots:
+        from ..views import study_plots
+
+        try:
+            run.outcome.files.update(study_plots.plot_sweep(res.rows, sweep, run.out, stem="sweep"))
+        except ValueError as exc:  # e.g. nothing plottable
+            summary["plot"] = f"no plot: {exc}"
+    return not (res.total and res.succeeded == 0)
+
+
+def _uncertainty_study(run: _Run, _cfg: dict) -> bool:
+    result = run.result
+    mc = run_uncertainty(run.exp, run.out, scheduler=run.scheduler, workers=run.workers, progress=run.progress,
+                         nominal_endurance_s=result.resimulated_endurance_time_s if result.success else None, restart=run.restart,
+                         plan=run.plans["uncertainty"])
+    run.outcome.files.update(mc.files)
+    run.summary["uncertainty"] = mc.summary
+    if run.plots and mc.endurance_s:
+        from ..views import study_plots
+
+        study_plots.plot_endurance_histogram(mc, run.add("uncertainty_plot", run.out / "uncertainty_histogram.png"))
+    return mc.summary.get("succeeded", 0) != 0
+
+
+def _max_load_study(run: _Run, cfg: dict) -> bool:
+    n = len(cfg["endurance_s"])
+    bar = progress_bar(n, label="max load") if run.progress is True else (run.progress or None)
+    ml = run_max_load_study(run.exp, run.session, run.task, progress=bar)
+    run.add("max_load", write_json(run.out / "max_load.json", [r.to_dict() for r in ml]))
+    run.summary["max_load"] = [{k: getattr(r, k) for k in ("required_endurance_s", "mass_kg", "success", "resimulated_endurance_s",
+                                                           "message")} for r in ml]
+    if run.plots and any(r.success for r in ml):
+        from ..views import study_plots
+
+        study_plots.plot_max_load_curve(ml, run.add("max_load_plot", run.out / "max_load.png"))
+    return all(r.success for r in ml)
+
+
+def _timeline_study(run: _Run, _timeline: dict) -> bool:
+    from .schedule_study import run_schedule_study
+
+    sched, curve = run_schedule_study(run.exp, run.session, run.task)
+    run.add("schedule", sched.save(run.out / "schedule.json"))
+    run.summary["schedule"] = {k: getattr(sched, k) for k in ("success", "message", "failing_joint", "endurance_time_s",
+                                                               "cycles_completed", "holds_forever", "failure_cycle")}
+    if run.plots and sched.success:
+        from ..views import timeline_plots
+
+        timeline_plots.plot_timeline(sched, run.add("timeline_plot", run.out / "timeline.png"))
+        if curve:
+            timeline_plots.plot_cycles_vs_box_mass(curve, run.add("cycles_vs_box_mass_plot", run.out / "cycles_vs_box_mass.png"))
+    return bool(sched.success)
+
+
+def _lift_study(run: _Run, _lift: dict) -> bool:
+    from .lift_study import run_lift_study
+
+    files, run.summary["lift"] = run_lift_study(run.exp, run.session, run.task, run.out, run.plots)
+    run.outcome.files.update(files)
+    return bool(run.summary["lift"]["ok"])
+
+
+#: the studies of an experiment file, in the order they run: the attribute of :class:`Experiment` that holds each table,
+#: and the study (``study(run, table)``: its files and its part of the summary; False when it has no answer)
+_STUDIES: tuple[tuple[str, Callable[[_Run, dict], bool]], ...] = (
+    ("sweep", _sweep_study), ("uncertainty", _uncertainty_study), ("max_load", _max_load_study), ("timeline", _timeline_study),
+    ("lift", _lift_study))
+
+
+def _base_strategy(run: _Run, strategy: dict) -> bool:
     """The base case's K-phase strategy from its single posture: strategy.json, its plots; False when it has no answer."""
     from ..optimize.strategy import solve_strategy
 
+    summary, result = run.summary["base_case"], run.result
     if not result.success:
-        summary["base_case"]["strategy"] = {"success": False, "message": "not run: the single posture has no answer"}
+        summary["strategy"] = {"success": False, "message": "not run: the single posture has no answer"}
         return False
-    strat = solve_strategy(session, task, strategy["phases"], transition_s=strategy["transition_s"],
+    strat = solve_strategy(run.session, run.task, strategy["phases"], transition_s=strategy["transition_s"],
                            search_points=strategy["search_points"], seed=strategy["seed"], single=result)
-    outcome.files["strategy"] = strat.save(out / "strategy.json")
-    summary["base_case"]["strategy"] = {k: getattr(strat, k) for k in (
+    run.add("strategy", strat.save(run.out / "strategy.json"))
+    summary["strategy"] = {k: getattr(strat, k) for k in (
         "success", "message", "endurance_time_s", "resimulated_endurance_time_s", "single_posture_endurance_s", "gain_s",
         "gain_percent", "failing_joint", "co_failing_joints")}
-    if plots and strat.success:
+    if run.plots and strat.success:
         from ..views.strategy_plots import write_strategy_plots
 
-        for path in write_strategy_plots(strat, out):
-            outcome.files[path.stem + path.suffix.replace(".", "_")] = path
-    return strat.success
+        for path in write_strategy_plots(strat, run.out):
+            run.add(path.stem + path.suffix.replace(".", "_"), path)
+    return bool(strat.success)

@@ -26,24 +26,23 @@ def run_schedule_study(exp, session, task, *, posture=None, duty_cycle=None, rec
     res = run_schedule(session, task, schedule_from_spec(tl, posture), search_points=points, seed=seed,
                        duty_cycle=tl["duty_cycle"] if duty_cycle is None else duty_cycle,
                        recover=tl["recover_fraction"] if recover is None else recover, progress=progress)
-    curve = []
+    curve, asked = [], list(tl["box_mass_curve_kg"] if masses is None else masses)
     if res.success:
-        for m in tl["box_mass_curve_kg"] if masses is None else masses:
+        for m in asked:
             if progress:
                 progress(f"box mass {m:g} kg")
             curve.append(run_schedule(session, task, schedule_from_spec(tl, posture, box_mass_kg=m), search_points=points,
                                       seed=seed))
         if curve:
-            res.answers["box_mass_curve"] = curve_rows(curve)
+            res.answers["box_mass_curve"] = curve_rows(curve, asked)
     return res, curve
 
 
-def curve_rows(curve) -> list[dict]:
-    """One row per box mass: the body's outcome (kg, s)."""
+def curve_rows(curve: list, masses_kg: list[float]) -> list[dict]:
+    """One row per box mass asked for (kg), failed runs included: the body's outcome (kg, s)."""
     rows = []
-    for c in curve:
-        masses = {h["box_mass_kg"] for h in c.holds}
-        rows.append({"box_mass_kg": masses.pop() if len(masses) == 1 else None, "success": c.success,
+    for c, mass_kg in zip(curve, masses_kg, strict=True):
+        rows.append({"box_mass_kg": float(mass_kg), "success": c.success,
                      "failure_cycle": c.failure_cycle, "endurance_time_s": c.endurance_time_s if c.success else None,
                      "failing_joint": c.failing_joint, "holds_forever": c.holds_forever, "message": c.message})
     return rows

@@ -110,14 +110,15 @@ def seeded_cases(cases: Sequence[Mapping], rows: Mapping[str, Mapping]) -> list[
             q = np.array([r.get(f"q_{n}", math.nan) for n in model.joint_names], float)
             if not np.all(np.isfinite(q)) or r["case_id"] not in by_id:
                 continue
-            q = _carry(family, q, task, lo, hi)
-            if q is None:
+            carried = _carry(family, q, task, lo, hi)
+            if carried is None:
                 continue
-            check = recheck_posture(model, statics, task, q, clearance=False)  # the costly exact clearance last
+            check = recheck_posture(model, statics, task, carried, clearance=False)  # the costly exact clearance last
             if check.endurance_s > own * (1 + SEED_GAIN) and _feasible(model, task, check):
-                check.clearance_m = statics.box_clearance(q, (task.wrist_z, task.wrist_y), task.box_size_m)
+                seed = [float(v) for v in carried]
+                check.clearance_m = statics.box_clearance(seed, (task.wrist_z, task.wrist_y), task.box_size_m)
                 if check.clears_box:
-                    seeds.append([float(v) for v in q])
+                    seeds.append(seed)
         if seeds:
             out.append({**c, "seeds": seeds})
     return out

@@ -16,10 +16,8 @@ some leaves replaced (:meth:`Experiment.case_spec`, type-checked against
   (the base case, files by content, minus the leaves every case overrides),
   stored in every row of a results table as ``experiment_id``.
 
-Every case is solved from ``[solver] starts`` deterministic starting points
-(default :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS` = 4) and keeps
-the best converged one: the best of N local solves, not a certified global
-optimum.
+Every case is solved with ``[solver] search`` (default: the global search) plus
+``[solver] starts`` extra starts (default :data:`fatigue_posture.optimize.solve.DEFAULT_STARTS`).
 ``[solver] strategy = "switching"`` also solves a K-phase strategy per case
 (:func:`strategy_options`; ``phases`` default 2, ``transition_s`` default 0 s):
 these keys are in the normalized spec only then, so other files keep their ids.
@@ -34,7 +32,7 @@ import math
 import os
 import tempfile
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -42,17 +40,18 @@ from collections.abc import Mapping
 
 from ..errors import InputError
 from ..io import atomic_write_text
-from ..optimize.session import Session, session_for
+from ..optimize import session as sessions
+from ..optimize.session import Session
 from ..limits import DEFAULT_SEARCH_POINTS
 from ..optimize.solve import DEFAULT_STARTS
 from ..params import PaperParameters, load_parameters
 from ..subject import DEFAULT_STRENGTH_SCALING, scale_factors, scale_parameters
 from ..task import Task
 from ..results.strategy import STRATEGIES
-from .schema import FRACTION, RATE, SWEEPABLE, Choice, Num, Str, check_table, fail, get_path, leaf_spec
+from .schema import REST_MULTIPLIER, SWEEPABLE, Choice, Str, check_table, fail, get_path, leaf, leaf_spec
 
-__all__ = ["Experiment", "apply_overrides", "check_case", "normalize_case", "is_scaled", "parameters_for",
-           "model_key", "model_source", "session_for_spec", "task_from_spec", "case_id", "experiment_fingerprint",
+__all__ = ["Experiment", "apply_overrides", "check_case", "normalize_case", "is_scaled", "base_parameters", "parameters_for",
+           "subject_factors", "model_key", "model_source", "session_for_spec", "task_from_spec", "case_id", "experiment_fingerprint",
            "solver_options", "strategy_options", "TOP_KEYS"]
 
 _ID_LENGTH = 16
@@ -71,17 +70,26 @@ def _file_sha256_cached(path: str, mtime_ns: int, size: int) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def base_parameters(spec: Mapping) -> PaperParameters:
+    """The (unscaled) parameter set of a case spec: its ``model.parameters`` file, else the paper's."""
+    return load_parameters(spec["model"]["parameters"]) if spec["model"]["parameters"] else load_parameters()
+
+
 def parameters_for(spec: Mapping) -> PaperParameters:
     """The (scaled) parameter set of a case spec."""
-    base = load_parameters(spec["model"]["parameters"]) if spec["model"]["parameters"] else load_parameters()
     sub = spec["subject"]
-    return scale_parameters(base, sub["stature_m"], sub["body_mass_kg"], sub["strength_scaling"])
+    return scale_parameters(base_parameters(spec), sub["stature_m"], sub["body_mass_kg"], sub["strength_scaling"])
+
+
+def subject_factors(spec: Mapping) -> dict:
+    """The length, mass and strength factors of the case's subject against its parameter set's."""
+    sub = spec["subject"]
+    return scale_factors(base_parameters(spec), sub["stature_m"], sub["body_mass_kg"], sub["strength_scaling"])
 
 
 def is_scaled(spec: Mapping) -> bool:
     """True when the case's subject differs from its parameter set's."""
-    base = load_parameters(spec["model"]["parameters"]) if spec["model"]["parameters"] else load_parameters()
-    f = scale_factors(base, spec["subject"]["stature_m"], spec["subject"]["body_mass_kg"], spec["subject"]["strength_scaling"])
+    f = subject_factors(spec)
     return not (f["length"] == 1.0 and f["mass"] == 1.0 and f["strength"] == 1.0)
 
 
@@ -124,7 +132,7 @@ def model_source(spec: Mapping) -> tuple[Path | None, PaperParameters]:
 def session_for_spec(spec: Mapping) -> Session:
     """The model, statics and NLPs of a case spec (this thread's cache; built on first use)."""
     urdf, params = model_source(spec)
-    return session_for(urdf, params, key=model_key(spec))
+    return sessions.session_for(urdf, params, key=model_key(spec))  # looked up at call time (tests patch it)
 
 
 def task_from_spec(spec: Mapping, params: PaperParameters | None = None) -> Task:
@@ -242,8 +250,8 @@ def _resolve_file(where: str, value, base_dir: Path) -> str:
     return str(p.resolve())
 
 
-def normalize_case(raw: Mapping, base_dir: Path) -> dict:
-    """Model, subject, task, fatigue and solver tables of a file → normalized base spec."""
+def _model_table(raw: Mapping, base_dir: Path) -> tuple[dict, PaperParameters]:
+    """``[model]``: the paper's case as a normalized spec with the file's model files (absolute), and its parameter set."""
     model_raw = check_table("model", raw.get("model", {}), ("urdf", "parameters"))
     parameters = _resolve_file("model.parameters", model_raw["parameters"], base_dir) if "parameters" in model_raw else None
     try:
@@ -254,77 +262,100 @@ def normalize_case(raw: Mapping, base_dir: Path) -> dict:
     spec["model"]["parameters"] = parameters
     if "urdf" in model_raw:
         spec["model"]["urdf"] = _resolve_file("model.urdf", model_raw["urdf"], base_dir)
-    joint_names = list(params.anatomical_joint_names)
+    return spec, params
 
-    sub = check_table("subject", raw.get("subject", {}), ("stature_m", "body_mass_kg", "strength_scaling"))
-    for k, v in sub.items():
-        spec["subject"][k] = leaf_spec(f"subject.{k}").check(f"subject.{k}", v)
 
-    task_keys = tuple(spec["task"])
-    task = check_table("task", raw.get("task", {}), task_keys)
-    for k, v in task.items():
+def _checked(where: str, given: Mapping) -> dict:
+    """Every value of a table at ``where``, checked by its leaf of :data:`SWEEPABLE` (joint wildcards matched)."""
+    return {k: leaf(f"{where}.{k}").check(f"{where}.{k}", v) for k, v in given.items()}
+
+
+def normalize_case(raw: Mapping, base_dir: Path) -> dict:
+    """Model, subject, task, fatigue and solver tables of a file → normalized base spec."""
+    spec, params = _model_table(raw, base_dir)
+    spec["subject"].update(_checked("subject", check_table("subject", raw.get("subject", {}), tuple(spec["subject"]))))
+    _task_table(raw.get("task", {}), spec["task"])
+    _fatigue_table(raw.get("fatigue", {}), spec["fatigue"], list(params.anatomical_joint_names))
+    _solver_table(raw.get("solver", {}), spec["solver"])
+    check_case(spec, "")
+    return spec
+
+
+def _task_table(given, task: dict) -> None:
+    """``[task]`` into the normalized ``task`` (in place)."""
+    for k, v in check_table("task", given, tuple(task)).items():
         where = f"task.{k}"
         if k == "lower_body_reference_deg":
             # a partial table merges with the paper's: missing joints keep their reference
-            defaults = spec["task"][k]
-            check_table(where, v, tuple(defaults), name=f"{where} (the lower-body joints)")
-            spec["task"][k] = {**defaults, **{j: Num("deg").check(f"{where}.{j}", x) for j, x in v.items()}}
+            check_table(where, v, tuple(task[k]), name=f"{where} (the lower-body joints)")
+            task[k] = {**task[k], **_checked(where, v)}
         else:
-            spec["task"][k] = leaf_spec(where).check(where, v)
+            task[k] = leaf(where).check(where, v)
 
-    fat = check_table("fatigue", raw.get("fatigue", {}), ("model", "r_rule", "r", "preset", "L_D_per_s", "L_R_per_s",
-                                                          "initial_state", "joints", "modelled"))
-    for k in ("L_D_per_s", "L_R_per_s"):
-        if k in fat:
-            spec["fatigue"][k] = RATE.check(f"fatigue.{k}", fat[k])
+
+_STATE = ("MR", "MA", "MF")
+
+
+def _fatigue_table(given, out: dict, joint_names: list[str]) -> None:
+    """``[fatigue]`` into the normalized ``fatigue`` (in place): rates, initial state, 3CC-r, joints, modelled joints."""
+    fat = check_table("fatigue", given, ("model", "r_rule", "r", "preset", "L_D_per_s", "L_R_per_s", "initial_state", "joints",
+                                         "modelled"))
+    out.update(_checked("fatigue", {k: fat[k] for k in ("L_D_per_s", "L_R_per_s") if k in fat}))
     if "initial_state" in fat:
-        st = check_table("fatigue.initial_state", fat["initial_state"], ("MR", "MA", "MF"))
-        missing = [k for k in ("MR", "MA", "MF") if k not in st]
+        st = check_table("fatigue.initial_state", fat["initial_state"], _STATE)
+        missing = [k for k in _STATE if k not in st]
         if missing:
             fail("fatigue.initial_state", f"give all of MR, MA, MF (missing {', '.join(missing)})")
-        spec["fatigue"]["initial_state"] = {k: FRACTION.check(f"fatigue.initial_state.{k}", st[k]) for k in ("MR", "MA", "MF")}
-    rest = _rest_recovery(fat, spec["fatigue"])
-    table3 = spec["fatigue"]["joints"]
-    joints = dict(table3)
-    if "joints" in fat:
-        check_table("fatigue.joints", fat["joints"], joint_names)
-        for j, v in fat["joints"].items():
-            where = f"fatigue.joints.{j}"
-            check_table(where, v, ("F_per_s", "R_per_s", "r") if rest else ("F_per_s", "R_per_s"))
-            entry = dict(table3.get(j, {}))
-            for k, x in v.items():
-                entry[k] = Num("", gt=0.0).check(f"{where}.{k}", x) if k == "r" else RATE.check(f"{where}.{k}", x)
-            missing = [k for k in ("F_per_s", "R_per_s") if k not in entry]
-            if missing:
-                fail(where, f"{j} has no Table 3 parameters: give {' and '.join(missing)} (1/s)")
-            joints[j] = entry
+        out["initial_state"] = _checked("fatigue.initial_state", {k: st[k] for k in _STATE})
+    rest = _rest_recovery(fat, out)
+    joints = _joint_parameters(fat, out["joints"], joint_names, rest is not None)
     if rest:
         joints = _with_rest_parameters(joints, fat, rest)
     if "modelled" in fat:
-        where = "fatigue.modelled"
-        names = fat["modelled"]
-        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-            fail(where, f"must be a non-empty array of joint names ({', '.join(joint_names)})")
-        for n in names:
-            if n not in joint_names:
-                fail(where, f"unknown joint {n!r}; valid: {', '.join(joint_names)}")
-            if n not in joints:
-                fail(where, f"{n} has no fatigue parameters: add [fatigue.joints.{n}] with F_per_s and R_per_s")
-        if len(set(names)) != len(names):
-            fail(where, "joint names must not repeat")
-        joints = {n: joints[n] for n in names}
-    spec["fatigue"]["joints"] = joints
+        joints = _modelled(fat["modelled"], joints, joint_names)
+    out["joints"] = joints
 
-    sol = check_table("solver", raw.get("solver", {}), tuple(spec["solver"]) + ("strategy", "phases", "transition_s"))
-    for k, v in sol.items():
-        spec["solver"][k] = (Choice(STRATEGIES) if k == "strategy" else leaf_spec(f"solver.{k}")).check(f"solver.{k}", v)
-    solver = spec["solver"]
+
+def _joint_parameters(fat: Mapping, table3: Mapping, joint_names: list[str], rest: bool) -> dict:
+    """Table 3's F and R per joint updated by the file's ``[fatigue.joints.NAME]`` (with ``r`` under 3CC-r)."""
+    joints = dict(table3)
+    if "joints" not in fat:
+        return joints
+    check_table("fatigue.joints", fat["joints"], joint_names)
+    for j, v in fat["joints"].items():
+        where = f"fatigue.joints.{j}"
+        check_table(where, v, ("F_per_s", "R_per_s", "r") if rest else ("F_per_s", "R_per_s"))
+        entry = {**table3.get(j, {}), **_checked(where, v)}
+        missing = [k for k in ("F_per_s", "R_per_s") if k not in entry]
+        if missing:
+            fail(where, f"{j} has no Table 3 parameters: give {' and '.join(missing)} (1/s)")
+        joints[j] = entry
+    return joints
+
+
+def _modelled(names, joints: dict, joint_names: list[str]) -> dict:
+    """``[fatigue] modelled``: the fatigue joints kept, in the given order."""
+    where = "fatigue.modelled"
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        fail(where, f"must be a non-empty array of joint names ({', '.join(joint_names)})")
+    for n in names:
+        if n not in joint_names:
+            fail(where, f"unknown joint {n!r}; valid: {', '.join(joint_names)}")
+        if n not in joints:
+            fail(where, f"{n} has no fatigue parameters: add [fatigue.joints.{n}] with F_per_s and R_per_s")
+    if len(set(names)) != len(names):
+        fail(where, "joint names must not repeat")
+    return {n: joints[n] for n in names}
+
+
+def _solver_table(given, solver: dict) -> None:
+    """``[solver]`` into the normalized ``solver`` (in place); the strategy keys only for a switching strategy."""
+    for k, v in check_table("solver", given, tuple(solver) + ("strategy", "phases", "transition_s")).items():
+        solver[k] = (Choice(STRATEGIES) if k == "strategy" else leaf(f"solver.{k}")).check(f"solver.{k}", v)
     if solver.pop("strategy", "single") == "switching":  # the strategy keys only when used: the ids of other files unchanged
         solver.update(strategy="switching", phases=solver.get("phases", _DEFAULT_PHASES), transition_s=solver.get("transition_s", 0.0))
-    if spec["solver"]["search"] == "local" and spec["solver"]["starts"] < 1:
+    if solver["search"] == "local" and solver["starts"] < 1:
         fail("solver.starts", "must be >= 1 with search = \"local\" (the multi-start is then the only search)")
-    check_case(spec, "")
-    return spec
 
 
 def _rest_recovery(fat: Mapping, out: dict) -> dict | None:
@@ -353,7 +384,7 @@ def _rest_recovery(fat: Mapping, out: dict) -> dict | None:
             fail("fatigue.joints", 'a joint\'s r needs model = "3cc-r" (the rest recovery of Looft et al. 2018)')
         return None
     rule = Choice(R_RULES).check("fatigue.r_rule", fat["r_rule"]) if "r_rule" in fat else "rest"
-    r = Num("", gt=0.0).check("fatigue.r", fat["r"]) if "r" in fat else None
+    r = REST_MULTIPLIER.check("fatigue.r", fat["r"]) if "r" in fat else None
     model_name(family, rule)
     out["model"], out["r_rule"] = family, rule
     if preset is not None:
@@ -438,17 +469,8 @@ class Experiment:
         return task_from_spec(self.case_spec(overrides))
 
     def to_dict(self) -> dict:
-        return {
-            "name": self.name,
-            "description": self.description,
-            "source": str(self.source) if self.source else None,
-            "base": self.base,
-            "sweep": self.sweep,
-            "uncertainty": self.uncertainty,
-            "max_load": self.max_load,
-            "timeline": self.timeline,
-            "lift": self.lift,
-        }
+        """Every attribute, ``source`` as text (the content of ``experiment.json``)."""
+        return {**{f.name: getattr(self, f.name) for f in fields(self)}, "source": str(self.source) if self.source else None}
 
 
 def apply_overrides(base: Mapping, overrides: Mapping[str, Any], where: str = "") -> dict:

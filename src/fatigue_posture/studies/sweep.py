@@ -36,12 +36,10 @@ the group) should be read as "one of ``co_failing_joints``"; the plots mark
 the group (or "several").
 
 Every case is identified by :func:`fatigue_posture.studies.spec.case_id`, a
-hash of its fully resolved inputs. Its result is appended to the results
-table (CSV, one flushed line per case) as soon as it finishes, by the one
-process that writes the table; an interrupted sweep re-reads the table,
-drops a partial last line, and computes only the cases whose id is not in it
-(failed and infeasible cases are results too and are not recomputed). Every
-row carries the sweep's ``experiment_id``
+hash of its fully resolved inputs, and its row is appended to the results
+table as soon as it finishes (:mod:`.table`: an interrupted sweep computes
+only the cases whose id is not in it; failed and infeasible cases are results
+too). Every row carries the sweep's ``experiment_id``
 (:func:`fatigue_posture.studies.spec.experiment_fingerprint` of the base case
 without the leaves every case overrides); a table of another experiment is
 refused (``restart=True`` starts it afresh). At the end the table is also
@@ -66,11 +64,9 @@ K-phase strategy from it (:func:`~fatigue_posture.optimize.strategy.solve_strate
 its row adds :data:`~fatigue_posture.studies.table.STRATEGY_COLUMNS` (with
 ``save_results`` also ``sweep_cases/<case id>.strategy.json``).
 
-Execution (:mod:`.engine`): ``workers=1`` runs in this process; otherwise
-local processes whose workers build the model, statics and NLP once and
-reuse them for every case with the same model; with ``scheduler=ADDRESS``
-the cases run on a Dask cluster. Results do not depend on where a case ran.
-Angles are in rad (``q_<joint>``) with degree columns beside them
+Execution (:mod:`.engine`): in this process, in local processes that build
+each model and NLP once, or on a Dask cluster; results do not depend on where
+a case ran. Angles are in rad (``q_<joint>``) with degree columns beside them
 (``q_<joint>_deg``) for people reading the table.
 """
 
@@ -93,37 +89,21 @@ from ..errors import InfrastructureError, InputError, NoAnswerError
 from ..limits import MAX_CASES
 from ..optimize.solve import solve
 from ..optimize.strategy import solve_strategy
-from .engine import MAX_WORKERS, SweepOutcome, TablePlan, run_cases
-from .schema import SWEEPABLE, Bool, Choice, Num, Str, check_table, fail, flatten, get_path, leaf_spec, type_name
+from .cluster import one_line
+from .engine import SweepOutcome, TablePlan, run_cases
+from .schema import SWEEPABLE, WORKERS, Bool, Choice, Num, Str, check_table, fail, flatten, get_path, leaf_spec, type_name
 from .spec import (Experiment, case_id, experiment_fingerprint, parameters_for, session_for_spec, solver_options,
                    strategy_options, task_from_spec)
 from .seeding import SEED_ROUNDS, SEED_SERIAL_BELOW, seeded_cases
 from .table import FINGERPRINT_COLUMN, STRATEGY_COLUMNS, write_parquet
 
-__all__ = [
-    "normalize_sweep",
-    "plan_cases",
-    "table_columns",
-    "execute_case",
-    "init_worker",
-    "sweep_plan",
-    "run_sweep",
-    "always_overridden",
-    "MAX_CASES",
-    "STRATEGY_COLUMNS",
-]
+__all__ = ["normalize_sweep", "plan_cases", "table_columns", "execute_case", "init_worker", "worker_setup", "sweep_plan", "run_sweep",
+           "always_overridden", "MAX_CASES", "STRATEGY_COLUMNS"]
 
 _SWEEP_KEYS = ("mode", "axes", "cases", "workers", "save_results", "scheduler", "seed_neighbours")
 _RANGE_KEYS = ("start", "stop", "step", "num")
 # MAX_CASES (fatigue_posture.limits): most cases in one sweep; ~3 kB of memory and ~0.1 ms each while planned
-_STATUS_COLUMNS = (
-    "success",
-    "message",
-    "endurance_s",
-    "resimulated_endurance_s",
-    "failing_joint",
-    "co_failing_joints",
-)
+_STATUS_COLUMNS = ("success", "message", "endurance_s", "resimulated_endurance_s", "failing_joint", "co_failing_joints")
 _TAIL_COLUMNS = ("solver_status", "iterations", "wall_time_s", "worker", "inputs")
 
 
@@ -140,35 +120,64 @@ def _expand_axis(where: str, v) -> list:
         if len(v) > MAX_CASES:
             fail(where, f"{len(v)} values is too many (at most {MAX_CASES})")
         return list(v)
-    if isinstance(v, dict):
-        keys = set(v)
-        if not keys <= set(_RANGE_KEYS):
-            bad = sorted(keys - set(_RANGE_KEYS))[0]
-            fail(f"{where}.{bad}", f"unknown key; a range has keys {', '.join(_RANGE_KEYS)} (step or num)")
-        if not ({"start", "stop"} <= keys and len(keys & {"step", "num"}) == 1):
-            fail(where, "a range needs start, stop and one of step, num")
-        num = Num()
-        start, stop = num.check(f"{where}.start", v["start"]), num.check(f"{where}.stop", v["stop"])
-        if "num" in v:
-            n = Num(ge=1, le=MAX_CASES, integer=True).check(f"{where}.num", v["num"])
-            if n == 1:
-                return [start]
-            return [float(f"{start + (stop - start) * i / (n - 1):.12g}") for i in range(n)]
-        step = Num(gt=0.0).check(f"{where}.step", v["step"])
-        if stop < start:
-            fail(where, f"stop ({stop:g}) must be >= start ({start:g})")
-        n = int(math.floor((stop - start) / step + 1e-9)) + 1
-        if n > MAX_CASES:
-            fail(where, f"{n} values is too many (at most {MAX_CASES})")
-        return [float(f"{start + i * step:.12g}") for i in range(n)]
-    return [v]
+    return _expand_range(where, v) if isinstance(v, dict) else [v]
+
+
+def _expand_range(where: str, v: dict) -> list:
+    """Values of a {start, stop, step} (inclusive stop) or {start, stop, num} range."""
+    keys = set(v)
+    if not keys <= set(_RANGE_KEYS):
+        bad = sorted(keys - set(_RANGE_KEYS))[0]
+        fail(f"{where}.{bad}", f"unknown key; a range has keys {', '.join(_RANGE_KEYS)} (step or num)")
+    if not ({"start", "stop"} <= keys and len(keys & {"step", "num"}) == 1):
+        fail(where, "a range needs start, stop and one of step, num")
+    num = Num()
+    start, stop = num.check(f"{where}.start", v["start"]), num.check(f"{where}.stop", v["stop"])
+    if "num" in v:
+        n = Num(ge=1, le=MAX_CASES, integer=True).check(f"{where}.num", v["num"])
+        if n == 1:
+            return [start]
+        return [float(f"{start + (stop - start) * i / (n - 1):.12g}") for i in range(n)]
+    step = Num(gt=0.0).check(f"{where}.step", v["step"])
+    if stop < start:
+        fail(where, f"stop ({stop:g}) must be >= start ({start:g})")
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if n > MAX_CASES:
+        fail(where, f"{n} values is too many (at most {MAX_CASES})")
+    return [float(f"{start + i * step:.12g}") for i in range(n)]
 
 
 def normalize_sweep(raw, exp: Experiment) -> dict:
     """Validate a ``[sweep]`` table → {"mode", "axes": {path: [values]}, "cases": [{path: value}], ...}."""
     check_table("sweep", raw, _SWEEP_KEYS)
     mode = Choice(("grid", "list")).check("sweep.mode", raw.get("mode", "grid"))
-    axes_raw = raw.get("axes", {})
+    axes = _axes(raw.get("axes", {}), exp)
+    cases = _explicit_cases(raw.get("cases", []), exp)
+    if mode == "list" and axes:
+        lengths = {p: len(v) for p, v in axes.items()}
+        if len(set(lengths.values())) > 1:
+            fail("sweep.axes", "mode = \"list\" needs axes of equal length, got " + ", ".join(f"{p}: {n}" for p, n in lengths.items()))
+    if not axes and not cases:
+        fail("sweep", "give [sweep.axes] and/or [[sweep.cases]]")
+    n = (math.prod(len(v) for v in axes.values()) if mode == "grid" else len(next(iter(axes.values())))) if axes else 0
+    if n + len(cases) > MAX_CASES:
+        fail("sweep", f"{n + len(cases)} cases is too many (at most {MAX_CASES})")
+    workers, scheduler = raw.get("workers"), raw.get("scheduler")
+    workers = None if workers is None else WORKERS.check("sweep.workers", workers)
+    scheduler = None if scheduler is None else Str("a Dask scheduler address (string)").check("sweep.scheduler", scheduler)
+    return {
+        "mode": mode,
+        "axes": axes,
+        "cases": cases,
+        "workers": workers,
+        "save_results": Bool().check("sweep.save_results", raw.get("save_results", False)),
+        "seed_neighbours": Bool().check("sweep.seed_neighbours", raw.get("seed_neighbours", True)),
+        "scheduler": scheduler,
+    }
+
+
+def _axes(axes_raw, exp: Experiment) -> dict[str, list]:
+    """``[sweep.axes]``: path → its values, every value checked as a case of ``exp``."""
     if not isinstance(axes_raw, dict):
         fail("sweep.axes", f"must be a table of parameter = values, got {type_name(axes_raw)}")
     axes = {}
@@ -183,40 +192,21 @@ def normalize_sweep(raw, exp: Experiment) -> dict:
         for i, x in enumerate(values):
             exp.case_spec({path: x}, where=f"{where}[{i}]")
         axes[path] = values
-    cases = []
-    cases_raw = raw.get("cases", [])
+    return axes
+
+
+def _explicit_cases(cases_raw, exp: Experiment) -> list[dict]:
+    """``[[sweep.cases]]``: each a flat path → value table, checked as a case of ``exp``."""
     if not isinstance(cases_raw, list) or not all(isinstance(c, dict) for c in cases_raw):
         fail("sweep.cases", "must be an array of tables ([[sweep.cases]]) of parameter = value")
     if len(cases_raw) > MAX_CASES:
         fail("sweep.cases", f"{len(cases_raw)} cases is too many (at most {MAX_CASES})")
+    cases = []
     for i, c in enumerate(cases_raw):
         flat = flatten(c)
         exp.case_spec(flat, where=f"sweep.cases[{i}]")
         cases.append(flat)
-    if mode == "list" and axes:
-        lengths = {p: len(v) for p, v in axes.items()}
-        if len(set(lengths.values())) > 1:
-            fail("sweep.axes", "mode = \"list\" needs axes of equal length, got " + ", ".join(f"{p}: {n}" for p, n in lengths.items()))
-    if not axes and not cases:
-        fail("sweep", "give [sweep.axes] and/or [[sweep.cases]]")
-    n = (math.prod(len(v) for v in axes.values()) if mode == "grid" else len(next(iter(axes.values())))) if axes else 0
-    if n + len(cases) > MAX_CASES:
-        fail("sweep", f"{n + len(cases)} cases is too many (at most {MAX_CASES})")
-    workers = raw.get("workers")
-    if workers is not None:
-        workers = Num(ge=1, le=MAX_WORKERS, integer=True).check("sweep.workers", workers)
-    scheduler = raw.get("scheduler")
-    if scheduler is not None:
-        scheduler = Str("a Dask scheduler address (string)").check("sweep.scheduler", scheduler)
-    return {
-        "mode": mode,
-        "axes": axes,
-        "cases": cases,
-        "workers": workers,
-        "save_results": Bool().check("sweep.save_results", raw.get("save_results", False)),
-        "seed_neighbours": Bool().check("sweep.seed_neighbours", raw.get("seed_neighbours", True)),
-        "scheduler": scheduler,
-    }
+    return cases
 
 
 def _override_sets(sweep: Mapping) -> list[dict]:
@@ -229,9 +219,8 @@ def _override_sets(sweep: Mapping) -> list[dict]:
     return out + [dict(c) for c in sweep["cases"]]
 
 
-def plan_cases(
-    exp: Experiment, override_sets: Sequence[Mapping] | None = None, tag: str = "sweep", id_salt: str | None = None
-) -> list[dict]:
+def plan_cases(exp: Experiment, override_sets: Sequence[Mapping] | None = None, tag: str = "sweep",
+               id_salt: str | None = None) -> list[dict]:
     """The cases of a sweep (or of explicit override sets), in declaration order.
 
     Args:
@@ -246,8 +235,9 @@ def plan_cases(
         path to its value, ``spec`` is the resolved case (plain, picklable).
         Duplicate cases (same id) are kept once.
     """
-    sets = _override_sets(exp.sweep) if override_sets is None else list(override_sets)
-    cases, seen = [], set()
+    sets = _override_sets(_sweep_table(exp)) if override_sets is None else list(override_sets)
+    cases: list[dict] = []
+    seen: set[str] = set()
     for i, ov in enumerate(sets):
         spec = exp.case_spec(ov, where=f"{tag}[{i}]")
         cid = case_id(spec)
@@ -262,19 +252,10 @@ def plan_cases(
 
 def table_columns(cases: Sequence[Mapping], exp: Experiment) -> list[str]:
     """Columns of the results table of ``cases``."""
-    varied: list[str] = []
-    for c in cases:
-        for p in c["values"]:
-            if p not in varied:
-                varied.append(p)
-    joints: list[str] = []
-    for c in cases:
-        for j in c["spec"]["fatigue"]["joints"]:
-            if j not in joints:
-                joints.append(j)
-    params = parameters_for(exp.base)
+    varied = list(dict.fromkeys(p for c in cases for p in c["values"]))
+    joints = list(dict.fromkeys(j for c in cases for j in c["spec"]["fatigue"]["joints"]))
     q_cols = []
-    for j in params.joints:
+    for j in parameters_for(exp.base).joints:
         q_cols += [f"q_{j.name}", f"q_{j.name}_deg"] if j.revolute else [f"q_{j.name}"]
     switching = any(strategy_options(c["spec"]) is not None for c in cases)
     return (
@@ -304,15 +285,19 @@ def init_worker(spec: Mapping | None) -> None:
             pass
 
 
+def worker_setup(cases: Sequence[Mapping]) -> dict:
+    """The ``initializer`` and ``initargs`` of :func:`~.engine.run_cases` for ``cases``: each worker builds the first case's NLPs."""
+    return {"initializer": init_worker, "initargs": (cases[0]["spec"] if cases else None,)}
+
+
 def _case_label(case: Mapping) -> str:
     values = ", ".join(f"{p}={v!r}" for p, v in case["values"].items())
     return f"case {case['id']} (#{case['index']}{', ' + values if values else ''})"
 
 
 def _environment_error(case: Mapping, exc: BaseException) -> InfrastructureError:
-    text = str(exc).strip().splitlines()
     return InfrastructureError(
-        f"{_case_label(case)} stopped the run: {type(exc).__name__}: {text[0] if text else ''} (an environment error, not a"
+        f"{_case_label(case)} stopped the run: {one_line(exc)} (an environment error, not a"
         " result: it is not in the table); finished cases are in the table, run again to retry it"
     )
 
@@ -331,11 +316,8 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
     """
     t0 = time.perf_counter()
     spec = case["spec"]
-    row: dict = {"case_id": case["id"], "case_index": case["index"]}
-    for p in case["values"]:
-        row[p] = get_path(spec, p)
-    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
-    row["inputs"] = json.dumps(spec, sort_keys=True, separators=(",", ":"))
+    row: dict = {"case_id": case["id"], "case_index": case["index"], **{p: get_path(spec, p) for p in case["values"]},
+                 "worker": f"{socket.gethostname()}:{os.getpid()}", "inputs": json.dumps(spec, sort_keys=True, separators=(",", ":"))}
     strategy = strategy_options(spec)
     try:
         session = session_for_spec(spec)
@@ -344,55 +326,13 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
         seeds = [np.asarray(q, float) for q in case.get("seeds", ())]
         res = solve(problem, session.model, session.statics, task, **solver_options(spec), seeds=seeds)
     except (InputError, NoAnswerError) as exc:  # the case itself has no answer: a result
-        kind = "invalid case" if isinstance(exc, InputError) else "no answer"
-        row.update(
-            success=False,
-            message=f"{kind}: {_one_line(exc)}",
-            endurance_s=math.nan,
-            resimulated_endurance_s=math.nan,
-            failing_joint="",
-            co_failing_joints="",
-            solver_status="error",
-            iterations=0,
-            wall_time_s=time.perf_counter() - t0,
-        )
-        if strategy is not None:
-            row.update(_strategy_row(strategy, None, "not run: the single posture has no answer"))
-        return row
+        return {**row, **_no_answer_row(exc, strategy), "wall_time_s": time.perf_counter() - t0}
     except InfrastructureError:
         raise
     except Exception as exc:  # noqa: BLE001 - an environment error: not a result
         raise _environment_error(case, exc) from None
-    row.update(
-        success=bool(res.success),
-        message=res.message,
-        endurance_s=float(res.endurance_time_s),
-        resimulated_endurance_s=float(res.resimulated_endurance_time_s),
-        failing_joint=res.failing_joint if res.success else "",  # a non-answer has no failing joints
-        co_failing_joints=";".join(res.co_failing_joints) if res.success else "",
-        solver_status=res.solver["status"],
-        iterations=int(res.solver["iterations"]),
-    )
-    for j, v in res.target_load.items():
-        row[f"TL_{j}"] = float(v)
-    for j, v in res.joint_endurance_s.items():
-        row[f"T_{j}"] = float(v)
-    revolute = {j.name for j in session.params.joints if j.revolute}
-    for n, v in res.q.items():
-        row[f"q_{n}"] = float(v)
-        if n in revolute:
-            row[f"q_{n}_deg"] = math.degrees(float(v))
-    strat = None
-    if strategy is not None:  # the switching strategy from the single posture's answer
-        t1 = time.perf_counter()
-        try:
-            strat = solve_strategy(session, task, strategy["phases"], transition_s=strategy["transition_s"],
-                                   search_points=strategy["search_points"], seed=strategy["seed"], single=res)
-            row.update(_strategy_row(strategy, strat, strat.message, time.perf_counter() - t1))
-        except (InputError, NoAnswerError) as exc:  # the strategy has no answer (the single posture's row stands)
-            row.update(_strategy_row(strategy, None, f"no answer: {_one_line(exc)}", time.perf_counter() - t1))
-        except Exception as exc:  # noqa: BLE001 - an environment error: not a result
-            raise _environment_error(case, exc) from None
+    row.update(_answer_row(res, {j.name for j in session.params.joints if j.revolute}))
+    strat = None if strategy is None else _strategy(case, session, task, res, strategy, row)
     if save_dir:
         try:
             res.save(Path(save_dir) / f"{case['id']}.json")
@@ -404,9 +344,50 @@ def execute_case(case: Mapping, save_dir: str | None = None) -> dict:
     return row
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).splitlines()
-    return f"{type(exc).__name__}: {text[0] if text else ''}"
+def _no_answer_row(exc: BaseException, strategy: Mapping | None) -> dict:
+    """The columns of a case without an answer (invalid, or no answer); its strategy is not run."""
+    kind = "invalid case" if isinstance(exc, InputError) else "no answer"
+    row = dict(success=False, message=f"{kind}: {one_line(exc)}", endurance_s=math.nan, resimulated_endurance_s=math.nan,
+               failing_joint="", co_failing_joints="", solver_status="error", iterations=0)
+    if strategy is not None:
+        row.update(_strategy_row(strategy, None, "not run: the single posture has no answer"))
+    return row
+
+
+def _answer_row(res, revolute: set[str]) -> dict:
+    """The columns of a solved case: status, endurance, target loads, joint endurances, posture (rad, and deg for revolute joints)."""
+    row = dict(
+        success=bool(res.success),
+        message=res.message,
+        endurance_s=float(res.endurance_time_s),
+        resimulated_endurance_s=float(res.resimulated_endurance_time_s),
+        failing_joint=res.failing_joint if res.success else "",  # a non-answer has no failing joints
+        co_failing_joints=";".join(res.co_failing_joints) if res.success else "",
+        solver_status=res.solver["status"],
+        iterations=int(res.solver["iterations"]),
+    )
+    row.update({f"TL_{j}": float(v) for j, v in res.target_load.items()})
+    row.update({f"T_{j}": float(v) for j, v in res.joint_endurance_s.items()})
+    for n, v in res.q.items():
+        row[f"q_{n}"] = float(v)
+        if n in revolute:
+            row[f"q_{n}_deg"] = math.degrees(float(v))
+    return row
+
+
+def _strategy(case: Mapping, session, task, res, strategy: Mapping, row: dict):
+    """The switching strategy from the single posture's answer, its columns into ``row``; None when it has no answer."""
+    t1 = time.perf_counter()
+    try:
+        strat = solve_strategy(session, task, strategy["phases"], transition_s=strategy["transition_s"],
+                               search_points=strategy["search_points"], seed=strategy["seed"], single=res)
+        row.update(_strategy_row(strategy, strat, strat.message, time.perf_counter() - t1))
+        return strat
+    except (InputError, NoAnswerError) as exc:  # the strategy has no answer (the single posture's row stands)
+        row.update(_strategy_row(strategy, None, f"no answer: {one_line(exc)}", time.perf_counter() - t1))
+        return None
+    except Exception as exc:  # noqa: BLE001 - an environment error: not a result
+        raise _environment_error(case, exc) from None
 
 
 def _strategy_row(options: Mapping, strat, message: str, wall_time_s: float = 0.0) -> dict:
@@ -434,26 +415,22 @@ def always_overridden(cases: Sequence[Mapping]) -> list[str]:
     return sorted(common)
 
 
-def sweep_plan(exp: Experiment, out_dir: str | Path) -> TablePlan:
-    """The cases, columns, table path and fingerprint of an experiment's ``[sweep]`` (nothing written)."""
+def _sweep_table(exp: Experiment) -> dict:
     if exp.sweep is None:
         raise InputError(f"experiment {exp.name} has no [sweep] table")
+    return exp.sweep
+
+
+def sweep_plan(exp: Experiment, out_dir: str | Path) -> TablePlan:
+    """The cases, columns, table path and fingerprint of an experiment's ``[sweep]`` (nothing written)."""
     cases = plan_cases(exp)
     fp = experiment_fingerprint(exp.base, "sweep", exclude=always_overridden(cases))
     return TablePlan(cases, table_columns(cases, exp), Path(out_dir) / "sweep.csv", fp)
 
 
-def run_sweep(
-    exp: Experiment,
-    out_dir: str | Path,
-    *,
-    scheduler=None,
-    workers: int | None = None,
-    progress: bool | Callable | None = True,
-    parquet: bool = True,
-    restart: bool = False,
-    plan: TablePlan | None = None,
-) -> SweepOutcome:
+def run_sweep(exp: Experiment, out_dir: str | Path, *, scheduler=None, workers: int | None = None,
+              progress: bool | Callable | None = True, parquet: bool = True, restart: bool = False,
+              plan: TablePlan | None = None) -> SweepOutcome:
     """Run the ``[sweep]`` of an experiment into ``out_dir/sweep.csv`` (resumes).
 
     ``scheduler`` and ``workers`` override the file's ``sweep.scheduler`` /
@@ -461,24 +438,32 @@ def run_sweep(
     of another experiment is refused otherwise). ``plan``: from
     :func:`sweep_plan` (made here by default).
     """
+    sweep = _sweep_table(exp)
     plan = plan or sweep_plan(exp, out_dir)
-    out = Path(out_dir)
     cases = plan.cases
-    save_dir = out / "sweep_cases" if exp.sweep["save_results"] else None
     common = dict(
-        initializer=init_worker,
-        initargs=(cases[0]["spec"] if cases else None,),
-        workers=workers if workers is not None else exp.sweep["workers"],
-        scheduler=scheduler if scheduler is not None else exp.sweep["scheduler"],
-        save_dir=save_dir,
+        **worker_setup(cases),
+        workers=workers if workers is not None else sweep["workers"],
+        scheduler=scheduler if scheduler is not None else sweep["scheduler"],
+        save_dir=Path(out_dir) / "sweep_cases" if sweep["save_results"] else None,
         fingerprint=plan.fingerprint,
     )
     outcome = run_cases(cases, plan.table, plan.columns, execute_case, progress=progress, restart=restart, parquet=parquet,
                         **common)
-    if not exp.sweep.get("seed_neighbours", True):
+    if not sweep.get("seed_neighbours", True):
         return outcome
-    wall, computed = outcome.wall_time_s, outcome.computed
-    for _ in range(SEED_ROUNDS):  # neighbouring cases seed each other (studies.seeding)
+    outcome = _seed_neighbours(plan, outcome, common, progress)
+    if outcome.reseeded and parquet:
+        pq_path = write_parquet(plan.table, plan.table.with_suffix(".parquet"), ids=[c["id"] for c in cases])
+        outcome = replace(outcome, parquet=pq_path, files={**outcome.files, **({"parquet": pq_path} if pq_path else {})})
+    return outcome
+
+
+def _seed_neighbours(plan: TablePlan, outcome: SweepOutcome, common: dict, progress) -> SweepOutcome:
+    """Rounds of neighbour seeding (:mod:`.seeding`): the cases a neighbour's answer improves are solved again with it."""
+    cases = plan.cases
+    order = {c["id"]: c["index"] for c in cases}
+    for _ in range(SEED_ROUNDS):
         seeded = seeded_cases(cases, {r["case_id"]: r for r in outcome.rows})
         if not seeded:
             break
@@ -487,14 +472,9 @@ def run_sweep(
         again = run_cases(seeded, plan.table, plan.columns, execute_case, progress=progress, rerun=True,
                           label="neighbour seeding", parquet=False,
                           **(dict(common, workers=1, scheduler=None) if few else common))
-        order = {c["id"]: c["index"] for c in cases}
-        rows = {r["case_id"]: r for r in outcome.rows} | {r["case_id"]: r for r in again.rows}
-        rows = sorted(rows.values(), key=lambda r: order[r["case_id"]])
+        by_id = {r["case_id"]: r for r in outcome.rows} | {r["case_id"]: r for r in again.rows}
+        rows = sorted(by_id.values(), key=lambda r: order[r["case_id"]])
         ok = sum(1 for r in rows if r["success"])
-        wall, computed = wall + again.wall_time_s, computed + again.computed
-        outcome = replace(outcome, rows=rows, succeeded=ok, failed=len(rows) - ok, wall_time_s=wall, computed=computed,
-                          reseeded=outcome.reseeded + again.computed)
-    if outcome.reseeded and parquet:
-        pq_path = write_parquet(plan.table, plan.table.with_suffix(".parquet"), ids=[c["id"] for c in cases])
-        outcome = replace(outcome, parquet=pq_path, files={**outcome.files, **({"parquet": pq_path} if pq_path else {})})
+        outcome = replace(outcome, rows=rows, succeeded=ok, failed=len(rows) - ok, wall_time_s=outcome.wall_time_s + again.wall_time_s,
+                          computed=outcome.computed + again.computed, reseeded=outcome.reseeded + again.computed)
     return outcome

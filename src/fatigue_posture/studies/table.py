@@ -30,20 +30,8 @@ from ..errors import InputError, OutputError
 from ..interrupts import raise_pending
 from ..io import atomic_write
 
-__all__ = [
-    "ResultsTable",
-    "check_table_file",
-    "read_table",
-    "write_parquet",
-    "parquet_available",
-    "format_value",
-    "FLOAT_COLUMNS",
-    "TEXT_COLUMNS",
-    "BOOL_COLUMNS",
-    "INT_COLUMNS",
-    "FINGERPRINT_COLUMN",
-    "STRATEGY_COLUMNS",
-]
+__all__ = ["ResultsTable", "check_table_file", "read_table", "write_parquet", "parquet_available", "format_value", "FLOAT_COLUMNS",
+           "TEXT_COLUMNS", "BOOL_COLUMNS", "INT_COLUMNS", "FINGERPRINT_COLUMN", "STRATEGY_COLUMNS"]
 
 #: columns parsed as floats (besides the TL_, T_ and q_ columns); the second line: a switching strategy's
 FLOAT_COLUMNS = ("endurance_s", "resimulated_endurance_s", "wall_time_s",
@@ -127,15 +115,18 @@ def _check_content(path: Path, data: bytes, columns: Sequence[str], fingerprint:
     return done
 
 
-def _lock(fd: int, path: Path) -> None:
+def _locked_content(fd: int, path: Path) -> bytes:
+    """Lock the table (advisory, exclusive; refused when another writer holds it) and read all of it."""
     try:
         import fcntl
-    except ImportError:  # not POSIX: no lock
-        return
-    try:
+
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except ImportError:  # not POSIX: no lock
+        pass
     except OSError:
         raise InputError(f"{path} is being written by another sweep (locked); wait for it or use another output directory") from None
+    with os.fdopen(os.dup(fd), "rb") as fh:
+        return fh.read()
 
 
 def check_table_file(path: str | Path, columns: Sequence[str], fingerprint: str | None = None, *, restart: bool = False) -> int:
@@ -159,12 +150,8 @@ def check_table_file(path: str | Path, columns: Sequence[str], fingerprint: str 
     except OSError as exc:
         raise OutputError(f"cannot read {path}: {exc.strerror or exc}") from None
     try:
-        _lock(fd, path)
-        if restart:
-            return 0
-        with os.fdopen(os.dup(fd), "rb") as fh:
-            data = fh.read()
-        return len(_check_content(path, data, columns, fingerprint))
+        data = _locked_content(fd, path)
+        return 0 if restart else len(_check_content(path, data, columns, fingerprint))
     finally:
         os.close(fd)
 
@@ -205,9 +192,7 @@ class ResultsTable:
         except OSError as exc:
             raise OutputError(f"cannot open {self.path}: {exc.strerror or exc}") from None
         try:
-            _lock(fd, self.path)
-            with os.fdopen(os.dup(fd), "rb") as fh:
-                data = fh.read()
+            data = _locked_content(fd, self.path)
             if not self.restart:
                 self.done = _check_content(self.path, data, self.columns, self.fingerprint)
             whole = b"" if self.restart else _whole_lines(data)
@@ -232,6 +217,7 @@ class ResultsTable:
     def _write(self, data: bytes) -> None:
         """Append ``data`` with one ``write``; on any failure cut the file back to its previous size."""
         fd, size = self._fd, self._size
+        assert fd is not None, "the table is open"
         try:
             n = os.pwrite(fd, data, size)
             if n != len(data):
@@ -287,10 +273,7 @@ def read_table(path: str | Path) -> list[dict]:
     seeding appends the improved answer, :mod:`fatigue_posture.studies.seeding`).
     """
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    reader = csv.reader(io.StringIO(text))
+    reader = csv.reader(io.StringIO(_whole_lines(path.read_bytes()).decode("utf-8")))
     try:
         header = next(reader)
     except StopIteration:

@@ -26,24 +26,26 @@ Layout (durations in s, masses in kg, positions in m, angles in degrees)::
 from __future__ import annotations
 
 import math
+from typing import Any
 from collections.abc import Mapping
 
-from ..limits import MAX_MASS_KG, MAX_PHASE_S, MIN_PHASE_S
+from ..limits import MAX_PHASE_S, MIN_PHASE_S
 from ..schedules import POSTURE_CHOICES, Schedule, SchedulePhase
-from .schema import Bool, Choice, Num, check_table, fail, type_name
+from .schema import ANGLE, Bool, Choice, Num, check_table, check_values, fail, leaf
 
 __all__ = ["normalize_timeline", "schedule_from_spec", "TIMELINE_KEYS", "PHASE_KEYS"]
 
 TIMELINE_KEYS = ("repeat", "duty_cycle", "recover_fraction", "box_mass_curve_kg", "phase")
 PHASE_KEYS = ("kind", "duration_s", "box_mass_kg", "wrist_z_m", "wrist_y_m", "posture", "posture_deg")
 _SECONDS = Num("s", ge=MIN_PHASE_S, le=MAX_PHASE_S)
-_MASS = Num("kg", ge=0.0, le=MAX_MASS_KG)
+_MASS = leaf("task.box_mass_kg")  # a hold's box mass is the task's
+_WRIST = leaf("task.wrist_z_m")
 
 
 def normalize_timeline(raw, joint_names) -> dict:
     """The checked ``[timeline]`` table (one-line errors naming the key by its path)."""
     tab = check_table("timeline", raw, TIMELINE_KEYS)
-    out = {"repeat": None, "duty_cycle": False, "recover_fraction": None, "box_mass_curve_kg": [], "phases": []}
+    out: dict[str, Any] = {"repeat": None, "duty_cycle": False, "recover_fraction": None, "box_mass_curve_kg": [], "phases": []}
     if "repeat" in tab:
         out["repeat"] = Num("cycles", ge=1, le=10_000_000, integer=True).check("timeline.repeat", tab["repeat"])
     if "duty_cycle" in tab:
@@ -54,46 +56,46 @@ def normalize_timeline(raw, joint_names) -> dict:
             fail("timeline.recover_fraction", f"must be a fraction of full strength in (0, 1), got {f!r}")
         out["recover_fraction"] = f
     if "box_mass_curve_kg" in tab:
-        v = tab["box_mass_curve_kg"]
-        if not isinstance(v, list) or not v:
-            fail("timeline.box_mass_curve_kg", f"must be a non-empty array of box masses (kg), got {type_name(v)}")
-        out["box_mass_curve_kg"] = [_MASS.check(f"timeline.box_mass_curve_kg[{k}]", x) for k, x in enumerate(v)]
+        out["box_mass_curve_kg"] = check_values("timeline.box_mass_curve_kg", tab["box_mass_curve_kg"], _MASS, "box masses (kg)")
     phases = tab.get("phase")
     if not isinstance(phases, list) or not phases or not all(isinstance(p, dict) for p in phases):
         fail("timeline.phase", "give the cycle as [[timeline.phase]] tables (kind, duration_s, …), at least one hold")
-    for k, ph in enumerate(phases):
-        where = f"timeline.phase[{k + 1}]"
-        check_table(where, ph, PHASE_KEYS, name="[[timeline.phase]]")
-        kind = Choice(("hold", "rest")).check(f"{where}.kind", ph.get("kind", "hold"))
-        if "duration_s" not in ph:
-            fail(f"{where}.duration_s", "missing: the phase's duration in s")
-        entry = {"kind": kind, "duration_s": _SECONDS.check(f"{where}.duration_s", ph["duration_s"])}
-        if kind == "rest":
-            extra = [key for key in ph if key not in ("kind", "duration_s")]
-            if extra:
-                fail(f"{where}.{extra[0]}", "a rest phase takes only kind and duration_s (the box is put down)")
-        else:
-            entry["box_mass_kg"] = _MASS.check(f"{where}.box_mass_kg", ph["box_mass_kg"]) if "box_mass_kg" in ph else None
-            wz, wy = ph.get("wrist_z_m"), ph.get("wrist_y_m")
-            if (wz is None) != (wy is None):
-                fail(f"{where}.wrist_z_m", "give both wrist_z_m and wrist_y_m (m), or neither")
-            entry["wrist"] = None if wz is None else [Num("m").check(f"{where}.wrist_z_m", wz), Num("m").check(f"{where}.wrist_y_m", wy)]
-            if "posture_deg" in ph:
-                if "posture" in ph:
-                    fail(f"{where}.posture_deg", "give posture or posture_deg, not both")
-                angles = check_table(f"{where}.posture_deg", ph["posture_deg"], tuple(joint_names))
-                entry["posture"] = {j: Num("deg").check(f"{where}.posture_deg.{j}", v) for j, v in angles.items()}
-                if not entry["posture"]:
-                    fail(f"{where}.posture_deg", "name at least one joint angle (deg)")
-            else:
-                entry["posture"] = Choice(POSTURE_CHOICES).check(f"{where}.posture", ph.get("posture", "optimal"))
-        out["phases"].append(entry)
-    if not any(p["kind"] == "hold" for p in out["phases"]):
-        fail("timeline.phase", "the cycle needs at least one hold phase")
+    out["phases"] = [_phase(f"timeline.phase[{k + 1}]", ph, joint_names) for k, ph in enumerate(phases)]
     kinds = [p["kind"] for p in out["phases"]]
+    if "hold" not in kinds:
+        fail("timeline.phase", "the cycle needs at least one hold phase")
     if out["duty_cycle"] and (kinds.count("hold") != 1 or kinds.count("rest") > 1):
         fail("timeline.duty_cycle", "the sustainable duty cycle needs a cycle of one hold and at most one rest")
     return out
+
+
+def _phase(where: str, ph: dict, joint_names) -> dict:
+    """One ``[[timeline.phase]]``: a rest (kind, duration) or a hold (also its box mass, wrist and posture)."""
+    check_table(where, ph, PHASE_KEYS, name="[[timeline.phase]]")
+    kind = Choice(("hold", "rest")).check(f"{where}.kind", ph.get("kind", "hold"))
+    if "duration_s" not in ph:
+        fail(f"{where}.duration_s", "missing: the phase's duration in s")
+    entry = {"kind": kind, "duration_s": _SECONDS.check(f"{where}.duration_s", ph["duration_s"])}
+    if kind == "rest":
+        extra = [key for key in ph if key not in ("kind", "duration_s")]
+        if extra:
+            fail(f"{where}.{extra[0]}", "a rest phase takes only kind and duration_s (the box is put down)")
+        return entry
+    entry["box_mass_kg"] = _MASS.check(f"{where}.box_mass_kg", ph["box_mass_kg"]) if "box_mass_kg" in ph else None
+    wz, wy = ph.get("wrist_z_m"), ph.get("wrist_y_m")
+    if (wz is None) != (wy is None):
+        fail(f"{where}.wrist_z_m", "give both wrist_z_m and wrist_y_m (m), or neither")
+    entry["wrist"] = None if wz is None else [_WRIST.check(f"{where}.wrist_z_m", wz), _WRIST.check(f"{where}.wrist_y_m", wy)]
+    if "posture_deg" not in ph:
+        entry["posture"] = Choice(POSTURE_CHOICES).check(f"{where}.posture", ph.get("posture", "optimal"))
+        return entry
+    if "posture" in ph:
+        fail(f"{where}.posture_deg", "give posture or posture_deg, not both")
+    angles = check_table(f"{where}.posture_deg", ph["posture_deg"], tuple(joint_names))
+    entry["posture"] = {j: ANGLE.check(f"{where}.posture_deg.{j}", v) for j, v in angles.items()}
+    if not entry["posture"]:
+        fail(f"{where}.posture_deg", "name at least one joint angle (deg)")
+    return entry
 
 
 def schedule_from_spec(timeline: Mapping, posture: str | None = None, box_mass_kg: float | None = None) -> Schedule:

@@ -74,6 +74,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, Literal
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -81,32 +82,25 @@ import numpy as np
 from ..errors import InputError
 from ..io import write_json
 from ..optimize.solve import DEFAULT_STARTS, solve
-from .engine import MAX_WORKERS, TablePlan, run_cases
-from .schema import Bool, Choice, Num, check_table, fail
+from .engine import TablePlan, run_cases
+from .schema import SEED, WORKERS, Bool, Choice, Leaf, Num, check_table, fail
 from .spec import experiment_fingerprint, task_from_spec
 from ..limits import MAX_SAMPLES
-from .sweep import execute_case, init_worker, plan_cases, table_columns
+from .sweep import execute_case, plan_cases, table_columns, worker_setup
 
-__all__ = [
-    "DEFAULTS",
-    "UncertaintyResult",
-    "normalize_uncertainty",
-    "sample_fatigue",
-    "endurance_distribution",
-    "run_uncertainty",
-    "uncertainty_plan",
-    "summarize",
-    "MAX_PERCENTILES",
-]
+__all__ = ["DEFAULTS", "UncertaintyResult", "normalize_uncertainty", "sample_fatigue", "endurance_distribution", "run_uncertainty",
+           "uncertainty_plan", "summarize", "MAX_PERCENTILES"]
 
 #: most percentiles in one summary
 MAX_PERCENTILES = 101
+#: the settings of the distribution (in the summary)
+_DISTRIBUTION_KEYS = ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")
 #: the settings that make the draws (in the table's fingerprint)
-_DRAW_KEYS = ("seed", "distribution", "cv_F", "cv_R", "shared_across_joints", "joints")
+_DRAW_KEYS = ("seed", *_DISTRIBUTION_KEYS)
 
 DISTRIBUTIONS = ("lognormal", "uniform", "fixed")
 #: Defaults of the ``[uncertainty]`` table (an assumption, see the module docstring).
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "samples": 200,
     "seed": 0,
     "distribution": "lognormal",
@@ -119,6 +113,10 @@ DEFAULTS = {
 }
 _KEYS = tuple(DEFAULTS)
 _JOINT_KEYS = ("distribution", "cv_F", "cv_R")
+_CV = Num("", ge=0.0)
+#: the leaf of every scalar key of ``[uncertainty]`` and of ``[uncertainty.joints.NAME]``
+_LEAVES: dict[str, Leaf] = {"samples": Num(ge=1, le=MAX_SAMPLES, integer=True), "seed": SEED, "distribution": Choice(DISTRIBUTIONS),
+                            "cv_F": _CV, "cv_R": _CV, "shared_across_joints": Bool(), "workers": WORKERS}
 
 
 def _check_cv(where: str, distribution: str, cv: float) -> None:
@@ -130,39 +128,20 @@ def normalize_uncertainty(raw, exp) -> dict:
     """Validate an ``[uncertainty]`` table (defaults: :data:`DEFAULTS`)."""
     check_table("uncertainty", raw, _KEYS)
     cfg = {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in DEFAULTS.items()}
-    num_cv = Num("", ge=0.0)
     for k, v in raw.items():
         where = f"uncertainty.{k}"
-        if k == "samples":
-            cfg[k] = Num(ge=1, le=MAX_SAMPLES, integer=True).check(where, v)
-        elif k == "seed":
-            cfg[k] = Num(ge=0, integer=True).check(where, v)
-        elif k == "distribution":
-            cfg[k] = Choice(DISTRIBUTIONS).check(where, v)
-        elif k in ("cv_F", "cv_R"):
-            cfg[k] = num_cv.check(where, v)
-        elif k == "shared_across_joints":
-            cfg[k] = Bool().check(where, v)
-        elif k == "workers":
-            cfg[k] = Num(ge=1, le=MAX_WORKERS, integer=True).check(where, v)
-        elif k == "percentiles":
+        if k == "percentiles":
             if not isinstance(v, list) or not v:
                 fail(where, "must be a non-empty array of numbers in [0, 100]")
             if len(v) > MAX_PERCENTILES:
                 fail(where, f"{len(v)} percentiles is too many (at most {MAX_PERCENTILES})")
             cfg[k] = [Num("%", ge=0.0, le=100.0).check(f"{where}[{i}]", x) for i, x in enumerate(v)]
         elif k == "joints":
-            modelled = list(exp.base["fatigue"]["joints"])
-            check_table(where, v, modelled, name=f"{where} (the modelled fatigue joints)")
-            joints = {}
-            for j, t in v.items():
-                check_table(f"{where}.{j}", t, _JOINT_KEYS)
-                entry = {}
-                for kk, x in t.items():
-                    w = f"{where}.{j}.{kk}"
-                    entry[kk] = Choice(DISTRIBUTIONS).check(w, x) if kk == "distribution" else num_cv.check(w, x)
-                joints[j] = entry
-            cfg[k] = joints
+            check_table(where, v, list(exp.base["fatigue"]["joints"]), name=f"{where} (the modelled fatigue joints)")
+            cfg[k] = {j: {kk: _LEAVES[kk].check(f"{where}.{j}.{kk}", x) for kk, x in check_table(f"{where}.{j}", t, _JOINT_KEYS).items()}
+                      for j, t in v.items()}
+        else:
+            cfg[k] = _LEAVES[k].check(where, v)
     for j in exp.base["fatigue"]["joints"]:
         d = _joint_cfg(cfg, j)
         _check_cv(f"uncertainty (joint {j}, F)", d["distribution"], d["cv_F"])
@@ -184,7 +163,8 @@ def _draw(nominal: float, distribution: str, cv: float, z: float, u: float) -> f
     return float(nominal * (1.0 + cv * math.sqrt(3.0) * u))
 
 
-def sample_fatigue(nominal: Mapping[str, tuple[float, float]], cfg: Mapping | None = None, samples: int | None = None, seed: int | None = None) -> list[dict]:
+def sample_fatigue(nominal: Mapping[str, Mapping[str, float]], cfg: Mapping | None = None, samples: int | None = None,
+                   seed: int | None = None) -> list[dict]:
     """Seeded samples of (F, R) per joint.
 
     Args:
@@ -247,11 +227,12 @@ def _percentiles(values: Sequence[float], qs: Sequence[float]) -> dict:
     if not values:
         return {}
     arr = np.asarray(values, float)
-    method = "linear" if np.all(np.isfinite(arr)) else "lower"
+    method: Literal["linear", "lower"] = "linear" if np.all(np.isfinite(arr)) else "lower"
     return {f"{q:g}": float(np.percentile(arr, q, method=method)) for q in qs}
 
 
-def summarize(endurance: Sequence[float], failing: Sequence[str], co_failing: Sequence[Sequence[str]], n_samples: int, percentiles: Sequence[float] = DEFAULTS["percentiles"], nominal: float | None = None) -> dict:
+def summarize(endurance: Sequence[float], failing: Sequence[str], co_failing: Sequence[Sequence[str]], n_samples: int,
+              percentiles: Sequence[float] = DEFAULTS["percentiles"], nominal: float | None = None) -> dict:
     """Percentiles, mean, spread and failing-joint frequencies of a Monte Carlo study.
 
     Args:
@@ -294,19 +275,9 @@ def summarize(endurance: Sequence[float], failing: Sequence[str], co_failing: Se
     }
 
 
-def endurance_distribution(
-    problem,
-    model,
-    statics,
-    task,
-    samples: int = DEFAULTS["samples"],
-    seed: int = DEFAULTS["seed"],
-    *,
-    cfg: Mapping | None = None,
-    starts: int | None = None,
-    progress: Callable[[int, int, dict], None] | None = None,
-    search: str = "global",
-) -> UncertaintyResult:
+def endurance_distribution(problem, model, statics, task, samples: int = DEFAULTS["samples"], seed: int = DEFAULTS["seed"], *,
+                           cfg: Mapping | None = None, starts: int | None = None,
+                           progress: Callable[[int, int, dict], None] | None = None, search: str = "global") -> UncertaintyResult:
     """Monte Carlo in this process with one built NLP (``problem`` from ``build_problem``).
 
     Args:
@@ -336,15 +307,13 @@ def endurance_distribution(
         if progress:
             progress(i + 1, len(draws), {"success": r.success})
     summary = summarize(T, fj, co, len(draws), cfg["percentiles"], nominal.resimulated_endurance_time_s if nominal.success else None)
-    summary.update(seed=seed, starts=starts, search=search, distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")})
+    summary.update(seed=seed, starts=starts, search=search, distribution={k: cfg[k] for k in _DISTRIBUTION_KEYS})
     return UncertaintyResult(endurance_s=T, failing_joint=fj, co_failing=co, samples=draws, success=ok, messages=msg, summary=summary)
 
 
 def uncertainty_plan(exp, out_dir: str | Path) -> tuple[TablePlan, list]:
     """The samples' cases, columns, table path and fingerprint of an ``[uncertainty]`` study, and the draws (nothing written)."""
-    cfg = exp.uncertainty
-    if cfg is None:
-        raise InputError(f"experiment {exp.name} has no [uncertainty] table")
+    cfg = _uncertainty_table(exp)
     task = task_from_spec(exp.base)
     draws = sample_fatigue(task.fatigue, cfg)
     override_sets = [
@@ -355,17 +324,9 @@ def uncertainty_plan(exp, out_dir: str | Path) -> tuple[TablePlan, list]:
     return TablePlan(cases, table_columns(cases, exp), Path(out_dir) / "uncertainty.csv", fp), draws
 
 
-def run_uncertainty(
-    exp,
-    out_dir: str | Path,
-    *,
-    scheduler=None,
-    workers: int | None = None,
-    progress: bool | Callable | None = True,
-    nominal_endurance_s: float | None = None,
-    restart: bool = False,
-    plan: tuple[TablePlan, list] | None = None,
-) -> UncertaintyResult:
+def run_uncertainty(exp, out_dir: str | Path, *, scheduler=None, workers: int | None = None, progress: bool | Callable | None = True,
+                    nominal_endurance_s: float | None = None, restart: bool = False,
+                    plan: tuple[TablePlan, list] | None = None) -> UncertaintyResult:
     """The ``[uncertainty]`` study of an experiment, through the sweep engine (parallel, resumable).
 
     Writes ``uncertainty.csv`` (+ ``.parquet``) with one row per sample and
@@ -377,55 +338,29 @@ def run_uncertainty(
     ``restart``: start the table afresh (a table of another study is refused
     otherwise). ``plan``: from :func:`uncertainty_plan` (made here by default).
     """
-    cfg = exp.uncertainty
-    if cfg is None:
-        raise InputError(f"experiment {exp.name} has no [uncertainty] table")
+    cfg = _uncertainty_table(exp)
     out = Path(out_dir)
     table_plan, draws = plan or uncertainty_plan(exp, out)
     cases = table_plan.cases
-    outcome = run_cases(
-        cases,
-        table_plan.table,
-        table_plan.columns,
-        execute_case,
-        initializer=init_worker,
-        initargs=(cases[0]["spec"] if cases else None,),
-        workers=workers if workers is not None else cfg["workers"],
-        scheduler=scheduler,
-        progress=progress,
-        label="uncertainty",
-        fingerprint=table_plan.fingerprint,
-        restart=restart,
-    )
+    outcome = run_cases(cases, table_plan.table, table_plan.columns, execute_case, **worker_setup(cases),
+                        workers=workers if workers is not None else cfg["workers"], scheduler=scheduler, progress=progress, label="uncertainty", fingerprint=table_plan.fingerprint, restart=restart)
     rows = outcome.rows
     good = [r for r in rows if r["success"]]
     T = [r["resimulated_endurance_s"] for r in good]
     fj = [r["failing_joint"] for r in good]
     co = [[j for j in r["co_failing_joints"].split(";") if j] for r in good]
     summary = summarize(T, fj, co, len(rows), cfg["percentiles"], nominal_endurance_s)
-    summary.update(
-        seed=cfg["seed"],
-        starts=exp.base["solver"]["starts"],
-        search=exp.base["solver"]["search"],
-        distribution={k: cfg[k] for k in ("distribution", "cv_F", "cv_R", "shared_across_joints", "joints")},
-        table=str(outcome.table),
-        computed=outcome.computed,
-        skipped=outcome.skipped,
-        wall_time_s=outcome.wall_time_s,
-    )
-    files = {"uncertainty_table": outcome.table}
-    if outcome.parquet:
-        files["uncertainty_parquet"] = outcome.parquet
-    files["uncertainty_summary"] = write_json(out / "uncertainty_summary.json", summary)
+    summary.update(seed=cfg["seed"], starts=exp.base["solver"]["starts"], search=exp.base["solver"]["search"],
+                   distribution={k: cfg[k] for k in _DISTRIBUTION_KEYS}, table=str(outcome.table), computed=outcome.computed,
+                   skipped=outcome.skipped, wall_time_s=outcome.wall_time_s)
+    files = {"uncertainty_table": outcome.table, **({"uncertainty_parquet": outcome.parquet} if outcome.parquet else {}),
+             "uncertainty_summary": write_json(out / "uncertainty_summary.json", summary)}
     order = {c["id"]: i for i, c in enumerate(cases)}
-    samples = [draws[order[r["case_id"]]] for r in rows]
-    return UncertaintyResult(
-        endurance_s=T,
-        failing_joint=fj,
-        co_failing=co,
-        samples=samples,
-        success=[r["success"] for r in rows],
-        messages=[r["message"] for r in rows],
-        summary=summary,
-        files=files,
-    )
+    return UncertaintyResult(endurance_s=T, failing_joint=fj, co_failing=co, samples=[draws[order[r["case_id"]]] for r in rows],
+                             success=[r["success"] for r in rows], messages=[r["message"] for r in rows], summary=summary, files=files)
+
+
+def _uncertainty_table(exp) -> dict:
+    if exp.uncertainty is None:
+        raise InputError(f"experiment {exp.name} has no [uncertainty] table")
+    return exp.uncertainty

@@ -4,38 +4,34 @@ Matplotlib's ``Figure`` is used directly (no pyplot, no global backend), so
 figures work headless, in worker processes and in notebooks (a returned
 ``Figure`` displays itself in Jupyter).
 
-A set of figures is written whole or not at all: :func:`figure_bytes` encodes
-each in memory and :func:`fatigue_posture.io.write_files_together` puts them
-in place together (staged beside their targets, renamed in, rolled back on
-any failure).
+A set of figures is written whole or not at all (:func:`write_figures`):
+:func:`figure_bytes` encodes each in memory and
+:func:`fatigue_posture.io.write_files_together` puts them in place together
+(staged beside their targets, renamed in, rolled back on any failure).
+
+The pieces every figure draws the same way are here too: the title of a
+result without an answer (:func:`status_title`), seconds with infinity
+(:func:`fmt_seconds`), the failure cross (:func:`failure_cross`), the
+compartment curves (:func:`compartment_curves`) and the legend beside the axes
+(:func:`side_legend`).
 """
 
 from __future__ import annotations
 
 import io
 import math
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any, Protocol
 
 from ..errors import InputError
-from ..io import atomic_write, check_output_file
+from ..io import atomic_write, check_output_file, write_files_together
 from ..results import SolveResult
 
-__all__ = [
-    "DPI",
-    "FIGURE_SIZES_PX",
-    "STYLE",
-    "RED",
-    "new_figure",
-    "save_figure",
-    "figure_bytes",
-    "check_figure_path",
-    "check_plottable",
-    "status_title",
-    "task_of",
-    "fmt_failure_condition",
-    "fmt_seconds",
-    "result_line",
-]
+__all__ = ["DPI", "FIGURE_SIZES_PX", "STYLE", "RED", "new_figure", "save_figure", "figure_bytes", "check_figure_path",
+           "check_plottable", "finish", "figure_dir", "write_figures", "failure_cross", "joint_panels",
+           "compartment_curves", "side_legend", "fraction_axes", "status_title", "task_of", "fmt_failure_condition",
+           "fmt_seconds", "result_line", "first_to_fail"]
 
 DPI = 100
 #: Pixel size (width, height) of each figure kind at :data:`DPI`.
@@ -54,6 +50,12 @@ STYLE = {
     "TL": dict(color="#ff8c00", lw=5.0, ls="-", label=r"$TL$ target load"),
 }
 RED = "#d62728"
+#: the first title line of a result without an answer
+NOT_CONVERGED = "NOT CONVERGED: the solver's last iterate, not an optimum"
+
+
+class _Outcome(Protocol):
+    success: bool
 
 
 def new_figure(kind: str):
@@ -94,6 +96,73 @@ def save_figure(fig, path: str | Path, dpi: int = DPI) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_bytes(data))
 
 
+def finish(fig, path: str | Path | None, dpi: int = DPI):
+    """Return the figure, written to ``path`` (an image suffix, existing directory) when one is given."""
+    if path is not None:
+        save_figure(fig, path, dpi)
+    return fig
+
+
+def figure_dir(out_dir: str | Path) -> Path:
+    """The directory a set of figures goes into; InputError if it is something else (checked before any drawing)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"cannot write plots into {out}: it is not a directory")
+    return out
+
+
+def write_figures(out_dir: str | Path, figures: Sequence[tuple[str, Any]],
+                  encode: Callable[[Any, str], bytes] = figure_bytes) -> list[Path]:
+    """Write the figures ``(file name, Figure)`` into ``out_dir`` (created if missing), all or nothing; the paths in order.
+
+    Each is encoded in memory as its suffix says (``encode``), then the set is put in place by
+    :func:`fatigue_posture.io.write_files_together`.
+    """
+    return write_files_together(figure_dir(out_dir), {name: encode(fig, name.rsplit(".", 1)[1]) for name, fig in figures})
+
+
+def joint_panels(fig, n: int):
+    """Two columns of ``n`` joint panels (a shared time axis, each labelled) and the key panel after them.
+
+    Returns:
+        (the panels, the key panel (no axes), its handles: the compartment curves' styles).
+    """
+    axes = fig.subplots(max(1, math.ceil((n + 1) / 2)), 2, squeeze=False, sharex=True).ravel()
+    for ax in axes[:n]:
+        ax.xaxis.set_tick_params(labelbottom=True)
+    for ax in axes[n + 1:]:
+        ax.set_visible(False)
+    key = axes[n]
+    key.axis("off")
+    return list(axes[:n]), key, [key.plot([], [], **STYLE[k])[0] for k in ("MA", "MR", "MF", "RC", "TL")]
+
+
+def failure_cross(ax, x: float, y: float, **kw):
+    """The red cross of a joint's failure (RC = TL) at ``(x, y)``; ``kw`` override the style."""
+    style = dict(marker="X", ms=10, color=RED, mec="white", mew=1.0, ls="none", zorder=5, clip_on=False, label="RC = TL (failure)")
+    return ax.plot([x], [y], **(style | kw))
+
+
+def compartment_curves(ax, curves: Mapping[str, tuple[Any, Any]], gids: bool = True) -> None:
+    """The curves ``{key of STYLE: (x, y)}`` in their styles (TL a wide pale band beneath), each line's gid its key."""
+    for key, (x, y) in curves.items():
+        extra = dict(alpha=0.55, zorder=1) if key == "TL" else dict(zorder=2)
+        ax.plot(x, y, **STYLE[key], **extra, gid=key if gids else None)
+
+
+def fraction_axes(ax) -> None:
+    """The axes of compartment curves: time (s) against the fraction of maximum torque (0 … 1.08), a light grid."""
+    ax.set_ylim(0.0, 1.08)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("fraction of maximum torque")
+    ax.grid(alpha=0.3)
+
+
+def side_legend(ax, **kw):
+    """The legend to the right of the axes, without a frame."""
+    return ax.legend(**(dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False) | kw))
+
+
 def check_plottable(result: SolveResult, allow_failure: bool = False) -> None:
     """Raise InputError (one line) for an unsuccessful result unless ``allow_failure``."""
     if not isinstance(result, SolveResult):
@@ -105,11 +174,11 @@ def check_plottable(result: SolveResult, allow_failure: bool = False) -> None:
         )
 
 
-def status_title(result: SolveResult, text: str) -> tuple[str, str]:
-    """A title and its colour: unconverged results say so first, in red."""
+def status_title(result: _Outcome, text: str, failure: str = NOT_CONVERGED) -> tuple[str, str]:
+    """A title and its colour: a result without an answer says so first (``failure``), in red."""
     if result.success:
         return text, "black"
-    return f"NOT CONVERGED: the solver's last iterate, not an optimum\n{text}", RED
+    return f"{failure}\n{text}", RED
 
 
 def task_of(result: SolveResult) -> dict:
@@ -119,13 +188,20 @@ def task_of(result: SolveResult) -> dict:
     return task if isinstance(task, dict) else {}
 
 
+def first_to_fail(joints: Sequence[str], endurance_s: Mapping[str, float]) -> list[str]:
+    """The joints, first to fail first (``endurance_s``, s; a missing one never fails), ties in their given order."""
+    joints = list(joints)
+    return sorted(joints, key=lambda j: (endurance_s.get(j, math.inf), joints.index(j)))
+
+
 def fmt_failure_condition(v: float) -> str:
     """A failure condition with 6 decimals, without a "-0.000000"."""
     return f"{0.0 if abs(v) < 5e-7 else v:.6f}"
 
 
-def fmt_seconds(t: float) -> str:
-    return f"{t:.2f} s" if math.isfinite(t) else "∞ (never fails)"
+def fmt_seconds(t: float, digits: int = 2, forever: str = "∞ (never fails)") -> str:
+    """A time in seconds with ``digits`` decimals, ``forever`` if it is infinite."""
+    return f"{t:.{digits}f} s" if math.isfinite(t) else forever
 
 
 def result_line(result: SolveResult) -> str:

@@ -22,10 +22,9 @@ import numpy as np
 from ..body.model import GLOBAL_JOINTS
 from ..errors import InputError
 from ..fatigue.three_compartment import target_load
-from ..io import write_files_together
 from ..results.lift import LiftResult
-from .figure import RED, check_figure_path, figure_bytes, new_figure, save_figure
-from .offline_page import model_and_statics
+from .figure import RED, check_figure_path, failure_cross, figure_dir, finish, new_figure, side_legend, status_title, write_figures
+from .scene import model_and_statics
 
 __all__ = ["LIFT_PLOT_FILES", "CARRY_COLOR", "check_lift", "carry_end_s", "fatigue_joints", "motion_target_loads",
            "joint_colors", "lift_headline", "lift_title", "failure_cycle", "plot_lift_cycle", "plot_lift_cycles",
@@ -97,17 +96,9 @@ def lift_headline(result: LiftResult) -> str:
 
 def lift_title(result: LiftResult, text: str) -> tuple[str, str]:
     """A title and its colour: a result that is not an answer says so first, in red, with its message."""
-    if result.success:
-        return text, "black"
     import textwrap
 
-    return textwrap.fill(f"NOT AN ANSWER: {result.message}", 150) + f"\n{text}", RED
-
-
-def _finish(fig, path):
-    if path is not None:
-        save_figure(fig, path)
-    return fig
+    return status_title(result, text, textwrap.fill(f"NOT AN ANSWER: {result.message}", 150))
 
 
 def plot_lift_cycle(result: LiftResult, path: str | Path | None = None, *, urdf: str | Path | None = None):
@@ -140,7 +131,7 @@ def plot_lift_cycle(result: LiftResult, path: str | Path | None = None, *, urdf:
             ax.plot(t, y, color=colors[j], lw=1.8, label=j, gid=j, zorder=2)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+        side_legend(ax)
     axes[0].text(0.5 * (t[0] + tc), 1.02, "carry (box in the hands)", transform=axes[0].get_xaxis_transform(),
                  ha="center", va="bottom", fontsize=9, color="0.25")
     axes[0].text(0.5 * (tc + t[-1]), 1.02, "return (box left at the place)", transform=axes[0].get_xaxis_transform(),
@@ -150,7 +141,7 @@ def plot_lift_cycle(result: LiftResult, path: str | Path | None = None, *, urdf:
     axes[-1].set(xlim=(float(t[0]), float(t[-1])), xlabel="time in the first cycle t (s)")
     title, color = lift_title(result, f"Lift, first cycle: {lift_headline(result)}")
     fig.suptitle(title, color=color, fontsize=10.5)
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 def _series(result: LiftResult) -> list[tuple[str, list, str, str]]:
@@ -182,9 +173,9 @@ def _outcome_text(result: LiftResult) -> str:
     return f"{fixed}; {re}"
 
 
-def _failure_marks(result: LiftResult) -> list:
+def _failure_marks(result: LiftResult) -> list[tuple[str, int | None, list, list, str, str]]:
     """(gid, cycle, records, failing joints, line style, what) of the fixed motion's failure and the re-planning's stop."""
-    out = []
+    out: list[tuple[str, int | None, list, list, str, str]] = []
     c = failure_cycle(result.cycles or [], result.cycles_to_failure)
     if c is not None:
         out.append(("failure", c, result.cycles, result.failing_joints, "-", f"fixed motion: the {result.failing_joint} fails"))
@@ -230,8 +221,9 @@ def plot_lift_cycles(result: LiftResult, path: str | Path | None = None):
         for ax in (ax_rc, ax_mf):
             ax.axvline(c, color=RED, ls=ls, lw=1.6, zorder=4, gid=gid, label=f"{what} in cycle {c}")
         rec = next((r for r in recs if int(r["cycle"]) == c), None)
-        for j in (failing if rec else []):
-            ax_rc.plot([c], [rec["RC_end"][j]], marker="X", ms=10, color=RED, mec="white", ls="none", zorder=5)
+        if rec is not None and c is not None:
+            for j in failing:
+                failure_cross(ax_rc, c, rec["RC_end"][j], clip_on=True, label=None)
     if result.cycles and result.failing_joint in joints and result.cycles_to_failure is not None:
         j = result.failing_joint
         ax_rc.plot([r["cycle"] for r in result.cycles], [r["peak_TL"][j] for r in result.cycles], ls=":", color=colors[j],
@@ -254,10 +246,10 @@ def plot_lift_cycles(result: LiftResult, path: str | Path | None = None):
         handles = [Line2D([], [], color=colors[j], lw=2.5, label=j) for j in joints]
         handles += [Line2D([], [], color="0.3", ls=ls, lw=1.8, label=what) for _, _, ls, what in series]
         handles += [h for h in ax_rc.get_legend_handles_labels()[0] if h.get_gid() in ("failure", "replanned_failure", "peak_TL")]
-        ax_rc.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+        side_legend(ax_rc, handles=handles)
     title, color = lift_title(result, f"Lift repeated: {lift_headline(result)}\n{_outcome_text(result)}")
     fig.suptitle(title, color=color, fontsize=10.5)
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 def write_lift_plots(result: LiftResult, out_dir: str | Path, *, urdf: str | Path | None = None) -> list[Path]:
@@ -265,9 +257,6 @@ def write_lift_plots(result: LiftResult, out_dir: str | Path, *, urdf: str | Pat
 
     Encoded in memory, put in place by :func:`fatigue_posture.io.write_files_together`.
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"cannot write plots into {out}: it is not a directory")
+    out = figure_dir(out_dir)
     motion, cycles = plot_lift_cycle(result, urdf=urdf), plot_lift_cycles(result)
-    figures = dict(zip(LIFT_PLOT_FILES, (motion, motion, cycles, cycles)))
-    return write_files_together(out, {name: figure_bytes(fig, name.rsplit(".", 1)[1]) for name, fig in figures.items()})
+    return write_figures(out, list(zip(LIFT_PLOT_FILES, (motion, motion, cycles, cycles))))

@@ -1,16 +1,11 @@
 """A repetitive lift as one self-contained offline Meshcat page, animating its first cycle in real time.
 
-The scene is the solve viewer's (:func:`~fatigue_posture.views.viewer.build_scene`) at the first sample
-of the motion: the body of the URDF, the ground, the foot support, the ZMP with the ground reaction,
-the centre of mass and one sphere per fatigue joint, recorded by
-:class:`~fatigue_posture.views.offline_page.SceneRecorder` and written by
-:func:`~fatigue_posture.views.offline_page.recorded_page` (meshcat's JavaScript inlined, nothing
-downloaded; the page opens from ``file://``). The URDF's box on the wrist link (it turns with the
-forearm) is hidden; a level box :data:`BOX_NODE` of the task's ``box_size_m`` (depth forward, height)
-and the parameter file's width is drawn instead.
+One kind of the one viewer (:mod:`.viewer`, its page :func:`~.offline_page.viewer_page`): the scene
+(:func:`~fatigue_posture.views.viewer.build_scene`) at the first sample of the motion. The URDF's box on
+the wrist link (it turns with the forearm) is hidden; a level box :data:`BOX_NODE` of the task's
+``box_size_m`` (depth forward, height) and the parameter file's width is drawn instead.
 
-**Animation** (three.js keyframe tracks, played once on load, then held at the last frame), one key
-per motion sample at its own time (real time, :func:`lift_keyframes`):
+**Key frames** (its motion samples), one per sample at its own time (real time, :func:`lift_keyframes`):
 
 * the body: every visual's placement from Pinocchio's forward kinematics of ``motion["q"]``;
 * the box: centred at the wrist during the carry, left where the carry ended (the place) during the return;
@@ -35,14 +30,13 @@ import numpy as np
 from ..body.feet_fixed import FeetFixed
 from ..errors import InputError
 from ..fatigue.three_compartment import target_load
-from ..io import atomic_write_text
 from ..results import SolveResult
 from ..results.lift import LiftResult
 from .lift_plots import carry_end_s, check_lift, fatigue_joints, lift_headline, motion_target_loads
-from .offline_page import SceneRecorder, model_and_statics, recorded_page
-from .schedule_viewer import FPS
-from .strategy_viewer import recorded_translation
-from .viewer import MARKER_OFFSET_M, ROOT, animation_last, build_scene, fatigue_fraction_color, require_meshcat
+from .offline_page import (SEGMENT_AT_D, PostureTracks, SceneRecorder, clock_script, failure_badge,
+                           joint_name, legend_table, recorded_scene, viewer_page, write_page)
+from .scene import model_and_statics, posture_result
+from .viewer import ROOT, Track, fatigue_fraction_color, play
 
 __all__ = ["lift_html", "write_lift_html", "lift_keyframes", "plan_times", "pick_scene_result", "BOX_NODE"]
 
@@ -114,10 +108,8 @@ def pick_scene_result(result: LiftResult, urdf: str | Path | None = None, *, fir
             (default: every load 0, nothing failing; the animation colours the joints itself).
     """
     m = check_lift(result)
-    model, statics = model_and_statics(urdf)
-    q = np.array([float(m["q"][n][0]) for n in model.joint_names])
+    model, _ = model_and_statics(urdf)
     box_mass = float(m["box_mass_kg"][0])
-    st = statics.evaluate(q, box_mass)
     task = dict(result.inputs["task"])
     (task["wrist_z"], task["wrist_y"]), task["box_mass"] = result.inputs["pick_m"], box_mass
     if first_cycle_loads:
@@ -126,66 +118,44 @@ def pick_scene_result(result: LiftResult, urdf: str | Path | None = None, *, fir
         failing = sorted(set(result.failing_joints or ([first] if first else [])))
     else:
         loads, first, failing = {j: 0.0 for j in fatigue_joints(result)}, "", []
-    return SolveResult(
-        formulation="lift", success=True, message="the first sample of a lift (at the pick)", endurance_time_s=float("inf"),
-        resimulated_endurance_time_s=float("inf"), failing_joint=first, co_failing_joints=failing, joint_endurance_s={},
-        q=st.q, segment_angles_rad=st.segment_angles_rad, torques=st.torques, failure_condition={},
-        failure_condition_optimizer={}, target_load=loads, zmp_z_m=st.zmp_z_m,
-        ground_reaction=st.ground_reaction, frames=st.frames, com=st.com, solver={}, starts=[],
-        inputs={"task": task, "urdf": str(model.urdf_path)})
+    return posture_result(np.array([float(m["q"][n][0]) for n in model.joint_names]), box_mass, task, urdf=urdf, formulation="lift",
+                          message="the first sample of a lift (at the pick)", target_load=loads, failing_joint=first,
+                          co_failing_joints=failing)
 
 
-def _animate(anim, vis, rec, result: LiftResult, plan: dict, urdf) -> None:
-    """Tracks of the body's visuals, the box, the joint spheres, the ZMP, ground reaction and COM (module docstring)."""
+def _keys(vis, rec: SceneRecorder, result: LiftResult, plan: dict, urdf) -> list[tuple[float, list[Track]]]:
+    """Key frames of the body's visuals, the box, the joint spheres, the ZMP, ground reaction and COM (module docstring)."""
     import meshcat.geometry as mg
-    import pinocchio as pin
 
     model, statics = model_and_statics(urdf)
-    pm = model.pin_model
-    geom = pin.buildGeomFromUrdf(pm, str(model.urdf_path), pin.GeometryType.VISUAL, package_dirs=[str(model.urdf_path.parent)])
-    data, gdata = pm.createData(), pin.GeometryData(geom)
     wrist = model.frame_ids[model.wrist_frame]
-    shown = [(i, o.name) for i, o in enumerate(geom.geometryObjects) if o.parentFrame != wrist]
-    for o in geom.geometryObjects:  # the URDF's box turns with the forearm: the level box replaces it
+    k0 = plan["keys"][0]
+    st0 = statics.evaluate(k0["q"], k0["box_mass_kg"])
+    tracks = PostureTracks(rec, urdf, fatigue_joints(result), st0, skip=[wrist])
+    for o in tracks.geom.geometryObjects:  # the URDF's box turns with the forearm: the level box replaces it
         if o.parentFrame == wrist:
             vis[f"{ROOT}/body/visuals/{o.name}"].set_property("visible", False)
     depth, height = (float(v) for v in result.inputs["task"]["box_size_m"])
     size = [max(model.params.task.box_width, 1e-3), max(height, 1e-3), max(depth, 1e-3)]
     vis[f"{ROOT}/{BOX_NODE}"].set_object(mg.Box(size), mg.MeshLambertMaterial(color=0xA0703C, opacity=0.9))
-    k0 = plan["keys"][0]
-    st0 = statics.evaluate(k0["q"], k0["box_mass_kg"])
     start = np.eye(4)
     start[1:3, 3] = st0.frames[model.wrist_frame]["y"], st0.frames[model.wrist_frame]["z"]
     vis[f"{ROOT}/{BOX_NODE}"].set_transform(start)
-    moving = {p: recorded_translation(rec, p) for p in ("zmp", "grf/shaft", "grf/head", "com", "com_line")}
-    limits = {j: (model.params.joint(j).torque_lower, model.params.joint(j).torque_upper) for j in fatigue_joints(result)}
-    place = None
+    limits = {j: (model.params.joint(j).torque_lower, model.params.joint(j).torque_upper) for j in tracks.joints}
+    keys, place = [], None
     for key in plan["keys"]:
-        pin.forwardKinematics(pm, data, model.to_pinocchio(key["q"]))
-        pin.updateGeometryPlacements(pm, data, geom, gdata)
         st = statics.evaluate(key["q"], key["box_mass_kg"])
         tl = key["tl"] or {j: float(target_load(st.torques[j], *limits[j])) for j in limits}
-        dz = (key["zmp_z_m"] if key["zmp_z_m"] is not None else st.zmp_z_m) - st0.zmp_z_m
-        dy, dcz = st.com["y"] - st0.com["y"], st.com["z"] - st0.com["z"]
-        shift = {"zmp": (0, dz), "grf/shaft": (0, dz), "grf/head": (0, dz), "com": (dy, dcz), "com_line": (0.5 * dy, dcz)}
         if key["phase"] == "carry" or place is None:
             place = [0.0, st.frames[model.wrist_frame]["y"], st.frames[model.wrist_frame]["z"]]
-        with anim.at_frame(vis, key["display_s"] * FPS) as f:
-            for i, name in shown:
-                f[f"{ROOT}/body/visuals/{name}"].set_transform(gdata.oMg[i].homogeneous)
-            f[f"{ROOT}/{BOX_NODE}"].set_property("position", "vector3", list(place))
-            for j in limits:
-                p = np.array(data.oMi[pm.getJointId(j)].translation) - [MARKER_OFFSET_M, 0.0, 0.0]
-                f[f"{ROOT}/markers/{j}"].set_property("position", "vector3", p.tolist())
-                f[f"{ROOT}/markers/{j}/<object>"].set_property("material.color", "color", fatigue_fraction_color(tl[j]))
-            for path, p0 in moving.items():
-                if p0 is not None:
-                    f[f"{ROOT}/{path}"].set_property("position", "vector3", (p0 + [0.0, *shift[path]]).tolist())
-            f[f"{ROOT}/com_line"].set_property("scale", "vector3", [1.0, st.com["y"] / st0.com["y"], 1.0])
+        colors = [(f"{ROOT}/markers/{j}/<object>", "material.color", "color", fatigue_fraction_color(tl[j])) for j in limits]
+        box = (f"{ROOT}/{BOX_NODE}", "position", "vector3", list(place))
+        keys.append((key["display_s"], [box, *tracks(key["q"], st, key["zmp_z_m"]), *colors]))
+    return keys
 
 
 def _caption(result: LiftResult, plan: dict) -> str:
-    status = "" if result.success else f'<b style="color:#b00000">NOT AN ANSWER</b>: {_html.escape(result.message)}<br>'
+    status = "" if result.success else f"{failure_badge('NOT AN ANSWER')}: {_html.escape(result.message)}<br>"
     c = result.cycles_to_failure
     outcome = (f"{c} whole cycles before the {_html.escape(str(result.failing_joint))} fails (motion held fixed)" if c is not None
                else _html.escape(result.message) if result.success else "no fatigue over cycles")
@@ -203,15 +173,10 @@ def _legend(result: LiftResult, plan: dict) -> str:
     rows = []
     for j in fatigue_joints(result):
         peak = max(k["tl"][j] for k in first)
-        css = "rgb({},{},{})".format(*(int(round(255 * c)) for c in fatigue_fraction_color(peak)))
         fails = result.cycles_to_failure is not None and j in (result.failing_joints or [])
-        name = f"<b>{_html.escape(j)}</b>" if fails else _html.escape(j)
-        rc = f"{last[j]:.3f}" if j in last else "&ndash;"
-        rows.append(f'<tr><td><span class="fp-dot" style="background:{css}"></span></td><td>{name}</td>'
-                    f"<td>{peak:.2f}</td><td>{rc}</td></tr>")
+        rows.append((peak, joint_name(j, fails), (f"{peak:.2f}", f"{last[j]:.3f}" if j in last else "&ndash;")))
     n = result.cycles[-1]["cycle"] if result.cycles else 0
-    return (f'<table id="fp-legend"><tr><th></th><th>joint</th><th>peak TL</th><th>RC after cycle {n}</th></tr>'
-            + "".join(rows) + "</table>")
+    return legend_table(("peak TL", f"RC after cycle {n}"), rows)
 
 
 def lift_html(result: LiftResult, *, urdf: str | Path | None = None, replanned: bool = True) -> str:
@@ -223,39 +188,19 @@ def lift_html(result: LiftResult, *, urdf: str | Path | None = None, replanned: 
         urdf: the model (default: the bundled one). replanned: append the re-planned lifts' postures.
     """
     plan = lift_keyframes(result, urdf=urdf, replanned=replanned)
-    require_meshcat()
-    import meshcat.animation as ma
-    import meshcat.visualizer as mv
-
-    rec = SceneRecorder()
-    vis = mv.Visualizer(window=rec)
-    build_scene(vis, pick_scene_result(result, urdf), urdf=urdf, animate=False, labels=False)
-    anim = ma.Animation(default_framerate=FPS)
-    _animate(anim, vis, rec, result, plan, urdf)
-    vis.window.send(animation_last(anim))
+    rec, vis, _ = recorded_scene(pick_scene_result(result, urdf), urdf, animate=False, labels=False)
+    play(vis, _keys(vis, rec, result, plan, urdf))
     segments = [{k: s[k] for k in ("label", "carry_s", "display_start_s", "display_end_s")} for s in plan["segments"]]
-    overlay = f'<div id="fp-caption">{_caption(result, plan)}<span id="fp-clock"></span></div>{_legend(result, plan)}'
     title = f"fatigue-posture lift: box {result.inputs['box_mass_kg']:g} kg" + ("" if result.success else " (NOT AN ANSWER)")
-    return recorded_page(rec, title, overlay, _CLOCK.replace("@SEGMENTS@", json.dumps(segments)), css=_CSS)
+    script = clock_script(SEGMENT_AT_D + _CLOCK, f"var fpSegments = {json.dumps(segments)};\n")
+    return viewer_page(rec, title, _caption(result, plan), _legend(result, plan), script)
 
 
 def write_lift_html(result: LiftResult, path: str | Path, *, urdf: str | Path | None = None, **kwargs) -> Path:
     """Write :func:`lift_html` to ``path`` (atomically; its directory must exist) and return the path."""
-    path = Path(path)
-    if not path.parent.is_dir():  # checked before the (slow) page is built
-        raise InputError(f"cannot write {path}: directory {path.parent} does not exist")
-    return atomic_write_text(path, lift_html(result, urdf=urdf, **kwargs))
+    return write_page(path, lambda: lift_html(result, urdf=urdf, **kwargs))
 
 
-_CSS = ".fp-small { font-size: 11px; color: #444; }\n#fp-clock { font-weight: bold; }\n"
-_CLOCK = """var fpSegments = @SEGMENTS@;
-var clk = document.getElementById('fp-clock');
-function fpTick() {
-  var d = viewer.animator.time, s = fpSegments[fpSegments.length - 1];
-  for (var i = 0; i < fpSegments.length; i++) { if (d < fpSegments[i].display_end_s) { s = fpSegments[i]; break; } }
-  var t = Math.min(Math.max(d - s.display_start_s, 0), s.display_end_s - s.display_start_s);
+_CLOCK = """  var t = Math.min(Math.max(d - s.display_start_s, 0), s.display_end_s - s.display_start_s);
   clk.textContent = s.label + ': t = ' + t.toFixed(2) + ' s, ' + (t < s.carry_s ? 'carry' : 'return');
-  requestAnimationFrame(fpTick);
-}
-fpTick();
 """

@@ -28,28 +28,18 @@ from __future__ import annotations
 
 import math
 import textwrap
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
-from ..io import write_files_together
 from ..params import load_parameters
 from ..results import SolveResult, fatigue_histories
 from ..task import CO_FAILING_REL
-from .figure import (
-    check_figure_path,
-    RED,
-    STYLE,
-    check_plottable,
-    figure_bytes,
-    fmt_failure_condition,
-    fmt_seconds,
-    new_figure,
-    result_line,
-    save_figure,
-    status_title,
-)
+from .figure import (RED, check_figure_path, check_plottable, compartment_curves, failure_cross, figure_bytes, figure_dir,
+                     finish, first_to_fail, fmt_failure_condition, fmt_seconds, fraction_axes, joint_panels, new_figure,
+                     result_line, side_legend, status_title, write_figures)
 from .posture_plot import posture_figure
 
 __all__ = ["plot_fatigue", "plot_fatigue_joint", "plot_compartments", "plot_summary", "write_plots", "joint_order"]
@@ -65,8 +55,7 @@ def _horizon(result: SolveResult) -> float:
 
 def joint_order(result: SolveResult) -> list[str]:
     """Fatigue joints, first to fail first (the paper's figure order for its result)."""
-    joints = list(result.target_load)
-    return sorted(joints, key=lambda j: (result.joint_endurance_s.get(j, math.inf), joints.index(j)))
+    return first_to_fail(list(result.target_load), result.joint_endurance_s)
 
 
 def _histories(result: SolveResult, n: int):
@@ -76,22 +65,11 @@ def _histories(result: SolveResult, n: int):
 def _curves(ax, tr, tl: float) -> np.ndarray:
     t = np.asarray(tr.t, float)
     # TL under M_A: after the first seconds M_A holds TL exactly, so TL is a wide band beneath
-    ax.plot([t[0], t[-1]], [tl, tl], **STYLE["TL"], alpha=0.55, zorder=1)
-    for key in ("MR", "MF", "RC", "MA"):
-        ax.plot(t, np.asarray(getattr(tr, key), float), **STYLE[key], zorder=2)
+    curves = {"TL": ([t[0], t[-1]], [tl, tl])} | {k: (t, np.asarray(getattr(tr, k), float)) for k in ("MR", "MF", "RC", "MA")}
+    compartment_curves(ax, curves, gids=False)
     ax.set_xlim(0, t[-1])
-    ax.set_ylim(0, 1.08)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("fraction of maximum torque")
-    ax.grid(alpha=0.3)
+    fraction_axes(ax)
     return t
-
-
-def _finish(fig, path):
-    """Return the figure, written to ``path`` when one is given."""
-    if path is not None:
-        save_figure(fig, path)
-    return fig
 
 
 def _fatigue_panel(ax, result: SolveResult, joint: str, tr, tl: float, legend: bool) -> None:
@@ -106,7 +84,7 @@ def _fatigue_panel(ax, result: SolveResult, joint: str, tr, tl: float, legend: b
     if math.isfinite(tj) and (fails or tj <= t_end * (1 + 1e-9)):
         # a co-failing joint fails within CO_FAILING_REL of T: marked at the edge of the window
         tj_drawn = min(tj, t_end * (1 + CO_FAILING_REL))
-        ax.plot([tj_drawn], [tl], marker="X", ms=10, color=RED, mec="white", mew=1.0, ls="none", zorder=5, clip_on=False, label="RC = TL (failure)")
+        failure_cross(ax, tj_drawn, tl)
     first = joint == result.failing_joint
     together = joint in result.co_failing_joints and not first
     fc = result.failure_condition.get(joint, math.nan)
@@ -118,7 +96,7 @@ def _fatigue_panel(ax, result: SolveResult, joint: str, tr, tl: float, legend: b
         head, color = f"{joint}: endurance {fmt_seconds(tj)}", "black"
     ax.set_title(f"{head}\nTL = {tl:.3f}, RC(T) − TL = {fmt_failure_condition(fc)}", fontsize=10.5, color=color, loc="left")
     if legend:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+        side_legend(ax)
 
 
 def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
@@ -128,16 +106,9 @@ def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int 
     hist = _histories(result, n)
     joints = joint_order(result)
     fig = new_figure("fatigue")
-    cols = 2
-    rows = max(1, math.ceil((len(joints) + 1) / cols))
-    axes = fig.subplots(rows, cols, squeeze=False, sharex=True).ravel()
+    axes, key, handles = joint_panels(fig, len(joints))
     for ax, joint in zip(axes, joints):
         _fatigue_panel(ax, result, joint, hist[joint], float(hist[(joint, "TL")]), legend=False)
-    for ax in axes[len(joints) + 1 :]:
-        ax.set_visible(False)
-    key = axes[len(joints)]
-    key.axis("off")
-    handles = [key.plot([], [], **STYLE[k])[0] for k in ("MA", "MR", "MF", "RC", "TL")]
     handles.append(key.plot([], [], marker="X", ms=10, color=RED, ls="none", label="joint failure: RC = TL")[0])
     handles.append(key.plot([], [], color="0.4", ls=":", lw=1.4, label="endurance time T")[0])
     key.legend(handles=handles, loc="upper left", fontsize=10.5, frameon=False)
@@ -151,9 +122,7 @@ def plot_fatigue(result: SolveResult, path: str | Path | None = None, *, n: int 
     key.text(0.0, 0.27, "\n".join(lines), transform=key.transAxes, va="top", fontsize=10.5)
     title, color = status_title(result, f"Joint fatigue over the hold: {result_line(result)}")
     fig.suptitle(title, color=color, fontsize=13)
-    for ax in axes[: len(joints)]:
-        ax.xaxis.set_tick_params(labelbottom=True)
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 def plot_fatigue_joint(result: SolveResult, joint: str, path: str | Path | None = None, *, n: int = 600, allow_failure: bool = False):
@@ -168,7 +137,7 @@ def plot_fatigue_joint(result: SolveResult, joint: str, path: str | Path | None 
     _fatigue_panel(ax, result, joint, hist[joint], float(hist[(joint, "TL")]), legend=True)
     title, color = status_title(result, f"{joint} fatigue: {result_line(result)}")
     fig.suptitle(title, color=color, fontsize=11.5)
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 def plot_compartments(trajectory, target_load: float, endurance_time_s: float, joint: str, path: str | Path | None = None):
@@ -187,12 +156,11 @@ def plot_compartments(trajectory, target_load: float, endurance_time_s: float, j
     T = float(endurance_time_s)
     if math.isfinite(T) and T <= t[-1] * (1 + 1e-9):
         ax.axvline(T, color="0.4", ls=":", lw=1.4, label="endurance time")
-        ax.plot([T], [target_load], marker="X", ms=10, color=RED, mec="white", mew=1.0, ls="none", zorder=5, clip_on=False,
-                label="RC = TL (failure)")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+        failure_cross(ax, T, target_load)
+    side_legend(ax)
     held = "held forever" if math.isinf(T) else f"endurance {T:.2f} s"
     ax.set_title(f"{joint}: constant target load TL = {float(target_load):.3f}, {held}", fontsize=11, loc="left")
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 def _paper_reference(result: SolveResult) -> dict | None:
@@ -203,7 +171,7 @@ def _paper_reference(result: SolveResult) -> dict | None:
     except (InputError, KeyError, TypeError):
         return None
     ref = p.paper_results.get("failure_condition") if same else None
-    return dict(ref) if ref else None
+    return dict(ref) if isinstance(ref, Mapping) and ref else None
 
 
 def plot_summary(result: SolveResult, path: str | Path | None = None, *, allow_failure: bool = False):
@@ -213,14 +181,25 @@ def plot_summary(result: SolveResult, path: str | Path | None = None, *, allow_f
     fig = new_figure("summary")
     left, right = fig.subfigures(1, 2, width_ratios=[0.36, 0.64])
     ax_fc, ax_e = right.subplots(1, 2, width_ratios=[1.25, 1.0])
+    _summary_text(left, result)
+    joints = joint_order(result)
+    colors = [RED if j == result.failing_joint or j in result.co_failing_joints else "#4a78b0" for j in joints]
+    _failure_condition_bars(ax_fc, result, joints, colors)
+    _endurance_bars(ax_e, result, joints, colors)
+    title, color = status_title(result, f"Summary: {result_line(result)}")
+    fig.suptitle(title, color=color, fontsize=12.5)
+    return finish(fig, path)
+
+
+def _summary_text(fig, result: SolveResult) -> None:
+    """The summary's table: result, formulation, task, endurance, re-simulation, failing joints, ZMP, solver; the message."""
     s = result.solver
     co = [j for j in result.co_failing_joints if j != result.failing_joint]
     rel = result.relative_resimulation_error
-    task = result_line(result).rsplit(",", 1)[0]
     lines = [
         ("result", "converged" if result.success else "NOT CONVERGED"),
         ("formulation", result.formulation),
-        ("task", task),
+        ("task", result_line(result).rsplit(",", 1)[0]),
         ("endurance T", f"{fmt_seconds(result.endurance_time_s)} (optimizer)"),
         ("re-simulated", f"{fmt_seconds(result.resimulated_endurance_time_s)} (exact 3CC)"),
         ("difference", f"{rel:.1e} relative" if math.isfinite(rel) else "n/a"),
@@ -233,59 +212,60 @@ def plot_summary(result: SolveResult, path: str | Path | None = None, *, allow_f
     y = 0.90
     for k, v in lines:
         strong = k in ("result", "endurance T", "first to fail")
-        left.text(0.03, y, k, fontsize=10.5, va="top", color="0.4")
-        left.text(0.30, y, v, fontsize=10.5, va="top", color=RED if (k == "result" and not result.success) else "black",
-                  fontweight="bold" if strong else "normal")
+        fig.text(0.03, y, k, fontsize=10.5, va="top", color="0.4")
+        fig.text(0.30, y, v, fontsize=10.5, va="top", color=RED if (k == "result" and not result.success) else "black",
+                 fontweight="bold" if strong else "normal")
         y -= 0.072
     # the whole message: a failed run's reason is the point of the figure
-    left.text(0.03, y - 0.02, "\n".join(textwrap.wrap(result.message, 70)), fontsize=8.0, va="top", color="0.3")
+    fig.text(0.03, y - 0.02, "\n".join(textwrap.wrap(result.message, 70)), fontsize=8.0, va="top", color="0.3")
 
-    joints = joint_order(result)
+
+def _failure_condition_bars(ax, result: SolveResult, joints: list[str], colors: list[str]) -> None:
+    """Bars of RC(T) − TL per joint, the paper's Table 7 hatched beside them when the task is the paper's."""
     x = np.arange(len(joints))
     fc = np.array([result.failure_condition.get(j, math.nan) for j in joints], float)
-    failing = [j == result.failing_joint or j in result.co_failing_joints for j in joints]
-    colors = [RED if f else "#4a78b0" for f in failing]
     ref = _paper_reference(result)
     w = 0.38 if ref else 0.7
     off = w / 2 if ref else 0.0
-    ax_fc.bar(x - off, fc, w, color=colors, label="this result (exact 3CC at T)")
+    ax.bar(x - off, fc, w, color=colors, label="this result (exact 3CC at T)")
     for xi, v in zip(x, fc):
-        ax_fc.annotate(fmt_failure_condition(v), (xi - off, max(v, 0.0)), xytext=(0, 3), textcoords="offset points",
-                       ha="center", va="bottom", fontsize=8, rotation=90)
+        ax.annotate(fmt_failure_condition(v), (xi - off, max(v, 0.0)), xytext=(0, 3), textcoords="offset points",
+                    ha="center", va="bottom", fontsize=8, rotation=90)
     values = list(fc)
     if ref:
         rv = np.array([ref.get(j, math.nan) for j in joints], float)
         values += list(rv)
-        ax_fc.bar(x + off, rv, w, fc="none", ec="0.3", hatch="//", label="paper, Table 7")
-    ax_fc.axhline(0, color="black", lw=0.8)
-    ax_fc.set_xticks(x, joints, rotation=30)
-    ax_fc.set_ylabel("RC(T) − TL")
-    ax_fc.set_title("Failure condition at T (Table 7 analogue)\n0 = the joint fails at T", fontsize=10.5)
-    ax_fc.grid(axis="y", alpha=0.3)
-    ax_fc.legend(fontsize=8.5, loc="upper left")
+        ax.bar(x + off, rv, w, fc="none", ec="0.3", hatch="//", label="paper, Table 7")
+    ax.axhline(0, color="black", lw=0.8)
+    ax.set_xticks(x, joints, rotation=30)
+    ax.set_ylabel("RC(T) − TL")
+    ax.set_title("Failure condition at T (Table 7 analogue)\n0 = the joint fails at T", fontsize=10.5)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8.5, loc="upper left")
     top = max(float(np.nanmax(values)) if values else 0.0, 1e-3)
     bottom = min(float(np.nanmin(values)) if values else 0.0, 0.0)
-    ax_fc.set_ylim(bottom * 1.2 - 0.02 * top, top * 1.45)
+    ax.set_ylim(bottom * 1.2 - 0.02 * top, top * 1.45)
 
+
+def _endurance_bars(ax, result: SolveResult, joints: list[str], colors: list[str]) -> None:
+    """Bars of each joint's exact endurance (∞ capped above the others), T dotted."""
+    x = np.arange(len(joints))
     te = np.array([result.joint_endurance_s.get(j, math.inf) for j in joints], float)
     T = float(result.endurance_time_s)
     finite = te[np.isfinite(te)]
     cap = 1.25 * max(float(finite.max()) if finite.size else 0.0, T if math.isfinite(T) else 0.0, 1.0)
-    ax_e.bar(x, np.where(np.isfinite(te), te, cap), 0.7, color=colors)
+    ax.bar(x, np.where(np.isfinite(te), te, cap), 0.7, color=colors)
     for xi, v in zip(x, te):
-        ax_e.annotate(f"{v:.1f}" if math.isfinite(v) else "∞", (xi, min(v, cap)), xytext=(0, 3), textcoords="offset points",
-                      ha="center", fontsize=8.5)
+        ax.annotate(f"{v:.1f}" if math.isfinite(v) else "∞", (xi, min(v, cap)), xytext=(0, 3), textcoords="offset points",
+                    ha="center", fontsize=8.5)
     if math.isfinite(T):
-        ax_e.axhline(T, color="0.3", ls=":", lw=1.3, label=f"T = {T:.2f} s")
-        ax_e.legend(fontsize=8.5, loc="upper left")
-    ax_e.set_xticks(x, joints, rotation=30)
-    ax_e.set_ylabel("endurance (s)")
-    ax_e.set_ylim(0, cap * 1.12)
-    ax_e.set_title("Exact endurance of each joint\nat the held posture (s)", fontsize=10.5)
-    ax_e.grid(axis="y", alpha=0.3)
-    title, color = status_title(result, f"Summary: {result_line(result)}")
-    fig.suptitle(title, color=color, fontsize=12.5)
-    return _finish(fig, path)
+        ax.axhline(T, color="0.3", ls=":", lw=1.3, label=f"T = {T:.2f} s")
+        ax.legend(fontsize=8.5, loc="upper left")
+    ax.set_xticks(x, joints, rotation=30)
+    ax.set_ylabel("endurance (s)")
+    ax.set_ylim(0, cap * 1.12)
+    ax.set_title("Exact endurance of each joint\nat the held posture (s)", fontsize=10.5)
+    ax.grid(axis="y", alpha=0.3)
 
 
 # ------------------------------------------------------------------ all
@@ -301,14 +281,11 @@ def write_plots(result: SolveResult, out_dir: str | Path, *, allow_failure: bool
     ``allow_failure`` (the figures are then titled NOT CONVERGED).
     """
     check_plottable(result, allow_failure)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"cannot write plots into {out}: it is not a directory")
+    out = figure_dir(out_dir)
     kw = {"allow_failure": allow_failure}
     fatigue = plot_fatigue(result, None, n=n, **kw)
     figures = [("fatigue.png", fatigue), ("fatigue.svg", fatigue)]
     figures += [(f"fatigue_{j}.png", plot_fatigue_joint(result, j, None, n=n, **kw)) for j in joint_order(result)]
     posture = posture_figure(result, **kw)
     figures += [("posture.png", posture), ("posture.svg", posture), ("summary.png", plot_summary(result, None, **kw))]
-    contents = {name: figure_bytes(fig, name.rsplit(".", 1)[1]) for name, fig in figures}
-    return write_files_together(out, contents)
+    return write_figures(out, figures, encode=figure_bytes)

@@ -23,8 +23,10 @@ a picture with a silently missing part would look like an answer.)
 
 from __future__ import annotations
 
+import math
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,18 +35,9 @@ import numpy as np
 from ..errors import InputError
 from ..results import SolveResult
 
-__all__ = [
-    "Scene",
-    "SceneJoint",
-    "scene_of",
-    "result_urdf_path",
-    "check_meshes",
-    "mesh_inside_model",
-    "JOINT_POINT",
-    "SEGMENTS",
-    "DEFAULT_HEAD",
-    "DEFAULT_BOX",
-]
+__all__ = ["Scene", "SceneJoint", "scene_of", "result_urdf_path", "check_meshes", "mesh_inside_model", "JOINT_POINT",
+           "SEGMENTS", "DEFAULT_HEAD", "DEFAULT_BOX", "model_and_statics", "posture_result", "fatigue_fraction", "fatigue_fraction_color",
+           "fraction_css"]
 
 #: Named point at which each fatigue joint sits (the spine joint is at the pelvis).
 JOINT_POINT = {"spine": "pelvis", "shoulder": "shoulder", "elbow": "elbow", "hip": "hip", "knee": "knee", "ankle": "ankle", "mtp": "ball"}
@@ -61,6 +54,58 @@ SEGMENTS = (
 )
 DEFAULT_HEAD = (0.11, 0.691)  # radius, distance up the trunk from the pelvis, m
 DEFAULT_BOX = (0.30, 0.25)  # depth (forward), height, m
+_GREEN = np.array([0.10, 0.70, 0.20])
+_YELLOW = np.array([0.98, 0.80, 0.05])
+_RED = np.array([0.85, 0.05, 0.05])
+_MODELS: dict = {}
+
+
+def model_and_statics(urdf=None):
+    """The human model and its statics for the pictures that re-evaluate postures (built once per URDF and process)."""
+    from ..body.model import load_model
+    from ..body.statics import build_statics
+
+    key = str(urdf) if urdf is not None else None
+    if key not in _MODELS:
+        model = load_model(urdf)
+        _MODELS[key] = (model, build_statics(model))
+    return _MODELS[key]
+
+
+def posture_result(q, box_mass: float, task: dict, *, urdf=None, formulation: str, message: str, target_load: Mapping[str, float],
+                   failing_joint: str = "", co_failing_joints: Sequence[str] = (), joint_endurance_s: Mapping[str, float] | None = None,
+                   ) -> SolveResult:
+    """A :class:`~fatigue_posture.results.SolveResult` of a posture for the pictures (not an answer to a solve).
+
+    Its statics (frames, COM, ZMP, ground reaction; m, N) are evaluated at ``q`` (configuration order, m and rad)
+    holding ``box_mass`` (kg); ``endurance_time_s`` is ``inf`` (the scene is drawn fresh; an animation colours it);
+    ``inputs`` are ``task`` and the model's URDF.
+    """
+    model, statics = model_and_statics(urdf)
+    st = statics.evaluate(q, box_mass)
+    return SolveResult(
+        formulation=formulation, success=True, message=message, endurance_time_s=math.inf, resimulated_endurance_time_s=math.inf,
+        failing_joint=failing_joint, co_failing_joints=list(co_failing_joints), joint_endurance_s=dict(joint_endurance_s or {}),
+        q=st.q, segment_angles_rad=st.segment_angles_rad, torques=st.torques, failure_condition={}, failure_condition_optimizer={},
+        target_load=dict(target_load), zmp_z_m=st.zmp_z_m, ground_reaction=st.ground_reaction, frames=st.frames, com=st.com,
+        solver={}, starts=[], inputs={"task": task, "urdf": str(model.urdf_path)})
+
+
+def fatigue_fraction(MF, TL):
+    """The fatigue fraction ``f = M_F / (1 − TL)`` (0 fresh, 1 at the joint's failure; arrays or numbers)."""
+    return MF / np.maximum(1.0 - TL, 1e-12)
+
+
+def fatigue_fraction_color(f: float) -> list[float]:
+    """RGB in [0, 1] of a fatigue fraction ``f = M_F/(1 − TL)``: green 0, yellow 0.5, red ≥ 1."""
+    f = float(np.clip(f, 0.0, 1.0))
+    c = _GREEN + (_YELLOW - _GREEN) * (2 * f) if f <= 0.5 else _YELLOW + (_RED - _YELLOW) * (2 * f - 1)
+    return [float(v) for v in c]
+
+
+def fraction_css(f: float) -> str:
+    """The CSS colour ``rgb(r,g,b)`` of a fatigue fraction (:func:`fatigue_fraction_color`)."""
+    return "rgb({},{},{})".format(*(int(round(255 * c)) for c in fatigue_fraction_color(f)))
 
 
 def result_urdf_path(result: SolveResult, urdf: str | Path | None = None) -> Path:
@@ -129,11 +174,12 @@ def _urdf_visuals(path: Path | None) -> tuple[tuple[float, float], tuple[float, 
                 geom = vis.find("geometry")
                 origin = vis.find("origin")
                 xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
-                if link.get("name") == "trunk" and geom is not None and geom.find("sphere") is not None:
-                    head = (float(geom.find("sphere").get("radius")), xyz[1])
+                sphere, cuboid = (geom.find("sphere"), geom.find("box")) if geom is not None else (None, None)
+                if link.get("name") == "trunk" and sphere is not None:
+                    head = (float(sphere.get("radius", "")), xyz[1])
                     found = True
-                if link.get("name") == "wrist" and geom is not None and geom.find("box") is not None:
-                    _, sy, sz = (float(v) for v in geom.find("box").get("size").split())
+                if link.get("name") == "wrist" and cuboid is not None:
+                    _, sy, sz = (float(v) for v in cuboid.get("size", "").split())
                     box = (sz, sy)
                     found = True
     except (OSError, ET.ParseError, TypeError, ValueError, AttributeError):

@@ -208,17 +208,9 @@ class LiveViewer:
         return f"<LiveViewer {self.url} {'running' if self.running else 'stopped'}>"
 
 
-def serve(
-    result: SolveResult,
-    open_browser: bool = False,
-    *,
-    urdf: str | Path | None = None,
-    animate: bool = True,
-    playback_s: float | None = 10.0,
-    timeout_s: float = 20.0,
-    host: str = "127.0.0.1",
-    port: int | None = None,
-) -> tuple[LiveViewer, str]:
+def serve(result: SolveResult, open_browser: bool = False, *, urdf: str | Path | None = None, animate: bool = True,
+          playback_s: float | None = 10.0, timeout_s: float = 20.0, host: str = "127.0.0.1", port: int | None = None,
+          ) -> tuple[LiveViewer, str]:
     """Start meshcat's server, draw ``result`` and return ``(viewer, url)``.
 
     The server runs until ``viewer.close()`` (or interpreter exit). Its page

@@ -19,12 +19,11 @@ import numpy as np
 
 from ..errors import InputError
 from ..fatigue.phases import step_phase
-from ..io import write_files_together
 from ..results import SolveResult
 from ..results.strategy import StrategyResult, exact_outcome, strategy_loads
-from .figure import RED, STYLE, check_figure_path, figure_bytes, fmt_seconds, new_figure, save_figure, status_title
-from .offline_page import model_and_statics
-from .scene import scene_of
+from .figure import (RED, check_figure_path, compartment_curves, failure_cross, figure_dir, finish, first_to_fail, fmt_seconds,
+                     new_figure, side_legend, status_title, write_figures)
+from .scene import model_and_statics, posture_result, scene_of
 
 __all__ = ["Segment", "strategy_segments", "strategy_horizon", "strategy_histories", "phase_q",
            "phase_scene_result", "plot_strategy", "plot_strategy_postures", "write_strategy_plots", "PHASE_COLORS"]
@@ -119,13 +118,6 @@ def strategy_histories(result: StrategyResult, n_per_phase: int = 200) -> dict:
     return out
 
 
-def _finish(fig, path):
-    """The figure, written to ``path`` when one is given."""
-    if path is not None:
-        save_figure(fig, path)
-    return fig
-
-
 def _suptitle(fig, result: StrategyResult, extra: str = "") -> None:
     """The strategy's title (K, endurance, single posture, gain; NOT CONVERGED first, red, without an answer)."""
     task = result.inputs.get("task", {})
@@ -163,7 +155,7 @@ def plot_strategy(result: StrategyResult, path: str | Path | None = None, *, n_p
     hist = strategy_histories(result, n_per_phase)
     segments = strategy_segments(result)
     T, finite = strategy_horizon(result), math.isfinite(result.endurance_time_s)
-    joints = sorted(hist, key=lambda j: (result.joint_endurance_s.get(j, math.inf), list(hist).index(j)))
+    joints = first_to_fail(list(hist), result.joint_endurance_s)
     fig = new_figure("fatigue")
     fig.set_size_inches(12.0, 1.2 + 2.0 * len(joints))
     axes = fig.subplots(len(joints), 1, squeeze=False, sharex=True)[:, 0]
@@ -172,14 +164,11 @@ def plot_strategy(result: StrategyResult, path: str | Path | None = None, *, n_p
         h = hist[j]
         ax.set_gid(j)
         _shade(ax, segments, labels=row == 0)
-        ax.plot(h["t"], h["TL"], **STYLE["TL"], alpha=0.55, zorder=1, gid="TL")
-        for key in ("MF", "RC", "MA"):
-            ax.plot(h["t"], h[key], **STYLE[key], zorder=2, gid=key)
+        compartment_curves(ax, {k: (h["t"], h[k]) for k in ("TL", "MF", "RC", "MA")})
         if finite:
             ax.axvline(T, color=RED, ls="-.", lw=1.6, zorder=4, gid="failure", label=f"the body fails, t = {T:.2f} s")
         if j in fails and finite:
-            ax.plot([T], [h["TL"][-1]], marker="X", ms=10, color=RED, mec="white", mew=1.0, ls="none", zorder=5,
-                    clip_on=False, label="RC = TL (failure)")
+            failure_cross(ax, T, h["TL"][-1])
         tls = " / ".join(f"{ph['target_load'][j]:.3f}" for ph in result.phases)
         what = f"{'fails' if j in fails else 'would fail'} at {fmt_seconds(result.joint_endurance_s.get(j, math.inf))}"
         ax.set_title(f"{j}: {what}; TL (phases) = {tls}", fontsize=10, loc="left", color=RED if j in fails else "black")
@@ -190,9 +179,9 @@ def plot_strategy(result: StrategyResult, path: str | Path | None = None, *, n_p
     handles, _ = axes[0].get_legend_handles_labels()
     handles.append(Patch(color=PHASE_COLORS[0], label="phase (one posture held)"))
     handles += [Patch(fc="white", ec="0.55", hatch="////", label="transition")] * any(s.kind == "transition" for s in segments)
-    axes[0].legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+    side_legend(axes[0], handles=handles)
     _suptitle(fig, result, f"\n{result.message}")
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 # ------------------------------------------------------------------ postures
@@ -207,18 +196,14 @@ def phase_scene_result(result: StrategyResult, k: int, urdf: str | Path | None =
     Statics (frames, COM, ZMP, ground reaction; m, N) at the phase's posture with the task's box;
     ``target_load`` is the phase's; the failing joints are the strategy's in the last phase, none before.
     """
-    model, statics = model_and_statics(urdf)
+    model, _ = model_and_statics(urdf)
     ph, task = result.phases[k], dict(result.inputs["task"])
-    st = statics.evaluate(phase_q(model, ph["q"]), float(task["box_mass"]))
     last = k == len(result.phases) - 1
-    return SolveResult(
-        formulation="strategy", success=True, message=f"phase {k + 1} of a switching strategy", endurance_time_s=math.inf,
-        resimulated_endurance_time_s=math.inf, failing_joint=result.failing_joint if last else "",
-        co_failing_joints=list(result.co_failing_joints) if last else [], joint_endurance_s=dict(result.joint_endurance_s),
-        q=st.q, segment_angles_rad=st.segment_angles_rad, torques=st.torques, failure_condition={},
-        failure_condition_optimizer={}, target_load={j: float(v) for j, v in ph["target_load"].items()}, zmp_z_m=st.zmp_z_m,
-        ground_reaction=st.ground_reaction, frames=st.frames, com=st.com, solver={}, starts=[],
-        inputs={"task": task, "urdf": str(model.urdf_path)})
+    return posture_result(
+        phase_q(model, ph["q"]), float(task["box_mass"]), task, urdf=urdf, formulation="strategy",
+        message=f"phase {k + 1} of a switching strategy", failing_joint=result.failing_joint if last else "",
+        co_failing_joints=result.co_failing_joints if last else [], joint_endurance_s=result.joint_endurance_s,
+        target_load={j: float(v) for j, v in ph["target_load"].items()})
 
 
 def _stick(ax, sc) -> None:
@@ -271,7 +256,7 @@ def plot_strategy_postures(result: StrategyResult, path: str | Path | None = Non
         ax.grid(alpha=0.25)
     axes[0].set_ylabel("y, up (m)")
     _suptitle(fig, result)
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 def write_strategy_plots(result: StrategyResult, out_dir: str | Path, *, urdf: str | Path | None = None) -> list[Path]:
@@ -279,10 +264,7 @@ def write_strategy_plots(result: StrategyResult, out_dir: str | Path, *, urdf: s
 
     Encoded in memory, put in place by :func:`fatigue_posture.io.write_files_together`; returns the paths in that order.
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"cannot write plots into {out}: it is not a directory")
+    out = figure_dir(out_dir)
     main = plot_strategy(result)
     postures = plot_strategy_postures(result, urdf=urdf)
-    figures = [("strategy.png", main), ("strategy.svg", main), ("strategy_postures.png", postures)]
-    return write_files_together(out, {name: figure_bytes(fig, name.rsplit(".", 1)[1]) for name, fig in figures})
+    return write_figures(out, [("strategy.png", main), ("strategy.svg", main), ("strategy_postures.png", postures)])

@@ -1,13 +1,8 @@
 """A switching strategy as one self-contained offline Meshcat page, animating the K postures held in turn.
 
-The scene is the solve viewer's (:func:`~fatigue_posture.views.viewer.build_scene`) at the first
-phase's posture: the body of the URDF with the box on the wrist link, the ground, the foot
-support, the ZMP with the ground reaction, the centre of mass and one sphere per fatigue joint,
-recorded by :class:`~fatigue_posture.views.offline_page.SceneRecorder` and written by
-:func:`~fatigue_posture.views.offline_page.recorded_page` (meshcat's JavaScript inlined, nothing
-downloaded; the page opens from ``file://``).
-
-**Animation** (three.js keyframe tracks, played once on load, then held at the last frame):
+One kind of the one viewer (:mod:`.viewer`, its page :func:`~.offline_page.viewer_page`): the scene
+(:func:`~fatigue_posture.views.viewer.build_scene`) at the first phase's posture, the body of the URDF
+with the box on the wrist link; its key frames (:func:`strategy_keyframes`, the plan):
 
 * the body: every visual's placement (``position`` and ``quaternion`` tracks of
   ``body/visuals/<geometry>``) from Pinocchio's forward kinematics at the posture shown:
@@ -34,12 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io import atomic_write_text
 from ..results.strategy import StrategyResult
-from .offline_page import SceneRecorder, model_and_statics, recorded_page
-from .schedule_viewer import FPS
+from .figure import fmt_seconds
+from .offline_page import (SEGMENT_AT_D, PostureTracks, SceneRecorder, clock_script, failure_badge,
+                           joint_name, legend_table, recorded_scene, viewer_page, write_page)
+from .scene import fatigue_fraction, model_and_statics
 from .strategy_plots import phase_q, phase_scene_result, strategy_histories, strategy_horizon, strategy_segments
-from .viewer import MARKER_OFFSET_M, ROOT, animation_last, build_scene, fatigue_fraction_color, require_meshcat
+from .viewer import ROOT, Track, play, sphere_tracks
 
 __all__ = ["strategy_html", "write_strategy_html", "strategy_keyframes", "PLAYBACK_S", "SWITCH_DISPLAY_S", "recorded_translation"]
 
@@ -116,80 +112,34 @@ def strategy_keyframes(result: StrategyResult, *, playback_s: float = PLAYBACK_S
             "display_s": keys[-1]["display_s"]}
 
 
-def _pin_q(pin_model, q: dict) -> np.ndarray:
-    """Pinocchio's configuration of a ``{joint: value}`` posture (1-DOF joints; missing ones neutral)."""
-    import pinocchio as pin
-
-    v = pin.neutral(pin_model)
-    for jid in range(1, pin_model.njoints):
-        if pin_model.names[jid] in q:
-            v[pin_model.joints[jid].idx_q] = float(q[pin_model.names[jid]])
-    return v
-
-
 def recorded_translation(rec: SceneRecorder, path: str) -> np.ndarray | None:
     """The recorded translation of the node ``/meshcat/ROOT/<path>`` (URDF x, y, z, m), or None without one."""
-    import umsgpack
-
-    node = rec.tree
-    for name in ("meshcat", ROOT, *path.split("/")):
-        if name not in node:
-            return None
-        node = node[name]
-    return None if node.transform is None else np.array(umsgpack.unpackb(node.transform)["matrix"][12:15], float)
+    return rec.translation(path)
 
 
-def _animate_postures(anim, vis, rec, result: StrategyResult, plan: dict, urdf_path: Path, urdf) -> None:
-    """Tracks of the body's visuals, the joint spheres' positions, the ZMP, ground reaction and COM (module docstring)."""
-    import pinocchio as pin
-
-    from ..body.model import build_pinocchio_model
-
-    pin_model = build_pinocchio_model(urdf_path)  # its meshes were checked by build_scene
-    geom = pin.buildGeomFromUrdf(pin_model, str(urdf_path), pin.GeometryType.VISUAL, package_dirs=[str(urdf_path.parent)])
-    data, gdata = pin_model.createData(), pin.GeometryData(geom)
-    model, statics = model_and_statics(urdf)
+def _posture_keys(rec: SceneRecorder, result: StrategyResult, plan: dict, urdf) -> list[tuple[float, list[Track]]]:
+    """Key frames of the body's visuals, the joint spheres' positions, the ZMP, ground reaction and COM (module docstring)."""
     box = float(result.inputs["task"]["box_mass"])
+    model, statics = model_and_statics(urdf)
     st0 = statics.evaluate(phase_q(model, result.phases[0]["q"]), box)
-    moving = {p: recorded_translation(rec, p) for p in ("zmp", "grf/shaft", "grf/head", "com", "com_line")}
-    for key in plan["postures"]:
-        pin.forwardKinematics(pin_model, data, _pin_q(pin_model, key["q"]))
-        pin.updateGeometryPlacements(pin_model, data, geom, gdata)
-        st = statics.evaluate(phase_q(model, key["q"]), box)
-        dz, dy, dcz = st.zmp_z_m - st0.zmp_z_m, st.com["y"] - st0.com["y"], st.com["z"] - st0.com["z"]
-        shift = {"zmp": (0, dz), "grf/shaft": (0, dz), "grf/head": (0, dz), "com": (dy, dcz), "com_line": (0.5 * dy, dcz)}
-        with anim.at_frame(vis, key["display_s"] * FPS) as f:
-            for i, obj in enumerate(geom.geometryObjects):
-                f[f"{ROOT}/body/visuals/{obj.name}"].set_transform(gdata.oMg[i].homogeneous)
-            for j in result.task.fatigue_joints:
-                p = np.array(data.oMi[pin_model.getJointId(j)].translation) - [MARKER_OFFSET_M, 0.0, 0.0]
-                f[f"{ROOT}/markers/{j}"].set_property("position", "vector3", p.tolist())
-            for path, p0 in moving.items():
-                if p0 is not None:
-                    f[f"{ROOT}/{path}"].set_property("position", "vector3", (p0 + [0.0, *shift[path]]).tolist())
-            f[f"{ROOT}/com_line"].set_property("scale", "vector3", [1.0, st.com["y"] / st0.com["y"], 1.0])
+    tracks = PostureTracks(rec, urdf, result.task.fatigue_joints, st0)
+    return [(k["display_s"], tracks(phase_q(model, k["q"]), statics.evaluate(phase_q(model, k["q"]), box))) for k in plan["postures"]]
 
 
-def _animate_fatigue(anim, vis, result: StrategyResult, plan: dict) -> dict:
-    """Colour and scale tracks of the joint spheres (exact fatigue fraction); returns each joint's fraction at the end."""
+def _fatigue_keys(result: StrategyResult, plan: dict) -> tuple[list[tuple[float, list[Track]]], dict]:
+    """Colour and scale key frames of the joint spheres (exact fatigue fraction) and each joint's fraction at the end."""
     hist = strategy_histories(result, COLOR_SAMPLES)
     first = hist[result.task.fatigue_joints[0]]
     d0, a, per_s = (np.array([plan["element_display"][e][c] for e in first["element"]]) for c in range(3))
     disp = d0 + (first["t"] - a) * per_s
     keep = np.flatnonzero(np.append(disp[1:] > disp[:-1], True))  # at a boundary, the element after it
-    frac = {j: h["MF"] / np.maximum(1.0 - h["TL"], 1e-12) for j, h in hist.items()}
-    for i in keep:
-        with anim.at_frame(vis, disp[i] * FPS) as f:
-            for j, fr in frac.items():
-                node = f[ROOT]["markers"][j]
-                node["<object>"].set_property("material.color", "color", fatigue_fraction_color(float(fr[i])))
-                s = 1.0 + 0.5 * min(max(float(fr[i]), 0.0), 1.0)
-                node.set_property("scale", "vector3", [s, s, s])
-    return {j: float(fr[-1]) for j, fr in frac.items()}
+    frac = {j: fatigue_fraction(h["MF"], h["TL"]) for j, h in hist.items()}
+    keys = [(disp[i], sphere_tracks(ROOT, {j: float(fr[i]) for j, fr in frac.items()})) for i in keep]
+    return keys, {j: float(fr[-1]) for j, fr in frac.items()}
 
 
 def _caption(result: StrategyResult, plan: dict) -> str:
-    status = "" if result.success else '<b style="color:#b00000">NOT CONVERGED</b>: '
+    status = "" if result.success else f"{failure_badge('NOT CONVERGED')}: "
     co = ", ".join(result.co_failing_joints) or "none"
     why = "" if result.success else f"{_html.escape(result.message)}. "
     return (f"{status}<b>Switching strategy, K = {len(result.phases)} postures</b>: endurance "
@@ -202,16 +152,12 @@ def _caption(result: StrategyResult, plan: dict) -> str:
 
 
 def _legend(result: StrategyResult, final: dict) -> str:
-    rows = []
-    for j in result.task.fatigue_joints:
-        css = "rgb({},{},{})".format(*(int(round(255 * c)) for c in fatigue_fraction_color(final.get(j, 0.0))))
+    def cells(j: str) -> tuple[str, str]:
         tls = " / ".join(f"{ph['target_load'][j]:.2f}" for ph in result.phases)
-        te = result.joint_endurance_s.get(j, math.inf)
-        name = f"<b>{_html.escape(j)}</b>" if j in result.co_failing_joints else _html.escape(j)
-        rows.append(f'<tr><td><span class="fp-dot" style="background:{css}"></span></td><td>{name}</td><td>{tls}</td>'
-                    f"<td>{f'{te:.1f} s' if math.isfinite(te) else '&infin;'}</td></tr>")
-    return ('<table id="fp-legend"><tr><th></th><th>joint</th><th>TL (phases)</th><th>fails at</th></tr>'
-            + "".join(rows) + "</table>")
+        return tls, fmt_seconds(result.joint_endurance_s.get(j, math.inf), 1, "&infin;")
+
+    rows = [(final.get(j, 0.0), joint_name(j, j in result.co_failing_joints), cells(j)) for j in result.task.fatigue_joints]
+    return legend_table(("TL (phases)", "fails at"), rows)
 
 
 def strategy_html(result: StrategyResult, *, playback_s: float = PLAYBACK_S, switch_s: float = SWITCH_DISPLAY_S,
@@ -225,47 +171,28 @@ def strategy_html(result: StrategyResult, *, playback_s: float = PLAYBACK_S, swi
         urdf: the model (default: the bundled one).
     """
     plan = strategy_keyframes(result, playback_s=playback_s, switch_s=switch_s)
-    require_meshcat()
-    import meshcat.animation as ma
-    import meshcat.visualizer as mv
-
-    rec = SceneRecorder()
-    vis = mv.Visualizer(window=rec)
-    info = build_scene(vis, phase_scene_result(result, 0, urdf), urdf=urdf, animate=False, labels=False)
-    anim = ma.Animation(default_framerate=FPS)
-    _animate_postures(anim, vis, rec, result, plan, info.urdf, urdf)
-    final = _animate_fatigue(anim, vis, result, plan)
-    vis.window.send(animation_last(anim))
+    rec, vis, _ = recorded_scene(phase_scene_result(result, 0, urdf), urdf, animate=False, labels=False)
+    fatigue, final = _fatigue_keys(result, plan)
+    play(vis, _posture_keys(rec, result, plan, urdf) + fatigue)
     clock_map = [[round(k["display_s"], 6), round(k["t_s"], 6)] for k in plan["postures"]]
-    overlay = f'<div id="fp-caption">{_caption(result, plan)}<span id="fp-clock"></span></div>{_legend(result, final)}'
-    script = _CLOCK.replace("@SEGMENTS@", json.dumps(plan["segments"])).replace("@MAP@", json.dumps(clock_map))
+    declared = f"var fpSegments = {json.dumps(plan['segments'])};\nvar fpMap = {json.dumps(clock_map)};\n{_TIME}"
+    script = clock_script(SEGMENT_AT_D + _CLOCK, declared)
     title = f"fatigue-posture switching strategy: {len(result.phases)} postures, endurance {result.endurance_time_s:.2f} s"
-    return recorded_page(rec, title, overlay, script, css=_CSS)
+    return viewer_page(rec, title, _caption(result, plan), _legend(result, final), script)
 
 
 def write_strategy_html(result: StrategyResult, path: str | Path, **kwargs) -> Path:
     """Write :func:`strategy_html` to ``path`` (atomically; its directory must exist) and return the path."""
-    path = Path(path)
-    if not path.parent.is_dir():  # checked before the (slow) page is built
-        raise InputError(f"cannot write {path}: directory {path.parent} does not exist")
-    return atomic_write_text(path, strategy_html(result, **kwargs))
+    return write_page(path, lambda: strategy_html(result, **kwargs))
 
 
-_CSS = ".fp-small { font-size: 11px; color: #444; }\n#fp-clock { font-weight: bold; }\n"
-_CLOCK = """var fpSegments = @SEGMENTS@;
-var fpMap = @MAP@;
-var clk = document.getElementById('fp-clock');
-function fpTime(d) {
+_CLOCK = """  clk.textContent = 'Simulated time t = ' + fpTime(d).toFixed(1) + ' s, ' + s.label;
+"""
+#: JavaScript: the simulated time at the display time d, piecewise linear through the key frames' (display s, simulated s)
+_TIME = """function fpTime(d) {
   for (var i = 1; i < fpMap.length; i++) {
     if (d <= fpMap[i][0]) { var a = fpMap[i - 1], b = fpMap[i]; return a[1] + (b[1] - a[1]) * (d - a[0]) / (b[0] - a[0]); }
   }
   return fpMap[fpMap.length - 1][1];
 }
-function fpTick() {
-  var d = viewer.animator.time, s = fpSegments[fpSegments.length - 1];
-  for (var i = 0; i < fpSegments.length; i++) { if (d < fpSegments[i].display_end_s) { s = fpSegments[i]; break; } }
-  clk.textContent = 'Simulated time t = ' + fpTime(d).toFixed(1) + ' s, ' + s.label;
-  requestAnimationFrame(fpTick);
-}
-fpTick();
 """

@@ -36,17 +36,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..errors import InputError
-from .figure import check_figure_path, save_figure
+from .figure import check_figure_path, finish
 
-__all__ = [
-    "plot_endurance_vs_parameter",
-    "plot_endurance_vs_mass",
-    "plot_endurance_map",
-    "plot_max_load_curve",
-    "plot_endurance_histogram",
-    "plot_sweep",
-    "JOINT_STYLE",
-]
+__all__ = ["plot_endurance_vs_parameter", "plot_endurance_vs_mass", "plot_endurance_map", "plot_max_load_curve",
+           "plot_endurance_histogram", "plot_sweep", "JOINT_STYLE", "GROUP_COLOURS", "group_style", "mark_points"]
 
 #: colour and marker per fatigue joint (others get grey circles).
 JOINT_STYLE = {
@@ -75,11 +68,9 @@ def _style(joint: str):
 
 
 def _finish(fig: Figure, path):
-    """Return the figure, written to ``path`` (an image suffix, existing directory) when given."""
+    """Return the figure (on an Agg canvas), written to ``path`` (an image suffix, existing directory) at 120 dpi when given."""
     FigureCanvasAgg(fig)
-    if path is not None:
-        save_figure(fig, path, dpi=120)
-    return fig
+    return finish(fig, path, dpi=120)
 
 
 def _co_failing(r: Mapping) -> list[str]:
@@ -96,21 +87,38 @@ def _co_failing(r: Mapping) -> list[str]:
     return js
 
 
-_GROUP_COLOURS = ("k", "tab:pink", "tab:olive", "tab:cyan", "0.45", "tab:gray")
+#: colours of the sets of joints failing together (a star each), in order of appearance
+GROUP_COLOURS = ("k", "tab:pink", "tab:olive", "tab:cyan", "0.45")
 
 
-def _group_style(js: Sequence[str], groups: dict) -> tuple[str, str, str]:
-    """(colour, marker, legend label) of a co-failing set: the joint's style alone, a star for a group."""
+def group_style(js: Sequence[str], groups: dict, overflow: str = "tab:gray") -> tuple[str, str, str]:
+    """(colour, marker, legend label) of a set of joints failing together: the joint's style alone, a star for a group.
+
+    ``groups`` numbers the groups seen (updated here); past :data:`GROUP_COLOURS`, every group is one ``overflow`` star.
+    """
     if len(js) == 1:
         color, marker = _style(js[0])
         return color, marker, f"{js[0]} fails"
     key = " + ".join(sorted(js))
-    if key not in groups:
-        groups[key] = len(groups)
-    k = groups[key]
-    if k >= len(_GROUP_COLOURS) - 1:
-        return _GROUP_COLOURS[-1], "*", "several joints fail together"
-    return _GROUP_COLOURS[k], "*", f"{key} fail together"
+    k = groups.setdefault(key, len(groups))
+    if k >= len(GROUP_COLOURS):
+        return overflow, "*", "several joints fail together"
+    return GROUP_COLOURS[k], "*", f"{key} fail together"
+
+
+def mark_points(ax, points: Sequence[tuple[float, float, Sequence[str] | None]], top: float, groups: dict | None = None, *,
+                ms: float = 6, forever: tuple[str, float] = ("tab:gray", 7), overflow: str = "tab:gray") -> None:
+    """Points ``(x, y, the joints failing together)`` in their :func:`group_style`; without joints (held forever) a
+    triangle at ``top`` of colour and size ``forever``. Each legend label once."""
+    seen, groups = set(), {} if groups is None else groups
+    for x, y, js in points:
+        if js is None:
+            ax.plot(x, top, "^", color=forever[0], ms=forever[1], clip_on=False, zorder=3, label=None if "" in seen else "held forever")
+            seen.add("")
+            continue
+        color, marker, label = group_style(js, groups, overflow)
+        ax.plot(x, y, marker, color=color, ms=9 if marker == "*" else ms, zorder=3, label=None if label in seen else label)
+        seen.add(label)
 
 
 def _initials(js: Sequence[str]) -> str:
@@ -156,18 +164,8 @@ def plot_endurance_vs_parameter(rows, path=None, column: str = "task.box_mass_kg
     xs = [float(r[column]) for r in ok if math.isfinite(_endurance(r))]
     ys = [_endurance(r) for r in ok if math.isfinite(_endurance(r))]
     ax.plot(xs, ys, "-", color="0.6", lw=1, zorder=1)
-    seen = set()
-    groups: dict = {}
-    for r in ok:
-        t = _endurance(r)
-        if math.isfinite(t):
-            color, marker, label = _group_style(_co_failing(r) or ["?"], groups)
-            ms = 9 if marker == "*" else 6
-            ax.plot(float(r[column]), t, marker, color=color, ms=ms, label=None if label in seen else label, zorder=3)
-            seen.add(label)
-        else:
-            ax.plot(float(r[column]), y_top, "^", color="tab:gray", ms=7, clip_on=False, label=None if "forever" in seen else "held forever", zorder=3)
-            seen.add("forever")
+    points = [(float(r[column]), _endurance(r), _co_failing(r) or ["?"] if math.isfinite(_endurance(r)) else None) for r in ok]
+    mark_points(ax, points, y_top)
     bad = [r for r in rows if not r["success"]]
     if bad:
         ax.plot([float(r[column]) for r in bad], [y_bottom] * len(bad), "x", color="k", ms=7, clip_on=False, label="no answer (no feasible posture found / not converged)", zorder=3)
@@ -199,7 +197,7 @@ def plot_endurance_map(rows, path=None, x: str = "task.wrist_z_m", y: str = "tas
     ys = sorted({float(r[y]) for r in rows})
     grid = np.full((len(ys), len(xs)), np.nan)
     failed = np.zeros((len(ys), len(xs)), bool)  # infeasible or not converged (grey); no case: white
-    joint = {}
+    joint: dict[tuple[int, int], list[str] | str | None] = {}
     for r in rows:
         i, k = ys.index(float(r[y])), xs.index(float(r[x]))
         if r["success"]:
@@ -252,7 +250,7 @@ def plot_max_load_curve(results: Sequence, path=None):
     groups: dict = {}
     for r in ok:
         js = list(r.limiting_joints) or ([r.failing_joint] if r.failing_joint else [])
-        color, marker, _ = _group_style(js or ["?"], groups)
+        color, marker, _ = group_style(js or ["?"], groups)
         label = f"{r.limiting}: {' + '.join(js) if len(js) <= 3 else 'several joints'}"
         ax.plot(r.required_endurance_s, r.mass_kg, marker, color=color, ms=9 if marker == "*" else 6, label=None if label in seen else label)
         seen.add(label)

@@ -35,8 +35,9 @@ from ..fatigue.timeline import LoadPhase, sample_timeline, simulate_timeline
 from ..fatigue.workrest import sustainable_duty_cycle
 from ..results.schedule import ScheduleResult
 from ..schedules import Schedule
-from .figure import RED, STYLE, check_figure_path, new_figure, save_figure
-from .study_plots import JOINT_STYLE
+from .figure import (RED, check_figure_path, compartment_curves, failure_cross, finish, first_to_fail, fraction_axes,
+                     joint_panels, new_figure, side_legend)
+from .study_plots import mark_points
 
 __all__ = [
     "plot_timeline", "plot_joint_timeline", "cycles_vs_duty_cycle", "plot_cycles_vs_duty_cycle", "plot_cycles_vs_box_mass",
@@ -50,7 +51,6 @@ MAX_SHOWN_CYCLES = 2000
 #: samples per phase of the exact curves (regime switches are added)
 N_PER_PHASE = 40
 REST_COLOR = "0.87"
-_GROUP_COLOURS = ("k", "tab:pink", "tab:olive", "tab:cyan", "0.45")
 
 
 def plottable_schedule(result) -> Schedule:
@@ -111,11 +111,6 @@ def schedule_label(result: ScheduleResult) -> str:
     return f"{' / '.join(parts)} (cycle {result.schedule['cycle_s']:g} s) {count}"
 
 
-def _order(result: ScheduleResult) -> list[str]:
-    joints = list(result.joints)
-    return sorted(joints, key=lambda j: (result.joints[j]["endurance_time_s"], joints.index(j)))
-
-
 def _rest_bands(sched: Schedule, n: int) -> list[tuple[float, float]]:
     """(start, end) of every rest phase in the first ``n`` cycles, s."""
     out, t = [], 0.0
@@ -149,16 +144,10 @@ def _curves(ax, bands, t, MR, MA, MF, TL, tf) -> None:
     """Rest bands, the TL step line, M_R, M_F, RC = 1 − M_F, M_A and the failure cross (at ``tf``, s, if not None)."""
     for k, (a, b) in enumerate(bands):
         ax.axvspan(a, b, color=REST_COLOR, lw=0, zorder=0, gid="rest", label="rest (TL = 0)" if k == 0 else None)
-    ax.plot(t, TL, **STYLE["TL"], alpha=0.55, zorder=1, gid="TL")
-    for key, y in (("MR", MR), ("MF", MF), ("RC", 1.0 - np.asarray(MF)), ("MA", MA)):
-        ax.plot(t, y, **STYLE[key], zorder=2, gid=key)
+    compartment_curves(ax, {"TL": (t, TL), "MR": (t, MR), "MF": (t, MF), "RC": (t, 1.0 - np.asarray(MF)), "MA": (t, MA)})
     if tf is not None:
-        ax.plot([tf], [TL[-1]], marker="X", ms=10, color=RED, mec="white", mew=1.0, ls="none", zorder=5, clip_on=False,
-                gid="joint_failure", label="RC = TL (failure)")
-    ax.set_ylim(0.0, 1.08)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("fraction of maximum torque")
-    ax.grid(alpha=0.3)
+        failure_cross(ax, tf, TL[-1], gid="joint_failure")
+    fraction_axes(ax)
 
 
 def plot_joint_timeline(t, MR, MA, MF, TL, failure_time_s, joint: str, title: str, path=None):
@@ -181,9 +170,9 @@ def plot_joint_timeline(t, MR, MA, MF, TL, failure_time_s, joint: str, title: st
     ax.set_gid(joint)
     _curves(ax, bands, t, MR, MA, MF, TL, failure_time_s)
     ax.set_xlim(0.0, t[-1])
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+    side_legend(ax)
     ax.set_title(title, fontsize=11, loc="left")
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 def plot_timeline(result: ScheduleResult, path=None, *, cycles: int | None = None):
@@ -204,52 +193,43 @@ def plot_timeline(result: ScheduleResult, path=None, *, cycles: int | None = Non
     check_figure_path(path)
     sched = plottable_schedule(result)
     n, note = shown_cycles(result, cycles)
-    task = result.task
-    initial = tuple(task.initial_state)
-    joints = _order(result)
-    t_end = n * sched.cycle_s
-    T = float(result.endurance_time_s)
+    joints = first_to_fail(list(result.joints), {j: r["endurance_time_s"] for j, r in result.joints.items()})
     bands = _rest_bands(sched, n)
     fig = new_figure("fatigue")
-    axes = fig.subplots(max(1, math.ceil((len(joints) + 1) / 2)), 2, squeeze=False, sharex=True).ravel()
+    axes, key, handles = joint_panels(fig, len(joints))
     for ax, joint in zip(axes, joints):
-        ax.set_gid(joint)
-        phases = joint_phases(result, joint)
-        t, MR, MA, MF, TL, tf = sample_timeline(phases, task.joint_params(joint), initial, n, N_PER_PHASE)
-        _curves(ax, bands, t, MR, MA, MF, TL, tf)
-        if result.failing_joint and math.isfinite(T) and T <= t_end * (1 + 1e-12):
-            if joint == result.failing_joint:
-                ax.axvline(T, color=RED, ls="-.", lw=1.6, zorder=4, gid="failure")
-                ax.annotate(f"fails in cycle {result.failure_cycle}\nt = {T:.1f} s", (T, 1.04), xytext=(-4, 0),
-                            textcoords="offset points", ha="right", va="top", fontsize=9, color=RED)
-            else:
-                ax.axvline(T, color="0.45", ls=":", lw=1.2, zorder=4, gid="body_failure")
-        ax.set_xlim(0.0, t_end)
-        title, color = _panel_title(result, joint, [p.target_load for p in phases if p.kind == "hold"])
-        ax.set_title(title, fontsize=10.5, color=color, loc="left")
-        ax.xaxis.set_tick_params(labelbottom=True)
-    for ax in axes[len(joints) + 1:]:
-        ax.set_visible(False)
-    key = axes[len(joints)]
-    key.axis("off")
-    handles = [key.plot([], [], **STYLE[k])[0] for k in ("MA", "MR", "MF", "RC", "TL")]
+        _timeline_panel(ax, result, joint, bands, n, n * sched.cycle_s)
     if bands:
         handles.append(key.fill_between([], [], color=REST_COLOR, lw=0, label="rest (TL = 0)"))
     handles.append(key.plot([], [], marker="X", ms=10, color=RED, ls="none", label="joint failure: RC = TL")[0])
     handles.append(key.plot([], [], color=RED, ls="-.", lw=1.6, label="the body fails (its first joint)")[0])
     key.legend(handles=handles, loc="upper left", fontsize=10, frameon=False)
-    lines = [schedule_label(result), "initial state M_R, M_A, M_F = {:g}, {:g}, {:g}".format(*initial),
+    lines = [schedule_label(result), "initial state M_R, M_A, M_F = {:g}, {:g}, {:g}".format(*result.task.initial_state),
              "exact 3CC solution across the phases"]
     key.text(0.0, 0.12, "\n".join(lines), transform=key.transAxes, va="top", fontsize=9.5)
     head = f"Work–rest timeline, {model_label(result)}: {schedule_label(result)}"
     fig.suptitle(f"{head}\n{result.message}" + (f" — {note}" if note else ""), fontsize=12)
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
-def _finish(fig, path):
-    if path is not None:
-        save_figure(fig, path)
-    return fig
+def _timeline_panel(ax, result: ScheduleResult, joint: str, bands, n: int, t_end: float) -> None:
+    """One joint's exact curves over ``n`` cycles (``t_end`` s), the body's failure marked, titled with its outcome."""
+    ax.set_gid(joint)
+    phases = joint_phases(result, joint)
+    task = result.task
+    t, MR, MA, MF, TL, tf = sample_timeline(phases, task.joint_params(joint), tuple(task.initial_state), n, N_PER_PHASE)
+    _curves(ax, bands, t, MR, MA, MF, TL, tf)
+    T = float(result.endurance_time_s)
+    if result.failing_joint and math.isfinite(T) and T <= t_end * (1 + 1e-12):
+        if joint == result.failing_joint:
+            ax.axvline(T, color=RED, ls="-.", lw=1.6, zorder=4, gid="failure")
+            ax.annotate(f"fails in cycle {result.failure_cycle}\nt = {T:.1f} s", (T, 1.04), xytext=(-4, 0),
+                        textcoords="offset points", ha="right", va="top", fontsize=9, color=RED)
+        else:
+            ax.axvline(T, color="0.45", ls=":", lw=1.2, zorder=4, gid="body_failure")
+    ax.set_xlim(0.0, t_end)
+    title, color = _panel_title(result, joint, [p.target_load for p in phases if p.kind == "hold"])
+    ax.set_title(title, fontsize=10.5, color=color, loc="left")
 
 
 # ------------------------------------------------------------------ duty cycle
@@ -285,7 +265,7 @@ def _sustainable(result: ScheduleResult, tls: Mapping[str, float], period: float
     for j, tl in tls.items():
         per[j] = 1.0 if tl <= 0.0 else 0.0 if tl > 1.0 else sustainable_duty_cycle(
             tl, period, task.joint_params(j), tuple(task.initial_state)).duty_cycle
-    j = min(per, key=per.get)
+    j = min(per, key=lambda k: per[k])
     return per[j], j, "computed"
 
 
@@ -317,7 +297,7 @@ def cycles_vs_duty_cycle(result: ScheduleResult, fractions: Sequence[float] | No
     D = _fractions(fractions)
     period = sched.cycle_s
     task = result.task
-    initial = tuple(task.initial_state)
+    initial = task.initial_state
     tls = {j: float(result.holds[0]["target_load"][j]) for j in result.joints}
     per = {j: {"failure_cycle": np.full(D.size, np.inf), "endurance_time_s": np.full(D.size, np.inf)} for j in tls}
     for j, tl in tls.items():
@@ -354,18 +334,6 @@ def _log_axis(ax) -> None:
     ax.yaxis.set_minor_formatter(NullFormatter())
 
 
-def _marker(js: Sequence[str], groups: dict) -> tuple[str, str, str]:
-    """(colour, marker, legend label) of a set of joints failing together: the joint's style, a star for a group."""
-    if len(js) == 1:
-        color, marker = JOINT_STYLE.get(js[0], ("0.4", "o"))
-        return color, marker, f"{js[0]} fails"
-    key = " + ".join(sorted(js))
-    k = groups.setdefault(key, len(groups))
-    if k >= len(_GROUP_COLOURS):
-        return _GROUP_COLOURS[-1], "*", "several joints fail together"
-    return _GROUP_COLOURS[k], "*", f"{key} fail together"
-
-
 def plot_cycles_vs_duty_cycle(data_or_result, path=None):
     """Cycles to failure (log) against the duty cycle, from :func:`cycles_vs_duty_cycle` data or a result.
 
@@ -399,15 +367,8 @@ def plot_cycles_vs_duty_cycle(data_or_result, path=None):
         ax.axvline(d_star, color="tab:green", lw=1.8, gid="sustainable",
                    label=f"sustainable duty cycle {d_star:.3f}" + (f" ({data['limiting_joint']})" if data.get("limiting_joint") else ""))
     ax.plot(D[fin], c[fin], "-", color="0.6", lw=1, zorder=1, gid="cycles")
-    seen, groups = set(), {}
-    for d, cyc, j in zip(D, c, data["failing_joint"]):
-        if j is None:
-            ax.plot(d, top, "^", color="tab:green", ms=6, clip_on=False, zorder=3, label=None if "f" in seen else "held forever")
-            seen.add("f")
-            continue
-        color, marker, label = _marker([j], groups)
-        ax.plot(d, cyc, marker, color=color, ms=5, zorder=3, label=None if label in seen else label)
-        seen.add(label)
+    points = [(d, cyc, None if j is None else [j]) for d, cyc, j in zip(D, c, data["failing_joint"])]
+    mark_points(ax, points, top, ms=5, forever=("tab:green", 6), overflow="0.45")
     own = data.get("schedule_duty_cycle")
     if own is not None:
         ax.axvline(own, color="k", ls=":", lw=1.2, gid="schedule", label=f"this schedule, D = {own:.3f}")
@@ -419,7 +380,7 @@ def plot_cycles_vs_duty_cycle(data_or_result, path=None):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     ax.set_title(f"Cycles to failure against duty cycle: {data.get('title', '')}", fontsize=10.5)
-    return _finish(fig, path)
+    return finish(fig, path)
 
 
 # ------------------------------------------------------------------ box mass
@@ -427,7 +388,7 @@ def _box_mass(r: ScheduleResult) -> float:
     """The first hold's box mass, kg (a result without holds: the schedule's, else its task's; nan if unknown)."""
     if r.holds:
         return float(r.holds[0]["box_mass_kg"])
-    first = next((ph for ph in r.schedule.get("phases", []) if ph.get("kind") == "hold"), {})
+    first: Mapping = next((ph for ph in r.schedule.get("phases", []) if ph.get("kind") == "hold"), {})
     m = first.get("box_mass_kg")
     if m is None:
         m = (r.inputs.get("task") or {}).get("box_mass") if isinstance(r.inputs, dict) else None
@@ -462,20 +423,13 @@ def plot_cycles_vs_box_mass(results: Sequence[ScheduleResult], path=None):
     m = np.array([_box_mass(r) for r in ok])
     cyc = np.array([float(r.failure_cycle) if r.failure_cycle is not None else np.inf for r in ok])
     tim = np.array([float(r.endurance_time_s) for r in ok])
-    groups = {}
+    groups: dict[str, int] = {}
     for ax, y, gid in ((ax_c, cyc, "cycles"), (ax_t, tim, "time")):
         fin = np.isfinite(y)
         top = 3.0 * max(float(y[fin].max()) if fin.any() else 1.0, 1.0)
         ax.plot(m[fin], y[fin], "-", color="0.6", lw=1, zorder=1, gid=gid)
-        seen = set()
-        for r, x, v in zip(ok, m, y):
-            if not math.isfinite(v):
-                ax.plot(x, top, "^", color="tab:green", ms=7, clip_on=False, zorder=3, label=None if "f" in seen else "held forever")
-                seen.add("f")
-                continue
-            color, marker, label = _marker(r.co_failing_joints or [r.failing_joint], groups)
-            ax.plot(x, v, marker, color=color, ms=9 if marker == "*" else 6, zorder=3, label=None if label in seen else label)
-            seen.add(label)
+        points = [(x, v, (r.co_failing_joints or [r.failing_joint]) if math.isfinite(v) else None) for r, x, v in zip(ok, m, y)]
+        mark_points(ax, points, top, groups, forever=("tab:green", 7), overflow="0.45")
         _log_axis(ax)
         ax.set_ylim(min(0.8, float(y[fin].min()) / 3) if fin.any() else 0.8, top)
         ax.grid(True, which="both", alpha=0.3)
@@ -492,4 +446,4 @@ def plot_cycles_vs_box_mass(results: Sequence[ScheduleResult], path=None):
         ax_t.text(0.01, 0.02, f"skipped {len(bad)} without an answer: {masses}", transform=ax_t.transAxes,
                   fontsize=8, color=RED, va="bottom", gid="skipped")
     fig.suptitle(f"Failure against box mass, {model_label(ok[0])}\n{schedule_label(ok[0])}", fontsize=10.5)
-    return _finish(fig, path)
+    return finish(fig, path)

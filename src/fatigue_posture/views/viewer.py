@@ -1,4 +1,4 @@
-"""3D viewer of a solve result: a Meshcat scene, as an offline HTML page or served live.
+"""The one 3D viewer: a Meshcat scene of a posture and one key-frame player, as an offline HTML page or served live.
 
 The scene shows the body of the result's URDF (Pinocchio's
 ``MeshcatVisualizer``, the URDF's own visuals, including the box on the
@@ -14,20 +14,29 @@ to the ground) and one sphere per fatigue joint.
 falls to ``TL``). The sphere also grows from 1× to 1.5× with ``f``, so the
 progression reads without colour vision.
 
-**Animation.** A meshcat animation (three.js keyframe tracks, played once
-on load, then held at the last frame) runs the exact 3CC histories of
+**Key frames.** Every animation is a list of key frames ``(display time s,
+tracks)``, a track being ``(node path, three.js property, its type, value)``;
+:func:`play` turns them into one meshcat animation (three.js keyframe tracks,
+played once on load, then held at the last frame; the meshcat control panel,
+*Animations → default*, has play / pause / reset, a time scrubber and a
+``timeScale`` slider) stored at :data:`ANIMATION_NODE`. The kinds of result
+feed it their own key frames: a hold (:func:`build_scene`), a switching
+strategy (:mod:`.strategy_viewer`), a work–rest schedule
+(:mod:`.schedule_viewer`) and a repetitive lift (:mod:`.lift_viewer`);
+:func:`sphere_tracks` colour the joint spheres, :class:`~.offline_page.PostureTracks` put
+the drawn body into another posture.
+
+**A hold's animation** runs the exact 3CC histories of
 :func:`fatigue_posture.results.fatigue_histories` over ``[0, T]``: the
 ``.material.color`` track of each sphere's mesh and the ``.scale`` track of
 its node. ``[0, T]`` is compressed into ``playback_s`` seconds (default
-10 s; ``None`` plays in real time); the meshcat control panel
-(*Animations → default*) has play / pause / reset, a time scrubber and a
-``timeScale`` slider. Without playing, the spheres show the state at
-``T`` (the failing joint red). The offline page adds a caption with the
-result and a clock of the simulated time.
+10 s; ``None`` plays in real time). Without playing, the spheres show the
+state at ``T`` (the failing joint red). The offline page adds a caption with
+the result and a clock of the simulated time.
 
 **Labels.** Each fatigue joint's sphere has its name beside it (and its
 target load), and a colour scale green → yellow → red with its meaning sits
-below the figure: text rendered into small PNG textures, so the live page
+below the figure: text rendered into small PNG textures (:mod:`.labels`), so the live page
 (meshcat's own) shows them as well as the offline one. The offline page adds
 an HTML legend of the joints (name, TL, endurance, colour at T).
 
@@ -56,33 +65,36 @@ outside the URDF's directory is refused with one line, never embedded.
 
 from __future__ import annotations
 
-import io
+import dataclasses
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..errors import InputError
 from ..results import SolveResult, fatigue_histories
-from .scene import result_urdf_path, scene_of
+from .labels import draw_labels
+from .scene import fatigue_fraction, fatigue_fraction_color, fraction_css, result_urdf_path, scene_of
 
-__all__ = [
-    "MESHCAT_INSTALL_HINT",
-    "SceneInfo",
-    "build_scene",
-    "fatigue_fraction_color",
-    "joint_marker_positions",
-    "require_meshcat",
-    "ROOT",
-    "ANIMATION_NODE",
-    "animation_last",
-]
+__all__ = ["MESHCAT_INSTALL_HINT", "SceneInfo", "Track", "build_scene", "draw_scene", "play", "sphere_tracks",
+           "scene_transform", "fatigue_fraction_color", "fraction_css", "joint_marker_positions", "require_meshcat",
+           "ROOT", "ANIMATION_NODE", "FPS", "animation_last"]
 
 MESHCAT_INSTALL_HINT = "pip install meshcat (it brings pyzmq, u-msgpack-python and tornado)"
 
 #: Scene node under which everything is drawn (meshcat paths are "/meshcat/...").
 ROOT = "fatigue_posture"
+#: Scene-tree node where the animation is stored. meshcat's server keeps a set_animation at the
+#: tree node named by the command's path and replays the tree to a newly connected browser in
+#: walk order; meshcat's own SetAnimation uses the root, so the animation would arrive before
+#: the spheres exist and bind to placeholders. A top-level node created after the scene is
+#: walked last.
+ANIMATION_NODE = "/fatigue_posture_animation"
+#: frames per second of the animations' key times
+FPS = 30
 #: URDF (x lateral, y up, z forward) → meshcat world (Z up): columns are the images of x, y, z.
 URDF_TO_MESHCAT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 #: Lateral offset of the fatigue spheres towards the camera (URDF −x), m.
@@ -96,10 +108,11 @@ CAMERA_FOV_DEG = 22.0
 #: Vertical extent the camera frames, m (the body is about 1.8 m tall).
 FRAMED_HEIGHT_M = 2.35
 BACKGROUND_RGB = (0.97, 0.97, 0.97)
+#: scene nodes that follow the statics of the posture shown (under the root)
+MOVING_NODES = ("zmp", "grf/shaft", "grf/head", "com", "com_line")
 
-_GREEN = np.array([0.10, 0.70, 0.20])
-_YELLOW = np.array([0.98, 0.80, 0.05])
-_RED = np.array([0.85, 0.05, 0.05])
+#: one track of a key frame: (node path under /meshcat, three.js property, its type, value)
+Track = tuple[str, str, str, Any]
 
 
 def require_meshcat():
@@ -124,13 +137,6 @@ def require_meshcat():
     return meshcat
 
 
-def fatigue_fraction_color(f: float) -> list[float]:
-    """RGB in [0, 1] of a fatigue fraction ``f = M_F/(1 − TL)``: green 0, yellow 0.5, red ≥ 1."""
-    f = float(np.clip(f, 0.0, 1.0))
-    c = _GREEN + (_YELLOW - _GREEN) * (2 * f) if f <= 0.5 else _YELLOW + (_RED - _YELLOW) * (2 * f - 1)
-    return [float(v) for v in c]
-
-
 def _rgb_int(rgb) -> int:
     r, g, b = (int(round(255 * float(np.clip(v, 0, 1)))) for v in rgb[:3])
     return (r << 16) | (g << 8) | b
@@ -138,6 +144,7 @@ def _rgb_int(rgb) -> int:
 
 def _pin_models(urdf_path: Path):
     import pinocchio as pin
+
     from ..body.model import build_pinocchio_model, captured_native_stderr
     from .scene import check_meshes, mesh_inside_model
 
@@ -158,34 +165,38 @@ def _pin_models(urdf_path: Path):
     return model, visual
 
 
-def _pin_configuration(pin_model, result: SolveResult) -> np.ndarray:
-    """Pinocchio ``q`` from the result's joint-name → value map (missing joints at 0)."""
+def _posed(urdf_path: Path, result: SolveResult):
+    """(Pinocchio model, visual model, q, data after forward kinematics) of the result's posture (missing joints at 0)."""
     import pinocchio as pin
 
+    pin_model, visual = _pin_models(urdf_path)
     q = pin.neutral(pin_model)
     for jid in range(1, pin_model.njoints):
-        name = pin_model.names[jid]
-        joint = pin_model.joints[jid]
+        name, joint = pin_model.names[jid], pin_model.joints[jid]
         if name in result.q:
             if joint.nq != 1:
                 raise InputError(f"joint {name} has {joint.nq} coordinates; only 1-DOF joints are supported")
             q[joint.idx_q] = float(result.q[name])
-    return q
+    data = pin_model.createData()
+    pin.forwardKinematics(pin_model, data, q)
+    return pin_model, visual, q, data
+
+
+def _joint_origins(pin_model, data, joints: Iterable[str], where: str) -> dict[str, np.ndarray]:
+    """Fatigue joint → its origin in URDF coordinates (x, y, z), m; InputError for a joint not in the URDF."""
+    out = {}
+    for joint in joints:
+        if not pin_model.existJointName(joint):
+            raise InputError(f"fatigue joint {joint} is not a joint of {where}")
+        out[joint] = np.array(data.oMi[pin_model.getJointId(joint)].translation)
+    return out
 
 
 def joint_marker_positions(result: SolveResult, urdf: str | Path | None = None) -> dict[str, np.ndarray]:
     """Fatigue joint → its origin in URDF coordinates (x, y, z), m, at the result's posture."""
-    import pinocchio as pin
+    pin_model, _, _, data = _posed(result_urdf_path(result, urdf), result)
+    return _joint_origins(pin_model, data, result.target_load, "the URDF")
 
-    pin_model, _ = _pin_models(result_urdf_path(result, urdf))
-    data = pin_model.createData()
-    pin.forwardKinematics(pin_model, data, _pin_configuration(pin_model, result))
-    out = {}
-    for joint in result.target_load:
-        if not pin_model.existJointName(joint):
-            raise InputError(f"fatigue joint {joint} is not a joint of the URDF")
-        out[joint] = np.array(data.oMi[pin_model.getJointId(joint)].translation)
-    return out
 
 @dataclass
 class SceneInfo:
@@ -200,10 +211,11 @@ class SceneInfo:
     final_fraction: dict[str, float] = field(default_factory=dict)
 
 
-def _scene_transform(center: np.ndarray) -> np.ndarray:
+def scene_transform(center) -> np.ndarray:
+    """The root node's transform: URDF axes to meshcat's, ``center`` (URDF, m) at the origin."""
     T = np.eye(4)
     T[:3, :3] = URDF_TO_MESHCAT
-    T[:3, 3] = -URDF_TO_MESHCAT @ center
+    T[:3, 3] = -URDF_TO_MESHCAT @ np.asarray(center, float)
     return T
 
 
@@ -230,20 +242,13 @@ def _fractions(result: SolveResult, n: int) -> tuple[np.ndarray, dict[str, np.nd
     for joint, tl in result.target_load.items():
         tr = hist[joint]
         mf = np.interp(t, np.asarray(tr.t, float), np.asarray(tr.MF, float))
-        out[joint] = mf / max(1.0 - float(tl), 1e-12)
+        out[joint] = fatigue_fraction(mf, float(tl))
     return t, out
 
-def build_scene(
-    vis,
-    result: SolveResult,
-    *,
-    urdf: str | Path | None = None,
-    animate: bool = True,
-    playback_s: float | None = 10.0,
-    keyframes: int = 121,
-    labels: bool = True,
-) -> SceneInfo:
-    """Draw ``result`` into the meshcat visualizer ``vis`` (live or recording).
+
+def build_scene(vis, result: SolveResult, *, urdf: str | Path | None = None, animate: bool = True, playback_s: float | None = 10.0,
+                keyframes: int = 121, labels: bool = True) -> SceneInfo:
+    """Draw ``result`` into the meshcat visualizer ``vis`` (live or recording), with a hold's fatigue animation.
 
     Args:
         vis: a ``meshcat.Visualizer``.
@@ -255,24 +260,56 @@ def build_scene(
         labels: draw the joint names and the colour scale (module docstring).
     """
     require_meshcat()
-    import meshcat.animation as ma
-    import meshcat.geometry as mg
-    import pinocchio as pin
-    from pinocchio.visualize import MeshcatVisualizer
+    T = float(result.endurance_time_s)
+    finite_T = math.isfinite(T) and T > 0
+    animated = animate and finite_T
+    if finite_T:
+        t, frac = _fractions(result, max(int(keyframes), 2) if animated else 2)
+        final = {j: float(v[-1]) for j, v in frac.items()}
+    else:  # held forever: nothing to animate, every joint shown fresh
+        final = {j: 0.0 for j in result.target_load}
+    info = draw_scene(vis, result, urdf=urdf, labels=labels, fractions=final)
+    if animated:
+        span = T if playback_s is None else float(playback_s)
+        play(vis, [(tk / T * span, sphere_tracks(ROOT, {j: float(v[k]) for j, v in frac.items()})) for k, tk in enumerate(t)])
+    return dataclasses.replace(info, animated=animated, playback_s=playback_s)
 
+
+def draw_scene(vis, result: SolveResult, *, urdf: str | Path | None = None, labels: bool = True,
+               fractions: Mapping[str, float] | None = None, root: str = ROOT) -> SceneInfo:
+    """Draw the scene of ``result`` (module docstring) under the node ``root``, the spheres at ``fractions`` (default 0).
+
+    Returns its :class:`SceneInfo`, not animated (:func:`build_scene` adds a hold's animation).
+    """
+    require_meshcat()
     urdf_path = result_urdf_path(result, urdf)
-    pin_model, visual_model = _pin_models(urdf_path)
-    q = _pin_configuration(pin_model, result)
-    data = pin_model.createData()
-    pin.forwardKinematics(pin_model, data, q)
-
+    pin_model, visual_model, q, data = _posed(urdf_path, result)
     fr = result.frames
     ys = [p["y"] for p in fr.values()] + [0.0]
     zs = [p["z"] for p in fr.values()]
     head_top = max(ys) + 0.3  # the head sphere sits above the shoulder point
     center = np.array([0.0, 0.5 * (min(ys) + head_top) - 0.08, 0.5 * (min(zs) + max(zs))])
+    _frame_camera(vis)
+    node = vis[root]
+    node.set_transform(scene_transform(center))
+    _draw_body(vis, root, pin_model, visual_model, q)
+    sc = scene_of(result)
+    _draw_ground_and_forces(node, sc, zs)
+    markers = {}
+    for joint, p in _joint_origins(pin_model, data, result.target_load, str(urdf_path)).items():
+        p[0] -= MARKER_OFFSET_M
+        markers[joint] = p.tolist()
+    final = {j: float((fractions or {}).get(j, 0.0)) for j in markers}
+    _draw_markers(node, markers, final)
+    if labels:
+        draw_labels(node, sc, markers, zs)
+    _draw_alternatives(node, result, sc)
+    return SceneInfo(urdf=urdf_path, markers=markers, center=center.tolist(), endurance_time_s=float(result.endurance_time_s),
+                     animated=False, playback_s=None, final_fraction=final)
 
-    # meshcat defaults that do not belong in a sagittal picture
+
+def _frame_camera(vis) -> None:
+    """meshcat's grid and axes hidden, a light background, the camera looking at the sagittal plane (module docstring)."""
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
     vis["/Background"].set_property("top_color", list(BACKGROUND_RGB))
@@ -286,29 +323,33 @@ def build_scene(
     # URDF −x; it looks along +x at the scene centre, which the root transform puts at the origin
     cam.set_property("position", [0.0, 0.0, distance])
 
-    root = vis[ROOT]
-    root.set_transform(_scene_transform(center))
+
+def _draw_body(vis, root: str, pin_model, visual_model, q) -> None:
+    """The URDF's visuals at ``q`` under ``<root>/body`` (Pinocchio's MeshcatVisualizer)."""
+    import warnings
+
+    from pinocchio.visualize import MeshcatVisualizer
 
     viz = MeshcatVisualizer(pin_model, None, visual_model)
-    with _quiet_warnings():
+    with warnings.catch_warnings():  # Pinocchio warns when a meshcat window lacks get_image (the offline recorder)
+        warnings.simplefilter("ignore", UserWarning)
         viz.initViewer(viewer=vis)
-    viz.loadViewerModel(rootNodeName=f"{ROOT}/body")
+    viz.loadViewerModel(rootNodeName=f"{root}/body")
     viz.display(q)
 
-    phong = mg.MeshPhongMaterial
-    lambert = mg.MeshLambertMaterial
+
+def _draw_ground_and_forces(root, sc, zs: list) -> None:
+    """The ground slab, the foot support, the ZMP with the ground reaction arrow and the COM with its plumb line."""
+    import meshcat.geometry as mg
+
+    phong, lambert = mg.MeshPhongMaterial, mg.MeshLambertMaterial
     # ground: a thin grey slab with its top at y = 0
     zmin, zmax = min(zs) - 0.45, max(zs) + 0.45
-    ground = root["ground"]
-    ground.set_object(mg.Box([0.2, 0.02, zmax - zmin]), lambert(color=0x9A9A9A))
-    ground.set_transform(_translation([0.0, -0.01, 0.5 * (zmin + zmax)]))
-
-    sc = scene_of(result)
+    root["ground"].set_object(mg.Box([0.2, 0.02, zmax - zmin]), lambert(color=0x9A9A9A))
+    root["ground"].set_transform(_translation([0.0, -0.01, 0.5 * (zmin + zmax)]))
     s0, s1 = sc.support
-    seg = root["support"]
-    seg.set_object(mg.Box([0.24, 0.03, s1 - s0]), lambert(color=0x1F5FD0))
-    seg.set_transform(_translation([0.0, -0.012, 0.5 * (s0 + s1)]))
-
+    root["support"].set_object(mg.Box([0.24, 0.03, s1 - s0]), lambert(color=0x1F5FD0))
+    root["support"].set_transform(_translation([0.0, -0.012, 0.5 * (s0 + s1)]))
     front = -0.25  # in front of the ground slab, the support strip and the joint spheres
     zmp = sc.zmp_z
     root["zmp"].set_object(mg.Sphere(0.03), phong(color=0xD01010))
@@ -326,65 +367,18 @@ def build_scene(
     root["com"].set_transform(_translation([MARKER_OFFSET_M * -1.0, com_y, com_z]))
     _y_cylinder(root["com_line"], com_y, 0.004, phong(color=0x333333), [-MARKER_OFFSET_M, 0.5 * com_y, com_z])
 
-    markers = {}
-    for joint in result.target_load:
-        if not pin_model.existJointName(joint):
-            raise InputError(f"fatigue joint {joint} is not a joint of {urdf_path}")
-        p = np.array(data.oMi[pin_model.getJointId(joint)].translation)
-        p[0] -= MARKER_OFFSET_M
-        markers[joint] = p.tolist()
 
-    T = float(result.endurance_time_s)
-    finite_T = math.isfinite(T) and T > 0
-    can_animate = animate and finite_T
-    if finite_T:
-        t, frac = _fractions(result, max(int(keyframes), 2) if can_animate else 2)
-        fractions = {j: float(v[-1]) for j, v in frac.items()}
-    else:  # held forever: nothing to animate, every joint shown fresh
-        fractions = {j: 0.0 for j in markers}
+def _draw_markers(root, markers: Mapping[str, list[float]], fractions: Mapping[str, float]) -> None:
+    """One sphere per fatigue joint, coloured and grown by its fatigue fraction."""
+    import meshcat.geometry as mg
+
     for joint, p in markers.items():
         f_end = fractions[joint]
         # meshcat puts the mesh at <node>/<object>: colour tracks bind there, scale tracks on <node>
         node = root["markers"][joint]
-        node.set_object(mg.Sphere(MARKER_RADIUS_M), phong(color=_rgb_int(fatigue_fraction_color(f_end))))
+        node.set_object(mg.Sphere(MARKER_RADIUS_M), mg.MeshPhongMaterial(color=_rgb_int(fatigue_fraction_color(f_end))))
         s = 1.0 + 0.5 * min(f_end, 1.0)
         node.set_transform(_translation(p) @ np.diag([s, s, s, 1.0]))
-    if labels:
-        _draw_labels(root, sc, markers, zs)
-    _draw_alternatives(root, result, sc)
-
-    if can_animate:
-        fps = 30
-        span = T if playback_s is None else float(playback_s)
-        anim = ma.Animation(default_framerate=fps)
-        for k, tk in enumerate(t):
-            frame = tk / T * span * fps
-            with anim.at_frame(vis, frame) as f:
-                for joint in markers:
-                    fk = float(frac[joint][k])
-                    node = f[ROOT]["markers"][joint]
-                    node["<object>"].set_property("material.color", "color", fatigue_fraction_color(fk))
-                    s = 1.0 + 0.5 * min(fk, 1.0)
-                    node.set_property("scale", "vector3", [s, s, s])
-        vis.window.send(animation_last(anim, play=True, repetitions=1))
-
-    return SceneInfo(
-        urdf=urdf_path,
-        markers=markers,
-        center=center.tolist(),
-        endurance_time_s=T,
-        animated=can_animate,
-        playback_s=playback_s,
-        final_fraction=fractions,
-    )
-
-
-#: Scene-tree node where the animation is stored. meshcat's server keeps a set_animation at the
-#: tree node named by the command's path and replays the tree to a newly connected browser in
-#: walk order; meshcat's own SetAnimation uses the root, so the animation would arrive before
-#: the spheres exist and bind to placeholders. A top-level node created after the scene is
-#: walked last.
-ANIMATION_NODE = "/fatigue_posture_animation"
 
 
 def _draw_alternatives(root, result: SolveResult, sc) -> None:
@@ -405,6 +399,7 @@ def _draw_alternatives(root, result: SolveResult, sc) -> None:
             mg.LineSegments(mg.PointsGeometry(np.array(pts, float).T), mg.LineBasicMaterial(color=color, linewidth=3)))
 
 
+# ------------------------------------------------------------------ the key-frame player
 def animation_last(animation, play=True, repetitions=1):
     """meshcat's SetAnimation stored at :data:`ANIMATION_NODE`, walked last, so a replay finds its targets."""
     from meshcat.commands import SetAnimation
@@ -418,72 +413,24 @@ def animation_last(animation, play=True, repetitions=1):
     return _Cmd(animation, play=play, repetitions=repetitions)
 
 
-class _quiet_warnings:
-    """Pinocchio warns when a meshcat window lacks get_image (the offline recorder)."""
+def play(vis, keys: Iterable[tuple[float, Iterable[Track]]]) -> None:
+    """The one key-frame player: each key ``(display time s, tracks)`` at frame ``display_s · FPS``, sent to ``vis``."""
+    import meshcat.animation as ma
 
-    def __enter__(self):
-        import warnings
-
-        self._ctx = warnings.catch_warnings()
-        self._ctx.__enter__()
-        warnings.simplefilter("ignore", UserWarning)
-
-    def __exit__(self, *exc):
-        return self._ctx.__exit__(*exc)
+    anim = ma.Animation(default_framerate=FPS)
+    for display_s, tracks in keys:
+        with anim.at_frame(vis, display_s * FPS) as f:
+            for path, prop, jstype, value in tracks:
+                f[path].set_property(prop, jstype, value)
+    vis.window.send(animation_last(anim, play=True, repetitions=1))
 
 
-
-def _text_png(lines: list[tuple[str, str]], width_px: int, height_px: int, size: float = 15.0) -> bytes:
-    """PNG of text lines ``(text, colour)`` on a white rounded card (matplotlib Agg, no display)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_px / 100, height_px / 100), dpi=100)
-    FigureCanvasAgg(fig)
-    fig.patch.set_facecolor("white")
-    n = len(lines)
-    for i, (text, color) in enumerate(lines):
-        fig.text(0.04, 1.0 - (i + 0.5) / n, text, color=color, fontsize=size, va="center", ha="left", fontweight="bold" if i == 0 else "normal")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100, facecolor="white")
-    return buf.getvalue()
-
-
-def _scale_png(width_px: int = 520, height_px: int = 110) -> bytes:
-    """PNG of the fatigue colour scale with its meaning."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_px / 100, height_px / 100), dpi=100)
-    FigureCanvasAgg(fig)
-    ax = fig.add_axes([0.09, 0.45, 0.82, 0.25])
-    f = np.linspace(0, 1, 256)
-    ax.imshow([[fatigue_fraction_color(v) for v in f]], aspect="auto", extent=(0, 1, 0, 1))
-    ax.set_yticks([])
-    ax.set_xticks([0, 0.5, 1], ["0 fresh", "0.5", "1 failure"], fontsize=13)
-    fig.text(0.09, 0.86, "joint spheres: fatigue  M_F / (1 − TL)", fontsize=14, va="center")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100, facecolor="white")
-    return buf.getvalue()
-
-
-def _card(node, png: bytes, width_m: float, height_m: float, center) -> None:
-    """A flat card facing the camera (its −x face, the camera's side) textured with ``png``."""
-    import meshcat.geometry as mg
-
-    tex = mg.ImageTexture(image=mg.PngImage(png))
-    node.set_object(mg.Box([0.002, height_m, width_m]), mg.MeshBasicMaterial(map=tex, color=0xFFFFFF))
-    node.set_transform(_translation(center))
-
-
-def _draw_labels(root, sc, markers: dict, zs: list) -> None:
-    """Joint names (with TL) beside the fatigue spheres, and the colour scale under the figure."""
-    for j in sc.joints:
-        if j.name not in markers:
-            continue
-        x, y, z = markers[j.name]
-        color = "#b00000" if j.fails else "#222222"
-        png = _text_png([(j.name, color), (f"TL {j.target_load:.2f}", "#444444")], 200, 80, size=19)
-        # in front of the sphere (towards the camera), just behind the joint in z
-        _card(root["labels"][j.name], png, 0.2, 0.08, [x - 0.05, y, z - 0.17])
-    _card(root["labels"]["colour_scale"], _scale_png(), 0.55, 0.116, [-0.3, -0.19, 0.5 * (min(zs) + max(zs))])
+def sphere_tracks(root: str, fractions: Mapping[str, float], scale: bool = True) -> list[Track]:
+    """Each joint sphere's colour (and size) at its fatigue fraction (module docstring), under the node ``root``."""
+    out: list[Track] = []
+    for j, f in fractions.items():
+        out.append((f"{root}/markers/{j}/<object>", "material.color", "color", fatigue_fraction_color(f)))
+        if scale:
+            s = 1.0 + 0.5 * min(max(f, 0.0), 1.0)
+            out.append((f"{root}/markers/{j}", "scale", "vector3", [s, s, s]))
+    return out

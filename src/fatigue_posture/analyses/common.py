@@ -1,0 +1,44 @@
+"""What the analyses share: the paper's task with a box and a wrist replaced, and a finite-number check."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..task import Task
+
+__all__ = ["paper_task", "finite", "fatigue_task"]
+
+
+def finite(name: str, value: Any) -> float:
+    """``value`` as a float, or an InputError naming ``name`` when it is not a finite number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def paper_task(box_mass_kg: float | None = None, wrist: Sequence[float] | None = None, *, urdf: str | Path | None = None,
+               **overrides: Any) -> Task:
+    """The paper's task (Section 5), with the box mass (kg), the wrist (z, y) in m and any :class:`Task` field replaced."""
+    from ..optimize.session import session_for
+
+    params = session_for(urdf).params
+    if box_mass_kg is not None:
+        overrides["box_mass"] = finite("box_mass_kg", box_mass_kg)
+    if wrist is not None:
+        try:
+            z, y = wrist
+        except (TypeError, ValueError):
+            raise InputError(f"wrist must be (z, y) in m, got {wrist!r}") from None
+        overrides["wrist_z"], overrides["wrist_y"] = finite("wrist z", z), finite("wrist y", y)
+    task = Task.from_params(params, **overrides)
+    task.validate()
+    return task
+
+
+def fatigue_task(task: Task | None, fatigue_model: str | None, r: Any, r_rule: str | None, preset: str | None) -> Task:
+    """``task`` (default: the paper's) with the fatigue model and parameters asked for (None: unchanged)."""
+    return (task or paper_task()).with_fatigue(fatigue_model, r_rule, r, preset)
