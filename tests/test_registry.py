@@ -156,3 +156,29 @@ def test_a_hold_file_carries_its_kind_and_an_old_file_without_it_still_loads(tmp
     path.write_text(json.dumps(data))
     old = fp.load_result(path)
     assert isinstance(old, fp.SolveResult) and old.endurance_time_s == r.endurance_time_s
+
+
+def test_registering_a_kind_twice_is_refused_and_the_built_in_survives():
+    hold = analyses()["hold"]
+    with pytest.raises(ValueError, match="already registered"):
+        with registered(hold):
+            pass
+    assert analyses()["hold"] is hold
+
+
+def test_a_flag_that_defaults_to_true_can_be_turned_off_on_the_command_line(capsys):
+    from fatigue_posture.fields import Bool
+
+    @dataclass(frozen=True)
+    class Loud(fp.Request):
+        loud: bool = declare(Bool(), True, help="speak up")
+
+    seen = []
+
+    def run(request, session=None, progress=None):
+        seen.append(request.loud)
+        return ToyResult(True, "ok", 1.0, 0.0, 2.0)
+
+    with registered(Analysis("loud", Loud, run, ToyResult, "a flag test")):
+        assert main(["loud", "--no-loud"]) == 0 and main(["loud"]) == 0
+    assert seen == [False, True]

@@ -217,7 +217,9 @@ def unregister(kind: str) -> None:
 
 @contextmanager
 def registered(analysis: Analysis) -> Iterator[Analysis]:
-    """The analysis registered for the duration of a ``with`` block (tests, plug-ins)."""
+    """The analysis registered for the duration of a ``with`` block (tests, plug-ins); its kind must be new."""
+    if analysis.kind in analyses():
+        raise ValueError(f"an analysis of kind {analysis.kind!r} is already registered")
     register(analysis)
     try:
         yield analysis

@@ -432,8 +432,11 @@ def routes() -> list[BaseRoute]:
         Route("/app/export/{key}/{name}", export, methods=["GET"]),
     ]
     taken = {getattr(r, "path", None) for r in out}
-    out += [Route(f"/api/{a.route_name}", analysis_api(a), methods=["POST"]) for a in analyses().values()
-            if f"/api/{a.route_name}" not in taken]
+    for a in analyses().values():  # a registered analysis without a hand-written route gets POST /api/<route>
+        path = f"/api/{a.route_name}"
+        if path not in taken:
+            out.append(Route(path, analysis_api(a), methods=["POST"]))
+            taken.add(path)
     return out
 
 

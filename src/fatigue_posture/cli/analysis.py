@@ -24,8 +24,7 @@ def _option_kwargs(f: Field) -> dict[str, Any]:
     leaf = f.leaf
     kw: dict[str, Any] = {"help": f"{f.help} ({f.describe()})", "default": None}
     if isinstance(leaf, Bool):
-        kw["action"] = "store_true"
-        kw["default"] = None
+        kw["action"] = argparse.BooleanOptionalAction  # --flag / --no-flag: a field that defaults to true can be turned off
     elif isinstance(leaf, Choice):
         kw["choices"] = leaf.choices
     elif isinstance(leaf, Num):

@@ -36,10 +36,11 @@ the group) should be read as "one of ``co_failing_joints``"; the plots mark
 the group (or "several").
 
 Every case is identified by :func:`fatigue_posture.studies.spec.case_id`, a
-hash of its fully resolved inputs, and its row is appended to the results
-table as soon as it finishes (:mod:`.table`: an interrupted sweep computes
-only the cases whose id is not in it; failed and infeasible cases are results
-too). Every row carries the sweep's ``experiment_id``
+hash of its fully resolved inputs. Its row is appended to the results table
+(CSV, one flushed line per case) as soon as it finishes, by the one process
+that writes the table (:mod:`.table`); an interrupted sweep re-reads the
+table, drops a partial last line, and computes only the cases whose id is not
+in it (failed and infeasible cases are results too and are not recomputed). Every row carries the sweep's ``experiment_id``
 (:func:`fatigue_posture.studies.spec.experiment_fingerprint` of the base case
 without the leaves every case overrides); a table of another experiment is
 refused (``restart=True`` starts it afresh). At the end the table is also
