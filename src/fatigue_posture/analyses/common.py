@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
 from ..task import Task
 
-__all__ = ["paper_task", "finite", "fatigue_task"]
+__all__ = ["paper_task", "finite", "fatigue_task", "point", "task_wrist"]
 
 
 def finite(name: str, value: Any) -> float:
@@ -42,3 +42,18 @@ def paper_task(box_mass_kg: float | None = None, wrist: Sequence[float] | None =
 def fatigue_task(task: Task | None, fatigue_model: str | None, r: Any, r_rule: str | None, preset: str | None) -> Task:
     """``task`` (default: the paper's) with the fatigue model and parameters asked for (None: unchanged)."""
     return (task or paper_task()).with_fatigue(fatigue_model, r_rule, r, preset)
+
+
+def point(z: float | None, y: float | None, default: Callable[[], Sequence[float]]) -> tuple[float, float] | None:
+    """A (z, y) pair in m from two optional coordinates: None when neither is given, else the missing one from ``default()``."""
+    if z is None and y is None:
+        return None
+    if z is not None and y is not None:
+        return (z, y)
+    dz, dy = default()
+    return (dz if z is None else z, dy if y is None else y)
+
+
+def task_wrist(task: Task | None, urdf: str | Path | None) -> Callable[[], tuple[float, float]]:
+    """The default of :func:`point` for a wrist: the task's (the paper's when None), built only when asked."""
+    return lambda: ((base := task or paper_task(urdf=urdf)).wrist_z, base.wrist_y)

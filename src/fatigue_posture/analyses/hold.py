@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..fields import Choice, Num, Str
 from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS
 from .base import Analysis, Progress, Request, declare, register
-from .common import finite, paper_task
+from .common import finite, paper_task, point, task_wrist
 
 if TYPE_CHECKING:
     from ..results import SolveResult
@@ -44,7 +44,8 @@ class HoldRequest(Request):
     search: str = declare(Choice(("global", "local")), "global", "global: grid, then polish; local: multi-start only")
     search_points: int = declare(SEARCH_POINTS, DEFAULT_SEARCH_POINTS, "postures of the global search grid")
     candidates: int | None = declare(Num("", ge=1, le=MAX_STARTS, integer=True), None, "distinct grid candidates polished (default 3)")
-    starts: int | None = declare(Num("", ge=0, le=MAX_STARTS, integer=True), None, "extra deterministic starting points")
+    starts: int | None = declare(Num("", ge=0, le=MAX_STARTS, integer=True), None,
+                                 "extra deterministic starting points (default 0; with search local the only ones, default 4)")
     seed: int = declare(Num("", ge=0, integer=True), 0, "seed of the extra starting points")
     grid_points: int | None = declare(Num("", ge=4, le=MAX_GRID_POINTS, integer=True), None, "paper formulation: collocation points")
     control_points: int | None = declare(Num("", ge=6, le=MAX_CONTROL_POINTS, integer=True), None,
@@ -57,10 +58,7 @@ class HoldRequest(Request):
     def solve_kwargs(self) -> dict[str, Any]:
         """The keywords of :func:`solve` (the wrist as one (z, y) pair)."""
         kw = {k: v for k, v in self.to_dict().items() if k not in ("wrist_z_m", "wrist_y_m")}
-        if self.wrist_z_m is not None or self.wrist_y_m is not None:
-            base = paper_task(urdf=self.urdf) if self.task is None else self.task
-            kw["wrist"] = (base.wrist_z if self.wrist_z_m is None else self.wrist_z_m,
-                           base.wrist_y if self.wrist_y_m is None else self.wrist_y_m)
+        kw["wrist"] = point(self.wrist_z_m, self.wrist_y_m, task_wrist(self.task, self.urdf))
         return {**{k: v for k, v in kw.items() if v is not None}, "task": self.task, "seeds": self.seeds}
 
 
@@ -102,42 +100,27 @@ def solve(  # type: ignore[misc]
 ) -> SolveResult | StrategyResult:
     """The posture that holds the box longest, and how long (``fatigue-posture solve``).
 
-    With ``strategy="switching"``, the hold is split into ``phases`` postures held
-    in turn (``solve --strategy switching``): the single-posture optimum is solved
-    first, as above, and is the switching strategy's reference (its gain) and start.
+    With ``strategy="switching"``, ``phases`` postures are held in turn (:mod:`.strategy`): the single-posture
+    optimum is solved first and is the switching strategy's reference (its gain) and start.
 
     Args:
-        box_mass_kg: box mass, kg (default: the paper's 25.5).
-        wrist: (z, y) wrist position, m (default: the paper's (0.4, 1.05)).
+        box_mass_kg, wrist: box mass, kg, and wrist (z, y), m (default: the paper's 25.5 kg at (0.4, 1.05)).
         task: a whole :class:`Task` instead (box_mass_kg and wrist then replace its fields).
-        formulation: ``"converged"`` (exact, default) or ``"paper"`` (B-spline collocation).
-        starts: extra deterministic starting points besides the global search
-            (default 0); with ``search="local"`` the only ones (≥ 1, default 4). seed: their seed.
-        urdf: the human model (default: the bundled paper model).
-        grid_points, control_points: the paper formulation's discretization.
-        progress: called after each polish with (k, polishes, summary); with ``strategy="switching"``
-            then after each run of the switching NLP with (k, runs, summary).
-        search: ``"global"`` (grid over the held postures, then polish of the
-            distinct candidates; default) or ``"local"`` (multi-start only).
-        search_points: postures of the global grid (about; default 4000).
-        candidates: distinct grid candidates polished (default 3).
+        formulation, starts, seed, urdf, grid_points, control_points, search, search_points, candidates: the
+            fields of :class:`HoldRequest` (meaning, range and default in its declarations).
+        progress: called after each polish with (k, polishes, summary); switching: after each run of its NLP.
         seeds: extra postures (configuration order) to polish.
-        strategy: ``"single"`` (one posture held until failure; default) or ``"switching"``
-            (``phases`` postures in turn, :func:`fatigue_posture.optimize.strategy.solve_strategy`;
-            needs ``formulation="converged"`` and ``search="global"``).
-        phases: switching only: K, the number of postures held in turn, 1 …
-            :data:`~fatigue_posture.limits.MAX_PHASES` (12; default 2).
-        transition_s: switching only: duration of every switch between two postures, s, 0 … :data:`~fatigue_posture.limits.MAX_TRANSITION_S` (60)
-            (default 0: instantaneous switches).
+        strategy: ``"single"`` (one posture held until failure; default) or ``"switching"`` (needs
+            ``formulation="converged"`` and ``search="global"``).
+        phases, transition_s: switching only: K postures, 1 … 12 (default 2), and every switch's duration,
+            0 … 60 s (default 0: instantaneous); :class:`~.strategy.StrategyRequest`.
 
     Returns:
-        A :class:`SolveResult`; with ``strategy="switching"`` a
-        :class:`~fatigue_posture.results.strategy.StrategyResult` (``success``, ``phases``,
-        ``endurance_time_s``, ``single_posture_endurance_s``, ``gain_s``).
+        A :class:`SolveResult`; with ``strategy="switching"`` a :class:`~fatigue_posture.results.strategy.StrategyResult`
+        (``success``, ``phases``, ``endurance_time_s``, ``single_posture_endurance_s``, ``gain_s``).
 
     Raises:
-        InputError: a bad value, e.g. an unknown ``strategy`` (the message lists the valid
-            ones), or ``phases`` / ``transition_s`` without ``strategy="switching"``.
+        InputError: a bad value (the message lists what is valid), or ``phases`` / ``transition_s`` without switching.
     """
     import numpy as np
 
@@ -146,7 +129,6 @@ def solve(  # type: ignore[misc]
     from ..optimize.solve import solve as solve_problem
 
     candidates = DEFAULT_CANDIDATES if candidates is None else candidates
-
     phases, transition_s = strategy_options(strategy, phases, transition_s, formulation, search)
     session = session_for(urdf)
     task = _task_of(task, box_mass_kg, wrist, urdf)

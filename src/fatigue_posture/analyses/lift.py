@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, cast
 from ..errors import InputError
 from ..fields import Bool, Num, Str
 from .base import Analysis, Progress, Request, declare, register
-from .common import finite, paper_task
+from .common import finite, paper_task, point
 from .hold import BOX_MASS_KG, WRIST_M
 
 if TYPE_CHECKING:
@@ -40,16 +40,13 @@ class LiftRequest(Request):
     task: Task | None = None
 
 
-def _point(z: float | None, y: float | None, default: Sequence[float]) -> tuple[float, float] | None:
-    return None if z is None and y is None else (default[0] if z is None else z, default[1] if y is None else y)
-
-
 def run(request: LiftRequest, session: Any = None, progress: Progress | None = None) -> Any:
     """The lift of ``request``."""
     from ..lifting import DEFAULT_PICK, DEFAULT_PLACE
 
     r = request
-    return lift(r.box_mass_kg, _point(r.pick_z_m, r.pick_y_m, DEFAULT_PICK), _point(r.place_z_m, r.place_y_m, DEFAULT_PLACE),
+    return lift(r.box_mass_kg, point(r.pick_z_m, r.pick_y_m, lambda: DEFAULT_PICK),
+                point(r.place_z_m, r.place_y_m, lambda: DEFAULT_PLACE),
                 cycle_s=r.cycle_s, rest_s=r.rest_s, task=r.task, replan=r.replan, max_cycles=r.max_cycles, urdf=r.urdf,
                 progress=progress)
 

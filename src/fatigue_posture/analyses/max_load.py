@@ -15,7 +15,7 @@ from ..errors import InputError
 from ..fields import Bool, Choice, Num, Str
 from ..limits import MAX_STARTS
 from .base import Analysis, Progress, Request, declare, register
-from .common import paper_task
+from .common import paper_task, point, task_wrist
 from .hold import WRIST_M
 
 if TYPE_CHECKING:
@@ -42,9 +42,7 @@ class MaxLoadRequest(Request):
 def run(request: MaxLoadRequest, session: Any = None, progress: Progress | None = None) -> MaxLoadResult:
     """The maximum load of ``request``."""
     r = request
-    wrist = None if r.wrist_z_m is None and r.wrist_y_m is None else (
-        (r.task or paper_task(urdf=r.urdf)).wrist_z if r.wrist_z_m is None else r.wrist_z_m,
-        (r.task or paper_task(urdf=r.urdf)).wrist_y if r.wrist_y_m is None else r.wrist_y_m)
+    wrist = point(r.wrist_z_m, r.wrist_y_m, task_wrist(r.task, r.urdf))
     out = max_load(r.endurance_s, wrist, task=r.task, starts=r.starts, check=r.check, urdf=r.urdf, progress=progress, search=r.search)
     return out  # type: ignore[return-value]
 
