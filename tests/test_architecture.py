@@ -39,8 +39,10 @@ SAME_FLOOR_ALLOWED = {("results", "task"), ("lifting", "task"), ("results", "lif
 MAY_PRINT = ("fatigue_posture.cli", "fatigue_posture.views.meshcat_bridge")
 MAX_FUNCTION_LINES = 60
 #: a ratchet on the package's Python lines (docstrings and blank lines included): 25,925 before issue 25, 26,633 when its
-#: rooms landed, 22,159 when it closed (the paper's DH oracle moved to tests/dh_reference). Lower it as the source shrinks.
-MAX_SOURCE_LINES = 22_200
+#: rooms landed, 22,159 when it closed (the paper's DH oracle moved to tests/dh_reference); raised to 22,900 by issue 26 (about
+#: 670 lines: every result kind re-derived on load, devices/FIFOs/size caps on files, Task and subject ranges, URDF limits,
+#: the app's budgets, turns and 413, signals in native code). Lower it as the source shrinks.
+MAX_SOURCE_LINES = 22_900
 
 
 def modules() -> dict[str, Path]:

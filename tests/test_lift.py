@@ -18,7 +18,7 @@ from fatigue_posture.fatigue.three_compartment import target_load
 from fatigue_posture.lifting import LiftTask
 from fatigue_posture.niosh import niosh_lift
 from fatigue_posture.optimize.lift import solve_lift
-from fatigue_posture.optimize.lift_check import CHECK_FACTOR
+from fatigue_posture.results.motion import CHECK_FACTOR
 from fatigue_posture.optimize.session import session_for
 from fatigue_posture.results.lift import LiftResult, fixed_motion_outcome
 
@@ -310,7 +310,7 @@ def test_malformed_or_tampered_lift_files_are_one_line_errors(tmp_path, result, 
 
 
 def test_a_non_finite_motion_fails_the_recheck(session, result, lift20):
-    from fatigue_posture.optimize.lift_check import FineMotion, check_motion
+    from fatigue_posture.results.motion import FineMotion, check_motion
 
     model = session.model
     m = result.motion

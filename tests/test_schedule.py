@@ -159,7 +159,7 @@ def test_a_tampered_result_is_refused(paper_r, tmp_path):
     for edit, key in (
         (lambda d: d["joints"]["elbow"].update(failure_cycle=99), "failure_cycle"),
         (lambda d: d["joints"]["knee"].update(endurance_s=1.0), "endurance_s"),
-        (lambda d: d["holds"][0]["target_load"].update(elbow=0.1), "re-simulation"),
+        (lambda d: d["holds"][0]["target_load"].update(elbow=0.1), r"target_load.elbow is not what its torque gives"),
         (lambda d: d["joints"]["spine"]["final_state"].update(MF=0.9), "final_state"),
         (lambda d: d["joints"]["elbow"].update(r=1.0), "joints.elbow.r"),
         (lambda d: d["joints"]["elbow"].update(failed_within_cycles=False), "failed_within_cycles"),

@@ -13,7 +13,7 @@ so every ``finally`` runs and nothing half-done is written as a result.
 
 from __future__ import annotations
 
-__all__ = ["FatiguePostureError", "InputError", "NoAnswerError", "InfrastructureError", "OutputError", "Terminated",
+__all__ = ["shown", "FatiguePostureError", "InputError", "NoAnswerError", "InfrastructureError", "OutputError", "Terminated",
            "EXIT_OK", "EXIT_NO_ANSWER", "EXIT_BAD_INPUT", "EXIT_OUTPUT", "EXIT_INTERRUPTED"]
 
 EXIT_OK = 0
@@ -21,6 +21,18 @@ EXIT_NO_ANSWER = 1
 EXIT_BAD_INPUT = 2
 EXIT_OUTPUT = 3
 EXIT_INTERRUPTED = 130
+
+
+def shown(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters, so that a message stays one short line (an integer of 400 digits is named by
+    its length)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
+        return f"an integer of {len(str(abs(value)))} digits"
+    try:
+        text = repr(value)
+    except ValueError:  # an integer too long to print
+        text = type(value).__name__
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 class FatiguePostureError(Exception):

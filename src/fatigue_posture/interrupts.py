@@ -7,16 +7,23 @@ tries another overload. :func:`signals_kept` wraps the Python handlers of SIGINT
 :func:`raise_pending` raises it again. Checkpoints: the entry and exit of every :func:`signals_kept` block (every IPOPT call, every problem
 build, the whole command) and every file write (:mod:`fatigue_posture.io`), so an interrupted run writes nothing more. Only the main thread
 receives signals; elsewhere the guard does nothing.
+
+A long call into native code (CasADi building an NLP: the lift's takes tens of seconds) gives Python's handlers no chance to run until it
+returns. Inside :func:`native_call` the signal's C handler wakes a watcher thread (:func:`signal.set_wakeup_fd`), which, where the command
+line enabled it (:func:`exit_on_signal_in_native_code`), prints one line and ends the process at once (exit 128 + the signal's number):
+nothing has been written yet. In a library or a notebook nothing changes (the interrupt arrives when the call returns).
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
+import select
 import signal
 import sys
 import threading
 
-__all__ = ["signals_kept", "raise_pending", "acknowledge", "GUARDED_SIGNALS"]
+__all__ = ["signals_kept", "raise_pending", "acknowledge", "native_call", "exit_on_signal_in_native_code", "GUARDED_SIGNALS"]
 
 #: the signals whose Python handlers may raise inside CasADi
 GUARDED_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -97,3 +104,55 @@ def signals_kept():
         for sig, old in saved.items():
             signal.signal(sig, old)
     raise_pending()
+
+
+_native_exit = [False]
+
+
+@contextlib.contextmanager
+def exit_on_signal_in_native_code():
+    """A block (the command line's run) in which a signal that arrives inside :func:`native_call` ends the process at once
+    (module docstring); outside it, and after it, nothing changes."""
+    before = _native_exit[0]
+    _native_exit[0] = True
+    try:
+        yield
+    finally:
+        _native_exit[0] = before
+
+
+def _watch(read_fd: int, what: str, done: threading.Event, lock: threading.Lock) -> None:
+    numbers = {int(s) for s in GUARDED_SIGNALS}
+    while not done.is_set():
+        ready, _, _ = select.select([read_fd], [], [], 0.2)
+        got = [b for b in os.read(read_fd, 64) if b in numbers] if ready else []
+        with lock:
+            if got and not done.is_set():
+                how = "interrupted" if got[0] == signal.SIGINT else f"terminated by {signal.Signals(got[0]).name}"  # the CLI's words
+                sys.stderr.write(f"\nfatigue-posture: {how} while {what}; nothing was written\n")
+                sys.stderr.flush()
+                os._exit(128 + got[0])
+
+
+@contextlib.contextmanager
+def native_call(what: str):
+    """A block that is one long native call (module docstring): a guarded signal during it ends the process within a second when the
+    command line enabled it; elsewhere (a library, a notebook, a thread other than the main one) the block runs as it is."""
+    if not _native_exit[0] or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    old = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    done, lock = threading.Event(), threading.Lock()
+    watcher = threading.Thread(target=_watch, args=(read_fd, what, done, lock), name="native-call-watch", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        with lock:
+            done.set()
+        signal.set_wakeup_fd(old)
+        watcher.join()
+        os.close(read_fd)
+        os.close(write_fd)

@@ -14,6 +14,7 @@ import contextlib
 import json
 import math
 import os
+import stat
 import tempfile
 from pathlib import Path
 from collections.abc import Callable, Mapping
@@ -22,7 +23,7 @@ from .interrupts import raise_pending
 from .errors import InputError, OutputError
 
 __all__ = ["IMAGE_SUFFIXES", "encode_json", "decode_json", "json_text", "write_json", "atomic_write", "atomic_write_text",
-           "check_output_file", "check_output_dir", "prepare_output_dir", "file_mode", "write_target", "write_files_together",
+           "check_output_file", "check_output_dir", "prepare_output_dir", "file_mode", "write_target", "write_files_together", "special_kind", "check_input_file", "MAX_RESULT_BYTES", "MAX_EXPERIMENT_BYTES",
            "MARKER_NAME", "RUN_KINDS", "KNOWN_OUTPUT_FILES", "check_output_claim", "claim_output_dir", "read_marker"]
 
 #: Image formats the plots write (matplotlib's Agg and SVG backends).
@@ -86,6 +87,9 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     directory or its directory does not exist; OutputError: the write failed (disk full, file too large, permissions), naming the file."""
     raise_pending()  # an interrupt CasADi swallowed stops the run before anything more is written
     path = Path(path)
+    special = special_kind(path)
+    if special is not None:
+        return _write_in_place(path, special, write)
     target = write_target(path)
     if target.is_dir():
         raise InputError(f"cannot write {path}: it is a directory")
@@ -109,6 +113,59 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     return path
 
 
+def special_kind(path: str | Path) -> str | None:
+    """What an existing ``path`` (its symlinks followed) is when it is neither a regular file nor a directory: ``"a character
+    device"``, ``"a FIFO"``, ``"a block device"`` or ``"a socket"``; None for a file, a directory or nothing."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    kinds = ((stat.S_ISCHR, "a character device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+    return next((name for test, name in kinds if test(mode)), None)
+
+
+#: the largest result file read, bytes (a lift with hundreds of re-planned cycles is a few MB)
+MAX_RESULT_BYTES = 64 * 2**20
+#: the largest experiment file read, bytes (a sweep's axes and a subject are a few kB)
+MAX_EXPERIMENT_BYTES = 4 * 2**20
+
+
+def check_input_file(path: str | Path, what: str, max_bytes: int) -> None:
+    """Refuse, before reading, an input that is not a regular file (a FIFO would wait for a writer, a device such as ``/dev/zero``
+    never ends) or is larger than ``max_bytes``: one InputError line naming ``what`` ("result file") and the path."""
+    kind = special_kind(path)
+    if kind is not None:
+        raise InputError(f"{what} {path} is {kind}, not a regular file")
+    try:
+        size = os.stat(path).st_size
+    except (OSError, ValueError):
+        return  # missing or unreadable: the caller's read says so in its own words
+    if size > max_bytes:
+        raise InputError(f"{what} {path} has {size} bytes, more than the {max_bytes // 2**20} MB read at most; is it one of ours?")
+
+
+def _write_in_place(path: Path, kind: str, write: Callable[[Path], object]) -> Path:
+    """Write a device or a FIFO in place, never replacing it: a character device (``/dev/null``, a terminal; ``/dev/full`` fails with
+    OutputError) or a FIFO that has a reader (held open while writing). InputError: a block device, a socket, or a FIFO nobody reads
+    (the write would wait forever)."""
+    if kind not in ("a character device", "a FIFO"):
+        raise InputError(f"cannot write {path}: it is {kind}, not a regular file; give a file name")
+    held = None
+    if kind == "a FIFO":
+        try:
+            held = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+        except OSError:
+            raise InputError(f"cannot write {path}: it is a FIFO that nobody reads (the write would wait forever)") from None
+    try:
+        write(path)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        if held is not None:
+            os.close(held)
+    return path
+
+
 def write_files_together(out_dir: str | Path, contents: Mapping[str, bytes]) -> list[Path]:
     """Write every ``name → bytes`` of ``contents`` into ``out_dir``, all or nothing. Each file is first staged as a temporary file beside
     its target; only when every one is staged are they renamed into place, an existing file kept aside until the end. Any failure (a full
@@ -121,6 +178,8 @@ def write_files_together(out_dir: str | Path, contents: Mapping[str, bytes]) -> 
     for name, dest in targets.items():
         if dest.is_dir():
             raise InputError(f"cannot write {out / name}: it is a directory")
+        if special_kind(dest) is not None:  # a device or FIFO in an output directory is never replaced
+            raise InputError(f"cannot write {out / name}: it is {special_kind(dest)}, not a regular file; remove it or use another --out")
     created = not out.exists()
     staged: dict[str, Path] = {}
     kept: dict[str, Path] = {}
@@ -178,6 +237,8 @@ def check_output_file(path: str | Path, option: str = "output", *, image: bool =
     parent = path.parent
     if path.is_dir():
         raise InputError(f"{option} {path} is a directory; give a file name")
+    if special_kind(path) in ("a block device", "a socket"):
+        raise InputError(f"{option} {path} is {special_kind(path)}, not a regular file; give a file name")
     if image and path.suffix.lower() not in IMAGE_SUFFIXES:
         raise InputError(f"{option} {path}: unknown image type {path.suffix or '(no suffix)'!r}; use one of {', '.join(IMAGE_SUFFIXES)}")
     if not parent.is_dir():

@@ -34,7 +34,7 @@ COUPLINGS = ("good", "fair", "poor")
 MAX_CYCLE_S = 600.0
 #: piecewise-constant fatigue loads per collocation interval (the 10× re-check's samples)
 FATIGUE_SUBSTEPS = 10
-#: what the 10× re-check of a lift accepts between the NLP's samples (optimize/lift_check.py; results/lift.py on load)
+#: what the 10× re-check of a lift accepts between the NLP's samples (results/motion.py, when solved and on load)
 CHECK_TOLERANCES = {
     "dynamics_residual_N_m": 1e-6,
     "feet_error_m": 1e-9,

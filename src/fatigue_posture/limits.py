@@ -14,7 +14,7 @@ import numbers
 
 __all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS",
            "DEFAULT_SEARCH_POINTS", "LOCAL_DEFAULT_STARTS", "MIN_PHASE_S", "MAX_PHASE_S", "MAX_PHASES", "MAX_TRANSITION_S",
-           "MAX_LIFT_INTERVALS", "MAX_LIFT_CYCLES", "is_finite_number", "range_problem", "box_mass_problem"]
+           "MAX_LIFT_INTERVALS", "MAX_LIFT_CYCLES", "MAX_FATIGUE_RATE_PER_S", "MAX_REST_MULTIPLIER", "is_finite_number", "range_problem", "box_mass_problem"]
 
 #: starting points of one solve (about 13 ms each for the converged formulation, so 10 000 starts ≈ 2 min)
 MAX_STARTS = 10_000
@@ -49,9 +49,23 @@ MAX_LIFT_INTERVALS = 200
 MAX_LIFT_CYCLES = 100_000
 
 
+#: the fastest fatigue (F) and recovery (R) rate a task may have, 1/s. Published 3CC rates are below 0.1 1/s (the paper's Table 3:
+#: 0.00075–0.0182 1/s); up to 10 1/s (a time constant of 0.1 s) is solved, a faster one refused (an assumption: the exact
+#: simulator's search for the failure crossing is not built for sub-0.1 s dynamics, and 1e308 failed it)
+MAX_FATIGUE_RATE_PER_S = 10.0
+#: the largest 3CC-r rest multiplier r (published values are 15–30: Looft et al. 2018)
+MAX_REST_MULTIPLIER = 1000.0
+
+
 def is_finite_number(value: object) -> bool:
-    """True for a finite int or float that is not a boolean (False for NaN, ±inf, True, a string)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """True for a finite real number that is not a boolean (a NumPy scalar too; False for NaN, ±inf, True, a string, and an
+    integer too large for a float such as ``10**400``)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def range_problem(where: str, value: object, lo: float, hi: float, unit: str, *, lo_open: bool = False) -> str:
@@ -67,3 +81,14 @@ def range_problem(where: str, value: object, lo: float, hi: float, unit: str, *,
 def box_mass_problem(where: str, value: object, *, positive: bool = False) -> str:
     """:func:`range_problem` of a box mass, kg: in [0, :data:`MAX_MASS_KG`] ((0, …] when ``positive``)."""
     return range_problem(where, value, 0.0, MAX_MASS_KG, "kg", lo_open=positive)
+
+#: where a held box's wrist may be, m, from the ankle (z forward, y up), each coordinate: the tallest subject allowed
+#: (:data:`~fatigue_posture.subject.STATURE_RANGE_M`, 2.10 m) reaches less than 3 m; farther is refused as a typo, not
+#: solved (a wrist at 1e307 m overflowed the seeding and flooded CasADi's NaN warnings). Our assumption.
+WRIST_RANGE_M = (-3.0, 3.0)
+
+#: the app's time budget for one request, s: a hold, strategy, schedule or max load on the quick lane (the slowest seen:
+#: a switching strategy, 28 s), and a lift or a reach map in its worker process (a lift seen at 128 s). Over it the job
+#: is stopped and the request answered 503 "took too long" (our choice: several times the slowest normal request).
+APP_QUICK_BUDGET_S = 180.0
+APP_LONG_BUDGET_S = 900.0

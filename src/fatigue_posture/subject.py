@@ -13,19 +13,26 @@ own gravity torques and the strengths scale alike, so a scaled subject holding a
 has exactly the paper subject's target loads and endurance (tested). This is a similarity model: it keeps the GEBOD proportions of the
 paper's subject and does not model how proportions or strength change with body size or composition. Joint limits (angles), the lower-body
 ranges and the 3CC parameters are not scaled; the global translation limits (±5 m) are kept.
+
+Subjects are offered from :data:`STATURE_RANGE_M` and :data:`BODY_MASS_RANGE_KG` only (our choice, a model assumption, not a
+survey's range): adults of 1.40–2.10 m and 35–160 kg, a little wider than a working population, within which one man's proportions
+scaled uniformly are a fair first guess (length factors 0.79–1.19, mass factors 0.42–1.91 of the paper's subject).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from types import MappingProxyType
 
-from .errors import InputError
+from .errors import InputError, shown
+from .limits import is_finite_number
 from .params import JointParams, PaperParameters, SegmentParams, load_parameters
 
-__all__ = ["scale_factors", "scale_parameters", "DEFAULT_STRENGTH_SCALING", "STRENGTH_SCALINGS"]
+__all__ = ["scale_factors", "scale_parameters", "DEFAULT_STRENGTH_SCALING", "STRENGTH_SCALINGS", "STATURE_RANGE_M", "BODY_MASS_RANGE_KG"]
 
+#: statures (m) and body masses (kg) a subject may have (module docstring: an assumption of the similarity model, not data)
+STATURE_RANGE_M = (1.40, 2.10)
+BODY_MASS_RANGE_KG = (35.0, 160.0)
 DEFAULT_STRENGTH_SCALING = "mass_stature"
 STRENGTH_SCALINGS = ("mass_stature", "none")
 
@@ -36,10 +43,11 @@ def scale_factors(params: PaperParameters, stature_m: float | None, body_mass_kg
     "strength": s_M s_L or 1}."""
     if strength_scaling not in STRENGTH_SCALINGS:
         raise InputError(f"strength_scaling must be one of {', '.join(STRENGTH_SCALINGS)}, got {strength_scaling!r}")
+    for name, v, (lo, hi), unit in (("stature", stature_m, STATURE_RANGE_M, "m"), ("body mass", body_mass_kg, BODY_MASS_RANGE_KG, "kg")):
+        if v is not None and not (is_finite_number(v) and lo <= v <= hi):
+            raise InputError(f"{name} must be a number in [{lo:g}, {hi:g}] {unit} (the subjects the scaling is offered for), got {shown(v)}")
     s_l = 1.0 if stature_m is None else float(stature_m) / params.stature
     s_m = 1.0 if body_mass_kg is None else float(body_mass_kg) / params.segment_mass_total
-    if not (s_l > 0 and s_m > 0 and math.isfinite(s_l) and math.isfinite(s_m)):
-        raise InputError(f"stature and body mass must be positive finite numbers, got {stature_m}, {body_mass_kg}")
     strength = s_m * s_l if strength_scaling == "mass_stature" else 1.0
     return {"length": s_l, "mass": s_m, "inertia": s_m * s_l * s_l, "strength": strength}
 

@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 from collections.abc import Mapping, Sequence
 
-from .errors import InputError
+from .errors import InputError, shown
 from .legacy import upgraded
-from .limits import MAX_MASS_KG, is_finite_number
+from .limits import MAX_FATIGUE_RATE_PER_S, MAX_MASS_KG, MAX_REST_MULTIPLIER, WRIST_RANGE_M, is_finite_number, range_problem
 from .fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
 from .params import PaperParameters, load_parameters
 
@@ -112,16 +112,51 @@ class Task:
             raise InputError(f"{joint} is not a fatigue joint of the task; fatigue joints: {', '.join(self.fatigue)}")
         return self.model.params(joint, self.fatigue[joint], {"L_D": self.L_D, "L_R": self.L_R})
 
+    def __post_init__(self) -> None:
+        self.validate()  # wherever a Task is made (constructor, replace, from_dict, from_params): every field checked
+
     def validate(self) -> None:
-        """Raise InputError with one line naming the bad field and the valid range."""
+        """Raise InputError with one line naming the bad field and the valid range (called on every Task made)."""
         for name, value in (("box mass", self.box_mass_kg), ("wrist z", self.wrist_z_m), ("wrist y", self.wrist_y_m)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise InputError(f"{name} must be a finite number, got {value}")
+            if not is_finite_number(value):
+                raise InputError(f"{name} must be a finite number, got {value!r}")
         if not 0 <= self.box_mass_kg <= MAX_MASS_KG:
             raise InputError(f"box mass must be in [0, {MAX_MASS_KG:g}] kg, got {self.box_mass_kg}")
-        mr, ma, mf = self.initial_state
-        if min(self.initial_state) < 0 or max(self.initial_state) > 1 or abs(mr + ma + mf - 1) > 1e-9:
-            raise InputError(f"initial state (M_R, M_A, M_F) must be in [0, 1] and sum to 1, got {tuple(self.initial_state)}")
+        for name, value in (("wrist z", self.wrist_z_m), ("wrist y", self.wrist_y_m)):
+            if problem := range_problem(name, value, *WRIST_RANGE_M, "m (from the ankle; nobody reaches farther)"):
+                raise InputError(problem)
+        self._validate_lower_body()
+        state = self.initial_state
+        if not (isinstance(state, (list, tuple)) and len(state) == 3 and all(is_finite_number(v) for v in state)) or (
+                min(state) < 0 or max(state) > 1 or abs(sum(state) - 1) > 1e-9):
+            raise InputError(f"initial state (M_R, M_A, M_F) must be three numbers in [0, 1] that sum to 1, got {state!r}")
+        self._validate_fatigue()
+        size = self.box_size_m
+        if not (isinstance(size, (list, tuple)) and len(size) == 2 and all(is_finite_number(v) and v >= 0 for v in size)):
+            raise InputError(f"box size must be (depth, height) in m, two finite numbers >= 0, got {size!r}")
+
+    def _validate_lower_body(self) -> None:
+        """Eq. 36–38's reference angles and half range, the support segment and Eq. 39's ε: finite, ordered, in range."""
+        h = self.lower_body_half_range
+        if not (is_finite_number(h) and 0 <= h <= math.pi):
+            raise InputError(f"lower_body_half_range must be a finite angle in [0, π] rad, got {h!r}")
+        ref = self.lower_body_reference
+        bad = [j for j, v in (ref.items() if isinstance(ref, Mapping) else []) if not (is_finite_number(v) and abs(v) <= math.pi)]
+        if not isinstance(ref, Mapping) or bad:
+            raise InputError(f"lower_body_reference must map joints to finite angles in [-π, π] rad, got {ref!r}")
+        sup = self.support
+        if not (isinstance(sup, (list, tuple)) and len(sup) == 2 and all(is_finite_number(v) for v in sup) and sup[0] < sup[1]):
+            raise InputError(f"support must be (heel z, toe z) in m, two finite numbers with heel z < toe z, got {sup!r}")
+        eps = self.coupled_failure_tolerance
+        if not (is_finite_number(eps) and 0 <= eps < 1):
+            raise InputError(f"coupled_failure_tolerance (ε of Eq. 39) must be a finite number in [0, 1), got {eps!r}")
+
+    def _validate_fatigue(self) -> None:
+        """The fatigue joints and their rates (finite, > 0, 1/s), and the 3CC factors L_D, L_R."""
+        if not isinstance(self.fatigue, Mapping) or not self.fatigue:
+            raise InputError(f"fatigue must map at least one joint to its parameters, got {self.fatigue!r}")
+        if not (is_finite_number(self.L_D) and is_finite_number(self.L_R) and self.L_D > 0 and self.L_R > 0):
+            raise InputError(f"L_D and L_R must be finite rates > 0 1/s, got {self.L_D!r}, {self.L_R!r}")
         model = self.model
         for name, values in self.fatigue.items():
             missing = [k for k in model.joint_parameters if k not in values]
@@ -129,15 +164,9 @@ class Task:
                 raise InputError(f"fatigue parameters of {name}: the {model.name} model needs {', '.join(missing)}")
             for k in model.joint_parameters:
                 v = values[k]
-                if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                    raise InputError(f"fatigue parameter {k} of {name} must be a positive finite rate (1/s), got {v}")
-        if not (self.L_D > 0 and self.L_R > 0):
-            raise InputError(f"L_D and L_R must be > 0 1/s, got {self.L_D}, {self.L_R}")
-        size = self.box_size_m
-        if not (isinstance(size, (list, tuple)) and len(size) == 2 and all(is_finite_number(v) and v >= 0 for v in size)):
-            raise InputError(f"box size must be (depth, height) in m, two finite numbers >= 0, got {size!r}")
-        if not self.support[0] < self.support[1]:
-            raise InputError(f"support segment must have heel z < toe z, got {tuple(self.support)}")
+                top, unit = (MAX_REST_MULTIPLIER, "") if k == "r" else (MAX_FATIGUE_RATE_PER_S, " 1/s")
+                if not (is_finite_number(v) and 0 < v <= top):
+                    raise InputError(f"fatigue parameter {k} of {name} must be a finite number in (0, {top:g}]{unit}, got {shown(v)}")
 
     def with_fatigue(self, family: str | None = None, rule: str | None = None, r=None, preset: str | None = None) -> Task:
         """This task with the fatigue options a user gave (None: not given; ``r``, ``rule`` or ``preset`` without

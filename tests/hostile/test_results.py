@@ -120,7 +120,7 @@ CATALOGUE = [
     ("formulation-not-a-string", _set("formulation", 3), "formulation must be a string, got 3"),
     ("unknown-fatigue-model", _set("inputs.task.fatigue_model", "4cc"), "unknown fatigue model '4cc'"),
     ("unknown-fatigue-joint", _set("inputs.task.fatigue.wrist", {"F": 0.01, "R": 0.001}), "inputs.task.fatigue has an unknown joint 'wrist'"),
-    ("negative-fatigue-rate", _set("inputs.task.fatigue.elbow.F", -0.01), "fatigue parameter F of elbow must be a positive"),
+    ("negative-fatigue-rate", _set("inputs.task.fatigue.elbow.F", -0.01), "fatigue parameter F of elbow must be a finite number in (0, 10]"),
     ("negative-box-mass", _set("inputs.task.box_mass_kg", -3), "box mass must be"),
     ("task-missing", _drop("inputs.task"), "inputs.task must be an object (the task), got null"),
     ("task-not-a-task", _set("inputs.task", {"box_mass_kg": 1}), "inputs.task is not a valid task"),

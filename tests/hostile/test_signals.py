@@ -119,5 +119,6 @@ def test_max_load_stops_on_ctrl_c(tmp_path):
     got, err = _run_until(argv, "max load", signal.SIGINT, tmp_path)
     assert got == 130, err
     assert "Traceback" not in err
-    assert err.strip().splitlines()[-1].endswith("fatigue-posture: interrupted")
+    last = err.strip().splitlines()[-1]  # in a solve, or while an NLP is built (answered at once: issue 26)
+    assert last in ("fatigue-posture: interrupted", "fatigue-posture: interrupted while building the max_load problem; nothing was written")
     assert not out.exists()

@@ -6,18 +6,24 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
+from ..errors import InputError, shown
 from ..limits import is_finite_number
 from ..task import Task
 
-__all__ = ["paper_task", "finite", "fatigue_task", "point", "task_wrist"]
+__all__ = ["paper_task", "finite", "check_task", "fatigue_task", "point", "task_wrist"]
 
 
 def finite(name: str, value: Any) -> float:
     """``value`` as a float, or an InputError naming ``name`` when it is not a finite number."""
     if not is_finite_number(value):
-        raise InputError(f"{name} must be a finite number, got {value!r}")
+        raise InputError(f"{name} must be a finite number, got {shown(value)}")
     return float(value)
+
+
+def check_task(task: Any) -> None:
+    """A ``task`` argument is None or a :class:`~fatigue_posture.task.Task` (InputError otherwise, naming what it got)."""
+    if task is not None and not isinstance(task, Task):
+        raise InputError(f"task must be a Task (fp.paper_task(...)), got {type(task).__name__} {shown(task)}")
 
 
 def paper_task(box_mass_kg: float | None = None, wrist: Sequence[float] | None = None, *, urdf: str | Path | None = None,
@@ -41,6 +47,7 @@ def paper_task(box_mass_kg: float | None = None, wrist: Sequence[float] | None =
 
 def fatigue_task(task: Task | None, fatigue_model: str | None, r: Any, r_rule: str | None, preset: str | None) -> Task:
     """``task`` (default: the paper's) with the fatigue model and parameters asked for (None: unchanged)."""
+    check_task(task)
     return (task or paper_task()).with_fatigue(fatigue_model, r_rule, r, preset)
 
 

@@ -12,11 +12,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, overload
 
-from ..errors import InputError
+from ..errors import InputError, shown
 from ..fields import Choice, Num, Str
-from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS
+from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS, is_finite_number
 from .base import Analysis, Progress, Request, declare, register
-from .common import finite, paper_task, point, task_wrist
+from .common import check_task, finite, paper_task, point, task_wrist
 
 if TYPE_CHECKING:
     from ..results import SolveResult
@@ -108,7 +108,6 @@ def solve(box_mass_kg: float | None = None, wrist: Sequence[float] | None = None
     Raises:
         InputError: a bad value (the message lists what is valid), or ``phases`` / ``transition_s`` without switching.
     """
-    import numpy as np
 
     from ..optimize.polish import DEFAULT_CANDIDATES
     from ..optimize.session import session_for
@@ -121,7 +120,7 @@ def solve(box_mass_kg: float | None = None, wrist: Sequence[float] | None = None
     problem = session.endurance_problem(formulation, task.fatigue_joints, task.fatigue_model, grid_points, control_points)
     single = solve_problem(problem, session.model, session.statics, task, starts=starts, seed=seed, progress=progress,
                            search=search, grid_points=search_points, candidates=candidates,
-                           seeds=[np.asarray(q, float) for q in seeds])
+                           seeds=_seeds(seeds, session.model.joint_names))
     if strategy == "single":
         return single
     from ..optimize.strategy import solve_strategy
@@ -133,12 +132,26 @@ def solve(box_mass_kg: float | None = None, wrist: Sequence[float] | None = None
 
 def _task_of(task: Task | None, box_mass_kg: float | None, wrist: Sequence[float] | None, urdf: str | Path | None) -> Task:
     """The task to solve: the paper's, or ``task``, with the box mass (kg) and the wrist (z, y) in m replaced."""
+    check_task(task)
     if task is None:
         return paper_task(box_mass_kg, wrist, urdf=urdf)
     overrides: dict[str, Any] = {} if box_mass_kg is None else {"box_mass_kg": finite("box_mass_kg", box_mass_kg)}
     if wrist is not None:
         overrides["wrist_z_m"], overrides["wrist_y_m"] = (finite("wrist", v) for v in wrist)
     return replace(task, **overrides)
+
+
+def _seeds(seeds: Any, names: Sequence[str]) -> list:
+    """``seeds`` as arrays of one finite value per joint (configuration order ``names``); InputError naming the bad one."""
+    import numpy as np
+
+    if isinstance(seeds, (str, bytes)) or not isinstance(seeds, Sequence):
+        raise InputError(f"seeds must be a list of postures ({len(names)} values each: {' '.join(names)}), got {shown(seeds)}")
+    for k, q in enumerate(seeds):
+        if isinstance(q, (str, bytes)) or not isinstance(q, Sequence | np.ndarray) or len(q) != len(names) or not all(
+                is_finite_number(v) for v in q):
+            raise InputError(f"seeds[{k}] must be {len(names)} finite numbers ({' '.join(names)}: m, rad), got {shown(q)}")
+    return [np.asarray(q, float) for q in seeds]
 
 
 def strategy_options(strategy: Any, phases: int | None, transition_s: float, formulation: str, search: str) -> tuple[int | None, float]:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, cast
 from ..errors import InputError
 from ..fields import Bool, Num, Str
 from .base import Analysis, Progress, Request, declare, register
-from .common import finite, paper_task, point
+from .common import check_task, finite, paper_task, point
 from .hold import BOX_MASS_KG, WRIST_M
 
 if TYPE_CHECKING:
@@ -85,6 +85,7 @@ def lift(box_mass_kg: float | None = None, pick: Sequence[float] | None = None, 
     if lift is None:
         if box_mass_kg is None:
             raise InputError("lift needs box_mass_kg (kg) or a LiftTask (lift=...)")
+        check_task(task)
         base = task if task is not None else paper_task(urdf=urdf)
         if fatigue_model is not None:
             base = base.with_fatigue(fatigue_model)

@@ -11,11 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
-from ..errors import InputError
+from ..errors import InputError, shown
 from ..fields import Bool, Choice, Num, Str
-from ..limits import MAX_STARTS
+from ..limits import MAX_STARTS, is_finite_number
 from .base import Analysis, Progress, Request, declare, register
-from .common import paper_task, point, task_wrist
+from .common import check_task, paper_task, point, task_wrist
 from .hold import WRIST_M
 
 if TYPE_CHECKING:
@@ -61,15 +61,21 @@ def max_load(required_endurance_s: float | Sequence[float], wrist: Sequence[floa
     from ..optimize.session import session_for
 
     session = session_for(urdf)
+    check_task(task)
     task = task or paper_task(urdf=urdf)
-    times = [required_endurance_s] if isinstance(required_endurance_s, (int, float)) else list(required_endurance_s)
-    if not times:
+    single = not isinstance(required_endurance_s, Sequence) or isinstance(required_endurance_s, (str, bytes))
+    given: list = [required_endurance_s] if single else list(cast("Sequence[float]", required_endurance_s))
+    if not given:
         raise InputError("required_endurance_s needs at least one required time (s)")
+    for t in given:
+        if not (is_finite_number(t) and t > 0):
+            raise InputError(f"required_endurance_s must be finite times > 0 s, got {shown(t)}")
+    times = [float(t) for t in given]
     problem = session.max_load_problem(task.fatigue_joints, task.fatigue_model)
     pair = None if wrist is None else cast("tuple[float, float]", wrist)
     out = max_load_curve(session.model, session.statics, times, pair, task=task, problem=problem, starts=starts,
                          bisection_check=check, progress=progress, search=search)
-    return out[0] if isinstance(required_endurance_s, (int, float)) else out
+    return out[0] if single else out
 
 
 ANALYSIS = register(Analysis("max_load", MaxLoadRequest, run, "fatigue_posture.results:MaxLoadResult",

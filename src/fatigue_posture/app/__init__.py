@@ -9,6 +9,8 @@ names the install step.
 
 from __future__ import annotations
 
+import logging
+
 import importlib
 import threading
 import time
@@ -41,8 +43,20 @@ def _server(host: str, port: int) -> uvicorn.Server:
     from .server import create_app
 
     config = uvicorn.Config(create_app(), host=host, port=port, log_level="warning", access_log=False, lifespan="on",
-                            timeout_graceful_shutdown=5)
+                            timeout_graceful_shutdown=STOP_GRACE_S)
+    logging.getLogger("uvicorn.error").addFilter(_stopping_line)
     return uvicorn.Server(config)
+
+
+#: how long a stopping app lets running requests finish, s; then they are answered 503 (a lift may take minutes)
+STOP_GRACE_S = 1
+
+
+def _stopping_line(record: logging.LogRecord) -> bool:
+    """uvicorn's shutdown message in the app's words (its "Cancel N running task(s), timeout graceful shutdown exceeded")."""
+    if "timeout graceful shutdown exceeded" in record.getMessage():
+        record.msg, record.args, record.levelname = "stopping: running requests answered 503 (not finished)", (), "INFO"
+    return True
 
 
 def serve(host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> None:

@@ -21,7 +21,7 @@ from .requests import FATIGUE_KEYS, RequestError, case_spec, check_keys, checked
 if TYPE_CHECKING:
     from ..task import Task
 
-__all__ = ["Computed", "Cancelled", "RUNNERS", "PAGE_KINDS", "run", "run_hold", "run_workrest", "run_lift", "run_max_load", "run_simulate",
+__all__ = ["Computed", "Cancelled", "RUNNERS", "PAGE_KINDS", "run", "precheck", "run_hold", "run_workrest", "run_lift", "run_max_load", "run_simulate",
            "reach_cells", "task_of"]
 
 
@@ -183,6 +183,21 @@ PAGE_KINDS = ("hold", "switching", "workrest", "lift")
 #: task type → runner(body, cancelled) → Computed
 RUNNERS: dict[str, Callable[..., Computed]] = {"hold": run_hold, "switching": partial(run_hold, kind="switching"), "workrest": run_workrest,
                                                "lift": run_lift, "max_load": run_max_load, "simulate": run_simulate}
+
+
+def precheck(kind: str, body: Any) -> None:
+    """The checks of a request that need no model or solver (its keys, each value and range, the subject, the fatigue tables):
+    run before the request joins a queue, so a bad request is answered at once (a :class:`RequestError`, HTTP 422)."""
+    from .requests import FIELDS
+
+    if kind not in RUNNERS:
+        raise RequestError(f"task must be one of {', '.join(PAGE_KINDS)}, got {kind!r}", "task")
+    body = check_keys(body, kind)
+    if kind == "switching":  # as run_hold reads it
+        body = {"strategy": "switching", **body}
+    case_spec({k: v for k, v in body.items() if k in FATIGUE_KEYS} if kind == "lift" else body)
+    if kind in FIELDS:
+        checked(body, kind)
 
 
 def run(kind: str, body: Mapping, cancelled: IsCancelled = None) -> Computed:

@@ -1,8 +1,10 @@
 """Where the app's computations run: one worker thread for the quick ones, worker processes for the long ones.
 
 **The quick lane** (:class:`Lane`: a hold, a switching strategy, a work–rest schedule, a max load, a simulation): one
-thread runs them in arrival order, so its sessions (the built NLPs, per thread) stay built and no two solves share
-CasADi objects. A newer job on a request's *channel* (the page sends one per lane of each page load) supersedes the
+thread runs them, so its sessions (the built NLPs, per thread) stay built and no two solves share CasADi objects. The
+queue takes its clients in turn (a page's channel, or the JSON API's clients together): a client with many jobs queued
+delays another's by one job at most. Every job has a time budget (:data:`~fatigue_posture.limits.APP_QUICK_BUDGET_S`,
+``APP_LONG_BUDGET_S`` in the worker processes): over it, it is stopped and answered :class:`TookTooLong` (503). A newer job on a request's *channel* (the page sends one per lane of each page load) supersedes the
 older ones: dropped if still queued, stopped at their next progress check (:class:`~.engine.Cancelled`), answered
 :class:`Superseded`. Requests without a channel (the JSON API's clients) never cancel each other.
 
@@ -24,10 +26,14 @@ from concurrent.futures import Future
 from multiprocessing.process import BaseProcess
 from typing import Any
 
+import time
+from collections import deque
+
 from ..errors import InputError
+from ..limits import APP_LONG_BUDGET_S, APP_QUICK_BUDGET_S
 from .engine import Cancelled
 
-__all__ = ["Lane", "ProcessLane", "Superseded", "Job", "error_of"]
+__all__ = ["Lane", "ProcessLane", "Superseded", "TookTooLong", "Job", "error_of"]
 
 
 #: channels whose newest sequence number is remembered (the least recently used are forgotten)
@@ -38,29 +44,76 @@ class Superseded(Exception):
     """A newer request on the same channel replaced this one."""
 
 
+class TookTooLong(Exception):
+    """A job ran over its lane's time budget and was stopped."""
+
+    def __init__(self, budget_s: float):
+        super().__init__(f"the request took longer than {budget_s:g} s, the app's limit for one request, and was stopped;"
+                         " ask for less (fewer search points, phases or cycles) or use the command line")
+
+
 def error_of(exc: BaseException) -> dict:
-    """A failure as the app answers it: ``{"error": one line, "field" or "superseded", "status"}`` (422, 409 or 500)."""
+    """A failure as the app answers it: ``{"error": one line, "field" or "superseded", "status"}`` (422 or 413, 409 or 500)."""
     if isinstance(exc, Superseded):
         return {"error": "superseded by a newer request", "superseded": True, "status": 409}
+    if isinstance(exc, TookTooLong):
+        return {"error": str(exc), "field": None, "status": 503}
     if isinstance(exc, InputError):
-        return {"error": str(exc).splitlines()[0], "field": getattr(exc, "field", None), "status": 422}
+        return {"error": str(exc).splitlines()[0], "field": getattr(exc, "field", None), "status": getattr(exc, "status", 422)}
     return {"error": f"{type(exc).__name__}: {exc}".splitlines()[0], "field": None, "status": 500}
 
 
 class Job:
     """A submitted computation: its :class:`~concurrent.futures.Future` and its cancel flag."""
 
-    def __init__(self, fn: Callable, channel: str | None):
+    def __init__(self, fn: Callable, channel: str | None, budget_s: float = APP_QUICK_BUDGET_S):
         self.fn = fn
         self.channel = channel
         self.future: Future = Future()
+        self.budget_s = budget_s
+        self.started: float | None = None  # time.monotonic() when it began to run
         self._cancel = threading.Event()
 
     def cancel(self) -> None:
         self._cancel.set()
 
+    @property
+    def over_budget(self) -> bool:
+        return self.started is not None and time.monotonic() - self.started > self.budget_s
+
     def cancelled(self) -> bool:
-        return self._cancel.is_set()
+        """Superseded or over its budget: the engine stops at its next progress check."""
+        return self._cancel.is_set() or self.over_budget
+
+
+class _TakeTurns:
+    """A queue that takes its clients in turn (each client's jobs in order; ``None`` closes it)."""
+
+    def __init__(self) -> None:
+        self._clients: OrderedDict[str, deque] = OrderedDict()
+        self._ready = threading.Condition()
+        self._closed = False
+
+    def put(self, job: Job | None) -> None:
+        with self._ready:
+            if job is None:
+                self._closed = True
+            else:
+                self._clients.setdefault(job.channel or "", deque()).append(job)
+            self._ready.notify()
+
+    def get(self) -> Job | None:
+        with self._ready:
+            while not self._clients and not self._closed:
+                self._ready.wait()
+            if not self._clients:
+                return None
+            client, jobs = next(iter(self._clients.items()))
+            job = jobs.popleft()
+            del self._clients[client]
+            if jobs:  # the client goes to the back of the line
+                self._clients[client] = jobs
+            return job
 
 
 class Lane:
@@ -68,7 +121,8 @@ class Lane:
 
     def __init__(self, name: str = "quick"):
         self.name = name
-        self._queue: queue.Queue[Job | None] = queue.Queue()
+        self.budget_s = APP_QUICK_BUDGET_S
+        self._queue = _TakeTurns()
         self._latest: dict[str, Job] = {}
         self._seqs: OrderedDict[str, int] = OrderedDict()  # the newest sequence number seen per channel
         self._lock = threading.Lock()
@@ -81,7 +135,7 @@ class Lane:
         ``seq`` (the page's request number) orders the channel by when the page sent its requests, not by
         when they arrived: a job older than one already seen on the channel is superseded at once.
         """
-        job = Job(fn, channel)
+        job = Job(fn, channel, self.budget_s)
         if channel is not None:
             with self._lock:
                 if seq is not None:
@@ -117,13 +171,14 @@ class Lane:
         if job.cancelled():
             job.future.set_exception(Superseded())
             return
+        job.started = time.monotonic()
         try:
             out = job.fn(job.cancelled)
-            if job.cancelled():  # superseded after its last progress check: still not the answer asked for
+            if job.cancelled():  # superseded (or over budget) after its last progress check: not the answer asked for
                 raise Cancelled()
             job.future.set_result(out)
         except Cancelled:
-            job.future.set_exception(Superseded())
+            job.future.set_exception(TookTooLong(job.budget_s) if job.over_budget else Superseded())
         except BaseException as exc:  # handed to the request that asked (it answers 422 or 500)
             job.future.set_exception(exc)
 
@@ -201,6 +256,19 @@ class ProcessLane:
         self._ids = itertools.count(1)
         self._cancels = 0
         self._cancelled = self._ctx.Array("q", CANCEL_RING)
+        self.budget_s = APP_LONG_BUDGET_S
+        self._head_since = time.monotonic()  # when the job at the head of the queue began to run
+        threading.Thread(target=self._watch_budget, name=f"fatigue-posture-{name}-budget", daemon=True).start()
+
+    def _watch_budget(self) -> None:
+        """Stop the running job once it is over :attr:`budget_s` (answered :class:`TookTooLong`)."""
+        while True:
+            time.sleep(min(1.0, self.budget_s / 4))
+            with self._lock:
+                head = self._queued[0] if self._queued else None
+                over = head is not None and time.monotonic() - self._head_since > self.budget_s
+            if over and head is not None:
+                self.cancel(head, error_of(TookTooLong(self.budget_s)))
 
     def _start(self) -> None:
         self._inbox = self._ctx.Queue()
@@ -231,6 +299,8 @@ class ProcessLane:
         self._handlers.pop(job_id, None)
         self._requests.pop(job_id, None)
         if job_id in self._queued:
+            if self._queued[0] == job_id:
+                self._head_since = time.monotonic()  # the next job begins
             self._queued.remove(job_id)
         for ch in [c for c, j in self._channels.items() if j == job_id]:
             del self._channels[ch]
@@ -263,13 +333,16 @@ class ProcessLane:
                 self._start()
             self._handlers[job_id] = on_message
             self._requests[job_id] = (kind, body)
+            if not self._queued:
+                self._head_since = time.monotonic()
             self._queued.append(job_id)
             self._inbox.put((job_id, kind, body))
         return job_id
 
-    def cancel(self, job_id: int) -> None:
+    def cancel(self, job_id: int, error: dict | None = None) -> None:
         """Cancel a job: queued or between steps it stops at once; a lift inside its solver has its process terminated
-        (on a thread of its own: the caller, often the server's event loop, does not wait for it)."""
+        (on a thread of its own: the caller, often the server's event loop, does not wait for it). ``error``: the job is
+        answered with it (``"error"``) instead of ``"cancelled"`` (over its budget)."""
         with self._lock:
             handler = self._handlers.get(job_id)
             if handler is None:
@@ -278,8 +351,8 @@ class ProcessLane:
             self._forget(job_id)
             self._cancelled[self._cancels % CANCEL_RING] = job_id
             self._cancels += 1
-        handler("cancelled", None)
-        if running and self.name == "lift":
+        handler("cancelled", None) if error is None else handler("error", error)
+        if running and (self.name == "lift" or error is not None):
             threading.Thread(target=self._restart, name=f"fatigue-posture-{self.name}-restart", daemon=True).start()
 
     def cancel_channel(self, channel: str | None) -> None:

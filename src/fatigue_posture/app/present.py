@@ -120,7 +120,11 @@ def _lift_curves(r: Any) -> dict:
 
 # ------------------------------------------------------------------ per kind: the counts and the lift's NIOSH
 def _workrest_view(r: Any) -> dict:
-    return {"cycles_to_failure": r.cycles_completed if r.failure_cycle is not None else ("inf" if r.holds_forever else None)}
+    """The cycles to failure when the body fails within the schedule; ``"inf"`` when it holds forever; else None with the cycles
+    held and the cycle it would fail in were the schedule repeated (a fixed number of cycles, all held: no failure to count)."""
+    failed = bool(r.failing_joint)
+    return {"cycles_to_failure": r.cycles_completed if failed else ("inf" if r.holds_forever else None), "cycles_completed": r.cycles_completed,
+            "would_fail_in_cycle": None if failed or r.holds_forever else r.failure_cycle}
 
 
 def niosh_task(r: Any) -> dict:

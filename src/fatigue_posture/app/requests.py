@@ -17,7 +17,7 @@ from typing import Any
 from ..analyses.lift import LiftRequest
 from ..analyses.max_load import MaxLoadRequest
 from ..analyses.schedule import ScheduleRequest
-from ..errors import InputError
+from ..errors import InputError, shown
 from ..fields import Bool, Choice, Num
 from ..lifting import DEFAULT_CYCLE_S, DEFAULT_PICK, DEFAULT_PLACE
 from ..limits import MAX_LIFT_CYCLES, MAX_LIFT_INTERVALS
@@ -81,11 +81,12 @@ _WORDING = (("[solver] strategy = ", "strategy = "), ("needs model = ", "needs f
 
 
 class RequestError(InputError):
-    """A bad request: one line (:class:`~fatigue_posture.errors.InputError`), and the request key it is about."""
+    """A bad request: one line (:class:`~fatigue_posture.errors.InputError`), the request key it is about, and its HTTP status
+    (422; 413 for a body over the size limit)."""
 
-    def __init__(self, message: str, field: str | None = None):
+    def __init__(self, message: str, field: str | None = None, status: int = 422):
         super().__init__(message)
-        self.field = field
+        self.field, self.status = field, status
 
 
 def _renamed(exc: InputError) -> RequestError:
@@ -115,15 +116,6 @@ def _finite(v: Any) -> bool:
         return math.isfinite(float(v))
     except OverflowError:
         return False
-
-
-def _shown(v: Any, limit: int = 60) -> str:
-    """``repr(v)`` cut to ``limit`` characters (a message stays one short line)."""
-    try:
-        text = repr(v)
-    except ValueError:  # an integer too long to print
-        text = type(v).__name__
-    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 def check_keys(body: Any, kind: str) -> dict:
@@ -158,7 +150,7 @@ def _value(key: str, leaf: Any, v: Any) -> Any:
     """``v`` checked against ``leaf`` (:data:`POINT`, a Choice, a Bool or a Num), in the app's wording."""
     if leaf == POINT:
         if not (isinstance(v, (list, tuple)) and len(v) == 2 and all(_finite(x) for x in v)):
-            raise RequestError(f"{key} must be [z, y] in m (two finite numbers), got {_shown(v)}", key)
+            raise RequestError(f"{key} must be [z, y] in m (two finite numbers), got {shown(v)}", key)
         return float(v[0]), float(v[1])
     if isinstance(leaf, Choice) and v not in leaf.choices:
         raise RequestError(f"{key} must be one of {', '.join(leaf.choices)}, got {v!r}", key)
@@ -169,12 +161,12 @@ def _value(key: str, leaf: Any, v: Any) -> Any:
     if leaf.integer:
         lo, hi = int(leaf.ge), int(leaf.le)
         if not _finite(v) or not float(v).is_integer():
-            raise RequestError(f"{key} must be a whole number in [{lo}, {hi}], got {_shown(v)}", key)
+            raise RequestError(f"{key} must be a whole number in [{lo}, {hi}], got {shown(v)}", key)
         if not lo <= v <= hi:
             raise RequestError(f"{key} must be a whole number in [{lo}, {hi}], got {int(v)}", key)
         return int(v)
     if not _finite(v):
-        raise RequestError(f"{key} must be a finite number ({leaf.unit}), got {_shown(v)}", key)
+        raise RequestError(f"{key} must be a finite number ({leaf.unit}), got {shown(v)}", key)
     v = float(v)
     if (leaf.ge is not None and v < leaf.ge) or (leaf.le is not None and v > leaf.le) or (leaf.gt is not None and v <= leaf.gt):
         low = f"> {leaf.gt:g}" if leaf.gt is not None else (f">= {leaf.ge:g}" if leaf.ge is not None else "")
@@ -243,7 +235,7 @@ def reach_grid(body: Mapping) -> list[tuple[float, float]]:
         ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(_finite(x) for x in v)
         if not ok or not float(v[2]).is_integer() or not 1 <= v[2] <= 200 or v[1] < v[0]:
             raise RequestError(f"grid.{axis} must be [first, last, points] in m with first <= last and 1..200 points,"
-                               f" got {_shown(v)}", "grid")
+                               f" got {shown(v)}", "grid")
         a, b, n = float(v[0]), float(v[1]), int(v[2])
         axes[axis] = [a] if n == 1 else [a + (b - a) * k / (n - 1) for k in range(n)]
     if len(axes["z"]) * len(axes["y"]) > MAX_REACH_CELLS:

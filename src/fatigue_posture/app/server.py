@@ -160,7 +160,9 @@ def _guarded(endpoint: Endpoint) -> Endpoint:
     async def guarded(request: Request) -> Response:
         try:
             return await endpoint(request)
-        except (KeyboardInterrupt, SystemExit, asyncio.CancelledError):
+        except asyncio.CancelledError:  # the server is stopping (Ctrl-C): the request ends with one line, not a traceback
+            return _json({"error": "the app is stopping: this request was not finished"}, 503)
+        except (KeyboardInterrupt, SystemExit):
             raise
         except BaseException as exc:  # noqa: BLE001 - every failure is one line of JSON
             payload = error_of(exc)
@@ -173,8 +175,23 @@ def _no_constant(name: str) -> NoReturn:
     raise ValueError(f"{name} is not a JSON number")
 
 
+#: the largest request body read, bytes (a request is a few hundred bytes; a subject with fatigue parameters a few kB)
+MAX_BODY_BYTES = 1 << 20
+
+
 async def _body(request: Request) -> Any:
-    raw = await request.body()
+    """The JSON of a request, read only up to :data:`MAX_BODY_BYTES` (413 beyond, before it is parsed or read whole)."""
+    too_big = f"the request body is over {MAX_BODY_BYTES} bytes, the largest a request may be"
+    declared = request.headers.get("content-length", "")
+    if declared.isdigit() and int(declared) > MAX_BODY_BYTES:
+        raise RequestError(too_big, status=413)
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_BODY_BYTES:
+            raise RequestError(too_big, status=413)
+        chunks.append(chunk)
+    raw = b"".join(chunks)
     try:
         return json.loads(raw or b"{}", parse_constant=_no_constant)
     except (ValueError, UnicodeDecodeError) as exc:
@@ -219,10 +236,8 @@ async def _lift(request: Request, body: Any) -> engine.Computed:
                 fut.set_result(payload)
             elif msg == "cancelled" or payload.get("status") == 409:
                 fut.set_exception(Superseded())
-            elif payload.get("status") == 422:
-                fut.set_exception(RequestError(payload["error"], payload.get("field")))
-            else:
-                fut.set_exception(RuntimeError(payload["error"]))
+            else:  # the worker's one line and status as it answered them (422, 503 over its budget, 500)
+                fut.set_exception(RequestError(payload["error"], payload.get("field"), status=payload.get("status", 500)))
         loop.call_soon_threadsafe(settle)
 
     _state(request).lift.submit("lift", body, on_message, _channel(request))
@@ -234,6 +249,7 @@ async def _lift(request: Request, body: Any) -> engine.Computed:
 async def _answer(request: Request, task: str, body: Any, then: Callable[[engine.Computed], Any], lane: Lane | None = None) -> Any:
     """``then(answer)`` of a request of ``task``: a lift from its worker process (``then`` on ``lane``, or here without
     one); any other solved and ``then`` in one job of the quick lane (no second hop), the channel's lift cancelled."""
+    engine.precheck(task, body)  # a bad request is answered before it waits behind others' solves
     if task == "lift":
         c = await _lift(request, body)
         return then(c) if lane is None else await _on(lane, lambda cancelled: then(c))

@@ -8,6 +8,7 @@ line naming the file: the XML is checked first (:func:`read_urdf`), and urdfdom'
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import tempfile
@@ -43,6 +44,8 @@ SEGMENT_LINKS: Mapping[str, str] = MappingProxyType({
     "trunk": "trunk", "upper_arm": "upper_arm", "forearm": "forearm", "thigh": "thigh", "shank": "shank",
     "foot": "hind_foot"})
 
+#: a URDF limit applies when it is tighter than the parameter file's by more than this, rad or m (the exported URDF prints 12 digits)
+URDF_LIMIT_TOL = 1e-9
 #: largest URDF file read, bytes (the bundled model is 9 kB; a robot's URDF a few hundred kB)
 MAX_URDF_BYTES = 32 * 1024 * 1024
 _STDERR_LOCK = threading.Lock()
@@ -130,8 +133,22 @@ class HumanModel:
         return np.array([getattr(j, lower) for j in joints]), np.array([getattr(j, upper) for j in joints])
 
     def limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """Joint limits (Table 4) in configuration order, rad or m."""
-        return self._bounds("lower", "upper")
+        """Joint limits in configuration order, rad or m: the tighter of the parameter file's (Table 4) and the URDF's ``<limit>``
+        for each bound (:meth:`limit_sources` says which applied)."""
+        (lo, hi), (u_lo, u_hi) = self._bounds("lower", "upper"), self.urdf_limits()
+        return np.where(u_lo > lo + URDF_LIMIT_TOL, u_lo, lo), np.where(u_hi < hi - URDF_LIMIT_TOL, u_hi, hi)
+
+    def urdf_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The URDF's own ``<limit lower upper>`` in configuration order (±inf where it sets none), rad or m."""
+        idx = list(self.idx_q)
+        return (np.asarray(self.pin_model.lowerPositionLimit, float)[idx], np.asarray(self.pin_model.upperPositionLimit, float)[idx])
+
+    def limit_sources(self) -> dict[str, dict[str, str]]:
+        """Joint → {"lower": source, "upper": source}: ``"urdf"`` where the URDF's limit is the tighter, else ``"table 4"``."""
+        (lo, hi), (u_lo, u_hi) = self._bounds("lower", "upper"), self.urdf_limits()
+        tol = URDF_LIMIT_TOL
+        return {n: {"lower": "urdf" if u_lo[k] > lo[k] + tol else "table 4", "upper": "urdf" if u_hi[k] < hi[k] - tol else "table 4"}
+                for k, n in enumerate(self.joint_names)}
 
     def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """Torque limits (Table 5) in configuration order, N·m or N."""
@@ -214,6 +231,18 @@ def build_pinocchio_model(path: str | Path) -> pin.Model:
     return model
 
 
+def _check_urdf_limits(path: Path, model: pin.Model, names, idx_q, params: PaperParameters) -> None:
+    """A URDF's joint limits are numbers (±inf: none), not inverted, and leave some range inside the parameter file's (Table 4)."""
+    lo_all, hi_all = np.asarray(model.lowerPositionLimit, float), np.asarray(model.upperPositionLimit, float)
+    for name, i in zip(names, idx_q):
+        lo, hi, p = lo_all[i], hi_all[i], params.joint(name)
+        if math.isnan(lo) or math.isnan(hi) or lo > hi:
+            raise InputError(f"URDF {path.name}: joint {name!r} has limits [{lo:g}, {hi:g}]; lower must be <= upper (numbers)")
+        if max(lo, p.lower) > min(hi, p.upper):
+            raise InputError(f"URDF {path.name}: joint {name!r} limits [{lo:g}, {hi:g}] leave nothing of its range in the parameter file"
+                             f" [{p.lower:g}, {p.upper:g}] (Table 4)")
+
+
 def load_model(urdf_path: str | Path | None = None, params: PaperParameters | None = None) -> HumanModel:
     """Load a URDF (default: the bundled paper model) into a :class:`HumanModel`.
 
@@ -235,6 +264,7 @@ def load_model(urdf_path: str | Path | None = None, params: PaperParameters | No
     if model.nq != len(names):
         extra = [n for n in list(model.names)[1:] if n not in names]
         raise InputError(f"URDF {path.name} has joints not in the parameter file: {', '.join(extra)}")
+    _check_urdf_limits(path, model, names, idx_q, params)
     frame_ids = {n: _frame_id(model, n, kind) for n, kind in POINT_FRAMES.items()}
     seg_ids = {s: _frame_id(model, link, "BODY") for s, link in SEGMENT_LINKS.items()}
     return HumanModel(pin_model=model, urdf_path=path, params=params, joint_names=tuple(names), idx_q=tuple(idx_q),

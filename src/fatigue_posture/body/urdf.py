@@ -176,8 +176,9 @@ def urdf_string(params: PaperParameters | None = None) -> str:
 
 
 def write_urdf(path: str | Path, params: PaperParameters | None = None) -> Path:
-    """Write the URDF to ``path`` (parents created)."""
+    """Write the URDF to ``path`` (parents created; atomically: :func:`~fatigue_posture.io.atomic_write_text`)."""
+    from ..io import atomic_write_text
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(urdf_string(params), encoding="utf-8")
-    return path
+    return atomic_write_text(path, urdf_string(params))

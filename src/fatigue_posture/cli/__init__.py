@@ -269,9 +269,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     saved = _stop_signals()
     try:
-        from ..interrupts import signals_kept
+        from ..interrupts import exit_on_signal_in_native_code, signals_kept
 
-        with signals_kept():  # a Ctrl-C that CasADi swallows is raised again at the next checkpoint
+        with exit_on_signal_in_native_code(), signals_kept():  # a Ctrl-C that CasADi swallows is raised again at the next checkpoint
             args = build_parser().parse_args(argv)
             module, func = args.func.split(":")
             return getattr(importlib.import_module(f"{__name__}.{module}"), func)(args)

@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError, Terminated
+from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError, OutputError, Terminated
 
 __all__ = ["Console", "STDOUT", "check_count", "check_fields", "check_value", "check_outputs", "check_out_dir", "check_output_path",
            "ctrl_c_ends", "finite", "fmt_deg", "option_name", "polish_progress", "report", "seconds", "seconds_cell", "write_out_dir"]
@@ -115,6 +115,8 @@ class Console:
         from ..io import json_text, write_json
 
         if str(target) == STDOUT:
+            if sys.stdout is None:  # closed by the caller (``>&-``) after the check of the options
+                raise OutputError("cannot write the JSON to standard output: it is closed")
             sys.stdout.write(json_text(payload))
             sys.stdout.flush()
             return
@@ -127,6 +129,8 @@ def check_outputs(args: argparse.Namespace, kind: str | None = None) -> None:
     """The subcommand's ``--json`` (``-`` or a writable file), ``--plot`` (an image file) and, for a run of ``kind``,
     ``--out DIR`` (creatable, and not another kind of run's folder), checked before computing."""
     target = getattr(args, "json", None)
+    if target is not None and str(target) == STDOUT and sys.stdout is None:
+        raise InputError("--json -: standard output is closed; give a file name")
     if target is not None and str(target) != STDOUT:
         check_output_path(target, "--json")
     check_output_path(getattr(args, "plot", None), "--plot", image=True)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 from collections.abc import Sequence
 
-from ..errors import InputError
+from ..errors import InputError, shown
 from ..params import PaperParameters, load_parameters
 from .backend import backend_of, is_casadi
 
@@ -83,10 +83,10 @@ def validate_target_load(TL) -> float:
     """A constant target load as a float in (0, 1]; InputError otherwise."""
     try:
         tl = float(TL)
-    except (TypeError, ValueError):
-        raise InputError(f"target load must be a number in (0, 1], got {TL!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"target load must be a number in (0, 1], got {shown(TL)}") from None
     if not (math.isfinite(tl) and 0.0 < tl <= 1.0):
-        raise InputError(f"constant target load must be in (0, 1] (fraction of strength, Eq. 14), got {TL!r}; "
+        raise InputError(f"constant target load must be in (0, 1] (fraction of strength, Eq. 14), got {shown(TL)}; "
                          "TL > 1 exceeds the strength (fails at once), TL <= 0 is no load")
     return tl
 

@@ -49,6 +49,14 @@ def best_run(runs: Sequence[tuple]) -> tuple:
     return min(runs, key=lambda r: r[0]["max_violation"])
 
 
+def urdf_limits_applied(model) -> dict:
+    """``{"urdf_limits": {joint: {bound: value}}}`` for the URDF limits tighter than Table 4 (the ones that applied); ``{}`` if none."""
+    lo, hi = model.limits()
+    applied = {n: {b: float((lo if b == "lower" else hi)[k]) for b, src in model.limit_sources()[n].items() if src == "urdf"}
+               for k, n in enumerate(model.joint_names)}
+    return {"urdf_limits": {n: v for n, v in applied.items() if v}} if any(applied.values()) else {}
+
+
 def make_result(problem: EnduranceProblem, model, statics, task, summary: dict, x, viol: dict, starts: list) -> SolveResult:
     """The re-checked :class:`SolveResult` of solution ``x`` (summary: the kept run; starts: every run's summary)."""
     q_vec, T = problem.q_and_T(x)
@@ -74,7 +82,7 @@ def make_result(problem: EnduranceProblem, model, statics, task, summary: dict, 
             problem.feasibility_stages.extend(build_feasibility_stages(model, statics))
         message = diagnose(problem, problem.feasibility_stages, model, statics, task, x, viol, len(starts), summary["status"])
     inputs = {"task": task.to_dict(), "problem": dict(problem.builder_args), "starts": len(starts), "urdf": str(model.urdf_path),
-              "search": {"method": "local"}}
+              "search": {"method": "local"}, **urdf_limits_applied(model)}
     return SolveResult(
         formulation=problem.formulation, success=success, message=message, endurance_s=T, resimulated_endurance_s=resim_T,
         failing_joint=check.failing_joint, failing_joints=check.failing_joints, joint_endurance_s=check.joint_endurance_s,

@@ -1,7 +1,7 @@
 """Predict a repetitive lift: the motion by optimal control, its fatigue over cycles, re-planned as joints tire.
 
 :func:`solve_lift` solves the lift NLP (:mod:`.lift_nlp`) from the static optima at the pick and the place joined by smooth steps, re-checks
-the motion at 10× the collocation grid (:mod:`.lift_check`), and repeats its fine piecewise-constant target loads (with the rest) exactly
+the motion at 10× the collocation grid (:mod:`fatigue_posture.results.motion`), and repeats its fine piecewise-constant target loads (with the rest) exactly
 until a joint fails (:mod:`fatigue_posture.fatigue.repetition`). With ``replan`` the motion is re-optimized every ``replan_every`` cycles
 with each fatigue joint bounded by its residual capacity at the cycle's start, ``RC_i τ_L,i ≤ τ_i ≤ RC_i τ_U,i``, the effort weighted by
 ``1/RC_i²`` and warm-started from the previous motion, until no feasible lift exists or a joint fails within a cycle (RC keeps falling
@@ -21,14 +21,13 @@ import numpy as np
 from ..errors import InputError
 from ..lifting import LiftTask
 from ..limits import MAX_LIFT_CYCLES
-from ..niosh import niosh_lift
 from ..fatigue.repetition import step_cycle
 from ..results.lift import LiftResult, cycle_table, fixed_motion_outcome
-from .lift_check import CHECK_FACTOR, check_motion, fatigue_loads, fine_motion
-from .lift_nlp import PHASES, smooth_step_guess
+from ..results.motion import CHECK_FACTOR, PHASES, check_motion, fatigue_loads, fine_motion, lift_niosh, motion_dict
+from .lift_nlp import smooth_step_guess
 from .posture import initial_state, q_vector
 
-__all__ = ["solve_lift", "DEFAULT_REPLAN_CYCLES", "motion_dict"]
+__all__ = ["solve_lift", "DEFAULT_REPLAN_CYCLES"]
 
 #: cycles re-planned at most when none is given (each re-plan is one warm-started solve)
 DEFAULT_REPLAN_CYCLES = 300
@@ -56,16 +55,6 @@ def _run(problem, lift: LiftTask, x0, capacity, warm=None):
     return problem.run(x0, p, lbg=lbg, ubg=ubg, **multipliers)
 
 
-def motion_dict(model, motion) -> dict:
-    """The JSON form of a :class:`~.lift_check.FineMotion` (joint → list per quantity)."""
-    names = model.joint_names
-    by_joint = lambda a: {n: a[:, k].tolist() for k, n in enumerate(names)}  # noqa: E731
-    return {"t": motion.t.tolist(), "phase": list(motion.phase), "q": by_joint(motion.q), "qd": by_joint(motion.qd),
-            "qdd": by_joint(motion.qdd), "tau": by_joint(motion.tau),
-            "ground_reaction": {k: motion.grf[:, i].tolist() for i, k in enumerate(("fz", "fy", "moment"))},
-            "zmp_z_m": motion.zmp_z.tolist(), "box_mass_kg": motion.box_mass_kg.tolist()}
-
-
 def _replan(session, problem, dynamics, lift: LiftTask, first, loads_first, max_cycles: int, every: int, progress):
     """The fatigue-aware re-planning loop (module docstring, step 4); a JSON-ready dict."""
     params = {j: lift.task.joint_params(j) for j in lift.task.fatigue_joints}
@@ -81,7 +70,7 @@ def _replan(session, problem, dynamics, lift: LiftTask, first, loads_first, max_
                 stopped = why
                 break
             previous = run
-            durations, loads = fatigue_loads(problem, dynamics, lift, nodes)
+            durations, loads = fatigue_loads(problem.feet, dynamics, lift, nodes)
         step = step_cycle(states, durations, loads, params, rest_s=lift.rest_s)
         t_fail, joints = step.first_failure
         cycle_s = float(np.sum(durations)) + lift.rest_s
@@ -111,7 +100,7 @@ def _replan_once(session, problem, dynamics, lift: LiftTask, previous, states: d
     run = _run(problem, lift, previous.x, cap, warm=previous)
     nodes = problem.node_values(run.x)
     capacity = {j: float(cap[model.index(j)]) for j in joints}
-    check = check_motion(model, session.statics, lift, fine_motion(problem, dynamics, lift, nodes), cap) if run.feasible_optimum else None
+    check = check_motion(model, session.statics, lift, fine_motion(problem.feet, dynamics, lift, nodes), cap) if run.feasible_optimum else None
     if check is not None and check["passed"]:
         return run, nodes, {"cycle": c, "converged": True, "status": run.status, "iterations": run.iterations, "objective": run.f,
                             "capacity": capacity,
@@ -146,12 +135,12 @@ def solve_lift(session, lift: LiftTask, *, replan: bool = False, replan_every: i
     t0 = time.perf_counter()
     run = _first_lift(session, problem, lift)
     nodes = problem.node_values(run.x)
-    motion = fine_motion(problem, dynamics, lift, nodes)
+    motion = fine_motion(problem.feet, dynamics, lift, nodes)
     check = check_motion(model, session.statics, lift, motion)
     success = run.feasible_optimum and check["passed"]
     durations, loads, outcome = np.zeros(0), {}, None
     if success:  # an unconverged or unchecked motion is not an answer: no loads, no fatigue figures for it
-        durations, loads = fatigue_loads(problem, dynamics, lift, nodes)
+        durations, loads = fatigue_loads(problem.feet, dynamics, lift, nodes)
         outcome = fixed_motion_outcome(lift, durations, loads, max_cycles=max_cycles)
     solver = {"status": run.status, "converged": run.feasible_optimum, "iterations": run.iterations,
               "wall_time_s": time.perf_counter() - t0, "nlp_time_s": run.wall_time_s, "objective": run.f,
@@ -161,14 +150,14 @@ def solve_lift(session, lift: LiftTask, *, replan: bool = False, replan_every: i
     if replan and success:
         cap_cycles = replan_cycles or max_cycles or DEFAULT_REPLAN_CYCLES
         replanned = _replan(session, problem, dynamics, lift, run, (durations, loads), cap_cycles, replan_every, progress)
-    return LiftResult(success=bool(success), message=message, inputs=lift.to_dict(), solver=solver, motion=motion_dict(model, motion),
+    return LiftResult(success=bool(success), message=message, inputs={**lift.to_dict(), "urdf": str(model.urdf_path)}, solver=solver, motion=motion_dict(model, motion),
                       fine_check=check, dynamics_residual_max=check["dynamics_residual_N_m"],
                       fatigue_loads={"durations_s": durations.tolist(), "loads": {j: v.tolist() for j, v in loads.items()}},
                       cycles_to_failure=outcome.cycles_to_failure if outcome else None,
                       failing_joint=outcome.failing_joint if outcome and outcome.failed else None,
                       failing_joints=list(outcome.failing_joints) if outcome and outcome.failed else [],
                       endurance_s=_endurance(outcome), cycles=cycle_table(outcome) if outcome else [],
-                      fatigue=outcome.to_json_dict() if outcome else {}, replanned=replanned, niosh=_niosh(model, lift).to_json_dict(),
+                      fatigue=outcome.to_json_dict() if outcome else {}, replanned=replanned, niosh=lift_niosh(model, lift).to_json_dict(),
                       nodes={ph: {k: v.tolist() for k, v in nodes[ph].items()} for ph in PHASES}, free_joints=list(problem.feet.free))
 
 
@@ -204,11 +193,3 @@ def _lift_message(run, check: dict, outcome, max_cycles: int | None) -> str:
     if outcome.failed:
         return f"{outcome.cycles_to_failure} whole cycles before the {outcome.failing_joint} fails"
     return "no joint ever fails with this lift repeated" if outcome.holds_forever else f"no failure within {max_cycles} cycles"
-
-
-def _niosh(model, lift: LiftTask):
-    """The revised NIOSH lifting equation of the lift (distances from the ankle and the ground, m)."""
-    foot = model.params.foot
-    return niosh_lift(lift.box_mass_kg, h_m=lift.pick[0] - foot.ankle_z, v_origin_m=lift.pick[1] - foot.ground_y,
-                      v_destination_m=lift.place[1] - foot.ground_y, frequency_per_min=lift.lifts_per_minute,
-                      duration_h=lift.work_hours, coupling=lift.coupling, h_destination_m=lift.place[0] - foot.ankle_z)

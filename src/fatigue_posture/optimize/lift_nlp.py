@@ -9,7 +9,7 @@ held at 0, it only duplicates the spine and the hip: the q3/q4/q7 redundancy of 
     ṡ_{k+1} = ṡ_k + h (s̈_k + s̈_{k+1})/2,
     s_{k+1} = s_k + h ṡ_k + h² (2 s̈_k + s̈_{k+1})/6,
 
-so the motion is a cubic spline defined everywhere (:func:`sample_motion`; C² within a phase, C¹ at the pick and the
+so the motion is a cubic spline defined everywhere (:func:`~fatigue_posture.results.motion.sample_motion`; C² within a phase, C¹ at the pick and the
 place), with the torques from the inverse dynamics (:mod:`fatigue_posture.body.inverse_dynamics`) at any time.
 Constraints hold at :data:`SAMPLES_PER_INTERVAL` points per interval (torque limits × capacity ``c_i τ_L ≤ τ_i ≤ c_i τ_U``,
 Eq. 27, Table 5, c = 1 fresh and ``RC_i`` re-planning; dynamic ZMP, Eq. 29; the effort), :data:`CLEARANCE_SAMPLES`
@@ -20,7 +20,7 @@ Objective (dynamic effort): ``J = Σ_phases ∫ Σ_i w_i TL_i(t)² dt`` (trapezo
 and ``τ_i/τ_L,i`` below (Eq. 14) over the non-global joints, ``w_i = 1/c_i²``: the predictive-dynamics ∫ Σ (τ/τ_max)² dt
 with the fatigue model's strengths. Built once per grid (MX, mapped, expanded to SX: about 15 s at 15 intervals). With
 constraints at the nodes only the optimizer exploited the gaps (10× the effort, 1.4× the ankle's strength between
-nodes): the sample counts make a converged lift pass the 10× re-check (:mod:`.lift_check`).
+nodes): the sample counts make a converged lift pass the 10× re-check (:mod:`fatigue_posture.results.motion`).
 """
 
 from __future__ import annotations
@@ -35,19 +35,18 @@ from ..body.model import GLOBAL_JOINTS, HumanModel
 from ..errors import InputError
 from ..limits import MAX_LIFT_INTERVALS
 from .nlp import BuiltNLP, Layout, ipopt_options, solver_fields
+from ..results.motion import CHECK_FACTOR, PHASES, lift_feet, spline_columns
 from .posture import clearance_rows
 
-__all__ = ["LiftProblem", "build_lift_problem", "effort_rate", "sample_motion", "smooth_step_guess", "PHASES", "SAMPLES_PER_INTERVAL",
+__all__ = ["LiftProblem", "build_lift_problem", "effort_rate", "smooth_step_guess", "SAMPLES_PER_INTERVAL",
            "LIMIT_SAMPLES"]
 
-#: the two phases of a cycle, in order
-PHASES = ("carry", "return")
 #: points of every collocation interval where torques, ZMP and the effort are evaluated (start, 1/3, 2/3)
 SAMPLES_PER_INTERVAL = 3
 #: points of every interval where the body–box clearance is imposed
 CLEARANCE_SAMPLES = 5
 #: points of every interval where the joint limits are imposed (rows linear in the motion: cheap; the 10× check's points)
-LIMIT_SAMPLES = 10
+LIMIT_SAMPLES = CHECK_FACTOR
 #: the MX graph expanded to SX for IPOPT (build about 15-20 s at 15 intervals; iterations about 3x faster)
 EXPAND = True
 #: IPOPT options: warm-start settings, so that a re-plan from the previous lift and its multipliers takes about 40
@@ -87,26 +86,9 @@ def _angles_function(model: HumanModel, feet: FeetFixed) -> ca.Function:
     return ca.Function("lift_angles", [s], [ca.vertcat(*[q[model.index(j)] for j in feet.dependent[2:]], s)], ["s"], ["q"])
 
 
-def _spline_columns(S, SD, SDD, h, fractions, last: bool = True) -> list[list]:
-    """``[s, ṡ, s̈]`` columns of the spline (nodes ``S``, ``SD``, ``SDD`` by column, CasADi or numpy) at ``fractions``
-    of every interval, then the last node when ``last``: the one formula of the motion."""
-    N = S.shape[1] - 1
-    out: list[list] = [[], [], []]
-    for k in range(N):
-        a0, da = SDD[:, k], SDD[:, k + 1] - SDD[:, k]
-        for f in fractions:
-            out[0].append(S[:, k] + SD[:, k] * f * h + a0 * (f * h) ** 2 / 2 + da * f**3 * h**2 / 6)
-            out[1].append(SD[:, k] + a0 * f * h + da * f**2 * h / 2)
-            out[2].append(a0 + da * f)
-    if last:
-        for v, block in zip(out, (S, SD, SDD)):
-            v.append(block[:, N])
-    return out
-
-
 def _spline_samples(S, SD, SDD, h, fractions):
-    """:func:`_spline_columns` as symbolic matrices (columns in time)."""
-    return [ca.horzcat(*v) for v in _spline_columns(S, SD, SDD, h, fractions)]
+    """:func:`~fatigue_posture.results.motion.spline_columns` as symbolic matrices (columns in time)."""
+    return [ca.horzcat(*v) for v in spline_columns(S, SD, SDD, h, fractions)]
 
 
 def _clearance_function(model: HumanModel, statics, feet: FeetFixed) -> ca.Function:
@@ -146,7 +128,7 @@ def build_lift_problem(model: HumanModel, statics, dynamics, intervals: int, cle
     """
     if not (isinstance(intervals, int) and not isinstance(intervals, bool) and 2 <= intervals <= MAX_LIFT_INTERVALS):
         raise InputError(f"intervals per phase must be an integer in 2 … {MAX_LIFT_INTERVALS}, got {intervals!r}")
-    feet = FeetFixed(model, held={GLOBAL_JOINTS[2]: 0.0})
+    feet = lift_feet(model)
     ns, N = len(feet.free), intervals
     xl = Layout.of(*[(f"{ph}_{v}", ns * (N + 1)) for ph in PHASES for v in ("s", "sd", "sdd")])
     pl = Layout.of(("box_mass_kg", 1), ("pick", 2), ("place", 2), ("durations", 2), ("capacity", model.nq), ("box_size", 2))
@@ -214,23 +196,6 @@ def _motion_bounds(model: HumanModel, feet: FeetFixed, xl: Layout, N: int) -> tu
             rows = slice(xl.slice(f"{ph}_sd").start + k * ns, xl.slice(f"{ph}_sd").start + (k + 1) * ns)
             lbx[rows] = ubx[rows] = 0.0
     return lbx, ubx
-
-
-def sample_motion(nodes: dict[str, np.ndarray], duration: float, per_interval: int, offset: float = 0.0, midpoints: bool = False):
-    """``(t, q, qd, qdd)``: times (s, from ``offset``) and the cubic-spline motion of one phase (rows per sample).
-
-    ``nodes``: {"s", "sd", "sdd"}: (N+1) × n; ``per_interval`` samples per interval, at the middle of each sub-interval
-    with ``midpoints`` (the fatigue's piecewise-constant loads), else at its start, then the phase's last node.
-    """
-    S, SD, SDD = (np.asarray(nodes[s], float).T for s in ("s", "sd", "sdd"))
-    N = S.shape[1] - 1
-    h = duration / N
-    frac = (np.arange(per_interval) + (0.5 if midpoints else 0.0)) / per_interval
-    t = (offset + (np.arange(N)[:, None] + frac[None, :]) * h).ravel()
-    if not midpoints:
-        t = np.append(t, offset + duration)
-    Q, V, A = (np.column_stack(c).T for c in _spline_columns(S, SD, SDD, h, frac, last=not midpoints))
-    return t, Q, V, A
 
 
 def smooth_step_guess(q_start: np.ndarray, q_end: np.ndarray, duration: float, intervals: int) -> dict[str, np.ndarray]:

@@ -28,6 +28,7 @@ from ..errors import InputError
 from ..limits import MAX_MASS_KG
 from ..fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
 from ..results import MaxLoadResult
+from ..results.checks import MAX_LOAD_RESIM_REL
 from ..task import Task, recheck_posture
 from .endurance import build_problem, initial_state_symbols, joint_fatigue_symbols
 from .feasibility import build_feasibility_stages, posture_infeasibility
@@ -40,7 +41,7 @@ from .posture import checked_statics, fatigue_joints_of, joint_target_loads, pos
 __all__ = ["build_max_load_problem", "max_load", "max_load_curve", "max_load_bisection", "polish_mass", "MAX_MASS_KG"]
 
 _M_SCALE = 10.0
-_RESIM_REL_TOL = 1e-6
+_RESIM_REL_TOL = MAX_LOAD_RESIM_REL  # the answer's re-check, shared with the check of a loaded file
 _ACTIVE_TOL = 1e-6
 
 

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from ..interrupts import signals_kept
+from ..interrupts import native_call, signals_kept
 from .posture import posture_bounds
 
 __all__ = ["Layout", "ConstraintGroup", "BuiltNLP", "NLPRun", "ipopt_options", "stack_groups", "solver_fields",
@@ -158,7 +158,8 @@ def stack_groups(groups: Sequence[tuple]) -> tuple[ca.SX, np.ndarray, np.ndarray
 def solver_fields(solver_name: str, x, p, f, groups: Sequence[tuple], options: Mapping[str, Any]) -> dict:
     """The :class:`BuiltNLP` fields (solver, lbg, ubg, groups, g_function) of ``min f s.t. groups`` over ``x``, parameters ``p``."""
     g, lbg, ubg, index = stack_groups(groups)
-    solver = ca.nlpsol(solver_name, "ipopt", {"x": x, "p": p, "f": f, "g": g}, dict(options))
+    with native_call(f"building the {solver_name} problem"):
+        solver = ca.nlpsol(solver_name, "ipopt", {"x": x, "p": p, "f": f, "g": g}, dict(options))
     return {"solver": solver, "lbg": lbg, "ubg": ubg, "groups": index, "g_function": ca.Function("g", [x, p], [g], ["x", "p"], ["g"])}
 
 

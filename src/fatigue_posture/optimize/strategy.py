@@ -267,7 +267,7 @@ def solve_strategy(session, task: Task, phases: int, *, transition_s: float = 0.
         problem1 = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
         single = solve(problem1, model, statics, task, grid_points=search_points, seed=seed)
     inputs = {"task": task.to_dict(), "phases": int(phases), "transition_s": float(transition_s),
-              "search_points": int(search_points), "seed": int(seed)}
+              "search_points": int(search_points), "seed": int(seed), "urdf": str(model.urdf_path)}
     if single.formulation != "converged":
         raise InputError("the single posture must be the converged formulation's optimum (the gain's reference),"
                          f" got {single.formulation!r}")

@@ -13,11 +13,13 @@ from __future__ import annotations
 import html
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
 from ..errors import InputError
+from ..io import MAX_RESULT_BYTES, check_input_file
 from ..legacy import upgraded
 from ..params import load_parameters
 from ..task import Task, resimulate
@@ -192,7 +194,10 @@ class MaxLoadResult(ResultRecord):
 def read_result_json(path: str | Path) -> object:
     """The JSON value of a result file under today's names (:func:`~fatigue_posture.legacy.upgraded`: files of 0.2.0 and before
     still load), or one InputError line saying why it cannot be read."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"a result file is named by a path (str or Path), got {type(path).__name__}")
     path = Path(path)
+    check_input_file(path, "result file", MAX_RESULT_BYTES)
     try:
         return upgraded(json.loads(path.read_text(encoding="utf-8")))
     except FileNotFoundError:

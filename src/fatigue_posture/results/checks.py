@@ -22,11 +22,12 @@ import math
 
 from ..errors import InputError
 from ..io import encode_json
+from ..limits import MAX_STARTS
 from ..params import load_parameters
 from ..task import CO_FAILING_REL, Task, resimulate
 from .base import co_failing
 
-__all__ = ["check_solve", "check_max_load", "check_posture", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
+__all__ = ["check_solve", "check_max_load", "check_posture", "check_statics", "MAX_LOAD_RESIM_REL", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
 
 #: converged formulation: an answer's optimizer T and its exact re-simulation agree within this relative tolerance
 RESIM_REL_TOL = 0.01
@@ -155,6 +156,62 @@ def _solver(src: str, key: str, v, success: bool) -> None:
                    f" {_show(v['success'])}); converged statuses: {', '.join(CONVERGED_STATUSES)}")
 
 
+#: a result's model and statics by its URDF (``""``: the bundled model), built once per process for the re-derivation
+_STATICS: dict[str, tuple] = {}
+_STATICS_KEYS = ("torques", "frames", "com", "zmp_z_m", "ground_reaction", "segment_angles_rad")
+
+
+def statics_of(urdf: str) -> tuple | None:
+    """(model, statics) of a result's URDF, or None when that file is not on this machine (nothing to re-derive with). A result
+    of the bundled model written on another machine names the bundled file at that machine's path: it is checked with ours."""
+    from pathlib import Path
+
+    from ..body.model import default_urdf_path, load_model
+    from ..body.statics import build_statics
+
+    if urdf and not Path(urdf).is_file() and Path(urdf).name == default_urdf_path().name:
+        urdf = ""
+    if urdf not in _STATICS:
+        if urdf and not Path(urdf).is_file():
+            return None
+        model = load_model(urdf or None)
+        _STATICS[urdf] = (model, build_statics(model, backend="native"))
+    return _STATICS[urdf]
+
+
+def _differences(key: str, stored, derived):
+    """(key, stored, derived) of every number of ``stored`` that is not ``derived`` (nested dicts, same keys)."""
+    if isinstance(derived, dict):
+        for k, v in derived.items():
+            yield from _differences(f"{key}.{k}", stored[k], v)
+    elif abs(float(stored) - float(derived)) > 1e-6 * max(1.0, abs(float(derived))):
+        yield key, float(stored), float(derived)
+
+
+def check_statics(src: str, data: dict, box_mass_kg: float, keys: tuple[str, ...] = _STATICS_KEYS) -> None:
+    """Torques, frames, COM, ZMP, ground reaction and segment angles are what ``q`` and the task's box mass give: the statics
+    re-evaluated with the result's model (an edited posture, box mass or drawing is refused, naming the key)."""
+    import numpy as np
+
+    pair = statics_of(str(data.get("inputs", {}).get("urdf", "") or ""))
+    if pair is None:
+        return
+    model, statics = pair
+    try:
+        st = statics.evaluate(np.array([float(data["q"][j]) for j in model.joint_names]), box_mass_kg)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _bad(src, "q", f"must give every joint of the model ({exc})") from None
+    for key in keys:
+        try:
+            wrong = next(_differences(key, data[key], getattr(st, key)), None)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise _bad(src, key, f"must give every value of the statics ({exc})") from None
+        if wrong is not None:
+            where, stored, derived = wrong
+            raise _bad(src, where, f"= {stored:.6g} is not what q and the box mass ({box_mass_kg:g} kg) give ({derived:.6g}):"
+                       " the file was edited or belongs to another model")
+
+
 def check_solve(data: dict, src: str, formulations) -> None:
     """Every rule of the module docstring for a solve result (``data`` decoded: ``inf`` as a float)."""
     from ..body.model import POINT_FRAMES, SEGMENT_LINKS
@@ -204,11 +261,18 @@ def check_solve(data: dict, src: str, formulations) -> None:
         _typed(src, f"starts[{k}]", start, dict, "an object (one start's summary)")
     _typed(src, "spline", data.get("spline", {}), dict, "an object")
     _search(src, data.get("search", {}))
-    for k, alt in enumerate(_typed(src, "alternatives", data.get("alternatives", []), list, "a list of alternative optima")):
+    alternatives = _typed(src, "alternatives", data.get("alternatives", []), list, "a list of alternative optima")
+    if len(alternatives) > MAX_STARTS:  # at most one per polished candidate
+        raise _bad(src, "alternatives", f"holds {len(alternatives)} optima, more than a search polishes ({MAX_STARTS})")
+    seen: dict[tuple, int] = {}
+    for k, alt in enumerate(alternatives):
         _typed(src, f"alternatives[{k}]", alt, dict, "an object (one alternative optimum)")
         _number(src, f"alternatives[{k}].endurance_s", alt.get("endurance_s"), lo=0.0, inf=True, unit="s")
-        _numbers(src, f"alternatives[{k}].q", alt.get("q"), params.joint_names, "joint")
+        q = tuple(_numbers(src, f"alternatives[{k}].q", alt.get("q"), params.joint_names, "joint").values())
+        if seen.setdefault(q, k) != k:  # the polish keeps distinct optima only
+            raise _bad(src, f"alternatives[{k}]", f"repeats alternatives[{seen[q]}] (the same posture); alternatives are distinct optima")
         _typed(src, f"alternatives[{k}].failing_joints", alt.get("failing_joints"), list, "a list of joints")
+    check_statics(src, data, task.box_mass_kg)
 
 
 def _search(src: str, search) -> None:
@@ -216,6 +280,22 @@ def _search(src: str, search) -> None:
     for key in ("postures_evaluated", "candidates_polished"):
         if key in search and (isinstance(search[key], bool) or not isinstance(search[key], int) or search[key] < 0):
             raise _bad(src, f"search.{key}", f"must be a whole number >= 0, got {_show(search[key])}")
+
+
+#: a max load's re-simulated endurance may fall short of the required time by this relative tolerance (the solver's)
+MAX_LOAD_RESIM_REL = 1e-6
+#: a fatigue-limited max load holds for its required time to this relative tolerance (its failure margins are active at T_req)
+MAX_LOAD_ACTIVE_REL = 1e-3
+
+
+def _max_load_holds(src: str, data: dict, success: bool) -> None:
+    """An answer holds for its required time when re-simulated; a fatigue-limited one fails at it (its margins are active)."""
+    T_req, resim = float(data["required_endurance_s"]), float(data["resimulated_endurance_s"])
+    if success and resim < T_req * (1 - MAX_LOAD_RESIM_REL):
+        raise _bad(src, "required_endurance_s", f"= {_show(T_req)} s, but the answer's posture and box hold only {_show(resim)} s")
+    if success and data["limiting"] == "fatigue" and math.isfinite(T_req) and resim > T_req * (1 + MAX_LOAD_ACTIVE_REL):
+        raise _bad(src, "required_endurance_s", f"= {_show(T_req)} s, but a fatigue-limited answer fails at its required time and"
+                   f" this one holds {_show(resim)} s: the file was edited")
 
 
 def check_max_load(data: dict, src: str) -> None:
@@ -241,5 +321,7 @@ def check_max_load(data: dict, src: str) -> None:
             raise _bad(src, f"limiting_joints[{k}]", f"is not a joint of the model: {_show(j)}; valid: {', '.join(params.joint_names)}")
     _solver(src, "solver", data["solver"], success)
     _search(src, data.get("search", {}))
+    _max_load_holds(src, data, success)
+    check_statics(src, data, float(data["box_mass_kg"]), ("torques",))
     if data.get("bisection_mass_kg") is not None:
         _number(src, "bisection_mass_kg", data["bisection_mass_kg"], lo=0.0, unit="kg")

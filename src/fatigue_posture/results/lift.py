@@ -1,7 +1,8 @@
 """The result of a repetitive lift (``fatigue-posture lift``), with save and a checked load.
 
 On load the fatigue is re-derived from the stored loads by the exact repetition simulator, and a file whose cycles to failure, failing joint
-or endurance time disagree is refused, as is a file that calls an unconverged or unchecked lift a success.
+or endurance time disagree is refused, as is a file that calls an unconverged or unchecked lift a success; the motion, its 10× re-check, the
+loads and the NIOSH figures are derived again from the nodes and the inputs (:func:`~.motion.check_lift_file`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from ..errors import InputError
 from ..fatigue.repetition import repeat_cycles
 from ..lifting import CHECK_TOLERANCES, LiftTask
 from .base import ResultRecord
+from .motion import check_lift_file
 
 __all__ = ["LiftResult", "fixed_motion_outcome", "cycle_table", "LIFT_KIND", "REPLAN_STOPS"]
 
@@ -70,7 +72,7 @@ class LiftResult(ResultRecord):
         solver: ``status``, ``converged``, ``iterations``, ``wall_time_s``, ``objective`` (∫ Σ TL² dt, s).
         motion: the first cycle at 10 samples per interval: ``t`` (s), ``phase``, ``q``/``qd``/``qdd``/``tau`` (joint → list; m, rad, N·m
             …), ``ground_reaction`` (``fz``, ``fy`` N, ``moment`` N·m), ``zmp_z_m``, ``box_mass_kg``.
-        fine_check: the independent re-check (:func:`fatigue_posture.optimize.lift_check.check_motion`).
+        fine_check: the independent re-check (:func:`fatigue_posture.results.motion.check_motion`).
         dynamics_residual_max: its largest torque difference against numeric Pinocchio, N·m.
         fatigue_loads: ``durations_s`` and ``loads`` (joint → TL per sub-interval) of one cycle.
         cycles_to_failure: whole cycles completed before the first joint fails (``None``: never).
@@ -162,4 +164,5 @@ class LiftResult(ResultRecord):
         if list(data["failing_joints"]) != (list(outcome.failing_joints) if outcome.failed else []):
             raise InputError(f"{source}: failing_joints {data['failing_joints']!r} disagree with the stored loads")
         _check_replanned(source, data["replanned"])
+        check_lift_file(source, data, lift)
         return cls(**{**data, "cycles": cycle_table(outcome), "fatigue": outcome.to_json_dict()})  # re-derived, never trusted

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import ClassVar, cast
 
 from ..errors import InputError
+from ..io import MAX_RESULT_BYTES, check_input_file
 from ..legacy import upgraded
 from ..fatigue.timeline import JointTimeline, simulate_timeline, state_at
 from ..schedules import Schedule
@@ -187,9 +188,9 @@ def _check_body(src: str, prefix: str, stored: dict, joints: dict, again: dict) 
 
 def check_schedule(res: ScheduleResult, task: Task, sched: Schedule, source: str) -> None:
     """Everything the exact simulator gives, re-computed from the result's own target loads and task. Checked: the model, every joint's
-    record (r, cycles, failure, final and periodic states), the body's outcome, the answers (sustainable duty cycle, minimum rest) and the
-    comparison. Not re-derived: the hold postures' statics (needs the model; the target loads are what the timeline uses) and the box-mass
-    curve's rows (other runs, stored as a summary)."""
+    record (r, cycles, failure, final and periodic states), the body's outcome, the answers (sustainable duty cycle, minimum rest), the
+    comparison and each hold's torques, angles and target loads from its q and box (:func:`_check_hold_statics`). Not re-derived: the
+    box-mass curve's rows (other runs, stored as a summary)."""
     from ..fatigue.workrest import minimum_rest, sustainable_duty_cycle
 
     if res.model != task.model.family or res.r_rule != task.model.options.get("r_rule"):
@@ -198,6 +199,7 @@ def check_schedule(res: ScheduleResult, task: Task, sched: Schedule, source: str
         raise InputError(f"{source}: joints: {sorted(res.joints) if isinstance(res.joints, dict) else res.joints!r}"
                          f" are not the task's fatigue joints {sorted(task.fatigue_joints)}")
     tls = _loads(source, res.holds, sched.holds, task, "holds")
+    _check_hold_statics(source, res, task, sched)
     _check_body(source, "", res.to_dict(), res.joints, body_records(task, sched, tls))
     if res.comparison:
         c = res.comparison
@@ -220,9 +222,29 @@ def check_schedule(res: ScheduleResult, task: Task, sched: Schedule, source: str
             raise InputError(f"{source}: answers.minimum_rest does not match the exact rest ({max(per.values())!r} s)")
 
 
+def _check_hold_statics(source: str, res: ScheduleResult, task: Task, sched: Schedule) -> None:
+    """Each hold's box is its phase's (or the task's), and its torques, segment angles and target loads (Eq. 14) are what its q
+    and that box give (the statics re-evaluated with the result's model)."""
+    from ..fatigue.three_compartment import target_load
+    from ..params import load_parameters
+    from .checks import check_statics
+
+    for k, (h, i) in enumerate(zip(res.holds, sched.holds)):
+        where, box = f"{source}: holds[{k}]", sched.phases[i].box_mass_kg
+        box = task.box_mass_kg if box is None else box
+        if not isinstance(h, dict) or not _same(h.get("box_mass_kg"), box) or not isinstance(h.get("q"), dict):
+            raise InputError(f"{where}: must hold its phase's box ({box:g} kg) with a posture q")
+        check_statics(where, {**h, "inputs": res.inputs}, box, ("torques", "segment_angles_rad"))
+        for j in task.fatigue_joints:
+            p = load_parameters().joint(j)
+            if not _same(h["target_load"][j], float(target_load(h["torques"][j], p.torque_lower, p.torque_upper))):
+                raise InputError(f"{where}: target_load.{j} is not what its torque gives (Eq. 14)")
+
+
 def load_schedule_result(path: str | Path) -> ScheduleResult:
     """Read and check a schedule result JSON (one InputError line naming the file and key)."""
     path = Path(path)
+    check_input_file(path, "result file", MAX_RESULT_BYTES)
     try:
         data = upgraded(json.loads(path.read_text(encoding="utf-8")))  # a file of 0.2.0 or before reads under today's names
     except FileNotFoundError:

@@ -17,7 +17,7 @@ from ..fatigue.three_compartment import target_load
 from ..params import load_parameters
 from ..task import Task
 from .base import ResultRecord, co_failing, relative_difference, task_where
-from .checks import check_posture
+from .checks import check_posture, check_statics
 
 __all__ = ["StrategyResult", "STRATEGIES", "STRATEGY_RESIM_REL_TOL", "strategy_loads", "exact_outcome"]
 
@@ -161,6 +161,8 @@ def _check(d: dict, src: str) -> None:
         raise _bad(src, "transitions", f"must be a list of 0 or {len(phases) - 1} transitions")
     S = _num(src, "transition_s", d["transition_s"], lo=0.0)
     _check_phases(src, task, phases, trans, S)
+    for k, ph in enumerate(phases):  # each phase's torques, angles and ZMP are what its q and the box give
+        check_statics(f"{src}: phases[{k}]", {**ph, "inputs": d["inputs"]}, task.box_mass_kg, ("torques", "segment_angles_rad", "zmp_z_m"))
     _check_outcome(src, task, d)
 
 

@@ -16,6 +16,7 @@ from typing import Any
 from collections.abc import Callable, Mapping
 
 from ..errors import InputError
+from ..io import MAX_EXPERIMENT_BYTES, check_input_file
 from .lift_study import normalize_lift
 from .maxload_study import normalize_max_load
 from .schema import Str, check_table
@@ -58,6 +59,7 @@ def experiment_from_dict(raw: Mapping, base_dir: str | Path | None = None, name:
 def load_experiment(path: str | Path) -> Experiment:
     """Read and validate an experiment file (TOML); InputError (one line): file not found, TOML syntax error, unknown key or wrong type."""
     path = Path(path)
+    check_input_file(path, "experiment file", MAX_EXPERIMENT_BYTES)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -14,7 +14,7 @@ from ..fields import Bool, Choice, Num, Str, fail, type_name
 from ..optimize.endurance import FORMULATIONS
 from ..optimize.strategy_nlp import MAX_PHASES
 from ..limits import MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS, MAX_TRANSITION_S
-from ..subject import STRENGTH_SCALINGS
+from ..subject import BODY_MASS_RANGE_KG, STATURE_RANGE_M, STRENGTH_SCALINGS
 
 __all__ = ["fail", "type_name", "Num", "Choice", "Str", "Bool", "Leaf", "MAX_WORKERS", "LENGTH", "ANGLE", "RATE", "FRACTION",
            "REST_MULTIPLIER", "WORKERS", "SEED", "SWEEPABLE", "leaf_spec", "leaf", "check_table", "check_each", "check_leaves",
@@ -39,7 +39,8 @@ SEED = Num("", ge=0, integer=True)
 
 #: Leaves of a case that a sweep (or the Monte Carlo study) may vary; ``*`` is a joint name.
 SWEEPABLE: Mapping[str, Num | Choice] = MappingProxyType({
-    "subject.stature_m": Num("m", gt=0.0), "subject.body_mass_kg": Num("kg", gt=0.0), "subject.strength_scaling": Choice(STRENGTH_SCALINGS),
+    "subject.stature_m": Num("m", ge=STATURE_RANGE_M[0], le=STATURE_RANGE_M[1]),
+    "subject.body_mass_kg": Num("kg", ge=BODY_MASS_RANGE_KG[0], le=BODY_MASS_RANGE_KG[1]), "subject.strength_scaling": Choice(STRENGTH_SCALINGS),
     "task.box_mass_kg": Num("kg", ge=0.0, le=MAX_MASS_KG), "task.box_depth_m": Num("m", ge=0.0, le=10.0),
     "task.box_height_m": Num("m", ge=0.0, le=10.0), "task.wrist_z_m": LENGTH, "task.wrist_y_m": LENGTH, "task.support_heel_z_m": LENGTH,
     "task.support_toe_z_m": LENGTH, "task.lower_body_reference_deg.*": ANGLE, "task.lower_body_half_range_deg": Num("deg", ge=0.0),

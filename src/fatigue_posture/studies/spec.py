@@ -12,6 +12,7 @@ starts. ``[solver] strategy = "switching"`` also solves a K-phase strategy per c
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import json
@@ -88,8 +89,14 @@ def model_key(spec: Mapping) -> str:
     return json.dumps({"model": spec["model"], "subject": spec["subject"]}, sort_keys=True)
 
 
+#: scaled-subject URDFs kept in the cache directory: the most recently used ones; older ones go once a minute old
+MAX_CACHED_URDFS = 64
+_PRUNE_AFTER_S = 60.0
+
+
 def _scaled_urdf_cache(params: PaperParameters, key: str) -> Path:
-    """Export the scaled URDF once per machine into a cache directory (atomic write)."""
+    """Export the scaled URDF once per machine into a cache directory (atomic write), bounded: the :data:`MAX_CACHED_URDFS` most
+    recently used files stay, the others are removed once they are a minute old (another process may still be reading a new one)."""
     from ..body.urdf import urdf_string
 
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
@@ -99,7 +106,25 @@ def _scaled_urdf_cache(params: PaperParameters, key: str) -> Path:
     text = urdf_string(params)
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
         atomic_write_text(path, text)
+    else:
+        os.utime(path)  # used now: among the newest
+    _prune(folder)
     return path
+
+
+def _prune(folder: Path) -> None:
+    """Remove the cached URDFs beyond the :data:`MAX_CACHED_URDFS` most recently used, once a minute old."""
+    import time
+
+    files = []
+    for p in folder.glob("subject_*.urdf"):
+        with contextlib.suppress(OSError):
+            files.append((p.stat().st_mtime, p))
+    files.sort(reverse=True)
+    for mtime, p in files[MAX_CACHED_URDFS:]:
+        if time.time() - mtime > _PRUNE_AFTER_S:
+            with contextlib.suppress(OSError):
+                p.unlink()
 
 
 def model_source(spec: Mapping) -> tuple[Path | None, PaperParameters]:

@@ -15,7 +15,7 @@ import io
 import math
 import os
 from pathlib import Path
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 from ..errors import InputError, OutputError
 from ..interrupts import raise_pending
@@ -80,11 +80,30 @@ def _whole_lines(data: bytes) -> bytes:
     return data[: data.rfind(b"\n") + 1] if data and not data.endswith(b"\n") else data
 
 
-def _records(data: bytes) -> tuple[list[str], Iterator[list[str]]]:
-    """The header and the rows (as long as the header) of a table's complete lines; StopIteration when it has none."""
-    reader = csv.reader(io.StringIO(_whole_lines(data).decode("utf-8")))
-    header = upgraded_columns(next(reader))  # a table written up to 0.2.0 reads under today's names
-    return header, (values for values in reader if len(values) == len(header))
+def _row(path: Path, n: int, line: str, width: int | None) -> list[str]:
+    """Line ``n`` (1-based) of a table as one row: one strict CSV record of ``width`` fields (the header's; None: the header)."""
+    try:
+        records = list(csv.reader([line], strict=True))
+    except csv.Error as exc:
+        records, why = [], str(exc)
+    else:
+        why = f"{len(records[0]) if records else 0} fields, the header has {width}"
+    if len(records) == 1 and (width is None or len(records[0]) == width):
+        return records[0]
+    shown = line if len(line) <= 40 else line[:39] + "…"
+    raise InputError(f"{path}: line {n} is not a whole row of the table ({why}: {shown!r}); the table is damaged: remove or repair"
+                     " that line, or run with --restart to start the table afresh")
+
+
+def _records(path: Path, data: bytes) -> tuple[list[str], list[list[str]]]:
+    """The header and the rows of a table's complete lines. Each line is one whole row (the writer never puts a newline in a value), so a
+    line that is not one CSV record as wide as the header is a damaged or edited table: refused, naming the line (nothing is appended
+    after it, no row is swallowed by an unterminated quote). UnicodeDecodeError: not UTF-8; StopIteration: no complete line."""
+    lines = _whole_lines(data).decode("utf-8").split("\n")[:-1]
+    if not lines:
+        raise StopIteration
+    header = upgraded_columns(_row(path, 1, lines[0], None))  # a table written up to 0.2.0 reads under today's names
+    return header, [_row(path, n, line, len(header)) for n, line in enumerate(lines[1:], start=2)]
 
 
 def _check_content(path: Path, data: bytes, columns: Sequence[str], fingerprint: str | None) -> dict[str, dict]:
@@ -92,20 +111,17 @@ def _check_content(path: Path, data: bytes, columns: Sequence[str], fingerprint:
     if not _whole_lines(data):
         return {}
     try:
-        header, records = _records(data)
-    except (UnicodeDecodeError, csv.Error, StopIteration):
+        header, records = _records(path, data)
+    except (UnicodeDecodeError, StopIteration):
         raise _refuse(path, "no results table of ours (not a UTF-8 CSV)") from None
     if header != list(columns):
         raise _refuse(path, "another sweep's results (its columns differ)")
     done: dict[str, dict] = {}
     k = header.index(FINGERPRINT_COLUMN) if fingerprint is not None and FINGERPRINT_COLUMN in header else None
-    try:
-        for values in records:
-            if k is not None and values[k] != fingerprint:
-                raise _refuse(path, f"the results of another experiment (experiment_id {values[k] or '(none)'}, this one {fingerprint})")
-            done.setdefault(values[0], dict(zip(header, values)))
-    except csv.Error:
-        raise _refuse(path, "no results table of ours (malformed CSV)") from None
+    for values in records:
+        if k is not None and values[k] != fingerprint:
+            raise _refuse(path, f"the results of another experiment (experiment_id {values[k] or '(none)'}, this one {fingerprint})")
+        done.setdefault(values[0], dict(zip(header, values)))
     return done
 
 
@@ -254,7 +270,7 @@ def read_table(path: str | Path) -> list[dict]:
     A later row of a case supersedes an earlier one (a sweep's neighbour seeding appends the improved answer).
     """
     try:
-        header, records = _records(Path(path).read_bytes())
+        header, records = _records(Path(path), Path(path).read_bytes())
     except StopIteration:
         return []
     rows = {values[0]: {c: _parse_value(c, v) for c, v in zip(header, values)} for values in records}

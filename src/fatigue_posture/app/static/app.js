@@ -733,8 +733,10 @@
       }
     });
   }
-  function fmtCycles(c) {
+  function fmtCycles(c, would, held) {
     if (isInf(c)) return "∞ (never fails)";
+    if ((c === null || c === undefined) && typeof would === "number")
+      return "none: all " + held + " cycles held (repeated, it would fail in cycle " + would + ")";
     if (c === null || c === undefined) return "no failure in the cycles simulated";
     return String(c);
   }
@@ -759,7 +761,7 @@
     setText("endurance", fmtSeconds(v.endurance_s));
     var fj = v.failing_joints || [];
     setText("failing-joints", fj.length ? fj.join(", ") : (isInf(v.endurance_s) ? "none (held forever)" : "none"));
-    setText("cycles-to-failure", kind === "workrest" || kind === "lift" ? fmtCycles(v.cycles_to_failure) : "–");
+    setText("cycles-to-failure", kind === "workrest" || kind === "lift" ? fmtCycles(v.cycles_to_failure, v.would_fail_in_cycle, v.cycles_completed) : "–");
     if (v.niosh && typeof v.niosh === "object") {
       var rwl = v.niosh.rwl_kg, li = v.niosh.lifting_index;
       setText("niosh", "RWL " + (typeof rwl === "number" ? rwl.toFixed(1) + " kg" : "–") +
