@@ -27,7 +27,10 @@ def shown(value: object, limit: int = 60) -> str:
     """``repr(value)`` cut to ``limit`` characters, so that a message stays one short line (an integer of 400 digits is named by
     its length)."""
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
-        return f"an integer of {len(str(abs(value)))} digits"
+        try:
+            return f"an integer of {len(str(abs(value)))} digits"
+        except ValueError:  # more digits than Python prints (sys.get_int_max_str_digits)
+            return "an integer of thousands of digits"
     try:
         text = repr(value)
     except ValueError:  # an integer too long to print

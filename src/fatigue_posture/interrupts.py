@@ -153,6 +153,7 @@ def native_call(what: str):
         with lock:
             done.set()
         signal.set_wakeup_fd(old)
+        os.write(write_fd, b"\0")  # wakes the watcher at once (0 is no signal): the block costs no wait on its way out
         watcher.join()
         os.close(read_fd)
         os.close(write_fd)

@@ -23,8 +23,9 @@ from .interrupts import raise_pending
 from .errors import InputError, OutputError
 
 __all__ = ["IMAGE_SUFFIXES", "encode_json", "decode_json", "json_text", "write_json", "atomic_write", "atomic_write_text",
-           "check_output_file", "check_output_dir", "prepare_output_dir", "file_mode", "write_target", "write_files_together", "special_kind", "check_input_file", "MAX_RESULT_BYTES", "MAX_EXPERIMENT_BYTES",
-           "MARKER_NAME", "RUN_KINDS", "KNOWN_OUTPUT_FILES", "check_output_claim", "claim_output_dir", "read_marker"]
+           "check_output_file", "check_output_dir", "prepare_output_dir", "file_mode", "write_target", "write_files_together",
+           "special_kind", "check_input_file", "MAX_RESULT_BYTES", "MAX_EXPERIMENT_BYTES", "MARKER_NAME", "RUN_KINDS", "KNOWN_OUTPUT_FILES",
+           "check_output_claim", "claim_output_dir", "read_marker"]
 
 #: Image formats the plots write (matplotlib's Agg and SVG backends).
 IMAGE_SUFFIXES = (".png", ".svg", ".pdf")
@@ -117,9 +118,12 @@ def special_kind(path: str | Path) -> str | None:
     """What an existing ``path`` (its symlinks followed) is when it is neither a regular file nor a directory: ``"a character
     device"``, ``"a FIFO"``, ``"a block device"`` or ``"a socket"``; None for a file, a directory or nothing."""
     try:
-        mode = os.stat(path).st_mode
+        return _kind_of(os.stat(path).st_mode)
     except (OSError, ValueError):
         return None
+
+
+def _kind_of(mode: int) -> str | None:
     kinds = ((stat.S_ISCHR, "a character device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
     return next((name for test, name in kinds if test(mode)), None)
 
@@ -133,13 +137,13 @@ MAX_EXPERIMENT_BYTES = 4 * 2**20
 def check_input_file(path: str | Path, what: str, max_bytes: int) -> None:
     """Refuse, before reading, an input that is not a regular file (a FIFO would wait for a writer, a device such as ``/dev/zero``
     never ends) or is larger than ``max_bytes``: one InputError line naming ``what`` ("result file") and the path."""
-    kind = special_kind(path)
-    if kind is not None:
-        raise InputError(f"{what} {path} is {kind}, not a regular file")
     try:
-        size = os.stat(path).st_size
+        st = os.stat(path)
     except (OSError, ValueError):
         return  # missing or unreadable: the caller's read says so in its own words
+    kind, size = _kind_of(st.st_mode), st.st_size
+    if kind is not None:
+        raise InputError(f"{what} {path} is {kind}, not a regular file")
     if size > max_bytes:
         raise InputError(f"{what} {path} has {size} bytes, more than the {max_bytes // 2**20} MB read at most; is it one of ours?")
 

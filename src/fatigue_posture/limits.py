@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 import numbers
 
+from .errors import shown
+
 __all__ = ["MAX_STARTS", "MAX_GRID_POINTS", "MAX_CONTROL_POINTS", "MAX_MASS_KG", "MAX_CASES", "MAX_SAMPLES", "MAX_SEARCH_POINTS",
            "DEFAULT_SEARCH_POINTS", "LOCAL_DEFAULT_STARTS", "MIN_PHASE_S", "MAX_PHASE_S", "MAX_PHASES", "MAX_TRANSITION_S",
            "MAX_LIFT_INTERVALS", "MAX_LIFT_CYCLES", "MAX_FATIGUE_RATE_PER_S", "MAX_REST_MULTIPLIER", "is_finite_number", "range_problem", "box_mass_problem"]
@@ -75,7 +77,7 @@ def range_problem(where: str, value: object, lo: float, hi: float, unit: str, *,
         x = value if isinstance(value, int) else float(value)  # a huge int is compared exactly, not overflowed
         if (lo < x if lo_open else lo <= x) and x <= hi:
             return ""
-    return f"{where} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, got {value!r}"
+    return f"{where} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, got {shown(value)}"
 
 
 def box_mass_problem(where: str, value: object, *, positive: bool = False) -> str:

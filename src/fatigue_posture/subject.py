@@ -24,8 +24,8 @@ from __future__ import annotations
 from dataclasses import replace
 from types import MappingProxyType
 
-from .errors import InputError, shown
-from .limits import is_finite_number
+from .errors import InputError
+from .limits import range_problem
 from .params import JointParams, PaperParameters, SegmentParams, load_parameters
 
 __all__ = ["scale_factors", "scale_parameters", "DEFAULT_STRENGTH_SCALING", "STRENGTH_SCALINGS", "STATURE_RANGE_M", "BODY_MASS_RANGE_KG"]
@@ -44,8 +44,8 @@ def scale_factors(params: PaperParameters, stature_m: float | None, body_mass_kg
     if strength_scaling not in STRENGTH_SCALINGS:
         raise InputError(f"strength_scaling must be one of {', '.join(STRENGTH_SCALINGS)}, got {strength_scaling!r}")
     for name, v, (lo, hi), unit in (("stature", stature_m, STATURE_RANGE_M, "m"), ("body mass", body_mass_kg, BODY_MASS_RANGE_KG, "kg")):
-        if v is not None and not (is_finite_number(v) and lo <= v <= hi):
-            raise InputError(f"{name} must be a number in [{lo:g}, {hi:g}] {unit} (the subjects the scaling is offered for), got {shown(v)}")
+        if v is not None and (problem := range_problem(name, v, lo, hi, f"{unit} (the subjects the scaling is offered for)")):
+            raise InputError(problem)
     s_l = 1.0 if stature_m is None else float(stature_m) / params.stature
     s_m = 1.0 if body_mass_kg is None else float(body_mass_kg) / params.segment_mass_total
     strength = s_m * s_l if strength_scaling == "mass_stature" else 1.0

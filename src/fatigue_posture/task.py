@@ -20,7 +20,7 @@ from .limits import MAX_FATIGUE_RATE_PER_S, MAX_MASS_KG, MAX_REST_MULTIPLIER, WR
 from .fatigue.models import DEFAULT_FATIGUE_MODEL, get_fatigue_model
 from .params import PaperParameters, load_parameters
 
-__all__ = ["Task", "PostureCheck", "recheck_posture", "resimulate", "CO_FAILING_REL", "CLEARANCE_TOL_M"]
+__all__ = ["Task", "PostureCheck", "recheck_posture", "resimulate", "co_failing", "CO_FAILING_REL", "CLEARANCE_TOL_M"]
 
 #: joints failing within this relative margin of the first are reported as failing together
 CO_FAILING_REL = 1e-4
@@ -208,9 +208,7 @@ class Task:
                 rj = per_joint.get(j, v["r"] if r is None or isinstance(r, Mapping) else r)
                 v["r"] = float(rj) if isinstance(rj, (int, float)) and not isinstance(rj, bool) else rj
             fatigue[j] = v
-        task = replace(self, fatigue=fatigue, fatigue_model=name)
-        task.validate()
-        return task
+        return replace(self, fatigue=fatigue, fatigue_model=name)  # checked as it is made
 
     def nlp_values(self, joints: Sequence[str]) -> dict:
         """The task's values of the NLP parameter blocks (see :mod:`fatigue_posture.optimize.nlp`)."""
@@ -224,6 +222,12 @@ class Task:
     def is_paper_case(self, params: PaperParameters) -> bool:
         """True when this is exactly the paper's task (Section 5) for ``params``."""
         return self == Task.from_params(params)
+
+
+def co_failing(times: dict) -> list:
+    """The joints failing within :data:`CO_FAILING_REL` of the first, first first ([]: none fails)."""
+    first = min(times.values(), default=math.inf)
+    return sorted((j for j, t in times.items() if t <= first * (1 + CO_FAILING_REL)), key=times.__getitem__) if math.isfinite(first) else []
 
 
 def resimulate(task: Task, joint: str, TL: float):
@@ -297,7 +301,7 @@ def recheck_posture(model, statics, task: Task, q, box_mass_kg: float | None = N
             fc[j] = float(sim.sample([T], continue_past_failure=True).RC[0] - tl[j])
     first = min(jt.values())
     failing = min(jt, key=jt.__getitem__) if math.isfinite(first) else ""
-    co = sorted((j for j, t in jt.items() if t <= first * (1 + CO_FAILING_REL)), key=jt.__getitem__) if math.isfinite(first) else []
+    co = co_failing(jt)
     wrist = st.frames[model.wrist_frame]
     capsules = statics.box_clearance(q, (wrist["z"], wrist["y"]), task.box_size_m) if clearance else {}
     return PostureCheck(statics=st, target_load=tl, joint_endurance_s=jt, failure_condition=fc, endurance_s=first, failing_joint=failing,

@@ -20,6 +20,15 @@ def finite(name: str, value: Any) -> float:
     return float(value)
 
 
+def wrist_pair(wrist: Any) -> tuple[float, float]:
+    """``wrist`` as (z, y) in m, or an InputError saying what is wrong (not a pair, not finite); its range is the Task's check."""
+    try:
+        z, y = wrist
+    except (TypeError, ValueError):
+        raise InputError(f"wrist must be (z, y) in m, got {shown(wrist)}") from None
+    return finite("wrist z", z), finite("wrist y", y)
+
+
 def check_task(task: Any) -> None:
     """A ``task`` argument is None or a :class:`~fatigue_posture.task.Task` (InputError otherwise, naming what it got)."""
     if task is not None and not isinstance(task, Task):
@@ -35,14 +44,8 @@ def paper_task(box_mass_kg: float | None = None, wrist: Sequence[float] | None =
     if box_mass_kg is not None:
         overrides["box_mass_kg"] = finite("box_mass_kg", box_mass_kg)
     if wrist is not None:
-        try:
-            z, y = wrist
-        except (TypeError, ValueError):
-            raise InputError(f"wrist must be (z, y) in m, got {wrist!r}") from None
-        overrides["wrist_z_m"], overrides["wrist_y_m"] = finite("wrist z", z), finite("wrist y", y)
-    task = Task.from_params(params, **overrides)
-    task.validate()
-    return task
+        overrides["wrist_z_m"], overrides["wrist_y_m"] = wrist_pair(wrist)
+    return Task.from_params(params, **overrides)  # checked as it is made
 
 
 def fatigue_task(task: Task | None, fatigue_model: str | None, r: Any, r_rule: str | None, preset: str | None) -> Task:

@@ -16,7 +16,7 @@ from ..errors import InputError, shown
 from ..fields import Choice, Num, Str
 from ..limits import DEFAULT_SEARCH_POINTS, MAX_CONTROL_POINTS, MAX_GRID_POINTS, MAX_MASS_KG, MAX_SEARCH_POINTS, MAX_STARTS, is_finite_number
 from .base import Analysis, Progress, Request, declare, register
-from .common import check_task, finite, paper_task, point, task_wrist
+from .common import check_task, finite, paper_task, point, task_wrist, wrist_pair
 
 if TYPE_CHECKING:
     from ..results import SolveResult
@@ -137,7 +137,7 @@ def _task_of(task: Task | None, box_mass_kg: float | None, wrist: Sequence[float
         return paper_task(box_mass_kg, wrist, urdf=urdf)
     overrides: dict[str, Any] = {} if box_mass_kg is None else {"box_mass_kg": finite("box_mass_kg", box_mass_kg)}
     if wrist is not None:
-        overrides["wrist_z_m"], overrides["wrist_y_m"] = (finite("wrist", v) for v in wrist)
+        overrides["wrist_z_m"], overrides["wrist_y_m"] = wrist_pair(wrist)
     return replace(task, **overrides)
 
 

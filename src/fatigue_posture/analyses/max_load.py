@@ -6,7 +6,7 @@ Request: :class:`MaxLoadRequest`; run: :func:`run`; result: :class:`~fatigue_pos
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -15,7 +15,7 @@ from ..errors import InputError, shown
 from ..fields import Bool, Choice, Num, Str
 from ..limits import MAX_STARTS, is_finite_number
 from .base import Analysis, Progress, Request, declare, register
-from .common import check_task, paper_task, point, task_wrist
+from .common import check_task, paper_task, point, task_wrist, wrist_pair
 from .hold import WRIST_M
 
 if TYPE_CHECKING:
@@ -63,8 +63,9 @@ def max_load(required_endurance_s: float | Sequence[float], wrist: Sequence[floa
     session = session_for(urdf)
     check_task(task)
     task = task or paper_task(urdf=urdf)
-    single = not isinstance(required_endurance_s, Sequence) or isinstance(required_endurance_s, (str, bytes))
-    given: list = [required_endurance_s] if single else list(cast("Sequence[float]", required_endurance_s))
+    x = required_endurance_s  # one time, or many (a list, a tuple, a NumPy array)
+    single = not isinstance(x, Iterable) or isinstance(x, (str, bytes)) or getattr(x, "ndim", 1) == 0
+    given: list = [required_endurance_s] if single else list(cast("Iterable[float]", required_endurance_s))
     if not given:
         raise InputError("required_endurance_s needs at least one required time (s)")
     for t in given:
@@ -72,7 +73,7 @@ def max_load(required_endurance_s: float | Sequence[float], wrist: Sequence[floa
             raise InputError(f"required_endurance_s must be finite times > 0 s, got {shown(t)}")
     times = [float(t) for t in given]
     problem = session.max_load_problem(task.fatigue_joints, task.fatigue_model)
-    pair = None if wrist is None else cast("tuple[float, float]", wrist)
+    pair = None if wrist is None else wrist_pair(wrist)
     out = max_load_curve(session.model, session.statics, times, pair, task=task, problem=problem, starts=starts,
                          bisection_check=check, progress=progress, search=search)
     return out[0] if single else out

@@ -9,9 +9,8 @@ names the install step.
 
 from __future__ import annotations
 
-import logging
-
 import importlib
+import logging
 import threading
 import time
 from typing import TYPE_CHECKING

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
 from ..io import encode_json
-from .requests import FATIGUE_KEYS, RequestError, case_spec, check_keys, checked, reach_request
+from .requests import FATIGUE_KEYS, FIELDS, RequestError, case_spec, check_keys, checked, reach_request
 
 if TYPE_CHECKING:
     from ..task import Task
@@ -78,15 +78,22 @@ def task_of(spec: Mapping) -> tuple[Any, Task]:
     return session, task
 
 
+def _prepared(kind: str, body: Any) -> tuple[dict, dict, dict]:
+    """A request of ``kind`` checked without a model: (its body, a copy; its normalized case, from the fatigue keys alone for a
+    lift; its own keys checked, :func:`~.requests.checked`). The first step of every runner and the whole of :func:`precheck`."""
+    body = check_keys(body, kind)
+    if kind == "switching":
+        body.setdefault("strategy", "switching")
+    spec = case_spec({k: v for k, v in body.items() if k in FATIGUE_KEYS} if kind == "lift" else body)
+    return body, spec, checked(body, kind) if kind in FIELDS else {}
+
+
 def run_hold(body: Mapping, cancelled: IsCancelled = None, *, kind: str = "hold") -> Computed:
     """The optimal posture and endurance (``solve``; ``strategy="switching"`` or kind "switching": postures in turn)."""
     from ..optimize.solve import solve
     from ..studies.spec import solver_options, strategy_options
 
-    body = check_keys(body, kind)
-    if kind == "switching":
-        body.setdefault("strategy", "switching")
-    spec = case_spec(body)
+    body, spec, _ = _prepared(kind, body)
     session, task = task_of(spec)
     problem = session.endurance_problem("converged", task.fatigue_joints, task.fatigue_model)
     single = solve(problem, session.model, session.statics, task, progress=_progress(cancelled), **solver_options(spec))
@@ -106,10 +113,8 @@ def run_workrest(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     from ..schedules import work_rest
     from ..studies.spec import solver_options
 
-    body = check_keys(body, "workrest")
-    spec = case_spec(body)
+    body, spec, own = _prepared("workrest", body)
     session, task = task_of(spec)
-    own = checked(body, "workrest")
     try:
         plan = work_rest(own["work_s"], own["rest_s"], own["cycles"], posture=own["posture"])
     except InputError as exc:
@@ -130,9 +135,8 @@ def run_lift(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     from ..lifting import LiftTask
     from ..optimize.lift import solve_lift
 
-    body = check_keys(body, "lift")
-    session, task = task_of(case_spec({k: v for k, v in body.items() if k in FATIGUE_KEYS}))
-    own = checked(body, "lift")
+    body, spec, own = _prepared("lift", body)
+    session, task = task_of(spec)
     try:  # LiftTask checks its fields as it is made
         lift = LiftTask(task=task, **{k: own[k] for k in ("box_mass_kg", "pick", "place", "cycle_s", "rest_s", "intervals")})
     except InputError as exc:
@@ -150,9 +154,9 @@ def run_max_load(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """The heaviest box (kg) held for ``required_endurance_s`` seconds at ``wrist`` (``max-load``): the CLI's list of one answer."""
     from ..optimize.maxload import max_load_curve
 
-    body = check_keys(body, "max_load")
-    T = checked(body, "max_load")["required_endurance_s"]
-    session, task = task_of(case_spec(body))
+    body, spec, own = _prepared("max_load", body)
+    T = own["required_endurance_s"]
+    session, task = task_of(spec)
     problem = session.max_load_problem(task.fatigue_joints, task.fatigue_model)
     out = max_load_curve(session.model, session.statics, [T], (task.wrist_z_m, task.wrist_y_m), task=task, problem=problem, starts=0,
                          search="global", progress=_progress(cancelled))
@@ -163,13 +167,12 @@ def run_simulate(body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """One joint under a constant target load, exact 3CC (``simulate``; the CLI's JSON)."""
     from ..api import constant_load_run
 
-    body = check_keys(body, "simulate")
-    session, task = task_of(case_spec(body))
+    body, spec, own = _prepared("simulate", body)
+    session, task = task_of(spec)
     joint = body.get("joint")
     valid = list(task.fatigue_joints)
     if joint not in valid:
         raise RequestError(f"joint {joint!r} has no fatigue parameters; valid joints: {', '.join(valid)}", "joint")
-    own = checked(body, "simulate")
     try:
         _, _, record = constant_load_run(str(joint), own["target_load"], initial=body.get("initial", "active"), task=task,
                                          samples=own["samples"], t_end_s=own["t_end_s"])
@@ -185,26 +188,22 @@ RUNNERS: dict[str, Callable[..., Computed]] = {"hold": run_hold, "switching": pa
                                                "lift": run_lift, "max_load": run_max_load, "simulate": run_simulate}
 
 
-def precheck(kind: str, body: Any) -> None:
-    """The checks of a request that need no model or solver (its keys, each value and range, the subject, the fatigue tables):
-    run before the request joins a queue, so a bad request is answered at once (a :class:`RequestError`, HTTP 422)."""
-    from .requests import FIELDS
-
+def _runner(kind: str) -> Callable[..., Computed]:
     if kind not in RUNNERS:
         raise RequestError(f"task must be one of {', '.join(PAGE_KINDS)}, got {kind!r}", "task")
-    body = check_keys(body, kind)
-    if kind == "switching":  # as run_hold reads it
-        body = {"strategy": "switching", **body}
-    case_spec({k: v for k, v in body.items() if k in FATIGUE_KEYS} if kind == "lift" else body)
-    if kind in FIELDS:
-        checked(body, kind)
+    return RUNNERS[kind]
+
+
+def precheck(kind: str, body: Any) -> None:
+    """The checks of a request that need no model or solver (:func:`_prepared`): run before the request joins a queue, so a
+    bad request is answered at once (a :class:`RequestError`, HTTP 422)."""
+    _runner(kind)
+    _prepared(kind, body)
 
 
 def run(kind: str, body: Mapping, cancelled: IsCancelled = None) -> Computed:
     """Run the request ``body`` of ``kind`` (a key of :data:`RUNNERS`)."""
-    if kind not in RUNNERS:
-        raise RequestError(f"task must be one of {', '.join(PAGE_KINDS)}, got {kind!r}", "task")
-    return RUNNERS[kind](body, cancelled)
+    return _runner(kind)(body, cancelled)
 
 
 def reach_cells(body: Mapping, cancelled: IsCancelled = None, on_cell: Callable[[dict], None] | None = None) -> list[dict]:

@@ -20,14 +20,12 @@ import itertools
 import multiprocessing as mp
 import queue
 import threading
-from collections import OrderedDict
+import time
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from concurrent.futures import Future
 from multiprocessing.process import BaseProcess
 from typing import Any
-
-import time
-from collections import deque
 
 from ..errors import InputError
 from ..limits import APP_LONG_BUDGET_S, APP_QUICK_BUDGET_S
@@ -66,7 +64,7 @@ def error_of(exc: BaseException) -> dict:
 class Job:
     """A submitted computation: its :class:`~concurrent.futures.Future` and its cancel flag."""
 
-    def __init__(self, fn: Callable, channel: str | None, budget_s: float = APP_QUICK_BUDGET_S):
+    def __init__(self, fn: Callable, channel: str | None, budget_s: float):
         self.fn = fn
         self.channel = channel
         self.future: Future = Future()
@@ -110,9 +108,10 @@ class _TakeTurns:
                 return None
             client, jobs = next(iter(self._clients.items()))
             job = jobs.popleft()
-            del self._clients[client]
             if jobs:  # the client goes to the back of the line
-                self._clients[client] = jobs
+                self._clients.move_to_end(client)
+            else:
+                del self._clients[client]
             return job
 
 
@@ -258,17 +257,14 @@ class ProcessLane:
         self._cancelled = self._ctx.Array("q", CANCEL_RING)
         self.budget_s = APP_LONG_BUDGET_S
         self._head_since = time.monotonic()  # when the job at the head of the queue began to run
-        threading.Thread(target=self._watch_budget, name=f"fatigue-posture-{name}-budget", daemon=True).start()
 
-    def _watch_budget(self) -> None:
-        """Stop the running job once it is over :attr:`budget_s` (answered :class:`TookTooLong`)."""
-        while True:
-            time.sleep(min(1.0, self.budget_s / 4))
-            with self._lock:
-                head = self._queued[0] if self._queued else None
-                over = head is not None and time.monotonic() - self._head_since > self.budget_s
-            if over and head is not None:
-                self.cancel(head, error_of(TookTooLong(self.budget_s)))
+    def _check_budget(self) -> None:
+        """Stop the running job once it is over :attr:`budget_s` (answered :class:`TookTooLong`); the reader calls it."""
+        with self._lock:
+            head = self._queued[0] if self._queued else None
+            over = head is not None and time.monotonic() - self._head_since > self.budget_s
+        if over and head is not None:
+            self.cancel(head, error_of(TookTooLong(self.budget_s)))
 
     def _start(self) -> None:
         self._inbox = self._ctx.Queue()
@@ -280,6 +276,7 @@ class ProcessLane:
 
     def _read(self, proc: BaseProcess, outbox: Any) -> None:
         while True:
+            self._check_budget()
             try:
                 kind, job_id, payload = outbox.get(timeout=0.5)
             except queue.Empty:

@@ -17,13 +17,14 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from ..results.lift import niosh_task
 from .engine import Computed
 
 if TYPE_CHECKING:
     from ..results import SolveResult
     from ..views.scene import Scene
 
-__all__ = ["view_of", "scene_result_of", "meshcat_commands", "headline", "scene_dict", "niosh_task", "failing_of", "Presenter",
+__all__ = ["view_of", "scene_result_of", "meshcat_commands", "headline", "scene_dict", "failing_of", "Presenter",
            "PRESENTERS"]
 
 #: samples of a curve (per phase for strategies and schedules)
@@ -125,14 +126,6 @@ def _workrest_view(r: Any) -> dict:
     failed = bool(r.failing_joint)
     return {"cycles_to_failure": r.cycles_completed if failed else ("inf" if r.holds_forever else None), "cycles_completed": r.cycles_completed,
             "would_fail_in_cycle": None if failed or r.holds_forever else r.failure_cycle}
-
-
-def niosh_task(r: Any) -> dict:
-    """A lift's governing NIOSH figures ``{"rwl_kg", "lifting_index", "at"}``: the task's, else the origin's."""
-    n = r.niosh or {}
-    task = n.get("task") or {}
-    return {"rwl_kg": task.get("rwl_kg", n.get("rwl_kg")), "lifting_index": task.get("lifting_index", n.get("lifting_index")),
-            "at": task.get("at")}
 
 
 def _lift_view(r: Any) -> dict:

@@ -29,7 +29,8 @@ from ..views.posture_plot import posture_figure
 from ..views.schedule_viewer import hold_scene_result, posture_roots
 from ..views.strategy_plots import plot_strategy, plot_strategy_postures
 from ..views.timeline_plots import model_label, plot_timeline, schedule_label
-from .present import failing_of, niosh_task
+from ..results.lift import niosh_task
+from .present import failing_of
 
 __all__ = ["KINDS", "FIGURE_FORMATS", "SECTIONS", "Section", "figure_bytes", "report_html"]
 

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from ..io import decode_json, encode_json
 from . import engine
 from .lanes import Lane, ProcessLane, Superseded, error_of
-from .requests import RequestError, check_keys, reach_request
+from .requests import RequestError, reach_request
 
 if TYPE_CHECKING:
     from starlette.applications import Starlette
@@ -223,8 +223,6 @@ async def _lift(request: Request, body: Any) -> engine.Computed:
     """A lift, run in the lift lane's worker process."""
     from ..results.lift import LiftResult
 
-    if not isinstance(body, dict):
-        check_keys(body, "lift")
     loop = asyncio.get_running_loop()
     fut: asyncio.Future[dict] = loop.create_future()
 
@@ -242,7 +240,8 @@ async def _lift(request: Request, body: Any) -> engine.Computed:
 
     _state(request).lift.submit("lift", body, on_message, _channel(request))
     done = await fut
-    result = LiftResult.from_json_dict(decode_json(done["payload"]), source="lift")
+    # checked as any lift file is (its motion derived again: about 0.1-0.5 s), off the event loop
+    result = await asyncio.to_thread(LiftResult.from_json_dict, decode_json(done["payload"]), source="lift")
     return engine.Computed("lift", result, done["payload"], done["request"], done["urdf"])
 
 

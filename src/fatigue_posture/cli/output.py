@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError, OutputError, Terminated
+from ..errors import EXIT_NO_ANSWER, EXIT_OK, InputError, Terminated
 
 __all__ = ["Console", "STDOUT", "check_count", "check_fields", "check_value", "check_outputs", "check_out_dir", "check_output_path",
            "ctrl_c_ends", "finite", "fmt_deg", "option_name", "polish_progress", "report", "seconds", "seconds_cell", "write_out_dir"]
@@ -114,9 +114,7 @@ class Console:
         """Write ``payload`` as JSON to the file ``target`` (atomically) or to stdout for ``-``."""
         from ..io import json_text, write_json
 
-        if str(target) == STDOUT:
-            if sys.stdout is None:  # closed by the caller (``>&-``) after the check of the options
-                raise OutputError("cannot write the JSON to standard output: it is closed")
+        if str(target) == STDOUT:  # (a closed stdout is refused by check_outputs, before computing)
             sys.stdout.write(json_text(payload))
             sys.stdout.flush()
             return

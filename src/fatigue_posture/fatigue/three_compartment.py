@@ -191,11 +191,14 @@ def recovery_rate(p, TL, relaxing):
     ``p`` and ``TL`` (fraction) may be numbers or CasADi.
     """
     r = getattr(p, "r", 1.0)
+    rule = getattr(p, "r_rule", "rest")
+    if type(r) is float and type(p.R) is float and type(TL) is float:  # the exact simulators' path: plain numbers, no dispatch
+        resting = r != 1.0 and (relaxing if rule == "relaxing" else TL <= (R_THRESHOLD if rule == "threshold" else 0.0))
+        return p.R * r if resting else p.R
     if not is_casadi(r) and r == 1.0:
         return p.R
-    rule = getattr(p, "r_rule", "rest")
     if rule == "relaxing":
-        if isinstance(relaxing, bool) or (type(r) is float and type(p.R) is float and type(TL) is float):
+        if isinstance(relaxing, bool):
             return p.R * r if relaxing else p.R
         return backend_of(relaxing, r).where(relaxing, p.R * r, p.R)
     limit = R_THRESHOLD if rule == "threshold" else 0.0

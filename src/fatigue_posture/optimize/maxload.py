@@ -74,8 +74,7 @@ def _task_for(model: HumanModel, task: Task | None, wrist) -> Task:
     task = task or Task.from_params(model.params)
     if wrist is not None:
         z, y = (float(v) for v in wrist)
-        task = replace(task, wrist_z_m=z, wrist_y_m=y)
-    task.validate()
+        task = replace(task, wrist_z_m=z, wrist_y_m=y)  # checked as it is made
     return task
 
 

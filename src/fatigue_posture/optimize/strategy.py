@@ -20,7 +20,7 @@ from ..errors import InputError
 from ..fatigue.piecewise import resimulate_sequence
 from ..results import SolveResult
 from ..results.strategy import STRATEGY_RESIM_REL_TOL, StrategyResult, exact_outcome, strategy_loads
-from ..task import CLEARANCE_TOL_M, CO_FAILING_REL, Task
+from ..task import CLEARANCE_TOL_M, Task, co_failing
 from .batch import batched, family_of
 from .nlp import FEASIBILITY_TOL
 from .posture import initial_state, joint_target_loads, posture_bounds, q_vector
@@ -178,7 +178,7 @@ def evaluate_strategy(model, statics, task: Task, Q, durations, trans=None, tran
     outcome = exact_outcome(task, phases, transitions)
     times = {j: o.endurance_s for j, o in outcome.items()}
     first = min(times.values())
-    co = sorted((j for j, v in times.items() if v <= first * (1 + CO_FAILING_REL)), key=times.__getitem__) if math.isfinite(first) else []
+    co = co_failing(times)
     if math.isfinite(first):
         phases[-1]["duration_s"] = max(first - phases[-1]["start_s"], 0.0)
     return {"phases": phases, "transitions": transitions, "outcome": outcome, "endurance_s": first,

@@ -14,9 +14,8 @@ from typing import Any, ClassVar
 
 from ..errors import InputError
 from ..io import decode_json, encode_json, write_json
-from ..task import CO_FAILING_REL
 
-__all__ = ["ResultRecord", "seconds_text", "task_where", "relative_difference", "co_failing"]
+__all__ = ["ResultRecord", "seconds_text", "task_where", "relative_difference"]
 
 
 def seconds_text(t: float, digits: int = 2, forever: str = "held forever") -> str:
@@ -37,12 +36,6 @@ def relative_difference(a: float, b: float) -> float:
     if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
         return math.inf
     return abs(a - b) / b
-
-
-def co_failing(times: dict) -> list:
-    """The joints failing within :data:`~fatigue_posture.task.CO_FAILING_REL` of the first, first first ([]: none fails)."""
-    first = min(times.values(), default=math.inf)
-    return sorted((j for j, t in times.items() if t <= first * (1 + CO_FAILING_REL)), key=times.__getitem__) if math.isfinite(first) else []
 
 
 class ResultRecord:

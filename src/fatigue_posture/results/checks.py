@@ -24,8 +24,7 @@ from ..errors import InputError
 from ..io import encode_json
 from ..limits import MAX_STARTS
 from ..params import load_parameters
-from ..task import CO_FAILING_REL, Task, resimulate
-from .base import co_failing
+from ..task import CO_FAILING_REL, Task, co_failing, resimulate
 
 __all__ = ["check_solve", "check_max_load", "check_posture", "check_statics", "MAX_LOAD_RESIM_REL", "RESIM_REL_TOL", "CONVERGED_STATUSES"]
 
@@ -117,16 +116,22 @@ def check_posture(src: str, data: dict, params) -> None:
     _numbers(src, "torques", data["torques"], params.joint_names)
 
 
-def _fatigue(src: str, data: dict, task: Task | None, params, success: bool, *, forever_blank: bool) -> tuple[dict, float]:
-    """TL and the joint endurances against Eq. 14 and the exact re-simulation; the failing joint. Returns (TL, min endurance)."""
+def eq14(joint: str, tau: float) -> float:
+    """Eq. 14: the target load (fraction of strength) of the torque ``tau`` (N·m) at ``joint``, with Table 5's strengths."""
     from ..fatigue.three_compartment import target_load
 
+    p = load_parameters().joint(joint)
+    return float(target_load(float(tau), p.torque_lower, p.torque_upper))
+
+
+def _fatigue(src: str, data: dict, task: Task | None, success: bool, *, forever_blank: bool) -> tuple[dict, float]:
+    """TL and the joint endurances against Eq. 14 and the exact re-simulation; the failing joint. Returns (TL, min endurance)."""
     joints = list(task.fatigue) if task is not None else list(data["target_load"])
     tl = _numbers(src, "target_load", data["target_load"], joints, lo=0.0, hi=1.0 if success else None)
     jt = _numbers(src, "joint_endurance_s", data["joint_endurance_s"], joints, lo=0.0, inf=True, unit="s")
     for j, v in tl.items():
-        p, tau = params.joint(j), float(data["torques"][j])
-        expect = float(target_load(tau, p.torque_lower, p.torque_upper))
+        tau = float(data["torques"][j])
+        expect = eq14(j, tau)
         if abs(v - expect) > _ROUNDOFF * max(1.0, expect):
             raise _bad(src, f"target_load.{j}", f"= {v:.6g} does not match its torque {tau:.6g} (Eq. 14 gives {expect:.6g})")
         exact = resimulate(task, j, v).endurance_s if task is not None else jt[j]
@@ -229,7 +234,7 @@ def check_solve(data: dict, src: str, formulations) -> None:
     _numbers(src, "segment_angles_rad", data["segment_angles_rad"], SEGMENT_LINKS, "segment", unit="rad")
     T = _number(src, "endurance_s", data["endurance_s"], lo=0.0, lo_open=True, inf=True, unit="s")
     resim = _number(src, "resimulated_endurance_s", data["resimulated_endurance_s"], lo=0.0, inf=True, unit="s")
-    tl, first = _fatigue(src, data, task, params, success, forever_blank=True)
+    tl, first = _fatigue(src, data, task, success, forever_blank=True)
     if not _agree(resim, first, _ROUNDOFF):
         raise _bad(src, "resimulated_endurance_s", f"= {_show(resim)} s is not the shortest joint endurance ({_show(first)} s)")
     co, jt = _typed(src, "failing_joints", data["failing_joints"], list, "a list of fatigue joints"), data["joint_endurance_s"]
@@ -311,7 +316,7 @@ def check_max_load(data: dict, src: str) -> None:
     inputs = _typed(src, "inputs", data.get("inputs", {}), dict, "an object (the task)")
     task = _task(src, "inputs", inputs, params.joint_names) if inputs else None
     check_posture(src, data, params)
-    _, first = _fatigue(src, data, task, params, success, forever_blank=False)
+    _, first = _fatigue(src, data, task, success, forever_blank=False)
     if not _agree(_number(src, "resimulated_endurance_s", data["resimulated_endurance_s"], lo=0.0, inf=True, unit="s"), first, _ROUNDOFF):
         raise _bad(src, "resimulated_endurance_s", f"= {_show(data['resimulated_endurance_s'])} s is not the shortest joint endurance")
     if _typed(src, "limiting", data["limiting"], str, "a string") not in ("fatigue", "strength", "none"):

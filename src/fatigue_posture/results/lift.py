@@ -17,9 +17,8 @@ from ..errors import InputError
 from ..fatigue.repetition import repeat_cycles
 from ..lifting import CHECK_TOLERANCES, LiftTask
 from .base import ResultRecord
-from .motion import check_lift_file
 
-__all__ = ["LiftResult", "fixed_motion_outcome", "cycle_table", "LIFT_KIND", "REPLAN_STOPS"]
+__all__ = ["LiftResult", "fixed_motion_outcome", "cycle_table", "niosh_task", "LIFT_KIND", "REPLAN_STOPS"]
 
 #: the ``kind`` of a lift result file
 LIFT_KIND = "lift"
@@ -51,6 +50,14 @@ def _check_replanned(source: str, rp) -> None:
         ok = False
     if not ok:
         raise InputError(f"{source}: replanned: cycles_to_failure, stopped_because and the cycle records disagree")
+
+
+def niosh_task(r) -> dict:
+    """A lift result's governing NIOSH figures ``{"rwl_kg", "lifting_index", "at"}``: the task's, else the origin's."""
+    n = r.niosh or {}
+    task = n.get("task") or {}
+    return {"rwl_kg": task.get("rwl_kg", n.get("rwl_kg")), "lifting_index": task.get("lifting_index", n.get("lifting_index")),
+            "at": task.get("at")}
 
 
 def cycle_table(outcome) -> list[dict]:
@@ -164,5 +171,7 @@ class LiftResult(ResultRecord):
         if list(data["failing_joints"]) != (list(outcome.failing_joints) if outcome.failed else []):
             raise InputError(f"{source}: failing_joints {data['failing_joints']!r} disagree with the stored loads")
         _check_replanned(source, data["replanned"])
+        from .motion import check_lift_file  # pinocchio and the dynamics: only when a lift is loaded
+
         check_lift_file(source, data, lift)
         return cls(**{**data, "cycles": cycle_table(outcome), "fatigue": outcome.to_json_dict()})  # re-derived, never trusted

@@ -6,19 +6,16 @@ simulator does not reproduce is refused with one line naming the file and key.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, cast
 
 from ..errors import InputError
-from ..io import MAX_RESULT_BYTES, check_input_file
-from ..legacy import upgraded
 from ..fatigue.timeline import JointTimeline, simulate_timeline, state_at
 from ..schedules import Schedule
-from ..task import Task
-from .base import ResultRecord, co_failing
+from ..task import Task, co_failing
+from .base import ResultRecord
 
 __all__ = ["joint_record", "body_records", "ScheduleResult", "load_schedule_result", "whole_body"]
 
@@ -225,9 +222,7 @@ def check_schedule(res: ScheduleResult, task: Task, sched: Schedule, source: str
 def _check_hold_statics(source: str, res: ScheduleResult, task: Task, sched: Schedule) -> None:
     """Each hold's box is its phase's (or the task's), and its torques, segment angles and target loads (Eq. 14) are what its q
     and that box give (the statics re-evaluated with the result's model)."""
-    from ..fatigue.three_compartment import target_load
-    from ..params import load_parameters
-    from .checks import check_statics
+    from .checks import check_statics, eq14
 
     for k, (h, i) in enumerate(zip(res.holds, sched.holds)):
         where, box = f"{source}: holds[{k}]", sched.phases[i].box_mass_kg
@@ -236,19 +231,12 @@ def _check_hold_statics(source: str, res: ScheduleResult, task: Task, sched: Sch
             raise InputError(f"{where}: must hold its phase's box ({box:g} kg) with a posture q")
         check_statics(where, {**h, "inputs": res.inputs}, box, ("torques", "segment_angles_rad"))
         for j in task.fatigue_joints:
-            p = load_parameters().joint(j)
-            if not _same(h["target_load"][j], float(target_load(h["torques"][j], p.torque_lower, p.torque_upper))):
+            if not _same(h["target_load"][j], eq14(j, h["torques"][j])):
                 raise InputError(f"{where}: target_load.{j} is not what its torque gives (Eq. 14)")
 
 
 def load_schedule_result(path: str | Path) -> ScheduleResult:
     """Read and check a schedule result JSON (one InputError line naming the file and key)."""
-    path = Path(path)
-    check_input_file(path, "result file", MAX_RESULT_BYTES)
-    try:
-        data = upgraded(json.loads(path.read_text(encoding="utf-8")))  # a file of 0.2.0 or before reads under today's names
-    except FileNotFoundError:
-        raise InputError(f"result file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"cannot read the schedule result {path}: {exc}") from None
-    return ScheduleResult.from_json_dict(data, source=str(path))
+    from . import read_result_json
+
+    return ScheduleResult.from_json_dict(cast(dict, read_result_json(path)), source=str(path))  # its kind checked there

@@ -13,11 +13,10 @@ from typing import ClassVar, cast
 
 from ..errors import InputError
 from ..fatigue.piecewise import hold_sequence
-from ..fatigue.three_compartment import target_load
 from ..params import load_parameters
-from ..task import Task
-from .base import ResultRecord, co_failing, relative_difference, task_where
-from .checks import check_posture, check_statics
+from ..task import Task, co_failing
+from .base import ResultRecord, relative_difference, task_where
+from .checks import check_posture, check_statics, eq14
 
 __all__ = ["StrategyResult", "STRATEGIES", "STRATEGY_RESIM_REL_TOL", "strategy_loads", "exact_outcome"]
 
@@ -174,8 +173,7 @@ def _loads_of(src: str, where: str, record, joints: set, torques=None) -> None:
     for j, v in tl.items():
         _num(src, f"{where}.target_load.{j}", v, lo=0.0)
         if torques is not None:
-            p = load_parameters().joint(j)
-            expect = float(target_load(_num(src, f"{where}.torques.{j}", torques.get(j), inf=False), p.torque_lower, p.torque_upper))
+            expect = eq14(j, _num(src, f"{where}.torques.{j}", torques.get(j), inf=False))
             if not abs(v - expect) <= 1e-9 * max(expect, 1.0):
                 raise _bad(src, f"{where}.target_load.{j}", f"is {v!r} but its torque gives {expect!r} (Eq. 14)")
 

@@ -106,9 +106,9 @@ def _scaled_urdf_cache(params: PaperParameters, key: str) -> Path:
     text = urdf_string(params)
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
         atomic_write_text(path, text)
+        _prune(folder)  # the folder grows only here
     else:
         os.utime(path)  # used now: among the newest
-    _prune(folder)
     return path
 
 

@@ -150,8 +150,8 @@ def status_title(result: _Outcome, text: str, failure: str = NOT_CONVERGED) -> t
     return (text, "black") if result.success else (f"{failure}\n{text}", RED)
 
 
-def task_of(result: SolveResult) -> dict:
-    """The result's task as stored (a dict; empty if absent)."""
+def task_of(result: Any) -> dict:
+    """A result's task as stored (a dict; empty if absent): any result with ``inputs["task"]``."""
     inputs = result.inputs if isinstance(result.inputs, dict) else {}
     task = inputs.get("task", {})
     return task if isinstance(task, dict) else {}

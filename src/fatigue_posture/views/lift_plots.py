@@ -17,7 +17,7 @@ import numpy as np
 from ..body.model import GLOBAL_JOINTS
 from ..errors import InputError
 from ..fatigue.three_compartment import target_load
-from ..results.lift import LiftResult
+from ..results.lift import LiftResult, niosh_task
 from .figure import RED, check_figure_path, failure_cross, figure_dir, finish, new_figure, side_legend, status_title, write_figures
 from .scene import model_and_statics
 
@@ -82,8 +82,7 @@ def lift_headline(result: LiftResult) -> str:
     i = result.inputs
     (pz, py), (qz, qy) = i["pick_m"], i["place_m"]
     rest = f"{i['rest_s']:g} s rest" if i["rest_s"] > 0 else "no rest"
-    niosh_task = (result.niosh or {}).get("task") or {}
-    li = niosh_task.get("lifting_index", (result.niosh or {}).get("lifting_index"))  # the governing point's
+    li = niosh_task(result)["lifting_index"]  # the governing point's
     niosh = f"; NIOSH lifting index {li:.2f}" if isinstance(li, (int, float)) else ""
     return (f"box {i['box_mass_kg']:g} kg from ({pz:.2f}, {py:.2f}) m to ({qz:.2f}, {qy:.2f}) m, {i['cycle_s']:g} s cycles "
             f"(carry {i['carry_fraction'] * i['cycle_s']:g} s), {rest}{niosh}")

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..body.feet_fixed import FeetFixed
+from ..results.motion import lift_feet
 from ..errors import InputError
 from ..fatigue.three_compartment import target_load
 from ..results import SolveResult
@@ -69,7 +69,7 @@ def lift_keyframes(result: LiftResult, *, urdf: str | Path | None = None, replan
                  "display_start_s": float(t[0]), "display_end_s": float(t[-1])}]
     plans = [p for p in ((result.replanned or {}).get("plans") or []) if p.get("postures")] if replanned else []
     if plans:
-        feet = FeetFixed(model, held={"global_rotation": 0.0})
+        feet = lift_feet(model)
         if list(feet.free) != list(result.free_joints):
             raise InputError(f"the re-planned postures are of {result.free_joints}, this model frees {list(feet.free)}")
         i = result.inputs

@@ -41,19 +41,19 @@ DEFAULT_BOX = (0.30, 0.25)  # depth (forward), height, m
 _GREEN = np.array([0.10, 0.70, 0.20])
 _YELLOW = np.array([0.98, 0.80, 0.05])
 _RED = np.array([0.85, 0.05, 0.05])
-_MODELS: dict = {}
 
 
 def model_and_statics(urdf=None):
-    """The human model and its statics for the pictures that re-evaluate postures (built once per URDF and process)."""
+    """The human model and its statics for the pictures that re-evaluate postures: the ones the result checks built
+    (:func:`~fatigue_posture.results.checks.statics_of`, once per URDF and process)."""
     from ..body.model import load_model
-    from ..body.statics import build_statics
+    from ..results.checks import statics_of
 
-    key = str(urdf) if urdf is not None else None
-    if key not in _MODELS:
-        model = load_model(urdf)
-        _MODELS[key] = (model, build_statics(model))
-    return _MODELS[key]
+    pair = statics_of(str(urdf or ""))
+    if pair is None:  # the URDF is not on this machine: load_model says so in one line
+        load_model(urdf)
+        raise FileNotFoundError(urdf)
+    return pair
 
 
 def posture_result(q, box_mass_kg: float, task: dict, *, urdf=None, formulation: str, message: str, target_load: Mapping[str, float],

@@ -27,7 +27,7 @@ from ..fatigue.timeline import LoadPhase, sample_timeline, simulate_timeline
 from ..fatigue.workrest import sustainable_duty_cycle
 from ..results.schedule import ScheduleResult
 from ..schedules import Schedule
-from .figure import (RED, check_figure_path, compartment_curves, failure_cross, finish, first_to_fail, fraction_axes,
+from .figure import (RED, task_of, check_figure_path, compartment_curves, failure_cross, finish, first_to_fail, fraction_axes,
                      joint_panels, new_figure, side_legend)
 from .study_plots import mark_points
 
@@ -312,7 +312,7 @@ def _box_mass(r: ScheduleResult) -> float:
     first: Mapping = next((ph for ph in r.schedule.get("phases", []) if ph.get("kind") == "hold"), {})
     m = first.get("box_mass_kg")
     if m is None:
-        m = (r.inputs.get("task") or {}).get("box_mass_kg") if isinstance(r.inputs, dict) else None
+        m = task_of(r).get("box_mass_kg")
     return float(m) if isinstance(m, (int, float)) else math.nan
 
 
