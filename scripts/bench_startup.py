@@ -2,7 +2,7 @@
 
 Times, as a user sees them, ``fatigue-posture --help``, ``import fatigue_posture``
 and ``fatigue-posture solve --json FILE`` (the paper's case: imports, model,
-statics, NLP build, the held-forever check, 4 starts, the exact re-check,
+statics, NLP build, the global search and its polish, the exact re-check,
 the JSON). Usage: python scripts/bench_startup.py [--repeats N]
 """
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The test suite's own checks (README "Running the tests"): it passes in random order for three seeds
+# The test suite's own checks (docs/development.md, "Running the tests"): it passes in random order for three seeds
 # (pytest-randomly, seeded: modules, then the tests within each, shuffled) and while two CPU-burning
 # processes load the machine. Run from an installed checkout (the README's test command made .venv).
 #   scripts/check_suite.sh            # seeds 1 2 3, then the busy run

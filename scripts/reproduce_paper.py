@@ -1,6 +1,6 @@
 """Reproduce the paper's box case with both formulations and write a Markdown report.
 
-Usage: python scripts/reproduce_paper.py [--out reproduction.md] [--starts N]
+Usage: python scripts/reproduce_paper.py [--out reproduction.md] [--starts N] [--start-time-limit S]
 
 Sections: paper vs paper formulation vs converged formulation (T, failing
 joint, angles, torques, failure conditions); a refinement study of the paper
@@ -8,11 +8,22 @@ formulation (T against the number of collocation points); the exact
 endurance of the paper's own Table 6 torques; and whether the Table 6 angles
 can meet the paper's wrist constraint. Nothing here is tuned to the paper's
 numbers: every figure is computed.
+
+The report opens with where it was computed (machine, library versions) and ends with the wall time of each
+part. Every IPOPT run of the paper formulation is stopped after --start-time-limit seconds (default 60; 0: no
+limit): a start that runs into a badly conditioned region (seen: the random start 1 of the 81-point row, 594
+iterations and 40 s with two BLAS threads, 2062 iterations and 590 s with one) then counts as a failed start
+instead of taking ten minutes. Starts that converge take at most about 25 s on two cores, so the rows keep
+their answer: the optimum (T) of the kept start, or of the start seeded at the converged optimum.
 """
 
 import argparse
 import math
+import os
+import platform
 import sys
+import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +37,42 @@ from fatigue_posture.body.statics import build_statics, feet_on_ground_posture
 
 REFINEMENT = (11, 21, 41, 81)
 
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _since_process_start() -> float | None:
+    """Seconds since this process started (Linux: /proc), or None."""
+    try:
+        start_ticks = int(Path("/proc/self/stat").read_text(encoding="utf-8").rsplit(")", 1)[1].split()[19])
+        return float(Path("/proc/uptime").read_text(encoding="utf-8").split()[0]) - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _provenance(load: str) -> str:
+    """One paragraph: the machine and the library versions this report was computed with."""
+    import casadi
+    import scipy
+    import fatigue_posture
+    threads = [f"{k}={os.environ[k]}" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_CORETYPE")
+               if k in os.environ]
+    return (f"Computed {datetime.now(UTC):%Y-%m-%d %H:%M} UTC on {_cpu_model()}, {os.cpu_count()} cores "
+            f"({platform.system()} {platform.release()}, {load}; BLAS threads: {', '.join(threads) or 'library default'}), "
+            f"with fatigue_posture {fatigue_posture.__version__}, Python {platform.python_version()}, CasADi {casadi.__version__} "
+            f"(its bundled IPOPT, MUMPS and OpenBLAS), NumPy {np.__version__}, SciPy {scipy.__version__}. The converged "
+            f"formulation's numbers agree on any machine to about 1e-9; the paper formulation's iteration counts, which of "
+            f"several starts reaching the same T is kept, and its IPOPT status differ between machines (they follow the last "
+            f"bits of the linear algebra: on one machine, only changing OpenBLAS's kernel took the seeded 11-point start from "
+            f"542 to 516 or 1852 iterations, each ending at the same T to 1e-11); its T values, to the digits shown, have "
+            f"agreed on every machine so far.")
 
 
 def _fmt(x, nd=3):
@@ -42,7 +89,28 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown here (default: stdout only)")
     parser.add_argument("--starts", type=int, default=5, help="starting points per solve (default 5)")
+    parser.add_argument("--start-time-limit", type=float, default=60.0, metavar="S",
+                        help="stop each IPOPT run of the paper formulation after S seconds of wall time (default 60; 0: no limit)")
     args = parser.parse_args(argv)
+    t_start = time.perf_counter()
+    startup = _since_process_start()
+    try:
+        load = f"load average {os.getloadavg()[0]:.2f} at the start"
+    except OSError:
+        load = "load average unknown"
+    times: list[tuple[str, float]] = [] if startup is None else [("Python's start and imports", startup)]
+    tick = [t_start]
+
+    def took(part: str) -> None:
+        now = time.perf_counter()
+        times.append((part, now - tick[0]))
+        tick[0] = now
+        print(f"{part}: {times[-1][1]:.1f} s", file=sys.stderr, flush=True)
+
+    limit = {"max_wall_time": float(args.start_time_limit)} if args.start_time_limit > 0 else None
+
+    def paper_problem(**kw):
+        return build_problem(model, statics, "paper", ipopt_options_override=limit, **kw)
 
     model = load_model()
     statics = build_statics(model)
@@ -51,15 +119,22 @@ def main(argv=None) -> int:
     task = Task.from_params(params)
     lines = []
     w = lines.append
+    took("loading the model")
 
     conv = solve(build_problem(model, statics, "converged"), model, statics, task, starts=args.starts)
-    pap = solve(build_problem(model, statics, "paper"), model, statics, task, starts=args.starts)
+    took("converged formulation")
+    pap = solve(paper_problem(), model, statics, task, starts=args.starts)
+    took("paper formulation, 11 points")
     for r in (conv, pap):
         if not r.success:
             print(f"warning: {r.formulation} formulation: {r.message}", file=sys.stderr)
 
+    w("# The reproduction script's output\n")
+    w(_provenance(load))
+    w("")
     w(f"Paper's case: {task.box_mass_kg} kg box, wrist at z = {task.wrist_z_m} m, y = {task.wrist_y_m} m; "
-      f"{args.starts} deterministic starts per formulation.")
+      f"{args.starts} deterministic starts per formulation"
+      + (f" (each IPOPT run of the paper formulation stopped after {args.start_time_limit:g} s)." if limit else "."))
     w("")
     w("| quantity | paper | paper formulation (11 points) | converged formulation |")
     w("|---|---|---|---|")
@@ -89,18 +164,19 @@ def main(argv=None) -> int:
     w("")
 
     w("**Refinement of the paper formulation** (control points = grid points + 2, so the knots are the grid; "
-      f"{min(args.starts, 3)} starts each):")
+      f"{min(args.starts, 3)} starts each, and one seeded at the converged optimum"
+      + (f"; each IPOPT run stopped after {args.start_time_limit:g} s" if limit else "") + "):")
     w("")
     w("| collocation points | control points | T optimizer (s) | T re-simulated (s) | first to fail | status | wall time (s) |")
     w("|---|---|---|---|---|---|---|")
     for n in REFINEMENT:
-        r = solve(build_problem(model, statics, "paper", grid_points=n, control_points=n + 2),
-                  model, statics, task, starts=min(args.starts, 3))
+        r = solve(paper_problem(grid_points=n, control_points=n + 2), model, statics, task, starts=min(args.starts, 3))
         status = r.solver["status"] if r.success else f"FAILED: {r.message}"
         w(f"| {n} | {n + 2} | {_fmt(r.endurance_s, 2)} | {_fmt(r.resimulated_endurance_s, 2)} | "
           f"{r.failing_joint} | {status} | {_fmt(r.solver['wall_time_s'])} |")
-    unb = solve(build_problem(model, statics, "paper", bounded_control_points=False), model,
-                statics, task, starts=min(args.starts, 3))
+        took(f"refinement, {n} points")
+    unb = solve(paper_problem(bounded_control_points=False), model, statics, task, starts=min(args.starts, 3))
+    took("refinement, 11 points unbounded")
     w(f"| 11, control points not bounded to [0, 1] | 13 | {_fmt(unb.endurance_s, 2)} | "
       f"{_fmt(unb.resimulated_endurance_s, 2)} | {unb.failing_joint} | "
       f"{unb.solver['status'] if unb.success else 'FAILED: ' + unb.message} | {_fmt(unb.solver['wall_time_s'])} |")
@@ -115,6 +191,7 @@ def main(argv=None) -> int:
     sims = joint_endurance_times(paper["torques_N_m"], params)
     for j, (tl, t) in sorted(sims.items(), key=lambda kv: kv[1][1]):
         w(f"| {j} | {paper['torques_N_m'][j]} | {tl:.3f} | {_fmt(t, 2)} |")
+    took("Table 6 torques, exact")
     first = min(sims, key=lambda j: sims[j][1])
     w("")
     w(f"Held exactly, the paper's torques fail first at the **{first}** after {_fmt(sims[first][1], 2)} s, "
@@ -137,6 +214,18 @@ def main(argv=None) -> int:
       f"(q7 = −q8 − q9 − q3) and q3 anywhere in its Table 4 range, the wrist comes no closer than "
       f"{err * 100:.1f} cm to the box position (best q3 = {math.degrees(q3):.1f}°, wrist at "
       f"z = {st.frames['wrist']['z']:.3f} m, y = {st.frames['wrist']['y']:.3f} m).")
+    took("Table 6 wrist consistency")
+
+    w("")
+    w("**Wall time of this run** (each part, including its NLP builds and, for the paper formulation, the global search "
+      "of the converged formulation that seeds its last start):")
+    w("")
+    w("| part | wall time (s) |")
+    w("|---|---|")
+    for part, dt in times:
+        w(f"| {part} | {dt:.1f} |")
+    total = time.perf_counter() - t_start + (startup or 0.0)
+    w(f"| **total**{' (after Python’s imports)' if startup is None else ''} | **{total:.1f}** |")
 
     text = "\n".join(lines) + "\n"
     print(text)

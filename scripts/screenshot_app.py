@@ -1,4 +1,4 @@
-"""Screenshot of the app for the README (docs/images/app.png): the paper's subject, 20 kg at (0.4, 1.0) m, reach map on.
+"""Screenshot of the app for the docs (docs/images/app.png): the paper's subject, 20 kg at (0.4, 1.0) m, reach map on.
 
 Serves the app on a free loopback port, loads the page in headless Chromium
 (Selenium, Debian's chromium-driver), waits for the answer, the 3D scene and

@@ -76,6 +76,8 @@ def _group(item) -> str:
     for name in SHARED_EXPENSIVE_FIXTURES:
         if name in item.fixturenames:
             return name
+    if item.get_closest_marker("alone"):  # no module fixture to share: a group of its own, so the long ones spread over the workers
+        return item.nodeid
     return Path(str(item.fspath)).relative_to(Path(__file__).parent).as_posix()
 
 
@@ -83,7 +85,7 @@ def pytest_collection_modifyitems(session, config, items):
     """Mark and group the tests (see ``_group``); the expensive groups first, the end-to-end test last.
 
     Under ``--dist loadgroup`` a group is handed to the first free worker in
-    collection order, so the longest group starts first and the end-to-end
+    collection order, so the longest group starts first (then the long tests that run ``alone``) and the end-to-end
     test (waiting for the background quick-start job) comes last.
     """
     for item in items:
@@ -91,7 +93,8 @@ def pytest_collection_modifyitems(session, config, items):
         item.add_marker(pytest.mark.xdist_group(group))
         if group in SHARED_EXPENSIVE_FIXTURES:
             item.add_marker(pytest.mark.slow)
-    items.sort(key=lambda item: (_group(item) not in SHARED_EXPENSIVE_FIXTURES, _is_end_to_end(item)))
+    items.sort(key=lambda item: (_group(item) not in SHARED_EXPENSIVE_FIXTURES, not item.get_closest_marker("alone"),
+                                 _is_end_to_end(item)))
 
 
 def _is_xdist_worker(config) -> bool:

@@ -2,6 +2,7 @@
 
 import json
 import math
+import sys
 
 import pytest
 
@@ -56,6 +57,14 @@ def test_result_to_dataframe_has_a_row_per_joint_with_degrees(paper):
     assert df.loc["elbow", "q_deg"] == pytest.approx(math.degrees(paper.q["elbow"]))
     assert math.isnan(df.loc["global_up", "q_deg"])  # a translation, in m
     assert df.loc["elbow", "co_failing"] and not df.loc["spine", "co_failing"]
+
+
+def test_to_dataframe_without_pandas_names_the_install_command(paper, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pandas", None)  # `import pandas` fails, as after the quick start's `pip install -e .`
+    with pytest.raises(ImportError) as err:  # still an ImportError: `except ImportError` works
+        paper.to_dataframe()
+    text = str(err.value)
+    assert 'pip install "fatigue-posture[pandas]"' in text and "\n" not in text and err.value.name == "pandas"
 
 
 def test_unsuccessful_results_say_so():

@@ -472,3 +472,30 @@ def test_page_lift_runs_in_its_worker_and_answers_as_the_library(client, lift_re
     assert view["scene"]["wrist_target"] == pytest.approx(list(lift_result.inputs["pick_m"]))
     report = client.get(page["exports"]["report"]).text
     assert "NIOSH" in report and f"{lift_result.niosh['task']['lifting_index']:.2f}" in report
+
+
+_PLAIN_LANE_SCRIPT = """import threading
+
+from fatigue_posture.app.lanes import ProcessLane
+
+with open("ran.txt", "a") as f:  # once per run of this top level
+    f.write("top level\\n")
+lane = ProcessLane("lift")
+got, box = threading.Event(), {}
+lane.submit("simulate", {"joint": "elbow", "target_load": 0.5}, lambda kind, payload: (box.update(kind=kind), got.set()))
+print(got.wait(300), box.get("kind"))
+lane.close()
+"""
+
+
+@pytest.mark.slow
+def test_a_process_lane_started_from_a_plain_script_without_a_main_guard(tmp_path):
+    """The lane's spawned worker used to re-run an unguarded script (and die in multiprocessing's bootstrapping check)."""
+    import subprocess
+    import sys
+
+    (tmp_path / "plain.py").write_text(_PLAIN_LANE_SCRIPT, encoding="utf-8")
+    proc = subprocess.run([sys.executable, "plain.py"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split() == ["True", "done"], proc.stdout + proc.stderr[-2000:]
+    assert (tmp_path / "ran.txt").read_text(encoding="utf-8").splitlines() == ["top level"]

@@ -41,8 +41,10 @@ MAX_FUNCTION_LINES = 60
 #: a ratchet on the package's Python lines (docstrings and blank lines included): 25,925 before issue 25, 26,633 when its
 #: rooms landed, 22,159 when it closed (the paper's DH oracle moved to tests/dh_reference); raised to 22,900 by issue 26 (about
 #: 670 lines: every result kind re-derived on load, devices/FIFOs/size caps on files, Task and subject ranges, URDF limits,
-#: the app's budgets, turns and 413, signals in native code). Lower it as the source shrinks.
-MAX_SOURCE_LINES = 22_900
+#: the app's budgets, turns and 413, signals in native code); 23,000 by issue 27 (about 70 lines: the figures' legends, a list
+#: sweep's line plot, the level box in 3D, workers that never import the caller's script, inline figures in Jupyter; the docs'
+#: generators live in docs/_hooks). Lower it as the source shrinks.
+MAX_SOURCE_LINES = 23_000
 
 
 def modules() -> dict[str, Path]:

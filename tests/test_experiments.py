@@ -5,6 +5,8 @@ import math
 import os
 import shutil
 import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -19,6 +21,7 @@ from fatigue_posture.optimize.solve import DEFAULT_STARTS, solve
 from fatigue_posture.studies.load import experiment_from_dict, load_experiment
 from fatigue_posture.studies.run import default_out_dir, run_experiment
 from fatigue_posture.studies.spec import case_id, model_source, parameters_for, session_for_spec
+from fatigue_posture.studies.table import read_table
 from fatigue_posture.subject import scale_factors, scale_parameters
 from fatigue_posture.task import Task
 
@@ -367,6 +370,32 @@ def test_run_turns_a_broken_worker_pool_into_one_line(tmp_path, capsys, monkeypa
     assert (tmp_path / "out" / "sweep.csv").read_text().count("\n") == 1  # the header only: no case recorded as done
 
 
+_PLAIN_SCRIPT = """import os
+
+import fatigue_posture as fp
+
+with open("ran.txt", "a") as f:  # once per run of this top level
+    f.write("top level\\n")
+outcome = fp.run_experiment("tiny.toml", out="out", workers=2, progress=False, plots=False)
+print(outcome.ok, outcome.summary["sweep"]["executor"], outcome.summary["sweep"]["succeeded"], os.getpid())
+"""
+
+
+@pytest.mark.slow
+def test_run_experiment_from_a_plain_script_without_a_main_guard(tmp_path):
+    """Spawned workers used to re-run an unguarded script (which ran the experiment again, then died in multiprocessing's bootstrapping
+    check): now they never import the caller's ``__main__``."""
+    write(tmp_path, 'name = "tiny"\n[sweep]\nseed_neighbours = false\n[sweep.axes]\ntask.box_mass_kg = [10.0, 20.0]\n', "tiny.toml")
+    (tmp_path / "plain.py").write_text(_PLAIN_SCRIPT, encoding="utf-8")
+    proc = subprocess.run([sys.executable, "plain.py"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    *said, pid = proc.stdout.split()
+    assert said == ["True", "processes", "2"], proc.stdout
+    assert (tmp_path / "ran.txt").read_text(encoding="utf-8").splitlines() == ["top level"]
+    rows = read_table(tmp_path / "out" / "sweep.csv")
+    assert len(rows) == 2 and all(r["success"] and r["worker"].split(":")[1] != pid for r in rows)  # solved in the workers
+
+
 def test_default_out_dir(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert default_out_dir("some/dir/study.toml") == tmp_path / "results" / "study"
@@ -378,3 +407,29 @@ def test_task_from_spec_support_follows_the_subject(params):
     exp = experiment_from_dict({"subject": {"stature_m": 1.1 * params.stature}, "task": {"support_heel_z_m": -0.01, "support_toe_z_m": 0.1}})
     assert exp.task().support == (-0.01, 0.1)
     assert math.isclose(exp.task().lower_body_half_range, math.radians(15.0))
+
+
+def test_main_hidden_blocks_may_overlap_and_restore_the_callers_main():
+    """Overlapping blocks (two app lanes starting at once) put the caller's ``__main__`` back at the last exit; an absent one stays absent."""
+    import types
+
+    from fatigue_posture.interrupts import main_hidden
+
+    main = sys.modules["__main__"]
+    a, b = main_hidden(), main_hidden()
+    a.__enter__()
+    assert sys.modules["__main__"] is not main and not hasattr(sys.modules["__main__"], "__file__")
+    b.__enter__()
+    a.__exit__(None, None, None)
+    assert sys.modules["__main__"] is not main  # b still spawning
+    b.__exit__(None, None, None)
+    assert sys.modules["__main__"] is main
+    with main_hidden(on=False):
+        assert sys.modules["__main__"] is main
+    del sys.modules["__main__"]
+    try:
+        with main_hidden():
+            assert isinstance(sys.modules["__main__"], types.ModuleType)
+        assert "__main__" not in sys.modules
+    finally:
+        sys.modules["__main__"] = main

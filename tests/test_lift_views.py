@@ -323,3 +323,44 @@ def test_the_headline_gives_the_governing_niosh_index(answer):
     li = answer.niosh["task"]["lifting_index"]
     assert answer.niosh["task"]["at"] == "destination" and li != answer.niosh["lifting_index"]
     assert f"NIOSH lifting index {li:.2f}" in lift_headline(answer)
+
+
+def _synthetic_lift(n_cycles: int = 3):
+    """A lift result for the cycles figure only (no solve): ``n_cycles`` cycles of 3 joints, re-planned cycles equal to the fixed motion's
+    (as the first re-planned cycles can be)."""
+    from fatigue_posture.results.lift import LiftResult
+
+    joints = ["spine", "shoulder", "elbow"]
+    cycles = [{"cycle": c, "t_end_s": 6.0 * c, "ended_by_failure": False, "peak_TL": {j: 0.3 for j in joints},
+               "RC_end": {j: 1.0 - 0.001 * c * (k + 1) for k, j in enumerate(joints)},
+               "MF_end": {j: 0.001 * c * (k + 1) for k, j in enumerate(joints)}} for c in range(1, n_cycles + 1)]
+    inputs = {"pick_m": [0.35, 0.75], "place_m": [0.35, 1.0], "rest_s": 0.0, "cycle_s": 6.0, "carry_fraction": 0.5, "box_mass_kg": 10.0}
+    motion = {"t": [0.0, 3.0, 6.0], "phase": ["carry", "carry", "return"], "q": {j: [0.0, 0.0, 0.0] for j in joints}}
+    replanned = {"cycles_to_failure": None, "stopped_because": "max_cycles", "failing_joint": None, "failing_joints": [],
+                 "cycles": [dict(r) for r in cycles], "plans": []}
+    return LiftResult(success=True, message="test", inputs=inputs, solver={}, motion=motion, fine_check={}, dynamics_residual_max=0.0,
+                      fatigue_loads={"loads": {j: [0.3] for j in joints}}, cycles_to_failure=None, failing_joint=None, failing_joints=[],
+                      endurance_s=float("nan"), cycles=cycles, fatigue={}, replanned=replanned, niosh={}, nodes={}, free_joints=[])
+
+
+@pytest.mark.parametrize("n_cycles", [3, 50])  # marks on the lines up to 40 cycles, lines only beyond: the legend keys follow
+def test_every_cycles_legend_entry_is_a_visible_drawn_line(n_cycles):
+    """Each legend entry of lift_cycles.png matches a visible line with data (a joint: its colour; a series: its line style and marks);
+    re-planned cycles equal to the fixed motion's are drawn above them in hollow marks of their own, not hidden behind them."""
+    from matplotlib.colors import to_hex
+
+    ax = _axes(plot_lift_cycles(_synthetic_lift(n_cycles)))["RC"]
+    drawn = [ln for ln in ax.get_lines() if ln.get_visible() and len(ln.get_xdata()) and ":" in (ln.get_gid() or "")]
+    entries = ax.get_legend().legend_handles
+    assert [h.get_label() for h in entries] == ["spine", "shoulder", "elbow", "fixed motion", "re-planned"]
+    for h in entries:
+        if h.get_label() in ("fixed motion", "re-planned"):
+            match = [ln for ln in drawn if (ln.get_linestyle(), ln.get_marker()) == (h.get_linestyle(), h.get_marker())]
+        else:
+            match = [ln for ln in drawn if to_hex(ln.get_color()) == to_hex(h.get_color())]
+        assert match, h.get_label()
+    fixed, again = (_lines(ax)[f"{kind}:spine"] for kind in ("fixed", "replanned"))
+    assert list(fixed.get_ydata()) == list(again.get_ydata())  # the same data: only the marks tell them apart
+    assert again.get_zorder() > fixed.get_zorder()
+    if n_cycles <= 40:
+        assert again.get_marker() != fixed.get_marker() and again.get_markerfacecolor() == "none"

@@ -19,7 +19,7 @@ from fatigue_posture.views.plots import (
     plot_summary,
     write_plots,
 )
-from fatigue_posture.views.posture_plot import plot_posture
+from fatigue_posture.views.posture_plot import plot_posture, posture_figure
 from fatigue_posture.views.scene import scene_of
 
 SVG = "{http://www.w3.org/2000/svg}"
@@ -146,6 +146,34 @@ def test_every_co_failing_joint_gets_the_failure_marker(result):
     fig = plot_fatigue(result)
     marked = [ax.get_title(loc="left").split(":")[0] for ax in fig.axes if ax.get_visible() and _failure_markers(ax)]
     assert set(marked) == co
+
+
+def test_summary_failure_condition_labels_are_short_and_level(result):
+    """RC(T) − TL over the bars: "0" for the joints failing at T, 3 significant digits otherwise, never a rotated "0.000000"."""
+    fig = plot_summary(result)
+    (ax,) = [ax for ax in fig.axes if ax.get_title().startswith("Failure condition")]
+    labels = {t.get_text(): t.get_rotation() for t in ax.texts}
+    assert labels and set(labels.values()) == {0.0}, labels
+    fc = [result.failure_condition[j] for j in result.target_load]
+    assert sorted(labels) == sorted({"0" if abs(v) < 5e-7 else f"{v:.3g}" for v in fc}), labels
+    assert "0" in labels and all(len(t) <= 7 for t in labels), labels  # the co-failing joints: 0 (paper's case)
+
+
+def test_posture_labels_clear_the_ground_band(result):
+    """No joint label (the ankle's at y = 0 above all) overlaps the ground line and the band beneath it."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Annotation
+
+    fig = posture_figure(result)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    (ax,) = [ax for ax in fig.axes if ax.get_ylabel()]
+    ground_top = ax.transData.transform((0.0, 0.0))[1]
+    labels = [t for t in ax.texts if isinstance(t, Annotation)]
+    assert {t.get_text().split()[0] for t in labels} == set(result.target_load)
+    for t in labels:
+        box = t.get_bbox_patch().get_window_extent(canvas.get_renderer())
+        assert box.y0 > ground_top, (t.get_text(), box.y0, ground_top)
 
 
 def test_summary_shows_the_whole_message(failed):

@@ -224,6 +224,29 @@ def test_postures_figure_has_one_axes_per_phase(res):
 
 
 @pytest.mark.slow
+def test_postures_figure_has_a_legend_of_its_marks(instant):
+    """Every mark drawn on the postures (ZMP, centre of mass, fatigue-joint circles, support, box) is in the figure's legend."""
+    from matplotlib.colors import to_hex
+    from matplotlib.patches import Circle, Polygon
+
+    def style(a):
+        return a.get_marker(), to_hex(a.get_markerfacecolor()), to_hex(a.get_markeredgecolor())
+
+    fig = plot_strategy_postures(instant)
+    (legend,) = fig.legends
+    keys = {style(h) for h in legend.legend_handles if getattr(h, "get_marker", lambda: None)() not in ("None", "", None)}
+    labels = [t.get_text() for t in legend.get_texts()]
+    for ax in fig.axes:
+        for ln in ax.get_lines():
+            if len(ln.get_xdata()) and ln.get_marker() not in ("None", "", None):
+                assert style(ln) in keys, (style(ln), keys)
+        assert any(isinstance(p, Circle) and p.get_facecolor()[3] == 0 for p in ax.patches)  # the fatigue joints' circles
+        assert any(isinstance(p, Polygon) for p in ax.patches)
+    for what in ("ZMP", "centre of mass", "fatigue joint", "fatigue joint that fails (last phase)", "foot support [heel, toe]", "box 25.5 kg"):
+        assert any(lb.startswith(what) for lb in labels), (what, labels)
+
+
+@pytest.mark.slow
 def test_bad_figure_path_is_refused_before_drawing(instant, tmp_path):
     with pytest.raises(InputError):
         plot_strategy(instant, tmp_path / "x.txt")

@@ -196,3 +196,69 @@ def test_plots_never_create_directories_and_leave_nothing_on_failure(tmp_path, m
     with pytest.raises(OSError, match="disk full"):
         sp.plot_endurance_vs_mass(rows, tmp_path / "m.png")
     assert list(tmp_path.iterdir()) == []  # no m.png, no .m.png.tmp
+
+
+def _drawn_marks(ax) -> list[tuple[str, str]]:
+    """(marker, colour) of every point marker drawn with data on ``ax``."""
+    from matplotlib.colors import to_hex
+
+    return [(ln.get_marker(), to_hex(ln.get_color())) for ln in ax.get_lines()
+            if ln.get_visible() and len(ln.get_xdata()) and ln.get_marker() not in ("None", "", " ", None)]
+
+
+def _legend_marks(legend) -> set[tuple[str, str]]:
+    from matplotlib.colors import to_hex
+
+    return {(h.get_marker(), to_hex(h.get_color())) for h in legend.legend_handles if hasattr(h, "get_marker")}
+
+
+def test_every_max_load_marker_has_its_legend_entry():
+    """Two different groups of more than three limiting joints (the 300 s and 600 s points of examples/max_load.toml): each its entry."""
+    four, other = ["elbow", "shoulder", "ankle", "knee"], ["shoulder", "spine", "ankle", "knee"]
+    res = [SimpleNamespace(success=True, required_endurance_s=t, box_mass_kg=40.0 - 5 * math.log(t), limiting="fatigue",
+                           limiting_joints=js, failing_joint=js[0], wrist_z_m=0.4, wrist_y_m=1.05)
+           for t, js in ((5.0, ["elbow"]), (60.0, four), (300.0, four), (600.0, other))]
+    fig = sp.plot_max_load_curve(res)
+    ax = fig.axes[0]
+    assert set(_drawn_marks(ax)) <= _legend_marks(ax.get_legend()), (_drawn_marks(ax), _legend_marks(ax.get_legend()))
+    labels = legend_labels(fig)
+    assert "fatigue: elbow" in labels and "fatigue: ankle + knee + shoulder + spine" in labels, labels
+
+
+def _title_inside(fig) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    box, page = fig.axes[0].title.get_window_extent(canvas.get_renderer()), fig.bbox
+    assert box.x0 >= page.x0 and box.x1 <= page.x1 and box.y0 >= page.y0 and box.y1 <= page.y1, (box, page)
+
+
+def test_map_title_lies_inside_the_figure_and_spells_out_the_joints():
+    joints = ["ankle", "elbow", "hip", "knee", "shoulder", "spine"]
+    cells = [row(**{"subject.stature_m": 1.6 + 0.1 * (k % 3), "subject.body_mass_kg": 60.0 + 10 * (k // 3), "failing_joints": f"{j};knee"})
+             for k, j in enumerate(joints)]
+    fig = sp.plot_endurance_map(cells, None, "subject.stature_m", "subject.body_mass_kg")  # long axis names; laid out as saved
+    _title_inside(fig)
+    title = fig.axes[0].get_title()
+    for j in joints:  # the reach map's abbreviations (an/kn/sh/el/sp/hi) spelled out
+        assert f"{j[:2]} = {j}" in title, title
+    assert "no answer" not in title and "held forever" not in title  # only the marks drawn are explained
+
+
+def test_a_list_sweep_is_drawn_along_its_cases(tmp_path):
+    """Zipped axes (mode = "list": a diagonal of wrist positions) make a line over the cases, not a mostly empty map."""
+    diag = [(0.25, 0.9), (0.3, 0.95), (0.35, 1.0), (0.4, 1.05), (0.45, 1.1)]
+    rows = [row(T=300.0 - 30 * k, case_index=k, **{"task.wrist_z_m": z, "task.wrist_y_m": y}) for k, (z, y) in enumerate(diag)]
+    rows[1]["success"] = False
+    rows.reverse()  # the table's order is the order the cases finished
+    fig = sp.plot_endurance_over_cases(rows)
+    ax = fig.axes[0]
+    assert not ax.collections  # no heat map
+    (curve,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+    assert list(curve.get_xdata()) == [0, 2, 3, 4] and list(curve.get_ydata()) == [300.0, 240.0, 210.0, 180.0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == [f"{z:g}\n{y:g}" for z, y in diag]
+    assert "wrist forward z (m), wrist height y (m)" in ax.get_xlabel()
+    axes = {"task.wrist_z_m": [z for z, _ in diag], "task.wrist_y_m": [y for _, y in diag]}
+    assert sp.plot_sweep(rows, {"mode": "list", "axes": axes}, tmp_path)["sweep_plot"].name == "sweep_endurance.png"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep_endurance.png"]

@@ -134,6 +134,40 @@ def test_static_html_has_a_legend_of_the_joints(page, result):
         assert (f"<b>{joint}</b>" in row) == (joint in result.failing_joints)
 
 
+def _transforms(page) -> dict:
+    """Node path → its 4 × 4 transform as the page sets it (meshcat's matrices are column-major)."""
+    return {c["path"]: np.array(c["matrix"], float).reshape(4, 4).T
+            for c in _commands(page.read_text(encoding="utf-8")) if c["type"] == "set_transform"}
+
+
+def test_the_box_is_held_level_in_3d(page, result):
+    """The box (the wrist link's visual) sits at the wrist without the forearm's rotation, as in the side view and the docs."""
+    elbow, wrist = (np.array([result.frames[n]["z"], result.frames[n]["y"]]) for n in ("elbow", "wrist"))
+    assert abs(wrist[1] - elbow[1]) > 0.05  # the forearm is not horizontal
+    T = _transforms(page)
+    body = f"/meshcat/{ROOT}/body/visuals"
+    np.testing.assert_allclose(T[f"{body}/wrist_0"][:3, :3], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(T[f"{body}/wrist_0"][:3, 3], [0.0, wrist[1], wrist[0]], atol=1e-9)
+    assert not np.allclose(T[f"{body}/forearm_0"][:3, :3], np.eye(3), atol=1e-3)  # the forearm itself turns
+    card = T[f"/meshcat/{ROOT}/labels/ankle"][1, 3]
+    assert card - 0.04 >= 0.0  # the ankle's label card (0.08 m high) above the ground's top (y = 0)
+
+
+def test_animated_postures_keep_the_box_level(result):
+    """The key frames of another posture (strategies, lifts: PostureTracks) turn the forearm, never the box."""
+    from fatigue_posture.views.offline_page import PostureTracks, SceneRecorder, model_and_statics
+
+    model, statics = model_and_statics(None)
+    q = np.array([float(result.q.get(n, 0.0)) for n in model.joint_names])
+    q[model.joint_names.index("elbow")] += 0.5
+    st = statics.evaluate(q, 25.5)
+    tracks = {(path, prop): v for path, prop, _, v in PostureTracks(SceneRecorder(), None, result.target_load, st)(q, st)}
+    body = f"{ROOT}/body/visuals"
+    assert tracks[(f"{body}/wrist_0", "quaternion")] == pytest.approx([0.0, 0.0, 0.0, 1.0])
+    assert tracks[(f"{body}/wrist_0", "position")] == pytest.approx([0.0, st.frames["wrist"]["y"], st.frames["wrist"]["z"]])
+    assert tracks[(f"{body}/forearm_0", "quaternion")] != pytest.approx([0.0, 0.0, 0.0, 1.0], abs=1e-3)
+
+
 def test_fatigue_colours_run_green_to_red():
     g, y, r = (np.array(fatigue_fraction_color(f)) for f in (0.0, 0.5, 1.0))
     assert g[1] > g[0] and r[0] > 0.8 > r[1] and y[0] > 0.9 and y[1] > 0.7

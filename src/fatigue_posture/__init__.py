@@ -21,7 +21,11 @@ Workflow::
     fp.schedule(fp.work_rest(20, 10), posture="shared")   # the whole body, posture optimized for the schedule
     fp.solve(strategy="switching", phases=4)          # postures held in turn (StrategyResult): longer than one
     fp.lift(15, pick=(0.35, 0.75), place=(0.35, 1.0), cycle_s=6)   # a repeated lift: cycles to failure, NIOSH
-    fp.run_experiment("examples/box_mass_sweep.toml", out="results/sweep")
+    fp.run_experiment("examples/box_mass_sweep.toml", out="results/sweep")   # cases in worker processes (workers=1: serial)
+
+``run_experiment`` works from a plain script at its top level, without an ``if __name__ == "__main__":`` guard: its worker processes
+never import the caller's script (``__main__``), so the script's top level runs once. ``r.to_dataframe()`` needs pandas, not in the base
+install: ``pip install "fatigue-posture[pandas]"``. In Jupyter, a returned ``Figure`` shows inline as a PNG (no backend is switched).
 
 Errors: bad input raises :class:`InputError` (a ``ValueError``) with a one-line message; every error is a
 :class:`FatiguePostureError`. Layers (each imports only from those above it): ``params``/``io``/``errors`` → ``body``, ``fatigue``,
@@ -31,6 +35,7 @@ Errors: bad input raises :class:`InputError` (a ``ValueError``) with a one-line 
 from __future__ import annotations
 
 import importlib
+import sys as _sys
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.3.0"
@@ -114,3 +119,27 @@ def _analysis_function(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))
+
+
+def _show_figures_inline() -> None:
+    """In IPython (Jupyter), a matplotlib ``Figure`` that a cell returns shows as a PNG. The plotting functions build their figures
+    without pyplot and switch no backend, and IPython registers a display of figures only when ``%matplotlib inline`` runs: without
+    this, a cell showed ``<Figure size 1200x1050 with 6 Axes>``. Nothing changes outside IPython or when figures already have a display;
+    a later ``%matplotlib inline`` replaces this with its own (``InlineBackend.figure_formats``)."""
+    shell = getattr(_sys.modules.get("IPython"), "get_ipython", lambda: None)()
+    formatters = getattr(getattr(shell, "display_formatter", None), "formatters", {})
+    if "image/png" in formatters and not any("matplotlib.figure.Figure" in f for f in formatters.values()):
+        formatters["image/png"].for_type_by_name("matplotlib.figure", "Figure", _figure_png)
+
+
+def _figure_png(fig) -> str | None:
+    """A Figure as base64 PNG for IPython's display (IPython 7 and 8: ``print_figure`` gives bytes without its ``base64`` argument)."""
+    import base64
+
+    from IPython.core.pylabtools import print_figure
+
+    data = print_figure(fig, "png")
+    return None if data is None else base64.b64encode(data).decode("ascii")
+
+
+_show_figures_inline()

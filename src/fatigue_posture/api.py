@@ -93,13 +93,18 @@ def simulate_timeline(joint: str, target_load: float, work_s: float, rest_s: flo
     """One joint through hold–rest cycles, exact (``fatigue-posture simulate --work-s … --rest-s …``).
 
     Args:
-        joint: a fatigue joint. target_load: the hold's TL (fraction of strength in (0, 1]).
-        work_s, rest_s: hold and rest durations, s (``rest_s = 0``: a continuous hold).
+        joint: a fatigue joint.
+        target_load: the hold's TL (fraction of strength in (0, 1]).
+        work_s: hold duration, s.
+        rest_s: rest duration, s (``rest_s = 0``: a continuous hold).
         cycles: cycles of the shift (``None``: until failure).
-        fatigue_model: ``"3cc"`` or ``"3cc-r"`` (default: the task's, the paper's 3CC; ``r``,
-        ``r_rule`` or ``preset`` alone mean 3CC-r); r: rest multiplier (default 15);
-        r_rule: ``"rest"`` (default), ``"threshold"``, ``"relaxing"``; preset: a named parameter set.
+        fatigue_model: ``"3cc"`` or ``"3cc-r"`` (default: the task's, the paper's 3CC; ``r``, ``r_rule`` or ``preset`` alone mean
+            3CC-r).
+        r: rest multiplier (default 15).
+        r_rule: ``"rest"`` (default), ``"threshold"``, ``"relaxing"``.
+        preset: a named parameter set.
         initial: ``"active"``, ``"rest"`` or (M_R, M_A, M_F).
+        task: its fatigue parameters (default: the paper's).
 
     Returns:
         A :class:`~fatigue_posture.fatigue.timeline.JointTimeline` (``cycles_completed``,
@@ -126,7 +131,9 @@ def run_experiment(experiment, out: str | Path | None = None, *, scheduler=None,
     """Run every study of an experiment (a path or a loaded experiment) into ``out`` (``fatigue-posture run``).
 
     ``out`` defaults to ``results/<file stem>``. Returns an
-    :class:`~fatigue_posture.studies.run.ExperimentOutcome` (files written, summary).
+    :class:`~fatigue_posture.studies.run.ExperimentOutcome` (files written, summary). Sweep and Monte Carlo cases run in spawned
+    worker processes (``workers``; 1 = serial) that never import the caller's ``__main__``: a plain script may call this at its top
+    level without an ``if __name__ == "__main__":`` guard, and its top level runs once.
     """
     from .studies.run import default_out_dir
     from .studies.run import run_experiment as run

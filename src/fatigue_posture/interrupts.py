@@ -22,8 +22,10 @@ import select
 import signal
 import sys
 import threading
+import types
+from collections.abc import Iterator
 
-__all__ = ["signals_kept", "raise_pending", "acknowledge", "native_call", "exit_on_signal_in_native_code", "GUARDED_SIGNALS"]
+__all__ = ["signals_kept", "raise_pending", "acknowledge", "native_call", "exit_on_signal_in_native_code", "GUARDED_SIGNALS", "main_hidden"]
 
 #: the signals whose Python handlers may raise inside CasADi
 GUARDED_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -157,3 +159,34 @@ def native_call(what: str):
         watcher.join()
         os.close(read_fd)
         os.close(write_fd)
+
+
+_MAIN_LOCK = threading.Lock()
+_main_hidden_by: list = []  # [the caller's __main__ (or None)] while hidden; its length is the nesting depth
+
+
+@contextlib.contextmanager
+def main_hidden(on: bool = True) -> Iterator[None]:
+    """A bare ``__main__`` while worker processes are spawned: spawn re-runs the caller's main script (its ``__spec__`` or ``__file__``,
+    read by ``multiprocessing.spawn.get_preparation_data``) in every worker, which from an unguarded script would start the run again
+    there (and fail in multiprocessing's bootstrapping check). The workers need only this package's functions. ``on=False``: as is.
+    Blocks may overlap (threads, nesting): the first one in hides the caller's ``__main__``, the last one out puts it back."""
+    if not on:
+        yield
+        return
+    with _MAIN_LOCK:
+        if not _main_hidden_by:
+            _main_hidden_by.append(sys.modules.get("__main__"))
+            sys.modules["__main__"] = types.ModuleType("__main__")
+        else:
+            _main_hidden_by.append(_main_hidden_by[0])
+    try:
+        yield
+    finally:
+        with _MAIN_LOCK:
+            main = _main_hidden_by.pop()
+            if not _main_hidden_by:
+                if main is None:
+                    sys.modules.pop("__main__", None)
+                else:
+                    sys.modules["__main__"] = main

@@ -1,8 +1,8 @@
 """A repetitive lifting task: the box from a pick to a place location and back, cycle after cycle.
 
 :class:`LiftTask` holds what a lift needs besides the body; its :class:`~fatigue_posture.task.Task` carries the fatigue model, its
-parameters, the initial state, the foot support and the box size (its wrist and lower-body ranges are not used by a lift). Choices (README
-"Model assumptions"): the carry takes :attr:`LiftTask.carry_fraction` of the cycle (default half), the return the rest, the hands stopping
+parameters, the initial state, the foot support and the box size (its wrist and lower-body ranges are not used by a lift).
+Choices (docs/assumptions.md): the carry takes :attr:`LiftTask.carry_fraction` of the cycle (default half), the return the rest, the hands stopping
 at the pick and at the place; the rest after a cycle is full rest (every joint's target load 0), as in the work–rest timelines; locations
 are the **wrist's** (the hands hold the box by its sides at mid-height), z forward from the ankle and y up from the ground, m, and the NIOSH
 equation takes the same points as the hands' position.

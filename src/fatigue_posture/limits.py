@@ -1,7 +1,7 @@
 """Every size limit of the tool, in one place (checked up front, before anything is built or written).
 
 A limit exists so that a typo (``--starts 1e20``, ``samples = 1e8``) fails in milliseconds with one line instead of exhausting memory or
-time; the values were chosen from measurements on a 2-core machine (README "Reliability"). :func:`range_problem` and
+time; the values were chosen from measurements on a 2-core machine (docs/reliability.md). :func:`range_problem` and
 :func:`box_mass_problem` say what is wrong with a bounded number in one line; :func:`is_finite_number` tests a plain finite number. This
 module imports nothing, so the command line can show the limits in ``--help`` without loading the numerical stack (the callers raise the
 line as an :class:`~fatigue_posture.errors.InputError`).

@@ -90,16 +90,25 @@ def solve(box_mass_kg: float | None = None, wrist: Sequence[float] | None = None
     optimum is solved first and is the switching strategy's reference (its gain) and start.
 
     Args:
-        box_mass_kg, wrist: box mass, kg, and wrist (z, y), m (default: the paper's 25.5 kg at (0.4, 1.05)).
+        box_mass_kg: box mass, kg (default: the paper's 25.5 kg).
+        wrist: wrist (z, y), m (default: the paper's (0.4, 1.05)).
         task: a whole :class:`Task` instead (box_mass_kg and wrist then replace its fields).
-        formulation, starts, seed, urdf, grid_points, control_points, search, search_points, candidates: the
-            fields of :class:`HoldRequest` (meaning, range and default in its declarations).
+        formulation: ``"converged"`` (default) or ``"paper"``; this and the next arguments are the fields of :class:`HoldRequest`
+            (meaning, range and default in its declarations).
+        starts: deterministic local starts added to the candidates.
+        seed: seed of the random starts.
+        urdf: the human model (default: the bundled paper model).
+        grid_points: the paper formulation's collocation points.
+        control_points: the paper formulation's B-spline control points.
+        search: ``"global"`` (default) or ``"local"``.
+        search_points: about how many postures the global search's grid has.
+        candidates: distinct grid candidates polished at most.
         progress: called after each polish with (k, polishes, summary); switching: after each run of its NLP.
         seeds: extra postures (configuration order) to polish.
         strategy: ``"single"`` (one posture held until failure; default) or ``"switching"`` (needs
             ``formulation="converged"`` and ``search="global"``).
-        phases, transition_s: switching only: K postures, 1 … 12 (default 2), and every switch's duration,
-            0 … 60 s (default 0: instantaneous); :class:`~.strategy.StrategyRequest`.
+        phases: switching only: K postures, 1 … 12 (default 2); :class:`~.strategy.StrategyRequest`.
+        transition_s: switching only: every switch's duration, 0 … 60 s (default 0: instantaneous).
 
     Returns:
         A :class:`SolveResult`; with ``strategy="switching"`` a :class:`~fatigue_posture.results.strategy.StrategyResult`

@@ -57,16 +57,19 @@ def lift(box_mass_kg: float | None = None, pick: Sequence[float] | None = None, 
 
     Args:
         box_mass_kg: box mass, kg (required unless ``lift`` is given).
-        pick, place: wrist (z forward, y up) at the pick and the place, m (default: knuckle height
-            (0.35, 0.75) → a 1.0 m shelf (0.35, 1.0)).
-        cycle_s: period of one lift, s (default 6). rest_s: rest after each cycle, s.
+        pick: wrist (z forward, y up) at the pick, m (default: knuckle height (0.35, 0.75)).
+        place: wrist at the place, m (default: a 1.0 m shelf, (0.35, 1.0)).
+        cycle_s: period of one lift, s (default 6).
+        rest_s: rest after each cycle, s.
         lift: a whole :class:`~fatigue_posture.lifting.LiftTask` instead.
         task: the fatigue model, its parameters, support and box size (default: the paper's).
         fatigue_model: ``"3cc"`` or ``"3cc-r"`` (replaces the task's).
-        replan: also re-plan the motion as the joints tire. replan_every: cycles between re-plans.
+        replan: also re-plan the motion as the joints tire.
+        replan_every: cycles between re-plans.
         max_cycles: cycles simulated at most with the motion fixed (default: until failure, exact).
         replan_cycles: cycles re-planned at most (default: ``max_cycles``, else 300).
-        urdf: the human model. progress: called with (cycle, max cycles, summary) while re-planning.
+        urdf: the human model.
+        progress: called with (cycle, max cycles, summary) while re-planning.
         **options: further :class:`~fatigue_posture.lifting.LiftTask` fields (``carry_fraction``,
             ``intervals``, ``work_hours``, ``coupling``).
 

@@ -60,8 +60,9 @@ def schedule(plan, *, task: Task | None = None, fatigue_model: str | None = None
 
     Args:
         plan: a :class:`~fatigue_posture.schedule.Schedule` (e.g. :func:`work_rest`).
-        task: box, wrist and fatigue defaults (default: the paper's); fatigue_model, r, r_rule, preset: as in
-            :func:`simulate_timeline` (None: the task's model).
+        task: box, wrist and fatigue defaults (default: the paper's).
+        fatigue_model: as in :func:`~fatigue_posture.api.simulate_timeline` (None: the task's model); so are ``r``, ``r_rule``
+            and ``preset``.
         posture: ``"shared"`` optimizes one posture for every hold for the schedule (``"optimal"``: each hold's
             continuous-hold optimum); None keeps the plan's.
         duty_cycle: also the largest sustainable work fraction at the cycle's period.

@@ -28,6 +28,7 @@ from multiprocessing.process import BaseProcess
 from typing import Any
 
 from ..errors import InputError
+from ..interrupts import main_hidden
 from ..limits import APP_LONG_BUDGET_S, APP_QUICK_BUDGET_S
 from .engine import Cancelled
 
@@ -271,7 +272,8 @@ class ProcessLane:
         self._outbox = self._ctx.Queue()
         self._proc = self._ctx.Process(target=_worker, args=(self._inbox, self._outbox, self._cancelled),
                                        name=f"fatigue-posture-{self.name}", daemon=True)
-        self._proc.start()
+        with main_hidden():  # the worker never re-runs the caller's script (an app started from an unguarded script)
+            self._proc.start()
         threading.Thread(target=self._read, args=(self._proc, self._outbox), daemon=True).start()
 
     def _read(self, proc: BaseProcess, outbox: Any) -> None:

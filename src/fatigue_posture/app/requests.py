@@ -1,4 +1,4 @@
-"""Requests of the app's JSON API: keys like the Python API (README "The app"), checked by the experiment files' rules.
+"""Requests of the app's JSON API: keys like the Python API (docs/guide/app.md), checked by the experiment files' rules.
 
 A request is one JSON object keyed like :func:`fatigue_posture.solve` (``{"box_mass_kg": 20, "wrist": [0.4, 1.0]}``). :func:`case_spec`
 turns its case keys into the normalized case of an experiment file (:func:`~fatigue_posture.studies.spec.normalize_case`): the same value

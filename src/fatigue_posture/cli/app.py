@@ -22,7 +22,7 @@ def add_app_parser(sub: Any, common: argparse.ArgumentParser) -> None:
     a = sub.add_parser("app", parents=[common], help="the interactive what-if app in the browser (box, wrist, subject, task)",
                        description="Serve the what-if app: set the box, the wrist, the subject, the fatigue model and the task"
                        " (hold, work–rest, switching postures, lift) and see the optimal posture, the endurance and the"
-                       " fatigue curves re-solved on every change; a JSON API under /api (README: 'The app').")
+                       " fatigue curves re-solved on every change; a JSON API under /api (docs/guide/app.md).")
     a.add_argument("--host", default="127.0.0.1", help="address to serve on (default: 127.0.0.1, this machine only)")
     a.add_argument("--port", type=int, default=DEFAULT_PORT, metavar="N", help=f"TCP port, 1 … 65535 (default: {DEFAULT_PORT})")
     a.add_argument("--open", action="store_true", help="open the page in the default web browser")

@@ -89,7 +89,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     sim, traj, payload = constant_load_run(args.joint, tl, initial=args.initial, task=task, samples=args.samples, t_end_s=args.t_end_s)
     if sim.holds_forever:
-        con.result(f"{args.joint}: target load {tl:g} can be held forever (RC stays above TL; threshold analysis in the README)")
+        con.result(f"{args.joint}: target load {tl:g} can be held forever (RC stays above TL; the infinite-endurance limit TL_c: docs/model.md)")
     elif sim.failed_at_start:
         con.result(f"{args.joint}: target load {tl:g} exceeds the residual capacity at t = 0 (endurance 0 s)")
     else:

@@ -75,7 +75,7 @@ def basis_matrix(fractions, n_control: int, degree: int = 3, derivative: int = 0
 
     Our own Cox–de Boor recursion rather than ``scipy.interpolate.BSpline``: the two agree to 2e-16 (tested), but the last-bit differences
     steer IPOPT differently, and over 24 paper-formulation solves (11, 21, 41 grid points × 8 starts, same T) ours needed 8 807 iterations
-    against 11 106 with SciPy's basis (measured; README "The fatigue model").
+    against 11 106 with SciPy's basis (measured; docs/model.md).
     """
     x = np.atleast_1d(np.asarray(fractions, dtype=float))
     if x.size and (x.min() < 0.0 or x.max() > 1.0):

@@ -98,11 +98,13 @@ class SolveResult(ResultRecord):
     kind: ClassVar[str] = "hold"
 
     def to_dataframe(self):
-        """One row per joint: angle (rad, deg), torque (N·m), and for fatigue joints TL, endurance, RC(T) − TL (needs pandas)."""
+        """One row per joint: angle (rad, deg), torque (N·m), and for fatigue joints TL, endurance, RC(T) − TL (needs pandas: the
+        ``pandas`` extra; without it an ImportError names the install command)."""
         try:
             import pandas as pd
         except ImportError:
-            raise ImportError("to_dataframe needs pandas: pip install pandas") from None
+            raise ImportError('to_dataframe needs pandas, which the base install does not include: pip install "fatigue-posture[pandas]"'
+                              ' (in a source checkout: pip install -e ".[pandas]")', name="pandas") from None
         prismatic = {j.name for j in load_parameters().joints if not j.revolute}
         rows = [{"joint": j, "q": v, "q_deg": math.nan if j in prismatic else math.degrees(v), "torque": self.torques.get(j, math.nan),
                  "target_load": self.target_load.get(j, math.nan), "endurance_s": self.joint_endurance_s.get(j, math.nan),

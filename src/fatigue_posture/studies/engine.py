@@ -8,7 +8,9 @@
 An environment error of a case raises :class:`~fatigue_posture.errors.InfrastructureError` and stops the run (finished rows stay; a resume
 retries the case); ``KeyboardInterrupt`` is never written as a row. Worker processes ignore SIGINT (the parent terminates them and
 re-raises), are spawned with SIGINT blocked (no traceback from a Ctrl-C during their start-up), and die with the parent even on SIGKILL
-(``prctl(PR_SET_PDEATHSIG)`` on Linux, and everywhere a thread watching the parent process).
+(``prctl(PR_SET_PDEATHSIG)`` on Linux, and everywhere a thread watching the parent process). The workers never import the caller's
+``__main__`` (:func:`~fatigue_posture.interrupts.main_hidden`), so a plain script that runs a sweep at its top level, without an ``if __name__ == "__main__":``
+guard, works and its top level runs once (an ``execute`` or ``initializer`` defined in ``__main__`` needs it: then it is imported, guarded).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from collections.abc import Callable, Iterator, Mapping, Sequence
 
+from ..interrupts import main_hidden
 from ..errors import InfrastructureError, InputError, OutputError
 from .cluster import connect_scheduler, one_line, run_dask, worker_probe
 from .schema import MAX_WORKERS
@@ -182,16 +185,22 @@ def _run_processes(pending, workers, execute, save_dir, emit, initializer, inita
 
     window = max(2 * workers, 4)
     it = iter(pending)
-    broken = InfrastructureError("a sweep worker process died (killed, out of memory, or, when the sweep is called from a script, the call"
-                                 ' is not under `if __name__ == "__main__":` - workers are spawned); finished cases are in the table,'
-                                 " run again to resume, or run serially with workers=1")
+    hide = all(getattr(getattr(f, "func", f), "__module__", None) != "__main__" for f in (execute, initializer))  # else: they need it
+    why = "killed or out of memory" if hide else 'killed, out of memory, or the calling script lacks `if __name__ == "__main__":`'
+    broken = InfrastructureError(f"a sweep worker process died ({why}); finished cases are in the table, run again to resume, or run"
+                                 " serially with workers=1")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=worker_start,
                                initargs=(os.getpid(), initializer, tuple(initargs)))
     running: set = set()
+
+    def submit(case):
+        with main_hidden(hide):  # a submit may spawn a worker process
+            return pool.submit(execute, case, save_dir)
+
     try:
         with _sigint_blocked():  # the workers are spawned by the first submits
             for c in itertools.islice(it, window):
-                running.add(pool.submit(execute, c, save_dir))
+                running.add(submit(c))
         while running:
             finished, running = wait(running, return_when=FIRST_COMPLETED)
             for f in finished:
@@ -207,7 +216,7 @@ def _run_processes(pending, workers, execute, save_dir, emit, initializer, inita
                 emit(row)
                 nxt = next(it, None)
                 if nxt is not None:
-                    running.add(pool.submit(execute, nxt, save_dir))
+                    running.add(submit(nxt))
     except BaseException:
         _stop_pool(pool, running)
         raise

@@ -62,7 +62,9 @@ def run_experiment(exp: Experiment, out_dir: str | Path, *, scheduler=None, work
         out_dir: output directory (created with its parents).
         scheduler: Dask scheduler address (or a ``distributed.Client``) for the sweep and Monte Carlo cases; default: local processes (the
             sweep: the file's ``sweep.scheduler``). Connected to and checked before anything is solved or written.
-        workers: local worker processes (default: the file's, else all cores; 1 = serial in this process).
+        workers: local worker processes (default: the file's, else all cores; 1 = serial in this process). They are spawned
+            without the caller's ``__main__``, so a plain script may call this at its top level, without an ``if __name__ ==
+            "__main__":`` guard: the workers never import (re-run) it.
         progress: True for progress bars (tqdm, on stderr or as a notebook widget), a callable
             ``progress(done, total, row)``, or False/None.
         restart: accept an output directory of another experiment and start the tables afresh.

@@ -59,6 +59,6 @@ def draw_labels(root, sc, markers: dict, zs: list) -> None:
         x, y, z = markers[j.name]
         color = "#b00000" if j.fails else "#222222"
         png = text_png([(j.name, color), (f"TL {j.target_load:.2f}", "#444444")], 200, 80, size=19)
-        # in front of the sphere (towards the camera), just behind the joint in z
-        _card(root["labels"][j.name], png, 0.2, 0.08, [x - 0.05, y, z - 0.17])
+        # in front of the sphere (towards the camera), just behind the joint in z; above the ground (its top at y = 0)
+        _card(root["labels"][j.name], png, 0.2, 0.08, [x - 0.05, max(y, 0.06), z - 0.17])
     _card(root["labels"]["colour_scale"], scale_png(), 0.55, 0.116, [-0.3, -0.19, 0.5 * (min(zs) + max(zs))])

@@ -11,6 +11,7 @@ A result that is not an answer is drawn titled NOT AN ANSWER, in red; its cycles
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -127,6 +128,16 @@ def plot_lift_cycle(result: LiftResult, path: str | Path | None = None, *, urdf:
     return finish(fig, path)
 
 
+#: the marks of each series (up to 40 cycles) and its layer: the re-planned one hollow and on top, so both show where they are equal
+_MARKS: dict[str, dict[str, Any]] = {"fixed": {"marker": "o", "ms": 3.5}, "replanned": {"marker": "s", "ms": 7.0, "mfc": "none", "mew": 1.4}}
+_ZORDER = {"fixed": 2, "replanned": 3}
+
+
+def _marks(kind: str, recs: list) -> dict[str, Any]:
+    """The marks of a series of ``recs`` cycles (none beyond 40: lines only), the same for its lines and its legend key."""
+    return _MARKS[kind] if len(recs) <= 40 else {}
+
+
 def _series(result: LiftResult) -> list[tuple[str, list, str, str]]:
     rp = result.replanned or {}
     again = [("replanned", list(rp["cycles"]), "--", "re-planned")] if rp.get("cycles") else []
@@ -186,11 +197,11 @@ def plot_lift_cycles(result: LiftResult, path: str | Path | None = None):
         ax.grid(alpha=0.3)
     series = [s for s in _series(result) if s[1]]
     for kind, recs, ls, what in series:
-        x = [int(r["cycle"]) for r in recs]
+        x, marks = [int(r["cycle"]) for r in recs], _marks(kind, recs)
         for j in joints:
             for ax, key in ((ax_rc, "RC_end"), (ax_mf, "MF_end")):
-                ax.plot(x, [float(r[key][j]) for r in recs], ls=ls, color=colors[j], lw=1.8, marker="o" if len(x) <= 40 else None,
-                        ms=3.5, label=f"{j} ({what})", gid=f"{kind}:{j}")
+                ax.plot(x, [float(r[key][j]) for r in recs], ls=ls, color=colors[j], lw=1.8, zorder=_ZORDER[kind], **marks,
+                        label=f"{j} ({what})", gid=f"{kind}:{j}")
     for gid, c, recs, failing, ls, what in _failure_marks(result):
         for ax in (ax_rc, ax_mf):
             ax.axvline(c, color=RED, ls=ls, lw=1.6, zorder=4, gid=gid, label=f"{what} in cycle {c}")
@@ -216,7 +227,7 @@ def plot_lift_cycles(result: LiftResult, path: str | Path | None = None):
         from matplotlib.lines import Line2D
 
         handles = [Line2D([], [], color=colors[j], lw=2.5, label=j) for j in joints]
-        handles += [Line2D([], [], color="0.3", ls=ls, lw=1.8, label=what) for _, _, ls, what in series]
+        handles += [Line2D([], [], color="0.3", ls=ls, lw=1.8, **_marks(kind, recs), label=what) for kind, recs, ls, what in series]
         handles += [h for h in ax_rc.get_legend_handles_labels()[0] if h.get_gid() in ("failure", "replanned_failure", "peak_TL")]
         side_legend(ax_rc, handles=handles)
     title, color = lift_title(result, f"Lift repeated: {lift_headline(result)}\n{_outcome_text(result)}")

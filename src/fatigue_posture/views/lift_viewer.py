@@ -1,6 +1,6 @@
 """A repetitive lift as one self-contained offline Meshcat page, animating its first cycle in real time.
 
-The scene (:func:`~.viewer.build_scene`) at the first sample of the motion; the URDF's box on the wrist link (it turns with the forearm) is
+The scene (:func:`~.viewer.build_scene`) at the first sample of the motion; the URDF's box on the wrist link is
 hidden and a level box :data:`BOX_NODE` of the task's ``box_size_m`` (depth, height) and the parameter file's width is drawn instead. One
 key frame per motion sample, at its own time:
 
@@ -116,7 +116,7 @@ def _keys(vis, rec: SceneRecorder, result: LiftResult, plan: dict, urdf) -> list
     wrist, k0 = model.frame_ids[model.wrist_frame], plan["keys"][0]
     st0 = statics.evaluate(k0["q"], k0["box_mass_kg"])
     tracks = PostureTracks(rec, urdf, fatigue_joints(result), st0, skip=[wrist])
-    for o in tracks.geom.geometryObjects:  # the URDF's box turns with the forearm: the level box replaces it
+    for o in tracks.geom.geometryObjects:  # the URDF's box: the box node (carried, then left at the place) replaces it
         if o.parentFrame == wrist:
             vis[f"{ROOT}/body/visuals/{o.name}"].set_property("visible", False)
     depth, height = (float(v) for v in result.inputs["task"]["box_size_m"])

@@ -22,7 +22,7 @@ from ..io import atomic_write_text
 from ..results import SolveResult
 from .figure import fmt_seconds, task_of
 from .scene import model_and_statics
-from .viewer import (MARKER_OFFSET_M, MESHCAT_INSTALL_HINT, MOVING_NODES, ROOT, SceneInfo, Track, build_scene, fraction_css,
+from .viewer import (MARKER_OFFSET_M, MESHCAT_INSTALL_HINT, MOVING_NODES, ROOT, SceneInfo, Track, build_scene, fraction_css, is_box,
                      require_meshcat)
 
 __all__ = ["SceneRecorder", "PostureTracks", "static_html", "write_static_html", "recorded_page", "viewer_page",
@@ -207,8 +207,8 @@ def write_static_html(result: SolveResult, path: str | Path, **kwargs) -> Path:
 
 
 class PostureTracks:
-    """Tracks that put the scene drawn (at the statics ``st0``) into another posture: the body's visuals, the joint spheres, the ZMP and
-    ground reaction, the centre of mass and its plumb line.
+    """Tracks that put the scene drawn (at the statics ``st0``) into another posture: the body's visuals (the box level at the wrist), the
+    joint spheres, the ZMP and ground reaction, the centre of mass and its plumb line.
     Args: rec: the :class:`SceneRecorder` holding the scene (the moving nodes' drawn translations). urdf: the model (default: the bundled
     one). skip: the visuals of these Pinocchio frames are not moved."""
 
@@ -220,6 +220,7 @@ class PostureTracks:
         self.geom = pin.buildGeomFromUrdf(pm, str(path), pin.GeometryType.VISUAL, package_dirs=[str(path.parent)])
         self.data, self.gdata = pm.createData(), pin.GeometryData(self.geom)
         self.shown = [(i, o.name) for i, o in enumerate(self.geom.geometryObjects) if o.parentFrame not in set(skip)]
+        self.level = {i for i, o in enumerate(self.geom.geometryObjects) if is_box(pm, o)}  # the box: held level at the wrist
         self.joints, self.st0 = list(joints), st0
         self.moving = {p: rec.translation(p) for p in MOVING_NODES}
 
@@ -235,7 +236,7 @@ class PostureTracks:
         for i, name in self.shown:
             M = self.gdata.oMg[i].homogeneous
             out += [(f"{ROOT}/body/visuals/{name}", "position", "vector3", js_position(M)),
-                    (f"{ROOT}/body/visuals/{name}", "quaternion", "quaternion", js_quaternion(M))]
+                    (f"{ROOT}/body/visuals/{name}", "quaternion", "quaternion", js_quaternion(np.eye(4) if i in self.level else M))]
         for j in self.joints:
             p = np.array(self.data.oMi[pm.getJointId(j)].translation) - [MARKER_OFFSET_M, 0.0, 0.0]
             out.append((f"{ROOT}/markers/{j}", "position", "vector3", p.tolist()))

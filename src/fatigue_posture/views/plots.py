@@ -193,8 +193,8 @@ def _failure_condition_bars(ax, result: SolveResult, joints: list[str], colors: 
     off = w / 2 if ref else 0.0
     ax.bar(x - off, fc, w, color=colors, label="this result (exact 3CC at T)")
     for xi, v in zip(x, fc):
-        ax.annotate(fmt_failure_condition(v), (xi - off, max(v, 0.0)), xytext=(0, 3), textcoords="offset points",
-                    ha="center", va="bottom", fontsize=8, rotation=90)
+        ax.annotate(_bar_label(v), (xi - off, max(v, 0.0) if math.isfinite(v) else 0.0), xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
+                    fontsize=8)
     values = list(fc)
     if ref:
         rv = np.array([ref.get(j, math.nan) for j in joints], float)
@@ -209,6 +209,13 @@ def _failure_condition_bars(ax, result: SolveResult, joints: list[str], colors: 
     top = max(float(np.nanmax(values)) if values else 0.0, 1e-3)
     bottom = min(float(np.nanmin(values)) if values else 0.0, 0.0)
     ax.set_ylim(bottom * 1.2 - 0.02 * top, top * 1.45)
+
+
+def _bar_label(v: float) -> str:
+    """A failure condition over its bar, short and level: "0" at the failure (below 5e-7), 3 significant digits, scientific below 1e-3."""
+    if not math.isfinite(v):
+        return "n/a"
+    return "0" if abs(v) < 5e-7 else f"{v:.1e}" if abs(v) < 1e-3 else f"{v:.3g}"
 
 
 def _endurance_bars(ax, result: SolveResult, joints: list[str], colors: list[str]) -> None:

@@ -1,7 +1,7 @@
 """The sagittal stick figure of a result (the paper's Fig. 3), drawn from its :class:`~.scene.Scene`.
 
-The segments between the named points, the head, the box (the level box of the task's size the clearance constraint keeps out of the body;
-results without a box size: the URDF's visual, turning with the forearm), the other local optima of the global search as dashed stick
+The segments between the named points, the head, the box (held level at the wrist: the task's size the clearance constraint keeps out of
+the body; results without a box size: the URDF visual's size), the other local optima of the global search as dashed stick
 figures, the ground line, the foot support segment [heel, toe], the ground reaction arrow pointing up to the ZMP, the ZMP, the combined
 centre of mass with its plumb line and the wrist target; the fatigue joints circled in red and labelled with their TL (bold red: the joints
 that fail). Equal axes, metres."""
@@ -20,6 +20,8 @@ __all__ = ["posture_figure", "plot_posture", "ALT_COLORS"]
 
 #: colours of the alternatives' dashed stick figures
 ALT_COLORS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
+#: lowest height of a joint label's centre, m: clear of the ground line (y = 0) and the band beneath it
+LABEL_FLOOR_M = 0.07
 
 
 def _spread(values: list[float], gap: float) -> list[float]:
@@ -103,7 +105,7 @@ def _draw_joints(ax, sc: Scene, label_z: float) -> None:
     """The fatigue joints circled in red, their names and TL at ``label_z`` (bold red: the joints that fail)."""
     from matplotlib.patches import Circle
 
-    heights = _spread([j.point[1] for j in sc.joints], 0.075)
+    heights = _spread([max(j.point[1], LABEL_FLOOR_M) for j in sc.joints], 0.075)  # an ankle's label above the ground band
     for j, hy in zip(sc.joints, heights):
         p = j.point
         ax.add_patch(Circle(tuple(p), 0.045, fc="none", ec=RED, lw=2.2, zorder=7))

@@ -2,9 +2,9 @@
 
 :func:`scene_of` turns a :class:`~fatigue_posture.results.SolveResult` into a :class:`Scene`: the body segments between the named points,
 the head and the box of the URDF's visuals (the head sphere on the trunk link, the box on the ``wrist`` link; without a readable URDF a 0.11
-m head 0.691 m up the trunk and a 0.30 m × 0.25 m box), the foot support ``[heel, toe]``, the ZMP with the vertical ground reaction, the
-centre of mass, the wrist target, and the fatigue joints with their target load and whether they fail (the co-failing set). Sagittal plane
-(z forward, y up), m.
+m head 0.691 m up the trunk and a 0.30 m × 0.25 m box), the box held level at the wrist (the task's box size if it has one), the foot
+support ``[heel, toe]``, the ZMP with the vertical ground reaction, the centre of mass, the wrist target, and the fatigue joints with their
+target load and whether they fail (the co-failing set). Sagittal plane (z forward, y up), m.
 
 **Meshes: only the model's own** (:func:`check_meshes`, used by the 3D viewer, which embeds them in the page). A URDF ``<mesh filename=…>``
 (relative to the URDF's directory, ``package://`` (Pinocchio resolves it inside that directory), absolute or ``file://``) must resolve,
@@ -213,18 +213,13 @@ def scene_of(result: SolveResult) -> Scene:
     pts = {n: np.array([float(p["z"]), float(p["y"])]) for n, p in result.frames.items()}
     pelvis, shoulder = pts["pelvis"], pts["shoulder"]
     head_c = pelvis + head_off * _unit(shoulder - pelvis)
-    wrist, elbow = pts["wrist"], pts["elbow"]
-    task = task_of(result)
+    wrist, task = pts["wrist"], task_of(result)
     size = task.get("box_size_m")
     if isinstance(size, (list, tuple)) and len(size) == 2 and all(isinstance(v, (int, float)) for v in size):
-        # the box the clearance constraint keeps out of the body: level, the task's size, centred at the wrist
-        ey, ez = np.array([0.0, 1.0]), np.array([1.0, 0.0])
-        box_d, box_h = float(size[0]), float(size[1])
-    else:  # an older result: the URDF's visual, turning with the forearm
-        ey = -_unit(wrist - elbow)  # the wrist link's y axis points back up the forearm
-        ez = np.array([ey[1], -ey[0]])  # its z axis (forward at zero rotation)
+        box_d, box_h = float(size[0]), float(size[1])  # the box the clearance constraint keeps out of the body
+    # held level, centred at the wrist (as in the 3D viewer): the task's size, else (an older result) the URDF's visual
     hz, hy = 0.5 * box_d, 0.5 * box_h
-    box = np.array([wrist + sz * hz * ez + sy * hy * ey for sz, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    box = np.array([wrist + (sz * hz, sy * hy) for sz, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
     support = task.get("support") or [pts["heel"][0], pts["toe"][0]]
     target = None
     if isinstance(task.get("wrist_z_m"), (int, float)) and isinstance(task.get("wrist_y_m"), (int, float)):

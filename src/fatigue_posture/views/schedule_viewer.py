@@ -29,12 +29,10 @@ from .offline_page import SceneRecorder, clock_script, joint_name, legend_table,
 from .scene import fatigue_fraction, model_and_statics, posture_result
 from .strategy_plots import phase_q
 from .timeline_plots import joint_phases, model_label, plottable_schedule, schedule_label, shown_cycles
-from .viewer import FPS, ROOT, SceneInfo, Track, draw_scene, play, require_meshcat, scene_transform, sphere_tracks
+from .viewer import BOX_LINK, FPS, ROOT, SceneInfo, Track, draw_scene, play, require_meshcat, scene_transform, sphere_tracks
 
 __all__ = ["schedule_html", "write_schedule_html", "hold_scene_result", "posture_roots", "BOX_LINK", "FPS"]
 
-#: the URDF link whose visual is the box
-BOX_LINK = "wrist"
 #: most animation keyframes (the shown phases share them)
 MAX_KEYFRAMES = 1500
 

@@ -177,27 +177,40 @@ def phase_scene_result(result: StrategyResult, k: int, urdf: str | Path | None =
 
 
 def _stick(ax, sc) -> None:
-    """The scene's stick figure on ``ax``: ground, support, body, head, box, fatigue joints, ZMP, COM (m)."""
+    """The scene's stick figure on ``ax``: ground, support, body, head, box, fatigue joints, ZMP, COM (m); the marks labelled for the
+    legend (:func:`_stick_legend`)."""
     from matplotlib.patches import Circle, Polygon
 
     bone = "#3a3a4a"
     ax.axhline(0.0, color="0.35", lw=1.5, zorder=1)
-    ax.plot(sc.support, [-0.014, -0.014], color="#1f5fd0", lw=6, solid_capstyle="butt", zorder=2)
+    ax.plot(sc.support, [-0.014, -0.014], color="#1f5fd0", lw=6, solid_capstyle="butt", zorder=2, label="foot support [heel, toe]")
     ax.add_patch(Circle(sc.head_center, sc.head_radius, fc="#e8b89a", ec=bone, lw=1.5, zorder=3))
     for a, b in sc.segments:
         (za, ya), (zb, yb) = sc.points[a], sc.points[b]
         ax.plot([za, zb], [ya, yb], color=bone, lw=5, solid_capstyle="round", zorder=4)
-    ax.add_patch(Polygon(sc.box_corners, closed=True, fc="#a0703c", ec="#5a3a1a", lw=1.2, alpha=0.9, zorder=6))
+    box = f"box {sc.box_mass_kg:g} kg" if sc.box_mass_kg is not None else "box"
+    ax.add_patch(Polygon(sc.box_corners, closed=True, fc="#a0703c", ec="#5a3a1a", lw=1.2, alpha=0.9, zorder=6, label=box))
     for jt in sc.joints:
         ax.add_patch(Circle(jt.point, 0.04, fc="none", ec=RED, lw=2.4 if jt.fails else 1.4, zorder=7))
-    ax.plot([sc.zmp_z], [0.0], marker="^", ms=10, color=RED, mec="white", ls="none", zorder=8)
-    ax.plot([sc.com[0]], [sc.com[1]], marker="o", ms=10, mfc="white", mec="black", mew=1.4, ls="none", zorder=8)
+    ax.plot([sc.zmp_z], [0.0], marker="^", ms=10, color=RED, mec="white", ls="none", zorder=8, label="ZMP")
+    ax.plot([sc.com[0]], [sc.com[1]], marker="o", ms=10, mfc="white", mec="black", mew=1.4, ls="none", zorder=8,
+            label="centre of mass (dotted: its plumb line)")
     ax.plot([sc.com[0], sc.com[0]], [0.0, sc.com[1]], color="0.25", ls=":", lw=1.1, zorder=2)
+
+
+def _stick_legend(fig, ax) -> None:
+    """One legend under the postures: the marks of :func:`_stick` (from ``ax``) and the fatigue joints' circles (thin, thick: fails)."""
+    from matplotlib.lines import Line2D
+
+    handles = ax.get_legend_handles_labels()[0] + [
+        Line2D([], [], marker="o", ms=9, mfc="none", mec=RED, mew=w, ls="none", label=what)
+        for w, what in ((1.4, "fatigue joint"), (2.4, "fatigue joint that fails (last phase)"))]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8.5, frameon=False)
 
 
 def plot_strategy_postures(result: StrategyResult, path: str | Path | None = None, *, urdf: str | Path | None = None):
     """The K postures side by side, each titled "phase k: start–end s" with each joint's TL (fractions). Failing joints (last phase) circled
-    thicker, listed in red; ZMP: red triangle, COM: white circle."""
+    thicker, listed in red; ZMP: red triangle, COM: white circle; a legend of the marks beneath."""
     check_figure_path(path)
     ends, K = {s.index: s for s in strategy_segments(result) if s.kind == "phase"}, len(result.phases)
     scenes = [scene_of(phase_scene_result(result, k, urdf)) for k in range(K)]
@@ -219,6 +232,7 @@ def plot_strategy_postures(result: StrategyResult, path: str | Path | None = Non
         ax.set_aspect("equal", adjustable="box")
         ax.grid(alpha=0.25)
     axes[0].set_ylabel("y, up (m)")
+    _stick_legend(fig, axes[0])
     _suptitle(fig, result)
     return finish(fig, path)
 

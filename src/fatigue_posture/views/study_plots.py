@@ -3,7 +3,8 @@
 * :func:`plot_endurance_vs_parameter`: endurance against a swept parameter (e.g. box mass), log scale, each point marked by the joints
   failing together; cases without an answer on the bottom axis, held-forever ones on the top.
 * :func:`plot_endurance_map`: endurance over a grid of two swept parameters, log colour scale, cells without an answer grey, the failing
-  joints' initials in each cell (stacked when they fail together).
+  joints' initials in each cell (stacked when they fail together; spelled out under the title).
+* :func:`plot_endurance_over_cases`: endurance along the cases of a list sweep (axes varied together), their values as tick labels.
 * :func:`plot_max_load_curve`: maximum box mass against required endurance.
 * :func:`plot_endurance_histogram`: Monte Carlo endurance with percentile lines and how often each joint co-fails.
 * :func:`plot_sweep`: picks the plot for a sweep's axes.
@@ -27,7 +28,7 @@ from ..errors import InputError
 from .figure import check_figure_path, finish
 
 __all__ = ["plot_endurance_vs_parameter", "plot_endurance_vs_mass", "plot_endurance_map", "plot_max_load_curve",
-           "plot_endurance_histogram", "plot_sweep", "JOINT_STYLE", "GROUP_COLOURS", "group_style", "mark_points"]
+           "plot_endurance_over_cases", "plot_endurance_histogram", "plot_sweep", "JOINT_STYLE", "GROUP_COLOURS", "group_style", "mark_points"]
 
 #: colour and marker per fatigue joint (others get grey circles).
 JOINT_STYLE = {"spine": ("tab:blue", "s"), "shoulder": ("tab:orange", "D"), "elbow": ("tab:red", "o"), "hip": ("tab:purple", "P"),
@@ -98,9 +99,10 @@ def _endurance(r: Mapping) -> float:
     return float(v) if v is not None else math.nan
 
 
-def plot_endurance_vs_parameter(rows, path=None, column: str = "task.box_mass_kg", title: str | None = None):
+def plot_endurance_vs_parameter(rows, path=None, column: str = "task.box_mass_kg", title: str | None = None, *,
+                                ticks: Sequence[str] | None = None, xlabel: str | None = None):
     """Endurance (exact re-simulation) against the swept ``column`` of the results-table rows
-    (:func:`fatigue_posture.studies.table.read_table`); marker = the co-failing joints."""
+    (:func:`fatigue_posture.studies.table.read_table`); marker = the co-failing joints. ``ticks``: the labels of x = 0, 1, …"""
     check_figure_path(path)
     rows = _rows(rows)
     if not rows or column not in rows[0]:
@@ -122,7 +124,10 @@ def plot_endurance_vs_parameter(rows, path=None, column: str = "task.box_mass_kg
                 label="no answer (no feasible posture found / not converged)")
     ax.set_yscale("log")
     ax.set_ylim(y_bottom, y_top)
-    ax.set(xlabel=_LABELS.get(column, column), ylabel="endurance time (s)")
+    ax.set(xlabel=xlabel or _LABELS.get(column, column), ylabel="endurance time (s)")
+    if ticks is not None:
+        step = max(1, math.ceil(len(ticks) / 12))
+        ax.set_xticks(range(0, len(ticks), step), list(ticks)[::step], fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title or f"Endurance against {_LABELS.get(column, column)}")
@@ -177,8 +182,16 @@ def plot_endurance_map(rows, path=None, x: str = "task.wrist_z_m", y: str = "tas
         ax.text(xs[k], ys[i], text, ha="center", va="center", fontsize=size, linespacing=0.95, color="w" if j not in (None, "∞") else "k")
     ax.set(xlabel=_LABELS.get(x, x), ylabel=_LABELS.get(y, y))
     what = "wrist positions" if {x, y} == {"task.wrist_z_m", "task.wrist_y_m"} else f"{_LABELS.get(x, x)} × {_LABELS.get(y, y)}"
-    ax.set_title(title or f"Endurance over {what} (text: the joints failing together; ×: no answer)", fontsize=10)
+    ax.set_title(f"{title or f'Endurance over {what}'}\n{_cell_key(list(joint.values()))}", fontsize=9.5)
     return _finish(fig, path)
+
+
+def _cell_key(cells: list) -> str:
+    """The caption of a map's cell texts: what they are, × and ∞ when drawn; on a line of its own the joints' abbreviations spelled out."""
+    used = sorted({j for c in cells if isinstance(c, list) for j in c if j != "?"})
+    marks = [m for m, v in (("×: no answer", None), ("∞: held forever", "∞")) if v in cells]
+    key = "; ".join(["text: the joints failing together", *marks])
+    return f"{key}\n" + ", ".join(f"{j[:2]} = {j}" for j in used) if used else key
 
 
 def plot_max_load_curve(results: Sequence, path=None):
@@ -194,8 +207,8 @@ def plot_max_load_curve(results: Sequence, path=None):
     groups: dict = {}
     for r in ok:
         js = list(r.limiting_joints) or ([r.failing_joint] if r.failing_joint else [])
-        color, marker, _ = group_style(js or ["?"], groups)
-        label = f"{r.limiting}: {' + '.join(js) if len(js) <= 3 else 'several joints'}"
+        color, marker, group = group_style(js or ["?"], groups)  # one label per style: every marker has its legend entry
+        label = f"{r.limiting}: {group.removesuffix(' fails').removesuffix(' fail together')}"
         ax.plot(r.required_endurance_s, r.box_mass_kg, marker, color=color, ms=9 if marker == "*" else 6,
                 label=None if label in seen else label)
         seen.add(label)
@@ -248,13 +261,30 @@ def plot_endurance_histogram(mc, path=None, bins: int | None = None):
     return _finish(fig, path)
 
 
+def plot_endurance_over_cases(rows, path=None, columns: Sequence[str] = ("task.wrist_z_m", "task.wrist_y_m"), title: str | None = None):
+    """Endurance along the cases of a list sweep (its axes zipped): x the case's rank in ``case_index`` order (the rows' order where it is
+    missing), each tick the case's values of ``columns``, one per line; markers as in :func:`plot_endurance_vs_parameter`."""
+    rows = _rows(rows)
+    if not rows or any(c not in rows[0] for c in columns):
+        raise InputError(f"the results table needs columns {', '.join(map(repr, columns))}")
+    rows = sorted(rows, key=lambda r: (r.get("case_index") is None, float(r.get("case_index") or 0)))  # stable without case_index
+    ticks = ["\n".join(f"{float(r[c]):g}" for c in columns) for r in rows]
+    names = [_LABELS.get(c, c) for c in columns]
+    return plot_endurance_vs_parameter([{**r, "_case": k} for k, r in enumerate(rows)], path, "_case",
+                                       title or f"Endurance along the {len(rows)} cases (the axes varied together)", ticks=ticks,
+                                       xlabel="case (tick labels, top to bottom: " + ", ".join(names) + ")")
+
+
 def plot_sweep(rows, sweep: Mapping, out_dir, stem: str = "sweep") -> dict:
-    """The standard plot of a sweep (one axis: against it; two: a map); ``{name: path}`` of the files written. InputError if no standard
-    plot fits."""
+    """The standard plot of a sweep (one axis: against it; two on a grid: a map; several zipped (``mode = "list"``): along the cases);
+    ``{name: path}`` of the files written. InputError if no standard plot fits."""
     rows = _rows(rows)
     axes = list(sweep.get("axes", {})) or list(dict.fromkeys(p for c in sweep.get("cases", []) for p in c))
     numeric = [a for a in axes if rows and isinstance(rows[0].get(a), (int, float))]
     out = Path(out_dir)
+    if len(numeric) > 1 and sweep.get("mode") == "list":
+        plot_endurance_over_cases(rows, out / f"{stem}_endurance.png", numeric)
+        return {f"{stem}_plot": out / f"{stem}_endurance.png"}
     if len(numeric) == 1:
         plot_endurance_vs_parameter(rows, out / f"{stem}_endurance.png", numeric[0])
         return {f"{stem}_plot": out / f"{stem}_endurance.png"}

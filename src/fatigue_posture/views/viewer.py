@@ -1,9 +1,9 @@
 """The one 3D viewer: a Meshcat scene of a posture and one key-frame player, as an offline HTML page or served live.
 
-The scene: the body of the result's URDF (Pinocchio's ``MeshcatVisualizer``, the box on the ``wrist`` link) in the result's posture, the
-ground, the foot support ``[heel, toe]`` (blue), the ZMP (red sphere) with the ground reaction arrow (red, 0.25 m per kN, up to the ZMP from
-below the ground), the centre of mass (black sphere, a plumb line to the ground), one sphere per fatigue joint, and their labels and the
-colour scale (:mod:`.labels`).
+The scene: the body of the result's URDF (Pinocchio's ``MeshcatVisualizer``; the box, the ``wrist`` link's visual, held level at the
+wrist as in the side view) in the result's posture, the ground, the foot support ``[heel, toe]`` (blue), the ZMP (red sphere) with the ground
+reaction arrow (red, 0.25 m per kN, up to the ZMP from below the ground), the centre of mass (black sphere, a plumb line to the ground), one
+sphere per fatigue joint, and their labels and the colour scale (:mod:`.labels`).
 
 **Fatigue colours.** A joint sphere shows its fatigue fraction ``f = M_F / (1 − TL)``: green at 0 (fresh), yellow at 0.5, red at 1, exactly
 the joint's failure (``RC = 1 − M_F`` falls to ``TL``); it also grows from 1× to 1.5× with ``f``, so the progression reads without colour
@@ -42,7 +42,7 @@ from .scene import fatigue_fraction, fatigue_fraction_color, fraction_css, resul
 
 __all__ = ["MESHCAT_INSTALL_HINT", "SceneInfo", "Track", "build_scene", "draw_scene", "play", "sphere_tracks",
            "scene_transform", "fatigue_fraction_color", "fraction_css", "joint_marker_positions", "require_meshcat",
-           "ROOT", "ANIMATION_NODE", "FPS", "animation_last"]
+           "ROOT", "ANIMATION_NODE", "FPS", "animation_last", "BOX_LINK", "is_box"]
 
 MESHCAT_INSTALL_HINT = "pip install meshcat (it brings pyzmq, u-msgpack-python and tornado)"
 
@@ -66,6 +66,8 @@ CAMERA_FOV_DEG = 22.0
 #: Vertical extent the camera frames, m (the body is about 1.8 m tall).
 FRAMED_HEIGHT_M = 2.35
 BACKGROUND_RGB = (0.97, 0.97, 0.97)
+#: the URDF link whose visuals are the box: drawn level at the wrist (the side view's box), not turned with the forearm
+BOX_LINK = "wrist"
 #: scene nodes that follow the statics of the posture shown (under the root)
 MOVING_NODES = ("zmp", "grf/shaft", "grf/head", "com", "com_line")
 
@@ -255,6 +257,7 @@ def _draw_body(vis, root: str, pin_model, visual_model, q) -> None:
     """The URDF's visuals at ``q`` under ``<root>/body`` (Pinocchio's MeshcatVisualizer)."""
     import warnings
 
+    from pinocchio import GeometryType
     from pinocchio.visualize import MeshcatVisualizer
 
     viz = MeshcatVisualizer(pin_model, None, visual_model)
@@ -263,6 +266,15 @@ def _draw_body(vis, root: str, pin_model, visual_model, q) -> None:
         viz.initViewer(viewer=vis)
     viz.loadViewerModel(rootNodeName=f"{root}/body")
     viz.display(q)
+    for i, obj in enumerate(visual_model.geometryObjects):  # the box: at its placement, without the forearm's rotation (held level)
+        if is_box(pin_model, obj):
+            level = _translation(viz.visual_data.oMg[i].translation) @ np.diag([*obj.meshScale, 1.0])
+            vis[viz.getViewerNodeName(obj, GeometryType.VISUAL)].set_transform(level)
+
+
+def is_box(pin_model, obj) -> bool:
+    """A geometry object is (part of) the box: a visual of the :data:`BOX_LINK`."""
+    return pin_model.frames[obj.parentFrame].name == BOX_LINK
 
 
 def _draw_ground_and_forces(root, sc, zs: list) -> None:
