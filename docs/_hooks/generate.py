@@ -78,16 +78,9 @@ def experiment_keys_page() -> str:
              "missing key takes the paper's value. The annotated example with every default is on "
              "[Experiment files](../guide/experiments.md#every-key-annotated).", ""]
     for table, keys in experiment_tables():
-        title = table if table.startswith("(") or table.startswith("[") else f"[{table}]"
-        lines += [f"## `{title}`" if not table.startswith("(") else "## Top level", "", "| key | must be |", "|---|---|"]
-        lines += [f"| `{key}` | {_cell(kind) if kind else ('a table (see below)' if _is_table(table, key) else '—')} |"
-                  for key, kind in keys]
-        lines.append("")
+        heading = "Top level" if table.startswith("(") else f"`{table if table.startswith('[') else f'[{table}]'}`"
+        lines += [f"## {heading}", "", "| key | must be |", "|---|---|", *(f"| `{key}` | {_cell(kind) or '—'} |" for key, kind in keys), ""]
     return "\n".join(lines)
-
-
-def _is_table(table: str, key: str) -> bool:
-    return f"{'' if table.startswith('(') else table + '.'}{key}" in {t for t, _ in _TABLES} or key in {"phase", "joints", "sweep"}
 
 
 def _cell(text: str) -> str:
@@ -137,15 +130,13 @@ def _command(name: str, p: argparse.ArgumentParser, summary: str) -> list[str]:
     for action in p._actions:
         if isinstance(action, argparse._HelpAction) or action.help == argparse.SUPPRESS:
             continue
-        names = ", ".join(action.option_strings) or (action.metavar or action.dest)
-        metavar = "" if action.nargs == 0 else " " + _metavar(formatter, action)
-        lines.append(f"| `{names}{metavar if action.option_strings else ''}` | {_cell(formatter._expand_help(action) if action.help else '')} |")
+        if action.option_strings:
+            takes = "" if action.nargs == 0 else " " + formatter._format_args(action, action.dest.upper())
+            names = ", ".join(action.option_strings) + takes
+        else:
+            names = action.metavar or action.dest
+        lines.append(f"| `{names}` | {_cell(formatter._expand_help(action) if action.help else '')} |")
     return lines + [""]
-
-
-def _metavar(formatter, action) -> str:
-    default = action.dest.upper()
-    return formatter._format_args(action, default)
 
 
 #: the API reference's sections: title → the public names of ``fatigue_posture`` in it (every public name is in one; tested)

@@ -162,7 +162,7 @@ def native_call(what: str):
 
 
 _MAIN_LOCK = threading.Lock()
-_main_hidden_by: list = []  # [the caller's __main__ (or None)] while hidden; its length is the nesting depth
+_hidden: dict = {"depth": 0, "main": None}  # how many main_hidden blocks are open, and the caller's __main__ (None: it had none)
 
 
 @contextlib.contextmanager
@@ -175,17 +175,17 @@ def main_hidden(on: bool = True) -> Iterator[None]:
         yield
         return
     with _MAIN_LOCK:
-        if not _main_hidden_by:
-            _main_hidden_by.append(sys.modules.get("__main__"))
+        if _hidden["depth"] == 0:
+            _hidden["main"] = sys.modules.get("__main__")
             sys.modules["__main__"] = types.ModuleType("__main__")
-        else:
-            _main_hidden_by.append(_main_hidden_by[0])
+        _hidden["depth"] += 1
     try:
         yield
     finally:
         with _MAIN_LOCK:
-            main = _main_hidden_by.pop()
-            if not _main_hidden_by:
+            _hidden["depth"] -= 1
+            if _hidden["depth"] == 0:
+                main, _hidden["main"] = _hidden["main"], None
                 if main is None:
                     sys.modules.pop("__main__", None)
                 else:

@@ -20,7 +20,7 @@ from ..results import SolveResult
 
 __all__ = ["DPI", "FIGURE_SIZES_PX", "STYLE", "RED", "new_figure", "save_figure", "figure_bytes", "check_figure_path",
            "check_plottable", "finish", "figure_dir", "write_figures", "failure_cross", "joint_panels",
-           "compartment_curves", "side_legend", "fraction_axes", "status_title", "task_of", "fmt_failure_condition",
+           "compartment_curves", "side_legend", "fraction_axes", "status_title", "task_of", "fmt_failure_condition", "FAILURE_ZERO",
            "fmt_seconds", "result_line", "first_to_fail"]
 
 DPI = 100
@@ -163,9 +163,13 @@ def first_to_fail(joints: Sequence[str], endurance_s: Mapping[str, float]) -> li
     return sorted(joints, key=lambda j: (endurance_s.get(j, math.inf), joints.index(j)))
 
 
+#: a failure condition RC − TL shown as 0 below this (it is 0 at the failing joints, to the solver's last digits)
+FAILURE_ZERO = 5e-7
+
+
 def fmt_failure_condition(v: float) -> str:
     """A failure condition with 6 decimals, without a "-0.000000"."""
-    return f"{0.0 if abs(v) < 5e-7 else v:.6f}"
+    return f"{0.0 if abs(v) < FAILURE_ZERO else v:.6f}"
 
 
 def fmt_seconds(t: float, digits: int = 2, forever: str = "∞ (never fails)") -> str:

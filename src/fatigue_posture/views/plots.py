@@ -24,7 +24,7 @@ from ..params import load_parameters
 from ..results import SolveResult, fatigue_histories
 from ..task import CO_FAILING_REL
 from .figure import (RED, check_figure_path, check_plottable, compartment_curves, failure_cross, figure_bytes, figure_dir,
-                     finish, first_to_fail, fmt_failure_condition, fmt_seconds, fraction_axes, joint_panels, new_figure,
+                     finish, first_to_fail, fmt_failure_condition, FAILURE_ZERO, fmt_seconds, fraction_axes, joint_panels, new_figure,
                      result_line, side_legend, status_title, write_figures)
 from .posture_plot import posture_figure
 
@@ -193,8 +193,8 @@ def _failure_condition_bars(ax, result: SolveResult, joints: list[str], colors: 
     off = w / 2 if ref else 0.0
     ax.bar(x - off, fc, w, color=colors, label="this result (exact 3CC at T)")
     for xi, v in zip(x, fc):
-        ax.annotate(_bar_label(v), (xi - off, max(v, 0.0) if math.isfinite(v) else 0.0), xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
-                    fontsize=8)
+        y = max(v, 0.0) if math.isfinite(v) else 0.0
+        ax.annotate(_bar_label(v), (xi - off, y), xytext=(0, 3), textcoords="offset points", ha="center", va="bottom", fontsize=8)
     values = list(fc)
     if ref:
         rv = np.array([ref.get(j, math.nan) for j in joints], float)
@@ -215,7 +215,7 @@ def _bar_label(v: float) -> str:
     """A failure condition over its bar, short and level: "0" at the failure (below 5e-7), 3 significant digits, scientific below 1e-3."""
     if not math.isfinite(v):
         return "n/a"
-    return "0" if abs(v) < 5e-7 else f"{v:.1e}" if abs(v) < 1e-3 else f"{v:.3g}"
+    return "0" if abs(v) < FAILURE_ZERO else f"{v:.1e}" if abs(v) < 1e-3 else f"{v:.3g}"
 
 
 def _endurance_bars(ax, result: SolveResult, joints: list[str], colors: list[str]) -> None:
