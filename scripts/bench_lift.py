@@ -1,7 +1,9 @@
 """Benchmark: one lift optimization, a 100-cycle fatigue run and a re-planned run (``fatigue-posture lift``).
 
-Prints the build time of the lift NLP (once per grid), the median wall time
-of ``solve_lift`` without re-planning (static start postures, IPOPT, the 10x
+Prints the build time of every lift NLP the first lift builds (each grid and
+clearance-point subset of the active set, its IPOPT solver included: the
+``DeferredSolver`` forced), the median wall time of ``solve_lift`` end to end
+without re-planning (static start postures, IPOPT, the 10x
 re-check, the fatigue until failure), of the fatigue alone over 100 cycles
 (exact: ``repeat_cycles`` with every cycle recorded, and ``step_cycle``
 called 100 times as the re-planning loop does), and of a re-planned run of a
@@ -37,14 +39,32 @@ def main(argv=None) -> int:
         parser.error("--repeats must be >= 1 and --replan-cycles >= 2")
     session = session_for()
     lift = LiftTask(box_mass_kg=args.box_mass_kg, intervals=args.intervals)
-    t0 = time.perf_counter()
-    session.lift_problem(args.intervals)
-    build = time.perf_counter() - t0
+    builds: list[tuple[tuple, float]] = []
+    original = session.lift_problem
+
+    def timed_lift_problem(intervals, points=None):  # every NLP the lift asks for, built with its solver on first use
+        before = len(session._problems)
+        t0 = time.perf_counter()
+        problem = original(intervals, points)
+        problem.solver.function()
+        if len(session._problems) > before:
+            builds.append(((intervals, len(problem.points)), time.perf_counter() - t0))
+        return problem
+
+    session.lift_problem = timed_lift_problem  # type: ignore[method-assign]
     print(f"machine: {machine()}")
-    print(f"lift NLP build ({args.intervals} intervals per phase): {build:.2f} s (once per grid)")
+    t0 = time.perf_counter()
+    first = solve_lift(session, lift)
+    cold = time.perf_counter() - t0
+    for (n, points), dt in builds:
+        print(f"lift NLP build ({n} intervals per phase, {points} clearance points), IPOPT solver included: {dt:.2f} s (once)")
+    print(f"lift NLP builds: {sum(dt for _, dt in builds):.2f} s in all; the first lift end to end {cold:.2f} s (builds included)")
     t, r = _median(lambda: solve_lift(session, lift), args.repeats)
-    print(f"one lift ({args.box_mass_kg:g} kg): median {t:.2f} s over {args.repeats} runs; {r.solver['iterations']} iterations,"
-          f" success {r.success}, cycles to failure {r.cycles_to_failure} ({r.failing_joint})")
+    solves = ", ".join(f"{x['intervals']}x{x['points']}: {x['iterations']} it {x['wall_time_s']:.2f} s" for x in r.solver["nlp_solves"])
+    print(f"one lift ({args.box_mass_kg:g} kg), solve_lift end to end (NLPs built): median {t:.2f} s over {args.repeats} runs;"
+          f" {r.solver['iterations']} iterations on the lift's grid; NLP solves (intervals x clearance points) {solves};"
+          f" success {r.success}, cycles to failure {r.cycles_to_failure} ({r.failing_joint}); effort {r.solver['objective']:.10g}")
+    print(f"  the first lift and the repeats agree: {first.solver['objective'] == r.solver['objective']}")
     durations = np.asarray(r.fatigue_loads["durations_s"])
     loads = {j: np.asarray(v) for j, v in r.fatigue_loads["loads"].items()}
     params = {j: lift.task.joint_params(j) for j in loads}

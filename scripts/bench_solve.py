@@ -36,20 +36,21 @@ def main(argv=None) -> int:
     for formulation, first in (("converged", 0), ("paper", 1)):
         t0 = time.perf_counter()
         problem = build_problem(model, statics, formulation)
+        solver = problem.solver.function()  # IPOPT's derivatives: built on first use (optimize/nlp.py DeferredSolver)
         build = time.perf_counter() - t0
         p = problem.parameters(task)
         lbx, ubx, lbg, ubg = problem.bounds_for(model, task)
         for start in range(first, first + 8):  # the first start that converges (the same draws as solve())
             x0 = initial_guess(problem, model, task, start, statics=statics)
-            problem.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            if problem.solver.stats()["success"]:
+            solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            if solver.stats()["success"]:
                 break
         times, iters, T = [], None, None
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            sol = problem.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             times.append(time.perf_counter() - t0)
-            stats = problem.solver.stats()
+            stats = solver.stats()
             if not stats["success"]:
                 print(f"{formulation}: solver failed ({stats['return_status']})", file=sys.stderr)
                 return 1

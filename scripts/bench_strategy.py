@@ -58,7 +58,7 @@ def main(argv=None) -> int:
           f" {'endurance (s)':>13} {'gain (s)':>9} {'gain (%)':>8}  runs/converged")
     for K, trans in configs:
         t0 = time.perf_counter()
-        session.switching_problem(task.fatigue_joints, task.fatigue_model, K, trans > 0)  # the build, once per K
+        session.switching_problem(task.fatigue_joints, task.fatigue_model, K, trans > 0).solver.function()  # the build, once per K
         build = time.perf_counter() - t0
         times, res = [], None
         for _ in range(args.repeats):

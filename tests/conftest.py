@@ -1,6 +1,10 @@
 """Shared fixtures: the paper's model and its statics, built once per session."""
 
+import atexit
+import os
+import shutil
 import site
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +13,11 @@ import pytest
 from fatigue_posture.body.model import load_model
 from fatigue_posture.params import load_parameters
 from fatigue_posture.body.statics import build_statics
+
+# each test process has its own per-user cache, empty at its start (never the developer's ~/.cache/fatigue-posture); the subprocesses
+# the tests start inherit it
+os.environ["FATIGUE_POSTURE_CACHE_DIR"] = _CACHE_DIR = tempfile.mkdtemp(prefix="fatigue-posture-test-cache-")
+atexit.register(shutil.rmtree, _CACHE_DIR, True)
 
 
 @pytest.fixture(scope="session")

@@ -15,6 +15,7 @@ FLOORS = {
     "fields": 1,
     "params": 1,
     "io": 1,
+    "cache": 1,
     "limits": 0,
     "legacy": 0,
     "interrupts": 0,
@@ -43,8 +44,10 @@ MAX_FUNCTION_LINES = 60
 #: 670 lines: every result kind re-derived on load, devices/FIFOs/size caps on files, Task and subject ranges, URDF limits,
 #: the app's budgets, turns and 413, signals in native code); 23,000 by issue 27 (about 70 lines: the figures' legends, a list
 #: sweep's line plot, the level box in 3D, workers that never import the caller's script, inline figures in Jupyter; the docs'
-#: generators live in docs/_hooks). Lower it as the source shrinks.
-MAX_SOURCE_LINES = 23_000
+#: generators live in docs/_hooks); 24,000 by issue 28 (about 990 lines: the per-user cache and what it keeps, the deferred IPOPT
+#: solver, the lift's per-sample derivatives, coarse-to-fine solve and active set of clearance rows, the app's worker pool).
+#: Lower it as the source shrinks.
+MAX_SOURCE_LINES = 24_000
 
 
 def modules() -> dict[str, Path]:

@@ -335,3 +335,111 @@ def test_replanned_3cc_r_without_rest_is_replanned_3cc(session, result, lift20):
         assert x["RC_end"] == pytest.approx(y["RC_end"], abs=1e-12) and x["peak_TL"] == pytest.approx(y["peak_TL"], abs=1e-12)
     for x, y in zip(a["plans"], b["plans"]):
         assert x["capacity"] == pytest.approx(y["capacity"], abs=1e-12)
+
+
+def test_a_coarse_motion_refines_exactly_onto_a_finer_grid(session, result, lift20):
+    """The coarse grid's spline is the fine grid's: refined nodes satisfy the fine defects and give the same motion everywhere."""
+    from fatigue_posture.optimize.lift import coarse_intervals, refined_motion
+    from fatigue_posture.results.motion import PHASES, sample_motion
+
+    assert (coarse_intervals(15), coarse_intervals(8), coarse_intervals(7), coarse_intervals(4)) == (5, 4, None, None)
+    nodes = {ph: {k: np.asarray(v) for k, v in result.nodes[ph].items()} for ph in PHASES}
+    fine = refined_motion(nodes, lift20.durations, 3 * N)
+    problem = session.lift_problem(3 * N)
+    values = problem.x.unpack(problem.pack_motion(fine))
+    for ph, d in zip(PHASES, lift20.durations):
+        h = d / (3 * N)
+        S, SD, SDD = (values[f"{ph}_{v}"].reshape(3 * N + 1, -1).T for v in ("s", "sd", "sdd"))
+        dv = SD[:, 1:] - SD[:, :-1] - h * (SDD[:, :-1] + SDD[:, 1:]) / 2
+        dq = S[:, 1:] - S[:, :-1] - h * SD[:, :-1] - h**2 * (2 * SDD[:, :-1] + SDD[:, 1:]) / 6
+        assert np.abs(dv).max() < 1e-12 and np.abs(dq).max() < 1e-12
+        coarse_q, fine_q = sample_motion(nodes[ph], d, 6)[1], sample_motion(fine[ph], d, 2)[1]
+        np.testing.assert_allclose(fine_q, coarse_q, atol=1e-12)
+    with pytest.raises(InputError, match="does not refine"):
+        refined_motion(nodes, lift20.durations, N + 1)
+
+
+@pytest.mark.slow
+def test_a_10_kg_lift_at_15_intervals_converges_from_the_coarse_start(session):
+    """Issue 28: from the smooth steps on the fine grid IPOPT ended Infeasible_Problem_Detected (about 1100 iterations) at 10 kg and
+    15 intervals; the coarse-to-fine start converges to a lift that passes the 10x re-check (measured: 102 cycles, shoulder)."""
+    lift = LiftTask(box_mass_kg=10.0, intervals=15)
+    r = solve_lift(session, lift, max_cycles=200)
+    assert r.success, r.message
+    assert r.solver["status"] == "Solve_Succeeded" and r.fine_check["passed"]
+    assert r.cycles_to_failure == 102 and r.failing_joint == "shoulder"
+    assert r.solver["objective"] == pytest.approx(0.390829, rel=1e-5)
+
+
+def _full_rows(monkeypatch):
+    """Every clearance point selected (the radius infinite): every solve is the full NLP, as before the active set."""
+    import fatigue_posture.optimize.lift as lift_module
+
+    monkeypatch.setattr(lift_module, "ACTIVE_SET_RADIUS_M", math.inf)
+
+
+def test_the_active_set_lift_is_the_full_rows_lift(session, result, lift20, monkeypatch):
+    """The shared lift solved with a subset of the clearance points (each NLP's left-out points >= 2 cm clear) and the same lift with
+    every clearance row: the same effort, cycles, failing joint and re-plans."""
+    count = len(session.statics.clearance_entries)
+    assert all(r["points"] < count for r in result.solver["nlp_solves"])  # the active set did leave points out
+    assert result.solver["clearance_min_m"] < 1e-6  # and some clearance is active at the answer
+    _full_rows(monkeypatch)
+    full = solve_lift(session, lift20, replan=True, replan_cycles=3)
+    assert full.success and full.fine_check["passed"], full.message
+    assert all(r["points"] == count for r in full.solver["nlp_solves"])
+    assert full.solver["objective"] == pytest.approx(result.solver["objective"], rel=1e-8)
+    assert (full.cycles_to_failure, full.failing_joint) == (result.cycles_to_failure, result.failing_joint)
+    assert full.fine_check["box_penetration_m"] == pytest.approx(result.fine_check["box_penetration_m"], abs=1e-6)
+    a, b = full.replanned, result.replanned
+    assert len(a["plans"]) == len(b["plans"]) == 2 and all(p["converged"] for p in a["plans"] + b["plans"])
+    for x, y in zip(a["plans"], b["plans"]):
+        assert x["objective"] == pytest.approx(y["objective"], rel=1e-8)
+        assert x["capacity"] == pytest.approx(y["capacity"], rel=1e-6)
+
+
+def test_a_left_out_point_that_ends_up_too_close_is_added(session, result, lift20, monkeypatch):
+    """The shared lift with a deliberately small first subset on its grid: the answer's closest point left out. Without the
+    verification (margin -inf) the motion goes into the box there; with it the point is added, the NLP solved again warm, and the answer
+    is the lift's."""
+    import fatigue_posture.optimize.lift as lift_module
+    from fatigue_posture.results.motion import PHASES, carry_clearances, lift_feet
+
+    nodes = {ph: {k: np.asarray(v) for k, v in result.nodes[ph].items()} for ph in PHASES}
+    minima = carry_clearances(lift_feet(session.model), session.statics, lift20, nodes, 5).min(axis=0)
+    closest = int(np.argmin(minima))
+    assert abs(minima[closest]) < 1e-6  # an active clearance of the answer
+    original = lift_module.solve_active
+    seen: list = []
+
+    def too_small(session_, lift, start, cap, **kw):
+        if lift.intervals == N and not seen:  # the first solve on the lift's grid: its selection without the closest point
+            feet = lift_feet(session_.model)
+            near = carry_clearances(feet, session_.statics, lift, start, 5).min(axis=0) < lift_module.ACTIVE_SET_RADIUS_M
+            kw["initial"] = tuple(int(p) for p in np.flatnonzero(near) if p != closest)
+            seen.append(kw["initial"])
+        return original(session_, lift, start, cap, **kw)
+
+    monkeypatch.setattr(lift_module, "solve_active", too_small)
+    checked = solve_lift(session, lift20)
+    fine = [r for r in checked.solver["nlp_solves"] if r["intervals"] == N]
+    assert len(fine) >= 2 and closest in fine[0]["added"]
+    assert checked.success and checked.solver["objective"] == pytest.approx(result.solver["objective"], rel=1e-8)
+    assert checked.cycles_to_failure == result.cycles_to_failure
+    assert session.lift_problem(N, seen[0]) is session.lift_problem(N, list(reversed(seen[0])))  # one NLP per (grid, subset)
+
+    seen.clear()
+    monkeypatch.setattr(lift_module, "ACTIVE_SET_MARGIN_M", -math.inf)  # no verification: the first answer is taken
+    unchecked = solve_lift(session, lift20)
+    assert [r["added"] for r in unchecked.solver["nlp_solves"]] == [[]] * len(unchecked.solver["nlp_solves"])
+    assert unchecked.solver["clearance_min_m"] < -1e-3  # the closest point is inside the box
+    assert unchecked.solver["objective"] < result.solver["objective"] * (1 - 1e-6)
+
+
+def test_a_second_lift_builds_nothing(session, result, lift20):
+    """The subset NLPs are kept in the session: the same lift again reuses every one (and gives the same numbers)."""
+    solve_lift(session, lift20)
+    built = set(session._problems)
+    again = solve_lift(session, lift20)
+    assert set(session._problems) == built
+    assert again.solver["objective"] == pytest.approx(result.solver["objective"], rel=1e-12)

@@ -129,3 +129,18 @@ def test_max_mass_scores_are_the_largest_mass_at_each_posture(model, statics, ta
 
         assert holds(m * (1 - 1e-9)) and not holds(m * 1.01)
     assert math.isfinite(np.max(g.score))
+
+
+@pytest.mark.parametrize("shape", [(1, 7, 11, 51), (3, 2, 1, 5), (2, 1, 1, 1), (1, 4, 4, 4)])
+def test_neighbour_max_is_scipys_maximum_filter(shape):
+    """The grid's 3×3×3 running maximum equals scipy.ndimage.maximum_filter (what it replaced, to keep scipy.ndimage out of a solve's
+    start-up) bit for bit, under both edge rules the search used (the same for a maximum), with ±inf in the grid."""
+    from scipy.ndimage import maximum_filter
+    from fatigue_posture.optimize.search import neighbour_max
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=shape)
+    a[rng.random(shape) < 0.2] = -np.inf
+    a[rng.random(shape) < 0.05] = np.inf
+    got = neighbour_max(a)
+    assert np.array_equal(got, maximum_filter(a, size=(1, 3, 3, 3), mode="nearest"))
+    assert np.array_equal(got, maximum_filter(a, size=(1, 3, 3, 3), mode="constant", cval=-np.inf))

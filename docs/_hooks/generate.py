@@ -90,10 +90,10 @@ def _cell(text: str) -> str:
 #: typical wall time of each command on the 2-core machine of docs/performance.md (whole process, measured by running it)
 RUNTIMES = {
     "torques": "0.7 s", "simulate": "under 1 s", "schedule": "about 6 s (examples/work_rest.toml, an 8-hour shift)",
-    "solve": "1.3 s; 6 s with --out (plots, viewer page); switching with 4 phases about 6 s", "plot": "about 5 s",
+    "solve": "0.5 s; 6 s with --out (plots, viewer page); switching with 4 phases about 6 s", "plot": "about 5 s",
     "show": "2 s to write --html; then serves until Ctrl-C", "run": "7–80 s for the examples (the lift sweep is the longest)",
     "max-load": "about 1 s per required time; --check about 3 s",
-    "lift": "about 50 s; --replan up to about 35 min (about 7 s per re-plan, at most 299 by default)",
+    "lift": "about 7 s (12 s with --out); --replan up to about 25 min (about 5 s per re-plan, at most 299 by default)",
     "app": "serves until Ctrl-C; a hold answers in 60–80 ms",
 }
 

@@ -442,7 +442,7 @@ def test_ctrl_c_on_the_app_during_a_lift_answers_503_without_a_traceback(tmp_pat
         answer: dict = {}
 
         def post() -> None:
-            req = urllib.request.Request(f"http://127.0.0.1:{port}/api/lift", data=b'{"box_mass_kg": 10, "intervals": 4}',
+            req = urllib.request.Request(f"http://127.0.0.1:{port}/api/lift", data=b'{"box_mass_kg": 10, "intervals": 15, "replan": true}',
                                          headers={"content-type": "application/json"})
             try:
                 answer.update(status=urllib.request.urlopen(req, timeout=60).status)
@@ -453,7 +453,7 @@ def test_ctrl_c_on_the_app_during_a_lift_answers_503_without_a_traceback(tmp_pat
 
         client = threading.Thread(target=post)
         client.start()
-        threading.Event().wait(1.5)  # the lift's worker is building its NLP
+        threading.Event().wait(1.5)  # the lift's worker is busy: a re-planned lift of up to 300 cycles takes minutes, not 2.5 s
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
         client.join(60)
@@ -502,9 +502,10 @@ def test_a_bad_request_is_answered_before_the_queue():
     """A 422 does not wait for the solve ahead of it on the quick lane."""
     from starlette.testclient import TestClient
 
+    from fatigue_posture.app.lanes import Lane
     from fatigue_posture.app.server import AppState, create_app
 
-    state = AppState()
+    state = AppState(Lane("quick"))  # an in-process lane, so the test can block it with a local function (the pool: test_app_pool.py)
     gate = threading.Event()
     blocker = state.quick.submit(lambda c: gate.wait(60))
     with TestClient(create_app(state)) as client:
@@ -520,7 +521,9 @@ def test_a_lift_over_its_budget_is_stopped_and_answered_503():
 
     lane, answers, done = ProcessLane("lift"), [], threading.Event()
     lane.budget_s = 1.0
-    lane.submit("lift", {"box_mass_kg": 10, "intervals": 4}, lambda kind, payload: (answers.append((kind, payload)), done.set()))
+    # a re-planned lift runs for minutes: over its 1 s budget on any machine
+    lane.submit("lift", {"box_mass_kg": 10, "intervals": 15, "replan": True},
+                lambda kind, payload: (answers.append((kind, payload)), done.set()))
     assert done.wait(120)
     kind, payload = answers[0]
     assert kind == "error" and payload["status"] == 503 and "took longer than 1 s" in payload["error"]
@@ -534,10 +537,11 @@ def test_ctrl_c_while_the_lift_problem_is_built_is_answered_at_once(tmp_path):
     import subprocess
 
     out = tmp_path / "lift.json"
-    proc = subprocess.Popen([sys.executable, "-m", "fatigue_posture.cli", "lift", "--box-mass-kg", "15", "--json", str(out)],
-                            stderr=subprocess.PIPE, text=True)
+    # re-planned up to 300 cycles: minutes of work, so the signal always arrives while it runs (building or solving)
+    proc = subprocess.Popen([sys.executable, "-m", "fatigue_posture.cli", "lift", "--box-mass-kg", "15", "--replan", "--json", str(out)],
+                            stderr=subprocess.PIPE, text=True, env=dict(os.environ, FATIGUE_POSTURE_CACHE_DIR="off"))
     assert proc.stderr is not None and proc.stderr.readline().startswith("solving the lift")
-    threading.Event().wait(3.0)  # the static postures take about a second; then the build, tens of seconds
+    threading.Event().wait(1.5)  # the static postures take about a second; then the builds (about 2 s, no cache) and the solves
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err

@@ -4,7 +4,8 @@ Each ``run_*`` function checks a request (:mod:`.requests`), builds its experime
 fatigue model and parameters) and calls the solver the CLI calls (``hold``/``switching``: ``solve``, ``workrest``: ``run_schedule`` of
 ``work_rest``, ``lift``: ``solve_lift``, ``max_load``: ``max_load_curve``, ``simulate``: :func:`fatigue_posture.api.constant_load_run`). A
 :class:`Computed`'s JSON is byte for byte what the CLI's ``--json`` writes for the same inputs, timings aside. Sessions (built NLPs) are the
-calling thread's: the server runs every computation of a lane on one thread, so they stay built.
+calling thread's: the server runs the quick computations in worker processes, each on its main thread one at a time
+(:class:`~.lanes.Pool`), so they stay built.
 """
 
 from __future__ import annotations

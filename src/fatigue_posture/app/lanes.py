@@ -1,15 +1,21 @@
-"""Where the app's computations run: one worker thread for the quick ones, worker processes for the long ones.
+"""Where the app's computations run: a pool of worker processes for the quick ones, worker processes of their own for the long ones.
 
-**The quick lane** (:class:`Lane`: a hold, a switching strategy, a work–rest schedule, a max load, a simulation): one
-thread runs them, so its sessions (the built NLPs, per thread) stay built and no two solves share CasADi objects. The
-queue takes its clients in turn (a page's channel, or the JSON API's clients together): a client with many jobs queued
-delays another's by one job at most. Every job has a time budget (:data:`~fatigue_posture.limits.APP_QUICK_BUDGET_S`,
-``APP_LONG_BUDGET_S`` in the worker processes): over it, it is stopped and answered :class:`TookTooLong` (503). A newer job on a request's *channel* (the page sends one per lane of each page load) supersedes the
-older ones: dropped if still queued, stopped at their next progress check (:class:`~.engine.Cancelled`), answered
-:class:`Superseded`. Requests without a channel (the JSON API's clients) never cancel each other.
+**The quick pool** (:class:`Pool`: a hold, a switching strategy, a work–rest schedule, a max load, a simulation): one
+worker process per core (:func:`pool_size`; ``spawn``, started with the app), each running one job at a time on its main thread, so its
+sessions (the built NLPs) stay built and no two solves share CasADi objects, and the solves of different clients run
+side by side instead of behind one GIL. A job is a picklable ``fn(cancelled)`` (:func:`quick_job`). The queue takes its
+clients in turn (a page's channel, or the JSON API's clients together): a client with many jobs queued delays another's
+by one job at most. Every job has a time budget (:data:`~fatigue_posture.limits.APP_QUICK_BUDGET_S`,
+``APP_LONG_BUDGET_S`` in the long lanes): over it, it is stopped at its next progress check and answered
+:class:`TookTooLong` (503); a pool job still running :attr:`Pool.kill_after_s` later has its process terminated (a new
+one starts). A newer job on a request's *channel* (the page sends one per lane of each page load) supersedes the older
+ones: answered at once and dropped if still queued (only the newest of a drag's positions is solved), stopped at their
+next progress check if running (:class:`~.engine.Cancelled`; the process is told through shared memory), answered
+:class:`Superseded` (409). Requests without a channel (the JSON API's clients) never cancel each other.
+:class:`Lane` is the same queue on threads of this process (the page's drawings, 3D scenes and exports).
 
 **The long lanes** (:class:`ProcessLane`: a lift, 10–60 s, and the reach map): each in its own worker process
-(``spawn``, started on first use), so a long job neither holds the quick lane's GIL nor waits for it, and cancelling
+(``spawn``, started on first use), so a long job neither holds the quick pool nor waits for it, and cancelling
 is certain: a job between steps stops at the next one (the process checks a shared counter), one inside a solver
 call has its process terminated (a new one starts for the next job).
 """
@@ -18,6 +24,8 @@ from __future__ import annotations
 
 import itertools
 import multiprocessing as mp
+import os
+import pickle
 import queue
 import threading
 import time
@@ -32,7 +40,7 @@ from ..interrupts import main_hidden
 from ..limits import APP_LONG_BUDGET_S, APP_QUICK_BUDGET_S
 from .engine import Cancelled
 
-__all__ = ["Lane", "ProcessLane", "Superseded", "TookTooLong", "Job", "error_of"]
+__all__ = ["Lane", "Pool", "ProcessLane", "Superseded", "TookTooLong", "WorkerError", "Job", "error_of", "quick_job", "pool_size"]
 
 
 #: channels whose newest sequence number is remembered (the least recently used are forgotten)
@@ -51,8 +59,18 @@ class TookTooLong(Exception):
                          " ask for less (fewer search points, phases or cycles) or use the command line")
 
 
+class WorkerError(Exception):
+    """A failure in a worker process, as :func:`error_of` answered it there (or the process stopped): answered the same here."""
+
+    def __init__(self, answer: dict):
+        super().__init__(answer.get("error", ""))
+        self.answer = answer
+
+
 def error_of(exc: BaseException) -> dict:
     """A failure as the app answers it: ``{"error": one line, "field" or "superseded", "status"}`` (422 or 413, 409 or 500)."""
+    if isinstance(exc, WorkerError):
+        return dict(exc.answer)
     if isinstance(exc, Superseded):
         return {"error": "superseded by a newer request", "superseded": True, "status": 409}
     if isinstance(exc, TookTooLong):
@@ -72,9 +90,25 @@ class Job:
         self.budget_s = budget_s
         self.started: float | None = None  # time.monotonic() when it began to run
         self._cancel = threading.Event()
+        self._lock = threading.Lock()
+        self._claimed = False
 
     def cancel(self) -> None:
         self._cancel.set()
+
+    def claim(self) -> bool:
+        """Take the job to run it: False if it was dropped (answered) while queued."""
+        with self._lock:
+            if self.future.done():
+                return False
+            self._claimed = True
+            return True
+
+    def drop(self) -> None:
+        """Answer a queued job :class:`Superseded` now (nothing happens if a worker has taken it): it is never run."""
+        with self._lock:
+            if not self._claimed and not self.future.done():
+                self.future.set_exception(Superseded())
 
     @property
     def over_budget(self) -> bool:
@@ -97,40 +131,46 @@ class _TakeTurns:
         with self._ready:
             if job is None:
                 self._closed = True
+                self._ready.notify_all()
             else:
                 self._clients.setdefault(job.channel or "", deque()).append(job)
-            self._ready.notify()
+                self._ready.notify()
 
     def get(self) -> Job | None:
+        """The next job to run, in turn (``None``: closed); jobs already answered (dropped) take no turn."""
         with self._ready:
-            while not self._clients and not self._closed:
-                self._ready.wait()
-            if not self._clients:
-                return None
-            client, jobs = next(iter(self._clients.items()))
-            job = jobs.popleft()
-            if jobs:  # the client goes to the back of the line
-                self._clients.move_to_end(client)
-            else:
-                del self._clients[client]
-            return job
+            while True:
+                while not self._clients and not self._closed:
+                    self._ready.wait()
+                if not self._clients:
+                    return None
+                client, jobs = next(iter(self._clients.items()))
+                job = jobs.popleft()
+                if jobs:  # the client goes to the back of the line
+                    self._clients.move_to_end(client)
+                else:
+                    del self._clients[client]
+                if not job.future.done():
+                    return job
 
 
 class Lane:
-    """One worker thread running jobs in order (module docstring)."""
+    """Worker threads (one by default) running jobs in turn (module docstring)."""
 
-    def __init__(self, name: str = "quick"):
+    def __init__(self, name: str = "quick", workers: int = 1):
         self.name = name
         self.budget_s = APP_QUICK_BUDGET_S
         self._queue = _TakeTurns()
         self._latest: dict[str, Job] = {}
         self._seqs: OrderedDict[str, int] = OrderedDict()  # the newest sequence number seen per channel
         self._lock = threading.Lock()
-        self._thread = threading.Thread(target=self._loop, name=f"fatigue-posture-{name}", daemon=True)
-        self._thread.start()
+        self._threads = [threading.Thread(target=self._loop, args=(k,), name=f"fatigue-posture-{name}-{k}", daemon=True)
+                         for k in range(workers)]
+        for t in self._threads:
+            t.start()
 
     def submit(self, fn: Callable[[Callable[[], bool]], Any], channel: str | None = None, seq: int | None = None) -> Job:
-        """Queue ``fn(cancelled)``; a job on ``channel`` supersedes the channel's older jobs.
+        """Queue ``fn(cancelled)``; a job on ``channel`` supersedes the channel's older jobs (a queued one is answered at once).
 
         ``seq`` (the page's request number) orders the channel by when the page sent its requests, not by
         when they arrived: a job older than one already seen on the channel is superseded at once.
@@ -151,27 +191,32 @@ class Lane:
                 self._latest[channel] = job
             if old is not None:
                 old.cancel()
+                old.drop()
         self._queue.put(job)
         return job
 
-    def _loop(self) -> None:
+    def _loop(self, worker: int) -> None:
         while True:
             job = self._queue.get()
             if job is None:
                 return
-            self._run(job)
+            if job.claim():
+                if job.cancelled():
+                    job.future.set_exception(Superseded())
+                else:
+                    job.started = time.monotonic()
+                    try:
+                        self._execute(job, worker)
+                    except BaseException as exc:  # noqa: BLE001 - the worker thread goes on; the request gets one line
+                        if not job.future.done():
+                            job.future.set_exception(exc)
             if job.channel is not None:
                 with self._lock:
                     if self._latest.get(job.channel) is job:
                         del self._latest[job.channel]
 
-    @staticmethod
-    def _run(job: Job) -> None:
-        """Run a job, its answer or its failure set on its future (a superseded one: :class:`Superseded`)."""
-        if job.cancelled():
-            job.future.set_exception(Superseded())
-            return
-        job.started = time.monotonic()
+    def _execute(self, job: Job, worker: int) -> None:
+        """Run a job here, its answer or its failure set on its future (a superseded one: :class:`Superseded`)."""
         try:
             out = job.fn(job.cancelled)
             if job.cancelled():  # superseded (or over budget) after its last progress check: not the answer asked for
@@ -182,8 +227,211 @@ class Lane:
         except BaseException as exc:  # handed to the request that asked (it answers 422 or 500)
             job.future.set_exception(exc)
 
+    def start(self) -> None:
+        """Nothing to start ahead: the threads run from the start (:meth:`Pool.start` starts its processes)."""
+
     def close(self) -> None:
         self._queue.put(None)
+
+
+# ------------------------------------------------------------------ the quick pool
+#: the quick pool's processes at most (each holds its own built NLPs: about 140 MB once warm)
+MAX_POOL_PROCESSES = 8
+
+
+def pool_size() -> int:
+    """The quick pool's worker processes: the cores this process may run on (at most :data:`MAX_POOL_PROCESSES`)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, MAX_POOL_PROCESSES))
+
+
+def quick_job(kind: str, body: Any, page: bool, cancelled: Callable[[], bool]) -> tuple[Any, dict | None]:
+    """A quick job as a pool worker runs it: the :class:`~.engine.Computed` of ``kind`` and, for the page, what it draws of it
+    (``{"headline", "view"}``, :func:`.present.drawn`), made where the answer is (``functools.partial(quick_job, kind, body, page)``)."""
+    from . import engine
+
+    c = engine.run(kind, body, cancelled)
+    if not page:
+        return c, None
+    from .present import drawn
+
+    return c, drawn(c)
+
+
+def _pool_worker(conn: Any, cancel: Any) -> None:
+    """A pool process's loop: ``(job_id, budget_s, pickled fn)`` in; ``("done" | "cancelled" | "error", job_id, payload)`` out.
+
+    ``cancel`` (shared memory) holds the id of the job the server cancelled. Ctrl-C in the terminal reaches the whole
+    process group: the worker ignores it (the server stops it).
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from . import engine, present  # noqa: F401 - imported before the first job
+    from ..optimize import solve  # noqa: F401
+
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        job_id, budget_s, data = msg
+        t0 = time.monotonic()
+
+        def cancelled(job_id: int = job_id, t0: float = t0, budget_s: float = budget_s) -> bool:
+            return cancel.value == job_id or time.monotonic() - t0 > budget_s
+
+        try:
+            out = pickle.loads(data)(cancelled)
+            conn.send(("done", job_id, out))  # (pickled whole before anything is written: a failure here is answered below)
+        except engine.Cancelled:
+            conn.send(("cancelled", job_id, None))
+        except Exception as exc:  # noqa: BLE001 - answered as one line
+            conn.send(("error", job_id, error_of(exc)))
+
+
+#: how often a pool's dispatcher looks at its running job's cancel flag and process, s (its answer is read as it comes)
+POLL_S = 0.05
+
+
+class _Slot:
+    """One worker process of a :class:`Pool` and the dispatcher's end of its pipe."""
+
+    def __init__(self, pool: Pool, index: int):
+        self.pool, self.index = pool, index
+        self.proc: BaseProcess | None = None
+        self.conn: Any = None
+        self.cancel = pool._ctx.RawValue("q", 0)
+        self.lock = threading.Lock()
+        self.ids = itertools.count(1)
+
+    def ensure(self) -> tuple[Any, BaseProcess]:
+        """The running worker process (started if there is none) and its pipe."""
+        with self.lock:
+            if self.pool._closed:
+                raise WorkerError({"error": "the app is stopping: this request was not finished", "field": None, "status": 503})
+            if self.proc is None or not self.proc.is_alive():
+                if self.conn is not None:
+                    self.conn.close()
+                parent, child = self.pool._ctx.Pipe()
+                proc = self.pool._ctx.Process(target=_pool_worker, args=(child, self.cancel), daemon=True,
+                                              name=f"fatigue-posture-{self.pool.name}-{self.index}")
+                with main_hidden():  # the worker never re-runs the caller's script (an app started from an unguarded script)
+                    proc.start()
+                child.close()
+                self.proc, self.conn = proc, parent
+            return self.conn, self.proc
+
+    def stop(self) -> BaseProcess | None:
+        """Tell the worker to exit; the process to wait for (None: there was none)."""
+        with self.lock:
+            proc, conn, self.proc, self.conn = self.proc, self.conn, None, None
+        if conn is not None:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+            conn.close()
+        return proc
+
+    def _lost(self, proc: BaseProcess) -> WorkerError:
+        """The worker stopped without being told to (killed, out of memory): the job fails with one line."""
+        proc.join(1)
+        with self.lock:
+            if self.proc is proc:
+                self.proc = None
+        return WorkerError({"error": f"the {self.pool.name} worker process stopped (exit code {proc.exitcode}); send the request again",
+                            "field": None, "status": 500})
+
+    def run(self, job: Job) -> None:
+        """Run a claimed job in the worker process: its answer, or its failure, set on its future."""
+        try:
+            data = pickle.dumps(job.fn)
+            conn, proc = self.ensure()
+        except BaseException as exc:  # noqa: BLE001 - handed to the request that asked
+            job.future.set_exception(exc)
+            return
+        job_id = next(self.ids)
+        try:
+            conn.send((job_id, job.budget_s, data))
+            while True:
+                if conn.poll(POLL_S):
+                    kind, answered, payload = conn.recv()
+                    if answered == job_id:
+                        break
+                    continue  # (an earlier job's, none expected: one job at a time)
+                if not proc.is_alive():
+                    raise EOFError
+                if job.cancelled():
+                    self.cancel.value = job_id  # the worker stops at its next progress check
+                started = job.started if job.started is not None else time.monotonic()
+                if time.monotonic() - started > job.budget_s + self.pool.kill_after_s:  # inside a solver call: no progress check comes
+                    with self.lock:
+                        stuck = self.proc if self.proc is proc else None
+                        if stuck is not None:
+                            self.proc = None
+                    _stop(stuck)
+                    job.future.set_exception(TookTooLong(job.budget_s))
+                    return
+        except (EOFError, OSError):
+            job.future.set_exception(self._lost(proc))
+            return
+        except Exception as exc:  # noqa: BLE001 - an answer this process cannot read: one line
+            job.future.set_exception(exc)
+            return
+        if kind == "done" and not job.cancelled():
+            job.future.set_result(payload)
+        elif kind in ("done", "cancelled"):  # superseded (or over budget), also after its last progress check
+            job.future.set_exception(TookTooLong(job.budget_s) if job.over_budget else Superseded())
+        else:
+            job.future.set_exception(WorkerError(payload))
+
+
+class Pool(Lane):
+    """Quick jobs in worker processes, one at a time per process, taken in turn from one queue (module docstring).
+
+    ``fn`` of :meth:`~Lane.submit` is sent to a process: a module-level function or a :func:`functools.partial` of one
+    (:func:`quick_job`); its answer and its failures come back pickled.
+    """
+
+    #: a job still running this long after its budget (inside a solver call) has its process terminated, s
+    kill_after_s = 10.0
+
+    def __init__(self, name: str = "quick", processes: int | None = None):
+        self._ctx = mp.get_context("spawn")
+        self._closed = False
+        self.processes = processes or pool_size()
+        self._slots = [_Slot(self, k) for k in range(self.processes)]
+        super().__init__(name, workers=self.processes)
+
+    def start(self) -> None:
+        """Start every worker process now (they import the engine), not at the first job."""
+        for slot in self._slots:
+            try:
+                slot.ensure()
+            except WorkerError:  # closed meanwhile
+                return
+
+    def pids(self) -> list[int]:
+        """The worker processes' ids (those running)."""
+        return [s.proc.pid for s in self._slots if s.proc is not None and s.proc.pid is not None and s.proc.is_alive()]
+
+    def _execute(self, job: Job, worker: int) -> None:
+        self._slots[worker].run(job)
+
+    def close(self) -> None:
+        self._closed = True
+        super().close()
+        procs = [p for p in (s.stop() for s in self._slots) if p is not None]
+        for p in procs:
+            p.join(1)
+        for p in procs:
+            _stop(p)
 
 
 # ------------------------------------------------------------------ worker processes

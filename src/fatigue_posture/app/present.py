@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from ..results import SolveResult
     from ..views.scene import Scene
 
-__all__ = ["view_of", "scene_result_of", "meshcat_commands", "headline", "scene_dict", "failing_of", "Presenter",
+__all__ = ["view_of", "drawn", "scene_result_of", "meshcat_commands", "headline", "scene_dict", "failing_of", "Presenter",
            "PRESENTERS"]
 
 #: samples of a curve (per phase for strategies and schedules)
@@ -174,6 +174,11 @@ def failing_of(r: Any) -> list[str]:
     co = list(getattr(r, "failing_joints", None) or [])
     first = getattr(r, "failing_joint", None)
     return ([first] if first else []) + [j for j in co if j != first]
+
+
+def drawn(c: Computed) -> dict:
+    """What the page draws of an answer: ``{"headline": one line, "view": :func:`view_of`}`` (made in the quick pool's worker)."""
+    return {"headline": headline(c), "view": view_of(c)}
 
 
 def headline(c: Computed) -> str:

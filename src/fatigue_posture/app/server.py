@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import hashlib
 import json
 import threading
@@ -27,7 +28,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from ..io import decode_json, encode_json
 from . import engine
-from .lanes import Lane, ProcessLane, Superseded, error_of
+from .lanes import Lane, Pool, ProcessLane, Superseded, error_of, quick_job
 from .requests import RequestError, reach_request
 
 if TYPE_CHECKING:
@@ -93,10 +94,10 @@ class ReachJob:
 
 
 class AppState:
-    """The server's lanes and kept answers (one per application)."""
+    """The server's lanes and kept answers (one per application); ``quick``: the quick jobs' pool (one process per core by default)."""
 
-    def __init__(self) -> None:
-        self.quick = Lane("quick")
+    def __init__(self, quick: Lane | None = None) -> None:
+        self.quick = quick if quick is not None else Pool("quick")
         self.views = Lane("views")  # what the page draws of an answer
         self.scenes = Lane("scenes")  # the 3D scenes, figures and reports: meshcat and matplotlib off the quick lanes
         self.lift = ProcessLane("lift")
@@ -142,6 +143,10 @@ class AppState:
         if c is None:
             raise RequestError(f"no answer {key!r} on this server (it was replaced or the server restarted): solve again", "key")
         return c
+
+    def start(self) -> None:
+        """Start the quick pool's worker processes (the app's start), so the first solve does not wait for them."""
+        self.quick.start()
 
     def close(self) -> None:
         for lane in (self.quick, self.views, self.scenes, self.lift, self.reach):
@@ -245,27 +250,28 @@ async def _lift(request: Request, body: Any) -> engine.Computed:
     return engine.Computed("lift", result, done["payload"], done["request"], done["urdf"])
 
 
-async def _answer(request: Request, task: str, body: Any, then: Callable[[engine.Computed], Any], lane: Lane | None = None) -> Any:
-    """``then(answer)`` of a request of ``task``: a lift from its worker process (``then`` on ``lane``, or here without
-    one); any other solved and ``then`` in one job of the quick lane (no second hop), the channel's lift cancelled."""
+async def _answer(request: Request, task: str, body: Any, page: bool = False) -> tuple[engine.Computed, dict | None]:
+    """The answer of a request of ``task`` and, for the page, what it draws of it (:func:`.present.drawn`): a lift from its
+    worker process (drawn on the views lane); any other solved and drawn in one job of the quick pool (no second hop), the
+    channel's lift cancelled."""
     engine.precheck(task, body)  # a bad request is answered before it waits behind others' solves
     if task == "lift":
+        from .present import drawn
+
         c = await _lift(request, body)
-        return then(c) if lane is None else await _on(lane, lambda cancelled: then(c))
+        return c, (await _on(_state(request).views, lambda cancelled: drawn(c)) if page else None)
     _state(request).lift.cancel_channel(_channel(request))  # the page moved on from a lift
-    return await _on(_state(request).quick, lambda cancelled: then(engine.run(task, body, cancelled)), _channel(request), _seq(request))
+    return await _on(_state(request).quick, functools.partial(quick_job, task, body, page), _channel(request), _seq(request))
 
 
-def _page_answer(state: AppState, task: str, c: engine.Computed, t0: float, channel: str | None = None) -> dict:
-    """The page's answer: the result, what to draw of it (:func:`.present.view_of`) and its exports; kept for those."""
-    from .present import headline, view_of
-
+def _page_answer(state: AppState, task: str, c: engine.Computed, drawn: dict, t0: float, channel: str | None = None) -> dict:
+    """The page's answer: the result, what to draw of it (``drawn``: :func:`.present.drawn`) and its exports; kept for those."""
     elapsed_ms = 1000.0 * (time.perf_counter() - t0)
     key = result_key(task, c.request)
     state.keep(key, c, channel)
     exports = {f: f"/app/export/{key}/{n}" for f, n in _EXPORTS.items()} if c.success else {}
-    return {"kind": c.kind, "key": key, "success": c.success, "message": getattr(c.result, "message", ""), "headline": headline(c),
-            "elapsed_ms": elapsed_ms, "result": c.payload, "view": view_of(c), "exports": exports}
+    return {"kind": c.kind, "key": key, "success": c.success, "message": getattr(c.result, "message", ""), "headline": drawn["headline"],
+            "elapsed_ms": elapsed_ms, "result": c.payload, "view": drawn["view"], "exports": exports}
 
 
 # ------------------------------------------------------------------ the endpoints
@@ -294,7 +300,8 @@ def api(task: str) -> Endpoint:
     """``POST /api/…`` of a task of :data:`.engine.RUNNERS`: the CLI's JSON (a lift from its worker process)."""
     @_guarded
     async def endpoint(request: Request) -> Response:
-        return _json(await _answer(request, task, await _body(request), lambda c: c.payload))
+        c, _ = await _answer(request, task, await _body(request))
+        return _json(c.payload)
     return endpoint
 
 
@@ -321,7 +328,9 @@ async def page_run(request: Request) -> Response:
     if task not in engine.PAGE_KINDS:
         raise RequestError(f"task must be one of {', '.join(engine.PAGE_KINDS)}, got {task!r}", "task")
     t0, state, channel = time.perf_counter(), _state(request), _channel(request)
-    return _json(await _answer(request, task, body.get("request", {}), lambda c: _page_answer(state, task, c, t0, channel), state.views))
+    c, drawn = await _answer(request, task, body.get("request", {}), page=True)
+    assert drawn is not None
+    return _json(_page_answer(state, task, c, drawn, t0, channel))
 
 
 @_guarded
@@ -434,6 +443,7 @@ def create_app(state: AppState | None = None) -> Starlette:
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:
+        fp.start()
         yield
         fp.close()
 

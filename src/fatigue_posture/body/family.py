@@ -77,10 +77,11 @@ class PostureFamily:
 
         unit = np.eye(model.nq)
         p0 = points(np.zeros(model.nq))
+        stepped = [points(_STEP * e) for e in unit]
         links = {}
         for link in _LINKS:
             c, length = angle(p0, link)
-            d = np.array([float(_wrap(angle(points(_STEP * e), link)[0] - c)) / _STEP for e in unit])
+            d = np.array([float(_wrap(angle(p, link)[0] - c)) / _STEP for p in stepped])
             d[np.abs(d) < 1e-12] = 0.0
             links[link] = _Link(length, c, d)
         a = np.column_stack([points(unit[model.index(j)])["pelvis"] - p0["pelvis"] for j in GLOBAL_JOINTS[:2]])

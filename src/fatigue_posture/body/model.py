@@ -11,10 +11,12 @@ from __future__ import annotations
 import math
 import os
 import sys
+import hashlib
 import tempfile
 import threading
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
 from collections.abc import Iterable, Iterator, Mapping
@@ -96,6 +98,14 @@ class HumanModel:
     @property
     def nq(self) -> int:
         return len(self.joint_names)
+
+    @cached_property
+    def fingerprint(self) -> str:
+        """SHA-256 of everything the model is: Pinocchio's own serialization of it (tree, placements, inertias, limits, gravity),
+        the configuration order and frames, and the parameter set (its ``repr``); the key of what :mod:`fatigue_posture.cache` keeps."""
+        text = "\n".join((self.pin_model.saveToString(), repr(self.joint_names), repr(self.idx_q), repr(dict(self.frame_ids)),
+                          repr(dict(self.segment_frame_ids)), self.contact_frame, self.wrist_frame, repr(self.params)))
+        return hashlib.sha256(text.encode()).hexdigest()
 
     @property
     def body_mass(self) -> float:

@@ -16,6 +16,7 @@ numeric Pinocchio.
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass
 from functools import partial
 from typing import Any
@@ -276,8 +277,42 @@ class Statics:
 
 
 def build_statics(model: HumanModel, backend: str = "auto") -> Statics:
-    """Build the named CasADi statics functions of ``model`` (see :class:`Statics`)."""
-    return Statics(model, backend=backend)
+    """The named CasADi statics functions of ``model`` (see :class:`Statics`): built, or read from the per-user cache
+    (:mod:`fatigue_posture.cache`, keyed by the model's :attr:`~.model.HumanModel.fingerprint` and the backend: about 5 ms instead of
+    about 35 ms)."""
+    from ..cache import cached
+    backend = resolve_backend(backend)
+    return cached("statics", (model.fingerprint, backend), lambda: Statics(model, backend=backend), _saved_statics,
+                  lambda data: _restored_statics(model, backend, data))
+
+
+#: the CasADi functions of a :class:`Statics`, as saved in the cache
+_STATICS_FUNCTIONS = ("statics", "frames", "segment_angles", "body_points", "clearance")
+
+
+def _saved_statics(st: Statics) -> bytes:
+    """The built parts of ``st`` as bytes: CasADi's serialization of each function, the names and numbers as JSON."""
+    return json.dumps({"body_mass": st.body_mass, "frame_names": st.frame_names, "segment_names": st.segment_names,
+                       "clearance_entries": st.clearance_entries, "clearance_radii": st.clearance_radii.tolist(),
+                       "functions": {name: getattr(st, name).serialize() for name in _STATICS_FUNCTIONS}}).encode()
+
+
+def _restored_statics(model: HumanModel, backend: str, data: bytes) -> Statics:
+    """A :class:`Statics` of ``model`` from :func:`_saved_statics`'s bytes (raises on anything else: the cache rebuilds it)."""
+    saved = json.loads(data)
+    st = Statics.__new__(Statics)
+    st.backend, st.model, st.body_mass = backend, model, float(saved["body_mass"])
+    st.frame_names, st.segment_names = tuple(saved["frame_names"]), tuple(saved["segment_names"])
+    st.capsules = body_capsules(model)
+    st.clearance_entries, st.clearance_radii = tuple(saved["clearance_entries"]), np.array(saved["clearance_radii"], float)
+    for name in _STATICS_FUNCTIONS:
+        function = ca.Function.deserialize(saved["functions"][name])
+        if function.name() != name:
+            raise ValueError(f"cache entry holds {function.name()!r} where {name!r} belongs")
+        setattr(st, name, function)
+    if len(st.clearance_entries) != st.clearance_radii.size or st.statics.size1_in(0) != model.nq:
+        raise ValueError("cache entry does not fit the model")
+    return st
 
 
 def feet_on_ground_posture(model: HumanModel, q: Mapping[str, float]) -> np.ndarray:

@@ -79,7 +79,7 @@ def segment_groups(starts: np.ndarray, t: np.ndarray) -> Iterator[tuple[int, np.
     """``(i, sel)`` for every segment ``i`` (ascending ``starts``) holding some of the times ``t``; ``sel`` selects them. A time before the
     first start belongs to the first segment, one past the last start to the last."""
     idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1)
-    for i in np.unique(idx):
+    for i in np.flatnonzero(np.bincount(idx, minlength=len(starts))):  # np.unique(idx), without importing numpy.ma (17 ms)
         yield int(i), idx == i
 
 

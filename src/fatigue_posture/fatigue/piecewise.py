@@ -14,7 +14,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .ode import simulate_time_varying
 from .phases import step_phase
 from .three_compartment import ThreeCompartmentParams, full_state
 
@@ -67,6 +66,7 @@ def resimulate_sequence(loads: Sequence[float], durations: Sequence[float], p: T
                         initial: tuple[float, float, float], t_end: float):
     """The same load sequence integrated by ``solve_ivp`` up to ``t_end`` s (a :class:`~.ode.TimeVaryingResult`). ``TL`` is right-continuous
     at the phase boundaries, the integrator's breakpoints; after them the last load holds."""
+    from .ode import simulate_time_varying  # scipy.integrate: only for this cross-check, not at a solve's start-up
     tl, bounds = step_load(loads, durations)
     breaks = tuple(float(b) for b in bounds if 0.0 < b < t_end)
     return simulate_time_varying(tl, p, tuple(initial), t_end=t_end, breakpoints=breaks)

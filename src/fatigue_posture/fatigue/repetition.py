@@ -28,7 +28,6 @@ import numpy as np
 from ..errors import InputError
 from ..io import encode_json
 from ..limits import MAX_PHASE_S, MIN_PHASE_S
-from .ode import simulate_time_varying
 from .piecewise import sequence_boundaries, step_load
 from .three_compartment import ThreeCompartmentParams, full_state, initial_state
 from .timeline import MAX_CYCLES, JointTimeline, LoadPhase, cycle_pass, settling_cycles, simulate_timeline, state_at
@@ -330,6 +329,7 @@ def resimulate_cycles(durations: Sequence[float], loads: Mapping[str, Sequence[f
     (``t_end = P + rest_s``) from the previous cycle's end state, with every sub-interval boundary as a breakpoint. It shares only the
     model's equations (Eq. 8–13) with the exact solver. About 0.4 s per cycle and joint for 600 sub-intervals.
     """
+    from .ode import simulate_time_varying  # scipy.integrate (about 0.7 s to import): only for this cross-check
     params, phases, start = _inputs(durations, loads, params, initial, rest_s)
     cycles = _count(cycles, "cycles", 1)
     out = {}

@@ -8,12 +8,14 @@ tables only rank postures: every answer is polished by IPOPT and re-simulated ex
 
 from __future__ import annotations
 
+import json
 import math
 
 import casadi as ca
 import numpy as np
 
 from ..body.family import PostureFamily
+from ..cache import cached
 from ..interrupts import signals_kept
 from ..task import Task, resimulate
 
@@ -33,18 +35,39 @@ def endurance_tables(task: Task, joints) -> dict:
 
     Above TL_c log T is interpolated in log(TL − TL_c) (112 nodes, dense at both ends; on the paper's parameters the worst
     error is 0.5 % for TL ≤ 0.9, 8 % near TL = 1); below it 1/T (0: held forever; 3CC can fail below TL_c for some sets).
+    Kept in memory and in the per-user cache (:mod:`fatigue_posture.cache`: about 1 ms to read instead of about 110 ms of exact
+    simulations for the paper's five joints).
     """
     key = (task.fatigue_model, tuple((j, tuple(sorted(task.fatigue[j].items()))) for j in joints), task.L_D, task.L_R,
            tuple(task.initial_state))
     hit = _TABLE_CACHE.get(key)
     if hit is not None:
         return hit
-    out = {j: endurance_table(float(task.model.endurance_limit(task.joint_params(j))),
-                              lambda tl, j=j: resimulate(task, j, tl).endurance_s) for j in joints}
+
+    def build() -> dict:
+        return {j: endurance_table(float(task.model.endurance_limit(task.joint_params(j))),
+                                   lambda tl, j=j: resimulate(task, j, tl).endurance_s) for j in joints}
+
+    out = cached("endurance-tables", key, build, _saved_tables, lambda data: _restored_tables(data, joints))
     if len(_TABLE_CACHE) > 64:
         _TABLE_CACHE.clear()
     _TABLE_CACHE[key] = out
     return out
+
+
+_TABLE_ARRAYS = ("above", "log_T", "finite", "below", "rate")
+
+
+def _saved_tables(tables: dict) -> bytes:
+    """The tables as JSON (a float's ``repr`` reads back bit for bit; infinities as ``Infinity``)."""
+    return json.dumps({j: {"limit": t["limit"], **{k: np.asarray(t[k]).tolist() for k in _TABLE_ARRAYS}} for j, t in tables.items()}).encode()
+
+
+def _restored_tables(data: bytes, joints) -> dict:
+    """The tables from :func:`_saved_tables`'s bytes (raises when a joint or array is missing: the cache rebuilds them)."""
+    saved = json.loads(data)
+    return {j: {"limit": float(saved[j]["limit"]), **{k: np.array(saved[j][k], bool if k == "finite" else float) for k in _TABLE_ARRAYS}}
+            for j in joints}
 
 
 def endurance_table(limit: float, endurance) -> dict:

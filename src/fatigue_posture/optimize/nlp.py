@@ -24,7 +24,7 @@ from ..interrupts import native_call, signals_kept
 from .posture import posture_bounds
 
 __all__ = ["Layout", "ConstraintGroup", "BuiltNLP", "NLPRun", "ipopt_options", "stack_groups", "solver_fields",
-           "task_parameter_layout", "built_once", "check_fatigue_model", "FEASIBILITY_TOL", "BUILD_LOCK"]
+           "task_parameter_layout", "built_once", "DeferredSolver", "check_fatigue_model", "FEASIBILITY_TOL", "BUILD_LOCK"]
 
 #: constraint violation accepted as feasible (in the scaled units of each group)
 FEASIBILITY_TOL = 1e-6
@@ -155,11 +155,35 @@ def stack_groups(groups: Sequence[tuple]) -> tuple[ca.SX, np.ndarray, np.ndarray
     return ca.vertcat(*g), np.array(lbg, float), np.array(ubg, float), index
 
 
+class DeferredSolver:
+    """IPOPT on ``min f(x, p) s.t. g(x, p)`` (CasADi ``nlpsol``), built on first use: about half of an NLP's build is the solver's
+    derivatives (Jacobian, Hessian of the Lagrangian), and many NLPs are only read (``g``, bounds, groups) or only sometimes solved (the
+    clearance NLP of a polish whose answer stays clear of the box). The same expressions, options and numbers as building it at once.
+    """
+
+    def __init__(self, name: str, nlp: dict, options: Mapping[str, Any]):
+        self.name, self._nlp, self._options = name, nlp, dict(options)
+        self._function: ca.Function | None = None
+
+    @property
+    def built(self) -> bool:
+        return self._function is not None
+
+    def function(self) -> ca.Function:
+        """The ``nlpsol`` (built now if it is not yet, holding :data:`BUILD_LOCK`; a Ctrl-C raised again after)."""
+        if self._function is None:
+            with BUILD_LOCK, signals_kept():
+                if self._function is None:
+                    with native_call(f"building the {self.name} problem"):
+                        self._function = ca.nlpsol(self.name, "ipopt", self._nlp, self._options)
+                    self._nlp = {}
+        return self._function
+
+
 def solver_fields(solver_name: str, x, p, f, groups: Sequence[tuple], options: Mapping[str, Any]) -> dict:
     """The :class:`BuiltNLP` fields (solver, lbg, ubg, groups, g_function) of ``min f s.t. groups`` over ``x``, parameters ``p``."""
     g, lbg, ubg, index = stack_groups(groups)
-    with native_call(f"building the {solver_name} problem"):
-        solver = ca.nlpsol(solver_name, "ipopt", {"x": x, "p": p, "f": f, "g": g}, dict(options))
+    solver = DeferredSolver(solver_name, {"x": x, "p": p, "f": f, "g": g}, options)
     return {"solver": solver, "lbg": lbg, "ubg": ubg, "groups": index, "g_function": ca.Function("g", [x, p], [g], ["x", "p"], ["g"])}
 
 
@@ -195,7 +219,7 @@ class BuiltNLP:
     """
 
     name: str
-    solver: ca.Function
+    solver: DeferredSolver
     x: Layout
     p: Layout
     lbx: np.ndarray
@@ -251,12 +275,13 @@ class BuiltNLP:
         ``Terminated``) during it.
         """
         lbx, ubx, lbg, ubg = (d if v is None else v for v, d in ((lbx, self.lbx), (ubx, self.ubx), (lbg, self.lbg), (ubg, self.ubg)))
-        t0 = time.perf_counter()
         warm = {} if lam_x0 is None else {"lam_x0": lam_x0, "lam_g0": lam_g0}
+        solver = self.solver.function()
+        t0 = time.perf_counter()
         with signals_kept():
-            sol = self.solver(x0=np.clip(x0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
+            sol = solver(x0=np.clip(x0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **warm)
         wall = time.perf_counter() - t0
-        stats = self.solver.stats()
+        stats = solver.stats()
         g = np.asarray(sol["g"]).ravel()
         viol = self.violations(g, lbg, ubg)
         return NLPRun(x=np.asarray(sol["x"]).ravel(), g=g, f=float(sol["f"]), status=str(stats["return_status"]),

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.ndimage import maximum_filter
 
 from ..body.family import FAMILY_COORDINATES, PostureFamily
 from ..limits import DEFAULT_SEARCH_POINTS, MAX_MASS_KG
@@ -29,7 +28,7 @@ from .posture import feet_rows, joint_target_loads
 
 __all__ = ["DEFAULT_GRID_POINTS", "ALTERNATIVE_RATIO", "Candidate", "SearchGrid", "family_grid", "evaluate_grid", "grid_candidates",
            "max_mass_scores", "sampled_candidates", "search_grid", "forever_check_needed", "grid_best_endurance", "coverage",
-           "valid_columns", "FOREVER_SCORE"]
+           "valid_columns", "FOREVER_SCORE", "neighbour_max"]
 
 #: grid points over the posture family at default settings
 DEFAULT_GRID_POINTS = DEFAULT_SEARCH_POINTS
@@ -241,6 +240,20 @@ def _zoomed(family, grid: SearchGrid, lo, hi, lay) -> SearchGrid | None:
     return zoom
 
 
+def neighbour_max(a: np.ndarray) -> np.ndarray:
+    """The largest value of each grid point's 3×3×3 neighbourhood over the last three axes (each box's family grid); at the grid's
+    edges, of the neighbours that exist (the same as repeating the edge value, or padding with −∞). NaN counts as −∞.
+
+    Separable (a running maximum of 3 along each axis in turn), so equal to the full window's maximum bit for bit.
+    """
+    out = np.where(np.isnan(a), -np.inf, a)
+    for axis in range(out.ndim - 3, out.ndim):
+        o, src = np.moveaxis(out, axis, 0), np.moveaxis(out.copy(), axis, 0)
+        np.maximum(o[1:], src[:-1], out=o[1:])
+        np.maximum(o[:-1], src[1:], out=o[:-1])
+    return out
+
+
 def forever_check_needed(grid: SearchGrid) -> bool:
     """False only when no grid posture comes within its change to its grid neighbours of holding forever.
 
@@ -254,9 +267,8 @@ def forever_check_needed(grid: SearchGrid) -> bool:
     fin = np.isfinite(R)
     if not fin.any():
         return True
-    size = (1, 3, 3, 3)
-    hi = maximum_filter(np.where(fin, R, -np.inf), size=size, mode="nearest")
-    lo = -maximum_filter(np.where(fin, -R, -np.inf), size=size, mode="nearest")
+    hi = neighbour_max(np.where(fin, R, -np.inf))
+    lo = -neighbour_max(np.where(fin, -R, -np.inf))
     with np.errstate(invalid="ignore"):
         delta = np.maximum(hi - R, R - lo)
         return bool(np.any((R - delta <= 1.0) & fin))
@@ -297,7 +309,7 @@ def grid_candidates(grid: SearchGrid, max_candidates: int = 3, separation: int =
         max_candidates = 1
     finite = np.isfinite(S)
     family = grid.method == "family grid"
-    peak = (S == maximum_filter(S, size=(1, 3, 3, 3), mode="constant", cval=-np.inf)) & finite if family else finite
+    peak = (S == neighbour_max(S)) & finite if family else finite
     kept: list = []
 
     def near(i) -> bool:

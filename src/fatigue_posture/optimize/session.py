@@ -25,6 +25,7 @@ __all__ = ["Session", "session_for", "BUILD_LOCK"]
 
 _LOCAL = threading.local()
 _MAX_SESSIONS = 8  # models (with their NLPs) kept per thread, e.g. a sweep over subjects
+_MAX_LIFT_PROBLEMS = 8  # lift NLPs (grids × clearance subsets) kept per session: the first of a 15-interval grid about 65 MB
 
 
 class Session:
@@ -42,12 +43,20 @@ class Session:
         from ..body.inverse_dynamics import build_inverse_dynamics
         return built_once(self._problems, "dynamics", lambda: build_inverse_dynamics(self.model))
 
-    def lift_problem(self, intervals: int):
-        """The lift NLP with ``intervals`` collocation intervals per phase (built on first use, a few seconds)."""
+    def lift_problem(self, intervals: int, points: Sequence[int] | None = None):
+        """The lift NLP with ``intervals`` collocation intervals per phase (built on first use, about a second), with the clearance rows
+        of the body ``points`` only (indices of ``statics.clearance_entries``; None or every point: all rows), one NLP per subset."""
         from .lift_nlp import build_lift_problem
+        chosen = None if points is None else tuple(sorted({int(i) for i in points}))
+        if chosen is not None and len(chosen) == len(self.statics.clearance_entries):
+            chosen = None  # every point: the full NLP, shared
         dynamics = self.dynamics
-        return built_once(self._problems, ("lift", int(intervals)),
-                          lambda: build_lift_problem(self.model, self.statics, dynamics, intervals))
+        key = ("lift", int(intervals)) if chosen is None else ("lift", int(intervals), chosen)
+        lifts = [k for k in self._problems if isinstance(k, tuple) and k[0] == "lift"]
+        if key not in self._problems and len(lifts) >= _MAX_LIFT_PROBLEMS:  # a long-running app: the oldest subsets go
+            del self._problems[lifts[0]]
+        return built_once(self._problems, key,
+                          lambda: build_lift_problem(self.model, self.statics, dynamics, intervals, points=chosen))
 
     @property
     def params(self) -> PaperParameters:

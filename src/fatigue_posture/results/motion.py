@@ -28,7 +28,7 @@ from ..lifting import CHECK_TOLERANCES, FATIGUE_SUBSTEPS, LiftTask
 from ..niosh import niosh_lift
 
 __all__ = ["FineMotion", "PHASES", "CHECK_FACTOR", "spline_columns", "sample_motion", "lift_feet", "fine_motion", "fatigue_loads",
-           "check_motion", "motion_dict", "lift_niosh", "check_lift_file"]
+           "carry_clearances", "check_motion", "motion_dict", "lift_niosh", "check_lift_file"]
 
 #: the two phases of a cycle, in order
 PHASES = ("carry", "return")
@@ -128,6 +128,22 @@ def fatigue_loads(feet, dynamics, lift, nodes, per_interval: int = CHECK_FACTOR)
     lo, hi = model.torque_limits()
     idx = {j: model.index(j) for j in lift.task.fatigue_joints}
     return widths, {j: np.asarray(target_load(motion.tau[:, k], lo[k], hi[k]), float) for j, k in idx.items()}
+
+
+def carry_clearances(feet, statics, lift, nodes, per_interval: int) -> np.ndarray:
+    """Signed clearance (m, ≥ 0: clear) of every body point (``statics.clearance_entries``, columns) from the box at the wrist, at the
+    carry's ``per_interval`` points per interval and its last node (rows, the spline's samples in time order): the numbers of the lift
+    NLP's clearance rows before their saturation (:func:`~fatigue_posture.optimize.posture.clearance_rows`), all points at once."""
+    model = feet.model
+    intervals = len(np.asarray(nodes[PHASES[0]]["s"])) - 1
+    _, S, SD, SDD = sample_motion(nodes[PHASES[0]], lift.durations[0], per_interval)
+    n = len(S)
+    Q = feet.configuration.map(n)(S.T, SD.T, SDD.T)[0]
+    frames = np.asarray(statics.frames.map(n)(Q)).reshape(2, n, -1)  # 2 × samples × frames (mapped outputs side by side)
+    wrist = frames[:, :, statics.frame_names.index(model.wrist_frame)]
+    clear = statics.clearance.map(n)(Q, wrist, np.tile(np.asarray(lift.task.box_size_m, float)[:, None], (1, n)))
+    assert n == intervals * per_interval + 1
+    return np.asarray(clear).T
 
 
 def check_motion(model, statics, lift, motion: FineMotion, capacity: np.ndarray | None = None) -> dict:
