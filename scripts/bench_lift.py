@@ -43,11 +43,11 @@ def main(argv=None) -> int:
     original = session.lift_problem
 
     def timed_lift_problem(intervals, points=None):  # every NLP the lift asks for, built with its solver on first use
-        before = len(session._problems)
         t0 = time.perf_counter()
         problem = original(intervals, points)
+        fresh = not problem.solver.built  # a new NLP (a kept one has run, so its solver is built)
         problem.solver.function()
-        if len(session._problems) > before:
+        if fresh:
             builds.append(((intervals, len(problem.points)), time.perf_counter() - t0))
         return problem
 

@@ -171,6 +171,31 @@ def test_statics_from_the_cache_equal_the_built_ones(cache_dir, model):
     assert np.array_equal(np.asarray(again.frames(np.zeros(model.nq))), np.asarray(built.frames(np.zeros(model.nq))))
 
 
+def test_a_urdf_that_differs_only_in_its_collision_geometry_gets_its_own_statics(cache_dir, model, tmp_path):
+    """Pinocchio's model holds no collision geometry, so the model's fingerprint is the same; the statics' key holds the capsules."""
+    from fatigue_posture.body.model import load_model
+    text = model.urdf_path.read_text()
+    assert text.count('<cylinder radius="0.12"') == 1
+    fatter = tmp_path / "fatter.urdf"
+    fatter.write_text(text.replace('<cylinder radius="0.12"', '<cylinder radius="0.16"'))
+    other = load_model(fatter)
+    assert other.fingerprint == model.fingerprint
+    first, second = build_statics(model, backend="native"), build_statics(other, backend="native")
+    assert len(list(cache_dir.glob("statics-*.bin"))) == 2
+    assert 0.12 in first.clearance_radii and 0.12 not in second.clearance_radii and 0.16 in second.clearance_radii
+    assert second.clearance.size1_out(0) == second.clearance_radii.size  # its own functions, not the first model's
+
+
+def test_a_directory_others_can_write_is_not_used(tmp_path, monkeypatch):
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv(cache.CACHE_ENV, str(shared))
+    assert cache.cache_dir() is None
+    shared.chmod(0o700)
+    assert cache.cache_dir() == shared
+
+
 def test_the_fingerprint_follows_the_model(model, params):
     from dataclasses import replace
     from fatigue_posture.body.model import load_model

@@ -1,10 +1,12 @@
 """A per-user cache of built things, keyed by everything they depend on, never trusted when damaged.
 
 What is kept (each where it is built: the statics' CasADi functions, :func:`fatigue_posture.body.statics.build_statics`; the endurance
-tables of the global search, :func:`fatigue_posture.optimize.batch.endurance_tables`) is a *pure function* of its key: the caller's
-parts (a model's :attr:`~fatigue_posture.body.model.HumanModel.fingerprint`, fatigue parameters, options) and :func:`code_version`
-(the bytes of every source and data file of the package, CasADi's and NumPy's versions). Any change gives another key, so a stale
-entry is never read; it is simply left for :func:`prune` to remove.
+tables of the global search, :func:`fatigue_posture.optimize.batch.endurance_tables`; the inverse dynamics; the lift's per-sample
+functions) is a *pure function* of its key: the caller's parts (a model's :attr:`~fatigue_posture.body.model.HumanModel.fingerprint`,
+the body capsules, fatigue parameters, options, a function's own serialization) and :func:`code_version` (the bytes of every source
+and data file of the package, CasADi's, NumPy's and Pinocchio's versions). Any change gives another key, so a stale entry is never
+read; it is simply left for :func:`prune` to remove. Entries are CasADi functions read back as code: the directory must be the user's
+own and writable by nobody else, or the cache is off.
 
 Files: ``<dir>/<kind>-<sha256 of the key>.bin``, written to a temporary file in the same directory and renamed into place (two
 processes writing the same entry at once each rename a whole file; the last one wins, and both are the same). Each file holds a
@@ -20,14 +22,16 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import tempfile
 import time
 from pathlib import Path
-from collections.abc import Callable
-from typing import TypeVar
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
 
-__all__ = ["CACHE_ENV", "MAX_ENTRIES", "cache_dir", "code_version", "cached", "entry_path", "prune"]
+__all__ = ["CACHE_ENV", "MAX_ENTRIES", "cache_dir", "code_version", "cached", "entry_path", "prune", "saved_functions",
+           "restored_functions"]
 
 #: environment variable naming the cache directory ("off": no cache)
 CACHE_ENV = "FATIGUE_POSTURE_CACHE_DIR"
@@ -51,18 +55,23 @@ def cache_dir() -> Path | None:
         path = (Path(base) if base else Path.home() / ".cache") / "fatigue-posture"
     try:
         path.mkdir(mode=0o700, parents=True, exist_ok=True)
+        st = path.stat()
     except OSError:
         return None
-    return path if os.access(path, os.W_OK | os.X_OK) else None
+    # only a directory of this user's that nobody else can write: its entries are read back as code (CasADi functions)
+    private = st.st_uid == os.getuid() and not st.st_mode & 0o022
+    return path if private and os.access(path, os.W_OK | os.X_OK) else None
 
 
 def code_version() -> str:
-    """SHA-256 of the package's source and data files (their paths and bytes) and of CasADi's and NumPy's versions (once per process)."""
+    """SHA-256 of the package's source and data files (their paths and bytes) and of CasADi's, NumPy's and Pinocchio's versions (once per
+    process)."""
     if not _CODE_VERSION:
         import casadi
         import numpy
+        import pinocchio
 
-        versions = f"casadi {getattr(casadi, '__version__', '?')} numpy {numpy.__version__}\n"
+        versions = f"casadi {getattr(casadi, '__version__', '?')} numpy {numpy.__version__} pinocchio {pinocchio.__version__}\n"
         h = hashlib.sha256(versions.encode())
         root = os.path.dirname(os.path.abspath(__file__))
         files = []
@@ -107,6 +116,23 @@ def cached(kind: str, key: object, build: Callable[[], _T], dump: Callable[[_T],
     return value
 
 
+def saved_functions(functions: Mapping[str, Any], **values: Any) -> bytes:
+    """CasADi functions (``None`` allowed) by role, and JSON-ready ``values``, as one payload: CasADi's serialization of each, as JSON."""
+    return json.dumps({"functions": {k: None if f is None else f.serialize() for k, f in functions.items()}, **values}).encode()
+
+
+def restored_functions(data: bytes, names: Mapping[str, str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(role → function, the other values)`` of :func:`saved_functions`'s bytes; ``names[role]``: the function's own name (a role
+    saved as None stays None). Raises on anything else (a cache entry that does not fit: :func:`cached` rebuilds it)."""
+    import casadi
+
+    saved = json.loads(data)
+    out = {role: None if saved["functions"][role] is None else casadi.Function.deserialize(saved["functions"][role]) for role in names}
+    if any(f is not None and f.name() != names[role] for role, f in out.items()):
+        raise ValueError("cache entry holds functions of other names")
+    return out, {k: v for k, v in saved.items() if k != "functions"}
+
+
 def _read(path: Path) -> bytes | None:
     """The payload of an entry whose digest matches, else None (missing, short, foreign or damaged)."""
     try:
@@ -123,24 +149,22 @@ def _read(path: Path) -> bytes | None:
 def _write(path: Path, payload: bytes) -> None:
     """Write an entry atomically (a temporary file renamed into place); a cache that cannot be written is skipped."""
     data = _MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload
+    tmp = None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError:
-        return
-    try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
     except OSError:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
         return
     prune(path.parent)
 
 
 def prune(directory: Path, keep: int = MAX_ENTRIES) -> int:
-    """Remove the least recently written entries beyond ``keep``, and temporary files over an hour old (a writer killed mid-write);
-    the number of files removed."""
+    """Remove the least recently written entries beyond ``keep`` and hour-old temporary files (of a killed writer); how many."""
     try:
         files = [(p.stat().st_mtime, p) for p in directory.iterdir() if p.suffix in (".bin", ".tmp")]
     except OSError:

@@ -531,8 +531,9 @@ def test_a_lift_over_its_budget_is_stopped_and_answered_503():
 
 
 @pytest.mark.slow
-def test_ctrl_c_while_the_lift_problem_is_built_is_answered_at_once(tmp_path):
-    """The campaign's case: SIGINT during the lift's NLP build was answered after 42 s (the build's length)."""
+def test_ctrl_c_during_a_lift_is_answered_at_once(tmp_path):
+    """The campaign's case: SIGINT during the lift's NLP build was answered after 42 s (the build's length). The build now takes about a
+    second, so the signal lands in the builds or the solves (both answer at once: interrupts.native_call); the answer is checked."""
     import signal
     import subprocess
 

@@ -295,6 +295,8 @@ def _pool_worker(conn: Any, cancel: Any) -> None:
             conn.send(("error", job_id, error_of(exc)))
 
 
+#: the answer to a job the app did not finish because it is stopping
+_STOPPING = {"error": "the app is stopping: this request was not finished", "field": None, "status": 503}
 #: how often a pool's dispatcher looks at its running job's cancel flag and process, s (its answer is read as it comes)
 POLL_S = 0.05
 
@@ -314,7 +316,7 @@ class _Slot:
         """The running worker process (started if there is none) and its pipe."""
         with self.lock:
             if self.pool._closed:
-                raise WorkerError({"error": "the app is stopping: this request was not finished", "field": None, "status": 503})
+                raise WorkerError(_STOPPING)
             if self.proc is None or not self.proc.is_alive():
                 if self.conn is not None:
                     self.conn.close()
@@ -369,17 +371,17 @@ class _Slot:
                     raise EOFError
                 if job.cancelled():
                     self.cancel.value = job_id  # the worker stops at its next progress check
-                started = job.started if job.started is not None else time.monotonic()
-                if time.monotonic() - started > job.budget_s + self.pool.kill_after_s:  # inside a solver call: no progress check comes
+                assert job.started is not None  # set by the dispatcher before it runs the job
+                if time.monotonic() - job.started > job.budget_s + self.pool.kill_after_s:  # inside a solver call: no check comes
                     with self.lock:
                         stuck = self.proc if self.proc is proc else None
                         if stuck is not None:
                             self.proc = None
                     _stop(stuck)
-                    job.future.set_exception(TookTooLong(job.budget_s))
+                    job.future.set_exception(TookTooLong(job.budget_s) if job.over_budget or not job.cancelled() else Superseded())
                     return
-        except (EOFError, OSError):
-            job.future.set_exception(self._lost(proc))
+        except (EOFError, OSError):  # the process died, or the pool closed its pipe while the job ran
+            job.future.set_exception(WorkerError(_STOPPING) if self.pool._closed else self._lost(proc))
             return
         except Exception as exc:  # noqa: BLE001 - an answer this process cannot read: one line
             job.future.set_exception(exc)

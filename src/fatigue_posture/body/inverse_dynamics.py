@@ -121,16 +121,17 @@ class InverseDynamics:
 def build_inverse_dynamics(model: HumanModel, backend: str = "auto") -> InverseDynamics:
     """The named CasADi inverse-dynamics function of ``model`` (see :class:`InverseDynamics`): built, or read from the per-user cache
     (:mod:`fatigue_posture.cache`, keyed by the model's fingerprint and the backend: a few ms instead of about 75 ms)."""
-    from ..cache import cached
+    from ..cache import cached, saved_functions
     backend = resolve_backend(backend)
     return cached("inverse-dynamics", (model.fingerprint, backend), lambda: InverseDynamics(model, backend=backend),
-                  lambda d: d.inverse_dynamics.serialize().encode(), lambda data: _restored(model, backend, data))
+                  lambda d: saved_functions({"inverse_dynamics": d.inverse_dynamics}), lambda data: _restored(model, backend, data))
 
 
 def _restored(model: HumanModel, backend: str, data: bytes) -> InverseDynamics:
-    """An :class:`InverseDynamics` of ``model`` from its serialized function (raises on anything else: the cache rebuilds it)."""
-    function = ca.Function.deserialize(data.decode())
-    if function.name() != "inverse_dynamics" or function.n_in() != 4 or function.size1_in(0) != model.nq:
+    """An :class:`InverseDynamics` of ``model`` from its saved function (raises on anything else: the cache rebuilds it)."""
+    from ..cache import restored_functions
+    function = restored_functions(data, {"inverse_dynamics": "inverse_dynamics"})[0]["inverse_dynamics"]
+    if function.n_in() != 4 or function.size1_in(0) != model.nq:
         raise ValueError("cache entry does not fit the model")
     out = InverseDynamics.__new__(InverseDynamics)
     out.model, out.backend, out.inverse_dynamics = model, backend, function

@@ -16,7 +16,6 @@ numeric Pinocchio.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from functools import partial
 from typing import Any
@@ -278,12 +277,13 @@ class Statics:
 
 def build_statics(model: HumanModel, backend: str = "auto") -> Statics:
     """The named CasADi statics functions of ``model`` (see :class:`Statics`): built, or read from the per-user cache
-    (:mod:`fatigue_posture.cache`, keyed by the model's :attr:`~.model.HumanModel.fingerprint` and the backend: about 5 ms instead of
-    about 35 ms)."""
+    (:mod:`fatigue_posture.cache`, keyed by the model's :attr:`~.model.HumanModel.fingerprint`, its body capsules — the URDF's collision
+    geometry, which Pinocchio's model does not hold — and the backend: about 5 ms instead of about 35 ms)."""
     from ..cache import cached
     backend = resolve_backend(backend)
-    return cached("statics", (model.fingerprint, backend), lambda: Statics(model, backend=backend), _saved_statics,
-                  lambda data: _restored_statics(model, backend, data))
+    capsules = body_capsules(model)
+    return cached("statics", (model.fingerprint, repr(capsules), backend), lambda: Statics(model, backend=backend), _saved_statics,
+                  lambda data: _restored_statics(model, backend, capsules, data))
 
 
 #: the CasADi functions of a :class:`Statics`, as saved in the cache
@@ -291,26 +291,25 @@ _STATICS_FUNCTIONS = ("statics", "frames", "segment_angles", "body_points", "cle
 
 
 def _saved_statics(st: Statics) -> bytes:
-    """The built parts of ``st`` as bytes: CasADi's serialization of each function, the names and numbers as JSON."""
-    return json.dumps({"body_mass": st.body_mass, "frame_names": st.frame_names, "segment_names": st.segment_names,
-                       "clearance_entries": st.clearance_entries, "clearance_radii": st.clearance_radii.tolist(),
-                       "functions": {name: getattr(st, name).serialize() for name in _STATICS_FUNCTIONS}}).encode()
+    """The built parts of ``st`` as bytes (:func:`fatigue_posture.cache.saved_functions`)."""
+    from ..cache import saved_functions
+    return saved_functions({name: getattr(st, name) for name in _STATICS_FUNCTIONS}, body_mass=st.body_mass, frame_names=st.frame_names,
+                           segment_names=st.segment_names, clearance_entries=st.clearance_entries,
+                           clearance_radii=st.clearance_radii.tolist())
 
 
-def _restored_statics(model: HumanModel, backend: str, data: bytes) -> Statics:
+def _restored_statics(model: HumanModel, backend: str, capsules, data: bytes) -> Statics:
     """A :class:`Statics` of ``model`` from :func:`_saved_statics`'s bytes (raises on anything else: the cache rebuilds it)."""
-    saved = json.loads(data)
+    from ..cache import restored_functions
+    functions, saved = restored_functions(data, {name: name for name in _STATICS_FUNCTIONS})
     st = Statics.__new__(Statics)
-    st.backend, st.model, st.body_mass = backend, model, float(saved["body_mass"])
+    st.backend, st.model, st.body_mass, st.capsules = backend, model, float(saved["body_mass"]), capsules
     st.frame_names, st.segment_names = tuple(saved["frame_names"]), tuple(saved["segment_names"])
-    st.capsules = body_capsules(model)
     st.clearance_entries, st.clearance_radii = tuple(saved["clearance_entries"]), np.array(saved["clearance_radii"], float)
-    for name in _STATICS_FUNCTIONS:
-        function = ca.Function.deserialize(saved["functions"][name])
-        if function.name() != name:
-            raise ValueError(f"cache entry holds {function.name()!r} where {name!r} belongs")
+    for name, function in functions.items():
         setattr(st, name, function)
-    if len(st.clearance_entries) != st.clearance_radii.size or st.statics.size1_in(0) != model.nq:
+    radii = [cap.radius for cap in capsules for _ in cap.fractions()]
+    if not np.array_equal(st.clearance_radii, radii) or st.statics.size1_in(0) != model.nq:
         raise ValueError("cache entry does not fit the model")
     return st
 

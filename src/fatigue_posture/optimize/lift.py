@@ -67,8 +67,6 @@ ACTIVE_SET_RADIUS_M = 0.1
 #: an answer stands when every left-out point is at least this clear of the box (m) at every carry clearance sample: the clearance
 #: rows' saturation range, beyond which a row is constant (:func:`~fatigue_posture.optimize.posture.clearance_rows`)
 ACTIVE_SET_MARGIN_M = CLEARANCE_RANGE_M
-#: where a solve with added points starts: "start" (the first solve's start and multipliers again) or "answer" (warm from the answer)
-ACTIVE_SET_RESTART = "start"
 
 
 def _static_posture(session, lift: LiftTask, wrist) -> np.ndarray:
@@ -134,22 +132,20 @@ def _warm_multipliers(problem: LiftProblem, warm: LiftSolve) -> tuple | None:
     return run.lam_x, lam
 
 
-def solve_active(session, lift: LiftTask, nodes, capacity, *, keep: Sequence[int] = (), warm: LiftSolve | None = None,
-                 radius_m: float | None = None, margin_m: float | None = None, feet=None,
-                 initial: Sequence[int] | None = None, restart: str | None = None) -> LiftSolve:
+def solve_active(session, lift: LiftTask, nodes, capacity, *, keep: Sequence[int] = (), warm: LiftSolve | None = None, feet=None,
+                 initial: Sequence[int] | None = None) -> LiftSolve:
     """The lift NLP on ``lift``'s grid from the motion ``nodes``, with the clearance rows of the points that can matter (module docstring).
 
-    The points imposed first: ``keep`` and every point within ``radius_m`` (default :data:`ACTIVE_SET_RADIUS_M`) of the box at a carry clearance sample of ``nodes`` (or exactly
-    ``initial`` when given: a test's deliberately small subset). After each solve every point's clearance is evaluated at the answer;
-    if a left-out point is less than ``margin_m`` (default :data:`ACTIVE_SET_MARGIN_M`) clear anywhere (or its clearance is not a number), it and every left-out point within
-    ``radius_m`` are added and the NLP of the larger subset is solved again, warm from that answer and its multipliers (from ``nodes``
-    again when the solve did not converge), until no left-out point is that close. ``warm``: a previous answer whose motion is ``nodes``
-    (its multipliers start the first solve). NLPs come from ``session.lift_problem(intervals, points)``, built once per subset.
+    The points imposed first: ``keep`` and every point within :data:`ACTIVE_SET_RADIUS_M` of the box at a carry clearance sample of
+    ``nodes`` (or exactly ``initial`` when given: a test's deliberately small subset). After each solve every point's clearance is
+    evaluated at the answer; if a left-out point is less than :data:`ACTIVE_SET_MARGIN_M` clear anywhere (or its clearance is not a
+    number), it and every left-out point within the radius are added and the NLP of the larger subset is solved again from the same
+    start (``nodes`` and ``warm``'s multipliers: from the answer, IPOPT ended in another local minimum; module docstring), until no
+    left-out point is that close. ``warm``: a previous answer whose motion is ``nodes`` (its multipliers start every solve). NLPs come
+    from ``session.lift_problem(intervals, points)``, built once per subset.
     """
     feet = feet if feet is not None else lift_feet(session.model)
-    radius_m = ACTIVE_SET_RADIUS_M if radius_m is None else radius_m
-    margin_m = ACTIVE_SET_MARGIN_M if margin_m is None else margin_m
-    restart = ACTIVE_SET_RESTART if restart is None else restart
+    radius_m, margin_m = ACTIVE_SET_RADIUS_M, ACTIVE_SET_MARGIN_M
     count = len(session.statics.clearance_entries)
     if initial is not None:
         chosen = {int(i) for i in initial}
@@ -157,11 +153,10 @@ def solve_active(session, lift: LiftTask, nodes, capacity, *, keep: Sequence[int
         chosen = set(np.flatnonzero(_clearance_minima(session, feet, lift, nodes) < radius_m).tolist())
     chosen |= {int(i) for i in keep}
     rounds: list[dict] = []
-    start = nodes
     while True:
         problem = session.lift_problem(lift.intervals, sorted(chosen))
         multipliers = _warm_multipliers(problem, warm) if warm is not None else None
-        run = _run(problem, lift, problem.pack_motion(start), capacity, warm=multipliers)
+        run = _run(problem, lift, problem.pack_motion(nodes), capacity, warm=multipliers)
         minima = _clearance_minima(session, feet, lift, problem.node_values(run.x))
         left = np.setdiff1d(np.arange(count), np.asarray(problem.points, dtype=np.int64))
         missed = left[~(minima[left] >= margin_m)]  # NaN: missed
@@ -171,8 +166,6 @@ def solve_active(session, lift: LiftTask, nodes, capacity, *, keep: Sequence[int
         if missed.size == 0:
             return solved
         chosen |= set(missed.tolist()) | set(left[minima[left] < radius_m].tolist())
-        if restart == "answer" and run.feasible_optimum:
-            start, warm = problem.node_values(run.x), solved
 
 
 def _replan(session, feet, dynamics, lift: LiftTask, first: LiftSolve, loads_first, max_cycles: int, every: int, progress):
@@ -341,7 +334,7 @@ def _first_lift(session, feet, lift: LiftTask) -> tuple[LiftSolve, list[dict]]:
     (:func:`refined_motion`). This needs about half of the iterations of a fine solve from the smooth steps (15 kg: 36 + 56 instead of
     106; 20 kg: 39 + 54 instead of 181) and reaches the same optimum; at 10 kg the direct solve wanders into IPOPT's restoration and
     ends ``Infeasible_Problem_Detected`` (about 1100 iterations) where coarse to fine converges. If the coarse or the refined solve
-    does not converge, the fine NLP is solved from the smooth steps (the former start) and the better of the feasible runs kept.
+    does not converge, the fine NLP is solved from the smooth steps (the former start).
     Every solve is :func:`solve_active`'s (the active set of clearance rows, module docstring).
     """
     cap = np.ones(session.model.nq)
@@ -358,8 +351,7 @@ def _first_lift(session, feet, lift: LiftTask) -> tuple[LiftSolve, list[dict]]:
     if not solves or not solves[0].run.feasible_optimum:
         solves.append(solve_active(session, lift, _smooth_start(session, feet, lift), cap, feet=feet))
         rounds += solves[-1].rounds
-    feasible = [r for r in solves if r.run.feasible_optimum]
-    return (min(feasible, key=lambda r: r.run.f) if feasible else solves[-1]), rounds
+    return solves[-1], rounds  # the refined solve when it converged, else the one from the smooth steps
 
 
 def _lift_message(run, check: dict, outcome, max_cycles: int | None) -> str:

@@ -39,7 +39,6 @@ the NLP has ``76 × len(points)`` clearance rows at 15 intervals instead of 76 �
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import casadi as ca
@@ -174,12 +173,20 @@ def _block_functions(core: ca.Function, ns: int) -> tuple[ca.Function, ca.Functi
     the model, the box and the clearance points it was built from): about 0.1 s to read instead of about 0.7 s to build."""
     import hashlib
 
-    from ..cache import cached
-    key = (hashlib.sha256(core.serialize().encode()).hexdigest(), int(ns))
+    from ..cache import cached, restored_functions, saved_functions
+    key, names = (hashlib.sha256(core.serialize().encode()).hexdigest(), int(ns)), {r: f"{core.name()}_{r}" for r in ("value", "jac", "hess")}
+
+    def restored(data: bytes):
+        f = restored_functions(data, names)[0]
+        if f["value"] is None or f["jac"] is None:
+            raise ValueError("not a lift sample block")
+        return f["value"], f["jac"], f["hess"]
+
     if key not in _BLOCKS:
         if len(_BLOCKS) >= 32:  # a study over many subjects: keep the memory bounded
             _BLOCKS.clear()
-        _BLOCKS[key] = cached("lift-sample-block", key, lambda: _built_block(core, ns), _saved_block, _restored_block)
+        _BLOCKS[key] = cached("lift-sample-block", key, lambda: _built_block(core, ns), lambda fs: saved_functions(dict(zip(names, fs))),
+                              restored)
     return _BLOCKS[key]
 
 
@@ -207,26 +214,13 @@ def _built_block(core: ca.Function, ns: int) -> tuple[ca.Function, ca.Function, 
             ca.Function(f"{core.name()}_jac", inputs, [jac], names, ["jac"], opts),
             ca.Function(f"{core.name()}_hess", [*inputs, mu], [hess], [*names, "mu"], ["hess"], opts) if hess.nnz() else None)
 
-
-def _saved_block(functions) -> bytes:
-    return json.dumps([None if fn is None else fn.serialize() for fn in functions]).encode()
-
-
-def _restored_block(data: bytes) -> tuple[ca.Function, ca.Function, ca.Function | None]:
-    """The functions of :func:`_saved_block` (raises on anything else: the cache rebuilds them)."""
-    value, jac, hess = (None if text is None else ca.Function.deserialize(text) for text in json.loads(data))
-    if value is None or jac is None or not value.name().endswith("_value") or not jac.name().endswith("_jac"):
-        raise ValueError("not a lift sample block")
-    return value, jac, hess
-
-
 def _pattern(sp: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
     """(rows, columns) of a sparsity pattern's nonzeros in CasADi's (column-major) order."""
     r, c = sp.get_triplet()
     return np.asarray(r, dtype=np.int64), np.asarray(c, dtype=np.int64)
 
 
-def _derivatives(x, p, g, f, groups: list[tuple], sources: dict, blocks: list[_SampleBlock], objective: list) -> dict:
+def _derivatives(x, p, g, groups: list[tuple], sources: dict, blocks: list[_SampleBlock], objective: list) -> dict:
     """``jac_g`` and ``hess_lag`` for ``nlpsol`` from the sample blocks (:class:`_SampleBlock`); linear groups by CasADi AD.
 
     ``sources[group] = (block, [(sample, output row), …])`` in the group's row order; ``objective = [(block, output row, weights, h)]``:
@@ -251,7 +245,10 @@ def _jacobian(x, p, g, groups: list[tuple], sources: dict, blocks: list[_SampleB
     for item in groups:
         name, expr = item[0], item[1]
         if name not in sources:
-            jac_parts.append(ca.jacobian(expr, x))
+            rows = ca.jacobian(expr, x)
+            # a group without sample blocks (the defects, the cycle's ends) adds nothing to the Hessian: it must be linear in x
+            assert not ca.depends_on(rows, x), f"the lift's {name} rows are not linear: give them a sample block"
+            jac_parts.append(rows)
             continue
         block, entries = sources[name]
         nz, sp = jac_nz[id(block)]
@@ -375,7 +372,7 @@ def build_lift_problem(model: HumanModel, statics, dynamics, intervals: int, cle
     link = ca.vertcat(c["carry"][:, 0] - c["return"][:, N], c["carry"][:, N] - c["return"][:, 0])
     groups.append(("cycle", link, 0.0, 0.0, "periodic cycle: the phases share the pick and place postures"))
     g = ca.vertcat(*[item[1] for item in groups])
-    derivatives = _derivatives(x, p, g, objective, groups, sources, blocks, objective_terms)
+    derivatives = _derivatives(x, p, g, groups, sources, blocks, objective_terms)
     fields = solver_fields("lift", x, p, objective, groups, {**ipopt_options(_IPOPT), **derivatives})
     lbx, ubx = _motion_bounds(model, feet, xl, N)
     return LiftProblem(name="lift", x=xl, p=pl, lbx=lbx, ubx=ubx, intervals=N, clearance=clearance, feet=feet,
