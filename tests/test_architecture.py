@@ -35,7 +35,7 @@ FLOORS = {
     "cli": 7,
     "app": 7,
 }
-SAME_FLOOR_ALLOWED = {("limits", "errors"), ("results", "task"), ("lifting", "task"), ("results", "lifting"), ("results", "schedules"), ("studies", "views"), ("studies", "analyses"), ("cli", "api"), ("cli", "app"), ("app", "api")}
+SAME_FLOOR_ALLOWED = {("limits", "errors"), ("cache", "io"), ("results", "task"), ("lifting", "task"), ("results", "lifting"), ("results", "schedules"), ("studies", "views"), ("studies", "analyses"), ("cli", "api"), ("cli", "app"), ("app", "api")}
 #: modules allowed to print: the command line, and the meshcat bridge subprocess (its URLs on stdout are its protocol)
 MAY_PRINT = ("fatigue_posture.cli", "fatigue_posture.views.meshcat_bridge")
 MAX_FUNCTION_LINES = 60

@@ -119,7 +119,7 @@ def test_concurrent_writers_leave_a_sound_entry(cache_dir):
         t.join()
     assert not errors
     assert cache._read(path) == value
-    assert not list(cache_dir.glob("*.tmp"))
+    assert not list(cache_dir.glob("*.tmp")) and not list(cache_dir.glob(".*"))  # no temporary file left behind
 
 
 def test_two_processes_build_the_same_entry(cache_dir):

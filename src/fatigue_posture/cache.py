@@ -24,7 +24,6 @@ import contextlib
 import hashlib
 import json
 import os
-import tempfile
 import time
 from pathlib import Path
 from collections.abc import Callable, Mapping
@@ -147,30 +146,25 @@ def _read(path: Path) -> bytes | None:
 
 
 def _write(path: Path, payload: bytes) -> None:
-    """Write an entry atomically (a temporary file renamed into place); a cache that cannot be written is skipped."""
+    """Write an entry atomically (:func:`fatigue_posture.io.atomic_write`); a cache that cannot be written is skipped."""
+    from .errors import FatiguePostureError
+    from .io import atomic_write
     data = _MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload
-    tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except OSError:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
+        atomic_write(path, lambda tmp: tmp.write_bytes(data))
+    except FatiguePostureError:
         return
     prune(path.parent)
 
 
 def prune(directory: Path, keep: int = MAX_ENTRIES) -> int:
     """Remove the least recently written entries beyond ``keep`` and hour-old temporary files (of a killed writer); how many."""
-    try:
-        files = [(p.stat().st_mtime, p) for p in directory.iterdir() if p.suffix in (".bin", ".tmp")]
+    try:  # a temporary file (io.atomic_write's) starts with a dot
+        files = [(p.stat().st_mtime, p) for p in directory.iterdir() if ".tmp" in p.name or p.suffix == ".bin"]
     except OSError:
         return 0
-    entries = sorted((t, p) for t, p in files if p.suffix == ".bin")
-    stale = [p for t, p in files if p.suffix == ".tmp" and t < time.time() - 3600.0]
+    entries = sorted((t, p) for t, p in files if not p.name.startswith("."))
+    stale = [p for t, p in files if p.name.startswith(".") and t < time.time() - 3600.0]
     removed = 0
     for p in stale + [p for _, p in entries[: max(len(entries) - keep, 0)]]:
         with contextlib.suppress(OSError):

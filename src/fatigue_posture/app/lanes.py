@@ -295,6 +295,12 @@ def _pool_worker(conn: Any, cancel: Any) -> None:
             conn.send(("error", job_id, error_of(exc)))
 
 
+def worker_stopped(lane: str, proc: BaseProcess) -> dict:
+    """The answer to a job whose worker process stopped without being told to (killed, out of memory): one line, 500."""
+    return {"error": f"the {lane} worker process stopped (exit code {proc.exitcode}); send the request again", "field": None,
+            "status": 500}
+
+
 #: the answer to a job the app did not finish because it is stopping
 _STOPPING = {"error": "the app is stopping: this request was not finished", "field": None, "status": 503}
 #: how often a pool's dispatcher looks at its running job's cancel flag and process, s (its answer is read as it comes)
@@ -347,8 +353,7 @@ class _Slot:
         with self.lock:
             if self.proc is proc:
                 self.proc = None
-        return WorkerError({"error": f"the {self.pool.name} worker process stopped (exit code {proc.exitcode}); send the request again",
-                            "field": None, "status": 500})
+        return WorkerError(worker_stopped(self.pool.name, proc))
 
     def run(self, job: Job) -> None:
         """Run a claimed job in the worker process: its answer, or its failure, set on its future."""
@@ -565,8 +570,7 @@ class ProcessLane:
                 self._forget(j)
         for _, handler in lost:
             if handler is not None:
-                handler("error", {"error": f"the {self.name} worker process stopped (exit code {proc.exitcode});"
-                                           " send the request again", "field": None, "status": 500})
+                handler("error", worker_stopped(self.name, proc))
 
     def submit(self, kind: str, body: Any, on_message: Callable[[str, Any], None], channel: str | None = None) -> int:
         """Queue a job (``kind`` of :data:`~.engine.RUNNERS` or ``"reach_map"``); the channel's older job is cancelled."""
